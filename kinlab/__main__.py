@@ -1,0 +1,89 @@
+"""The ``kinlab`` console script: a thin dispatcher over each room's ``cli`` module.
+
+Each room package may provide ``<room>/cli.py`` with ``register(app: typer.Typer)``
+that adds its commands. The dispatcher turns each room's root exception into a
+one-line message and exit status 2, so a user never sees a traceback for bad
+input. Set ``KINLAB_DEBUG=1`` to get the traceback anyway.
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+import sys
+
+import typer
+
+ROOMS = ("labsim", "capture", "calibration", "postproc", "tracker")
+# (module, exception class name) of each room's root exception.
+ROOT_ERRORS = (
+    ("labsim.errors", "LabsimError"),
+    ("capture.errors", "CaptureError"),
+    ("calibration.errors", "CalibrationError"),
+    ("postproc.errors", "PostprocError"),
+    ("tracker.errors", "TrackerError"),
+)
+
+
+def build_app() -> typer.Typer:
+    app = typer.Typer(
+        name="kinlab",
+        help="kinlab: record Kinect trials, calibrate against MOCAP, build ground truth, track.",
+        no_args_is_help=True,
+        add_completion=False,
+        pretty_exceptions_enable=False,
+    )
+    for room in ROOMS:
+        try:
+            mod = importlib.import_module(f"{room}.cli")
+        except ModuleNotFoundError as exc:
+            if exc.name in (room, f"{room}.cli"):
+                continue
+            raise
+        mod.register(app)
+    from kinlab import demo
+
+    demo.register(app)
+    return app
+
+
+def _root_errors() -> tuple[type[BaseException], ...]:
+    found = []
+    for modname, clsname in ROOT_ERRORS:
+        try:
+            mod = importlib.import_module(modname)
+        except ModuleNotFoundError:
+            continue
+        found.append(getattr(mod, clsname))
+    return tuple(found)
+
+
+def main(argv: list[str] | None = None) -> None:
+    errors = _root_errors()
+    app = build_app()
+    try:
+        app(args=argv, prog_name="kinlab", standalone_mode=False)
+    except errors as exc:  # type: ignore[misc]
+        if os.environ.get("KINLAB_DEBUG"):
+            raise
+        print(f"kinlab: error: {exc}", file=sys.stderr)
+        sys.exit(2)
+    except KeyboardInterrupt:
+        print("kinlab: interrupted", file=sys.stderr)
+        sys.exit(130)
+    except SystemExit:
+        raise
+    except Exception as exc:  # click usage errors come through here
+        import click
+
+        if isinstance(exc, click.exceptions.Abort):
+            print("kinlab: aborted", file=sys.stderr)
+            sys.exit(130)
+        if isinstance(exc, click.ClickException):
+            exc.show()
+            sys.exit(exc.exit_code)
+        raise
+
+
+if __name__ == "__main__":
+    main()
