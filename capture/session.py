@@ -1,0 +1,779 @@
+"""The kinlab session format: MCAP files with ROS 2 (CDR) messages.
+
+A session is a directory (ARCHITECTURE.md, "A session on disk"); each stage
+writes its own MCAP file there (``capture.mcap`` by the recorder, then
+``calibration.mcap``, ``groundtruth.mcap``, ``tracking.mcap``) and never
+rewrites another's. This module writes and reads any of them.
+
+Conventions (docs/session-format.md):
+
+* profile ``ros2``, message encoding ``cdr``, schema encoding ``ros2msg``;
+  standard ROS 2 types where one exists, the project's own types otherwise
+  (:mod:`capture.msgs`);
+* MCAP ``log_time`` = host clock when the data arrived; ``publish_time`` = the
+  capture time mapped to host time (the header stamp); ``sequence`` = device
+  frame index;
+* session facts are MCAP Metadata records (``session``, ``device``, …);
+* chunked (zstd / lz4 / none); at every chunk boundary the file is flushed and
+  ``fsync``-ed, so a writer that is killed loses at most the open chunk, and
+  :class:`SessionReader` still reads every complete chunk of such a file
+  (streaming, without the index), and :func:`repair` rewrites it into a
+  complete indexed file.
+
+The writer is not thread-safe: one writer thread owns it.
+"""
+
+from __future__ import annotations
+
+import errno
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterable, Iterator
+
+import numpy as np
+
+from capture import msgs, topics
+from capture.errors import CaptureError
+from capture.records import (
+    DropRecord,
+    Frame,
+    FrameStamp,
+    Message,
+    SessionEvent,
+    SyncEvent,
+    TopicInfo,
+)
+
+CAPTURE_FILE = "capture.mcap"
+PROFILE = "ros2"
+
+
+class SessionExistsError(CaptureError):
+    """The output file already exists; kinlab never overwrites a recording."""
+
+
+class SessionNotFoundError(CaptureError):
+    """No such session directory or MCAP file."""
+
+
+class SessionCorruptError(CaptureError):
+    """The file is not an MCAP file, or nothing in it can be read."""
+
+
+class DiskFullError(CaptureError):
+    """The disk filled up while writing; the file is readable up to its last complete chunk."""
+
+
+# --------------------------------------------------------------------------- images
+
+# encoding -> (numpy dtype, channels)
+ENCODINGS: dict[str, tuple[str, int]] = {
+    "16UC1": ("<u2", 1),
+    "mono16": ("<u2", 1),
+    "mono8": ("u1", 1),
+    "8UC1": ("u1", 1),
+    "rgb8": ("u1", 3),
+    "bgr8": ("u1", 3),
+    "8UC3": ("u1", 3),
+    "32FC1": ("<f4", 1),
+}
+
+
+def image_fields(image: np.ndarray, encoding: str) -> dict:
+    """``sensor_msgs/msg/Image`` fields (without header) for an image array.
+
+    Parameters
+    ----------
+    image : (H, W) or (H, W, C) array matching ``encoding``
+    encoding : one of :data:`ENCODINGS` (e.g. ``16UC1`` depth in mm, ``rgb8``)
+    """
+    if encoding not in ENCODINGS:
+        raise CaptureError(f"unsupported image encoding {encoding!r}; use one of {sorted(ENCODINGS)}")
+    dtype, ch = ENCODINGS[encoding]
+    img = np.asarray(image)
+    want_ndim = 2 if ch == 1 else 3
+    if img.ndim != want_ndim or (ch > 1 and img.shape[2] != ch):
+        raise CaptureError(f"image of shape {img.shape} does not fit encoding {encoding}")
+    if img.dtype != np.dtype(dtype):
+        if img.dtype.kind != np.dtype(dtype).kind or img.dtype.itemsize != np.dtype(dtype).itemsize:
+            raise CaptureError(f"image dtype {img.dtype} does not fit encoding {encoding} ({dtype})")
+        img = img.astype(dtype)
+    img = np.ascontiguousarray(img)
+    h, w = img.shape[:2]
+    return {
+        "height": h,
+        "width": w,
+        "encoding": encoding,
+        "is_bigendian": 0,
+        "step": w * ch * np.dtype(dtype).itemsize,
+        "data": img.reshape(-1).view(np.uint8),
+    }
+
+
+def image_array(msg: Any) -> np.ndarray:
+    """Image array of a decoded ``sensor_msgs/msg/Image`` (a copy, writable)."""
+    enc = msg.encoding
+    if enc not in ENCODINGS:
+        raise CaptureError(f"unsupported image encoding {enc!r} in message")
+    dtype, ch = ENCODINGS[enc]
+    dt = np.dtype(dtype)
+    if msg.is_bigendian:
+        dt = dt.newbyteorder(">")
+    h, w, step = int(msg.height), int(msg.width), int(msg.step)
+    row = w * ch * dt.itemsize
+    buf = np.asarray(msg.data, dtype=np.uint8)
+    if buf.size < h * step:
+        raise CaptureError(f"image message holds {buf.size} bytes, expected {h * step} ({w}x{h} {enc})")
+    rows = buf[: h * step].reshape(h, step)[:, :row]
+    arr = np.ascontiguousarray(rows).view(dt).reshape((h, w) if ch == 1 else (h, w, ch))
+    return arr.astype(dt.newbyteorder("="), copy=True)
+
+
+# --------------------------------------------------------------------------- writer
+
+
+def _compression(name: str):
+    from mcap.writer import CompressionType
+
+    table = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
+    if name not in table:
+        raise CaptureError(f"unknown compression {name!r}; use zstd, lz4 or none")
+    return table[name]
+
+
+class SessionWriter:
+    """Write one MCAP file of a session.
+
+    Parameters
+    ----------
+    path : output file; must not exist (kinlab never overwrites a recording).
+    compression : ``"zstd"`` (default), ``"lz4"`` or ``"none"``.
+    chunk_size : bytes of uncompressed messages per chunk.
+    fsync : flush and ``fsync`` at every chunk boundary (crash safety).
+    """
+
+    def __init__(
+        self,
+        path: str | os.PathLike,
+        compression: str = "zstd",
+        chunk_size: int = 4 * 2**20,
+        fsync: bool = True,
+    ) -> None:
+        from mcap.writer import Writer
+
+        from capture.version import version
+
+        self.path = Path(path)
+        comp = _compression(compression)
+        if chunk_size <= 0:
+            raise CaptureError(f"chunk_size must be positive, got {chunk_size}")
+        try:
+            self._fh = open(self.path, "xb")
+        except FileExistsError:
+            raise SessionExistsError(
+                f"{self.path} already exists; kinlab never overwrites a recording — choose a new output"
+            ) from None
+        except FileNotFoundError:
+            raise CaptureError(f"cannot create {self.path}: its folder does not exist") from None
+        self._fsync = fsync
+        self._writer = Writer(self._fh, chunk_size=chunk_size, compression=comp)
+        self._schemas: dict[str, int] = {}
+        self._channels: dict[str, tuple[int, str]] = {}
+        self._closed = False
+        self.compression = compression
+        self.messages_written = 0
+        self._guard(lambda: self._writer.start(profile=PROFILE, library=f"kinlab {version()}"))
+
+    # -- plumbing
+    def _guard(self, fn):
+        try:
+            return fn()
+        except OSError as exc:
+            if exc.errno in (errno.ENOSPC, errno.EDQUOT, errno.EFBIG):
+                raise DiskFullError(
+                    f"disk full while writing {self.path} ({os.strerror(exc.errno)}); the recording stopped. "
+                    f"Everything up to the last complete chunk is readable: run "
+                    f"`kinlab repair {self.path} -o NEW.mcap` on a disk with free space"
+                ) from None
+            raise CaptureError(f"cannot write {self.path}: {exc}") from None
+
+    def _sync(self) -> None:
+        self._fh.flush()
+        if self._fsync:
+            os.fsync(self._fh.fileno())
+
+    def _channel(self, topic: str, typename: str) -> int:
+        ch = self._channels.get(topic)
+        if ch is not None:
+            if ch[1] != typename:
+                raise CaptureError(f"topic {topic} already carries {ch[1]}, cannot write {typename} to it")
+            return ch[0]
+        sid = self._schemas.get(typename)
+        if sid is None:
+            sid = self._writer.register_schema(
+                name=typename, encoding="ros2msg", data=msgs.schema_text(typename).encode()
+            )
+            self._schemas[typename] = sid
+        cid = self._writer.register_channel(topic=topic, message_encoding="cdr", schema_id=sid)
+        self._channels[topic] = (cid, typename)
+        return cid
+
+    @property
+    def bytes_written(self) -> int:
+        """Bytes handed to the file so far (the open chunk not included)."""
+        return self._fh.tell() if not self._fh.closed else self.path.stat().st_size
+
+    # -- generic
+    def write(
+        self,
+        topic: str,
+        typename: str,
+        msg: Any,
+        *,
+        log_time_ns: int,
+        publish_time_ns: int | None = None,
+        sequence: int = 0,
+    ) -> None:
+        """Write one message; ``msg`` is a rosbags message object or a dict of its fields."""
+        if self._closed:
+            raise CaptureError(f"{self.path} is closed")
+        data = msgs.serialize(typename, msg)
+
+        def add():
+            cid = self._channel(topic, typename)
+            before = self._fh.tell()
+            self._writer.add_message(
+                channel_id=cid,
+                log_time=int(log_time_ns),
+                data=bytes(data),
+                publish_time=int(log_time_ns if publish_time_ns is None else publish_time_ns),
+                sequence=int(sequence) & 0xFFFFFFFF,
+            )
+            if self._fh.tell() != before:  # a chunk was closed: make it durable
+                self._sync()
+
+        self._guard(add)
+        self.messages_written += 1
+
+    # -- typed helpers
+    def write_image(
+        self,
+        topic: str,
+        image: np.ndarray,
+        *,
+        encoding: str,
+        stamp_ns: int,
+        log_time_ns: int,
+        sequence: int,
+        frame_id: str = topics.COLOR_FRAME,
+    ) -> None:
+        """``sensor_msgs/msg/Image``: header stamp = capture time in host clock."""
+        fields = image_fields(image, encoding)
+        fields["header"] = {"stamp": msgs.time_msg(stamp_ns), "frame_id": frame_id}
+        self.write(
+            topic,
+            "sensor_msgs/msg/Image",
+            fields,
+            log_time_ns=log_time_ns,
+            publish_time_ns=stamp_ns,
+            sequence=sequence,
+        )
+
+    def write_frame_stamp(
+        self, *, stream: str, frame_index: int, device_timestamp_us: int, stamp_ns: int, host_receive_ns: int
+    ) -> None:
+        rec = FrameStamp(stream, int(frame_index), int(device_timestamp_us), int(stamp_ns), int(host_receive_ns))
+        self.write(
+            topics.FRAME_STAMPS,
+            FrameStamp.TYPENAME,
+            rec.to_msg(),
+            log_time_ns=host_receive_ns,
+            publish_time_ns=stamp_ns,
+            sequence=frame_index,
+        )
+
+    def write_camera_info(
+        self,
+        topic: str,
+        *,
+        K: np.ndarray,
+        D: Iterable[float],
+        width: int,
+        height: int,
+        stamp_ns: int,
+        log_time_ns: int,
+        distortion_model: str = "plumb_bob",
+        frame_id: str = topics.COLOR_FRAME,
+        R: np.ndarray | None = None,
+        P: np.ndarray | None = None,
+    ) -> None:
+        """``sensor_msgs/msg/CameraInfo`` (K 3×3, D plumb_bob k1 k2 p1 p2 k3)."""
+        K = np.asarray(K, dtype=float).reshape(3, 3)
+        R = np.eye(3) if R is None else np.asarray(R, dtype=float).reshape(3, 3)
+        if P is None:
+            P = np.zeros((3, 4))
+            P[:, :3] = K
+        self.write(
+            topic,
+            "sensor_msgs/msg/CameraInfo",
+            {
+                "header": {"stamp": msgs.time_msg(stamp_ns), "frame_id": frame_id},
+                "height": int(height),
+                "width": int(width),
+                "distortion_model": distortion_model,
+                "d": np.asarray(list(D), dtype=float),
+                "k": K.reshape(-1),
+                "r": R.reshape(-1),
+                "p": np.asarray(P, dtype=float).reshape(-1),
+            },
+            log_time_ns=log_time_ns,
+            publish_time_ns=stamp_ns,
+        )
+
+    def write_transform(
+        self,
+        *,
+        parent: str,
+        child: str,
+        R: np.ndarray,
+        t_m: np.ndarray,
+        stamp_ns: int,
+        log_time_ns: int,
+        topic: str = topics.TF_STATIC,
+    ) -> None:
+        """``tf2_msgs/msg/TFMessage`` with one transform ``T_parent_child`` (t in metres)."""
+        from scipy.spatial.transform import Rotation
+
+        x, y, z, w = Rotation.from_matrix(np.asarray(R, dtype=float)).as_quat()
+        t = np.asarray(t_m, dtype=float)
+        self.write(
+            topic,
+            "tf2_msgs/msg/TFMessage",
+            {
+                "transforms": [
+                    {
+                        "header": {"stamp": msgs.time_msg(stamp_ns), "frame_id": parent},
+                        "child_frame_id": child,
+                        "transform": {
+                            "translation": {"x": t[0], "y": t[1], "z": t[2]},
+                            "rotation": {"x": x, "y": y, "z": z, "w": w},
+                        },
+                    }
+                ]
+            },
+            log_time_ns=log_time_ns,
+        )
+
+    def write_sync_event(self, ev: SyncEvent) -> None:
+        self.write(topics.SYNC, SyncEvent.TYPENAME, ev.to_msg(), log_time_ns=ev.host_time_ns,
+                   sequence=max(ev.mocap_frame, 0))
+
+    def write_drop(self, rec: DropRecord) -> None:
+        self.write(topics.DROPS, DropRecord.TYPENAME, rec.to_msg(), log_time_ns=rec.host_time_ns,
+                   sequence=max(rec.first_index, 0))
+
+    def write_event(self, ev: SessionEvent) -> None:
+        self.write(topics.EVENTS, SessionEvent.TYPENAME, ev.to_msg(), log_time_ns=ev.host_time_ns)
+
+    def add_metadata(self, name: str, data: dict[str, Any]) -> None:
+        """A Metadata record (written at once, outside chunks); values are turned into strings."""
+        clean = {str(k): "" if v is None else str(v) for k, v in data.items()}
+        self._guard(lambda: (self._writer.add_metadata(name, clean), self._sync()))
+
+    def add_attachment(self, name: str, data: bytes, media_type: str, log_time_ns: int) -> None:
+        """An Attachment record (e.g. the MOCAP file or a calibration report)."""
+        t = int(log_time_ns)
+        self._guard(
+            lambda: (
+                self._writer.add_attachment(create_time=t, log_time=t, name=name, media_type=media_type, data=data),
+                self._sync(),
+            )
+        )
+
+    def flush(self) -> None:
+        """Close the open chunk and make everything so far durable."""
+        self._guard(lambda: (self._writer.flush(), self._sync()))
+
+    def close(self) -> None:
+        """Finish the file (summary, index) and close it. Idempotent."""
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            self._guard(lambda: (self._writer.finish(), self._sync()))
+        finally:
+            try:
+                self._fh.close()
+            except OSError:
+                pass
+
+    def abandon(self) -> None:
+        """Close the file handle without writing the summary (used after a disk-full error)."""
+        self._closed = True
+        try:
+            self._fh.close()
+        except OSError:
+            pass
+
+    def __enter__(self) -> "SessionWriter":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if exc[0] is not None and isinstance(exc[1], DiskFullError):
+            self.abandon()
+        else:
+            self.close()
+
+
+# --------------------------------------------------------------------------- reader
+
+
+def resolve(path: str | os.PathLike, name: str = CAPTURE_FILE) -> Path:
+    """The MCAP file of a session: ``path`` itself if it is a file, else ``path/name``."""
+    p = Path(path)
+    if p.is_dir():
+        p = p / name
+    if not p.is_file():
+        raise SessionNotFoundError(f"no session file at {p}: give a session folder holding {name}, or an .mcap file")
+    return p
+
+
+@dataclass
+class _StreamState:
+    schemas: dict = field(default_factory=dict)
+    channels: dict = field(default_factory=dict)
+
+
+class SessionReader:
+    """Read a session MCAP file lazily (never the whole file into memory).
+
+    A complete file is read through its index (time-range seeks, counts from
+    the summary). A file without a summary — its writer was killed or the disk
+    filled — is read by streaming over its complete chunks; then
+    ``recovered`` is True and ``truncated_at`` the byte offset where the
+    readable data ends.
+    """
+
+    def __init__(self, path: str | os.PathLike, name: str = CAPTURE_FILE) -> None:
+        from mcap.reader import make_reader
+
+        self.path = resolve(path, name)
+        self._fh = open(self.path, "rb")
+        head = self._fh.read(8)
+        if head[:5] != b"\x89MCAP":
+            self._fh.close()
+            raise SessionCorruptError(f"{self.path} is not an MCAP file (bad magic); is it a kinlab session?")
+        self._fh.seek(0)
+        self.recovered = False
+        self._truncated_at: int | None = None
+        self._scanned = False
+        self._summary = None
+        try:
+            self._reader = make_reader(self._fh)
+            self._summary = self._reader.get_summary()
+        except Exception:
+            self._summary = None
+        if self._summary is None:
+            self.recovered = True
+            self._reader = None
+        self._topics: dict[str, TopicInfo] | None = None
+        self._metadata: dict[str, dict[str, str]] | None = None
+
+    # -- raw iteration
+    def _stream_records(self, emit_chunks: bool = False) -> Iterator[Any]:
+        from mcap.stream_reader import StreamReader
+
+        fh = open(self.path, "rb")
+        try:
+            sr = StreamReader(fh, skip_magic=False, emit_chunks=emit_chunks)
+            it = sr.records
+            while True:
+                pos = fh.tell()
+                try:
+                    rec = next(it)
+                except StopIteration:
+                    self._scanned = True
+                    return
+                except Exception:  # truncated or damaged tail: stop at the last complete record
+                    self._truncated_at, self._scanned = pos, True
+                    return
+                yield rec
+        finally:
+            fh.close()
+
+    @property
+    def truncated_at(self) -> int | None:
+        """Byte offset where the readable data of a damaged file ends (None for a complete file)."""
+        if not self.recovered:
+            return None
+        if not self._scanned:
+            for _ in self._stream_records(emit_chunks=True):
+                pass
+        return self._truncated_at
+
+    def _iter_raw(self, topics_: Iterable[str] | None, start_ns: int | None, end_ns: int | None):
+        """Yield (typename, channel topic, mcap Message) in file order (streaming) or log-time order (indexed)."""
+        want = None if topics_ is None else set(topics_)
+        if not self.recovered:
+            for schema, channel, message in self._reader.iter_messages(
+                topics=None if want is None else list(want),
+                starting_at=start_ns,
+                ending_before=end_ns,
+                log_time_order=True,
+            ):
+                yield schema.name, channel.topic, message
+            return
+        from mcap.records import Channel, Schema
+        from mcap.records import Message as McapMessage
+
+        st = _StreamState()
+        for rec in self._stream_records():
+            if isinstance(rec, Schema):
+                st.schemas[rec.id] = rec
+            elif isinstance(rec, Channel):
+                st.channels[rec.id] = rec
+            elif isinstance(rec, McapMessage):
+                ch = st.channels.get(rec.channel_id)
+                if ch is None:
+                    continue
+                if want is not None and ch.topic not in want:
+                    continue
+                if start_ns is not None and rec.log_time < start_ns:
+                    continue
+                if end_ns is not None and rec.log_time >= end_ns:
+                    continue
+                yield st.schemas[ch.schema_id].name, ch.topic, rec
+
+    def iter_messages(
+        self, topics: Iterable[str] | None = None, start_ns: int | None = None, end_ns: int | None = None
+    ) -> Iterator[Message]:
+        """Decoded messages of ``topics`` (all if None) with ``start_ns <= log_time < end_ns``."""
+        for typename, topic, m in self._iter_raw(topics, start_ns, end_ns):
+            yield Message(topic, typename, m.log_time, m.publish_time, m.sequence, msgs.deserialize(typename, m.data))
+
+    def iter_frames(self, topic: str, start_ns: int | None = None, end_ns: int | None = None) -> Iterator[Frame]:
+        """Images of an image topic as :class:`Frame` records, in log-time order."""
+        if topic in topics.STREAM_TOPICS:  # allow stream names ("depth", "color")
+            topic = topics.STREAM_TOPICS[topic]
+        for m in self.iter_messages([topic], start_ns, end_ns):
+            if m.typename != "sensor_msgs/msg/Image":
+                raise CaptureError(f"{self.path}: topic {topic} carries {m.typename}, not images")
+            yield Frame(
+                topic=topic,
+                sequence=m.sequence,
+                stamp_ns=msgs.time_ns(m.msg.header.stamp),
+                log_time_ns=m.log_time_ns,
+                encoding=m.msg.encoding,
+                image=image_array(m.msg),
+                frame_id=m.msg.header.frame_id,
+            )
+
+    def frame_stamps(self, stream: str | None = None) -> list[FrameStamp]:
+        """Timing records of every frame of ``stream`` (all streams if None), in file order."""
+        out = []
+        for m in self.iter_messages([topics.FRAME_STAMPS]):
+            rec = FrameStamp.from_msg(m.msg)
+            if stream is None or rec.stream == stream:
+                out.append(rec)
+        return out
+
+    def frame(self, topic: str, sequence: int) -> Frame:
+        """The image with device frame index ``sequence`` on ``topic``, found through the index."""
+        stream = topics.TOPIC_STREAMS.get(topic, topic)
+        topic = topics.STREAM_TOPICS.get(topic, topic)
+        cands = [s for s in self.frame_stamps(stream) if s.frame_index == sequence]
+        for s in cands:
+            for f in self.iter_frames(topic, s.host_receive_ns, s.host_receive_ns + 1):
+                if f.sequence == (sequence & 0xFFFFFFFF):
+                    return f
+        for f in self.iter_frames(topic):  # sessions written without frame stamps
+            if f.sequence == sequence:
+                return f
+        raise CaptureError(f"{self.path}: no frame with index {sequence} on {topic}")
+
+    def sync_events(self) -> list[SyncEvent]:
+        return [SyncEvent.from_msg(m.msg) for m in self.iter_messages([topics.SYNC])]
+
+    def drops(self) -> list[DropRecord]:
+        return [DropRecord.from_msg(m.msg) for m in self.iter_messages([topics.DROPS])]
+
+    def events(self) -> list[SessionEvent]:
+        return [SessionEvent.from_msg(m.msg) for m in self.iter_messages([topics.EVENTS])]
+
+    def camera_info(self, topic: str = topics.COLOR_INFO) -> Any | None:
+        """The last CameraInfo message on ``topic`` (a rosbags object), or None."""
+        last = None
+        for m in self.iter_messages([topic]):
+            last = m.msg
+        return last
+
+    # -- summary facts
+    @property
+    def topics(self) -> dict[str, TopicInfo]:
+        """Topic → (type, message count)."""
+        if self._topics is None:
+            if not self.recovered:
+                s = self._summary
+                counts = s.statistics.channel_message_counts if s.statistics else {}
+                self._topics = {
+                    ch.topic: TopicInfo(ch.topic, s.schemas[ch.schema_id].name, int(counts.get(cid, 0)))
+                    for cid, ch in s.channels.items()
+                }
+            else:
+                counts: dict[str, list] = {}
+                for typename, topic, _m in self._iter_raw(None, None, None):
+                    counts.setdefault(topic, [typename, 0])[1] += 1
+                self._topics = {t: TopicInfo(t, v[0], v[1]) for t, v in counts.items()}
+        return self._topics
+
+    @property
+    def time_range(self) -> tuple[int, int] | None:
+        """(first, last) message log time in ns, or None for an empty file."""
+        if not self.recovered and self._summary.statistics and self._summary.statistics.message_count:
+            st = self._summary.statistics
+            return st.message_start_time, st.message_end_time
+        lo = hi = None
+        for _t, _topic, m in self._iter_raw(None, None, None):
+            lo = m.log_time if lo is None else min(lo, m.log_time)
+            hi = m.log_time if hi is None else max(hi, m.log_time)
+        return None if lo is None else (lo, hi)
+
+    @property
+    def metadata(self) -> dict[str, dict[str, str]]:
+        """Metadata records by name (a later record of the same name updates the earlier)."""
+        if self._metadata is None:
+            out: dict[str, dict[str, str]] = {}
+            if not self.recovered:
+                for rec in self._reader.iter_metadata():
+                    out.setdefault(rec.name, {}).update(rec.metadata)
+            else:
+                from mcap.records import Metadata
+
+                for rec in self._stream_records():
+                    if isinstance(rec, Metadata):
+                        out.setdefault(rec.name, {}).update(rec.metadata)
+            self._metadata = out
+        return self._metadata
+
+    def attachments(self) -> list[tuple[str, str, bytes]]:
+        """(name, media type, data) of every attachment."""
+        if not self.recovered:
+            return [(a.name, a.media_type, a.data) for a in self._reader.iter_attachments()]
+        from mcap.records import Attachment
+
+        return [(a.name, a.media_type, a.data) for a in self._stream_records() if isinstance(a, Attachment)]
+
+    def close(self) -> None:
+        self._fh.close()
+
+    def __enter__(self) -> "SessionReader":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+# --------------------------------------------------------------------------- repair
+
+
+@dataclass(frozen=True)
+class RepairReport:
+    """What :func:`repair` recovered."""
+
+    source: str
+    output: str
+    messages: int
+    topics: dict[str, int]
+    metadata: int
+    attachments: int
+    was_complete: bool
+    bytes_unreadable: int
+
+
+def repair(src: str | os.PathLike, dst: str | os.PathLike, compression: str = "zstd") -> RepairReport:
+    """Rewrite a (possibly crashed) session file into a complete, indexed one.
+
+    Reads ``src`` by streaming over its complete chunks (the source is opened
+    read-only and never modified) and writes every readable record — schemas,
+    channels, messages with their log/publish times and sequences, metadata,
+    attachments — to the new file ``dst``.
+    """
+    from mcap.records import Attachment, Channel, Metadata, Schema
+    from mcap.records import Message as McapMessage
+    from mcap.writer import Writer
+
+    from capture.version import version
+
+    src_p = resolve(src)
+    dst_p = Path(dst)
+    if dst_p.resolve() == src_p.resolve():
+        raise CaptureError("repair never rewrites the original: give an output path (-o) different from the input")
+    reader = SessionReader(src_p)
+    was_complete = not reader.recovered
+    reader.close()
+    try:
+        out = open(dst_p, "xb")
+    except FileExistsError:
+        raise SessionExistsError(f"{dst_p} already exists; choose a new output path") from None
+    except FileNotFoundError:
+        raise CaptureError(f"cannot create {dst_p}: its folder does not exist") from None
+    w = Writer(out, chunk_size=4 * 2**20, compression=_compression(compression))
+    w.start(profile=PROFILE, library=f"kinlab {version()} (repair)")
+    schema_map: dict[int, int] = {}
+    channel_map: dict[int, int] = {}
+    counts: dict[str, int] = {}
+    topic_of: dict[int, str] = {}
+    n = n_meta = n_att = 0
+    scan = SessionReader(src_p)
+    scan.recovered = True  # always stream: the source's own index is not trusted
+    for rec in scan._stream_records():
+        if isinstance(rec, Schema):
+            if rec.id not in schema_map:
+                schema_map[rec.id] = w.register_schema(rec.name, rec.encoding, rec.data)
+        elif isinstance(rec, Channel):
+            if rec.id not in channel_map:
+                channel_map[rec.id] = w.register_channel(
+                    rec.topic, rec.message_encoding, schema_map.get(rec.schema_id, 0), dict(rec.metadata)
+                )
+                topic_of[rec.id] = rec.topic
+        elif isinstance(rec, McapMessage):
+            cid = channel_map.get(rec.channel_id)
+            if cid is None:
+                continue
+            w.add_message(cid, rec.log_time, rec.data, rec.publish_time, rec.sequence)
+            n += 1
+            t = topic_of[rec.channel_id]
+            counts[t] = counts.get(t, 0) + 1
+        elif isinstance(rec, Metadata):
+            w.add_metadata(rec.name, dict(rec.metadata))
+            n_meta += 1
+        elif isinstance(rec, Attachment):
+            w.add_attachment(rec.create_time, rec.log_time, rec.name, rec.media_type, rec.data)
+            n_att += 1
+    w.finish()
+    out.flush()
+    os.fsync(out.fileno())
+    out.close()
+    size = src_p.stat().st_size
+    unreadable = 0 if scan._truncated_at is None else size - scan._truncated_at
+    scan.close()
+    if n == 0 and n_meta == 0:
+        raise SessionCorruptError(f"{src_p}: no complete chunk could be read; nothing to recover")
+    return RepairReport(str(src_p), str(dst_p), n, counts, n_meta, n_att, was_complete, unreadable)
+
+
+__all__ = [
+    "SessionWriter",
+    "SessionReader",
+    "repair",
+    "RepairReport",
+    "image_fields",
+    "image_array",
+    "resolve",
+    "CAPTURE_FILE",
+    "SessionExistsError",
+    "SessionNotFoundError",
+    "SessionCorruptError",
+    "DiskFullError",
+]

@@ -1,0 +1,29 @@
+"""Topic names of kinlab sessions (see docs/session-format.md).
+
+capture.mcap (written once by the recorder, never rewritten):
+"""
+
+DEPTH = "/kinect/depth/image_raw"  # sensor_msgs/msg/Image 16UC1, mm, registered to colour
+COLOR = "/kinect/color/image_raw"  # sensor_msgs/msg/Image rgb8
+DEPTH_INFO = "/kinect/depth/camera_info"  # sensor_msgs/msg/CameraInfo (as the device reports it)
+COLOR_INFO = "/kinect/color/camera_info"  # sensor_msgs/msg/CameraInfo (as the device reports it)
+BG_DEPTH = "/kinect/background/depth/image_raw"  # background clip of the empty scene
+BG_COLOR = "/kinect/background/color/image_raw"
+FRAME_STAMPS = "/kinect/frame_stamps"  # kinlab_msgs/msg/FrameStamp, one per image
+SYNC = "/mocap/sync"  # kinlab_msgs/msg/SyncEvent
+DROPS = "/kinlab/drops"  # kinlab_msgs/msg/DropRecord
+EVENTS = "/kinlab/events"  # kinlab_msgs/msg/SessionEvent
+TF_STATIC = "/tf_static"  # tf2_msgs/msg/TFMessage
+
+# stream name -> image topic
+STREAM_TOPICS = {
+    "depth": DEPTH,
+    "color": COLOR,
+    "background_depth": BG_DEPTH,
+    "background_color": BG_COLOR,
+}
+TOPIC_STREAMS = {v: k for k, v in STREAM_TOPICS.items()}
+
+# frame ids
+COLOR_FRAME = "kinect_color_optical_frame"  # the Camera frame of ARCHITECTURE.md
+WORLD_FRAME = "world"  # the MOCAP L-frame
