@@ -1,7 +1,8 @@
 """The ``kinlab`` console script: a thin dispatcher over each room's ``cli`` module.
 
-Each room package may provide ``<room>/cli.py`` with ``register(app: typer.Typer)``
-that adds its commands. The dispatcher turns each room's root exception into a
+Each room package may provide ``<room>/cli.py`` (and capture ``cli_sim.py``, the
+virtual-lab commands, which live in capture because they run the recorder) with
+``register(app: typer.Typer)`` that adds its commands. The dispatcher turns each room's root exception into a
 one-line message and exit status 2, so a user never sees a traceback for bad
 input. Set ``KINLAB_DEBUG=1`` to get the traceback anyway.
 """
@@ -14,7 +15,8 @@ import sys
 
 import typer
 
-ROOMS = ("labsim", "capture", "calibration", "postproc", "tracker")
+# Modules that add commands, in the order they appear in --help.
+CLI_MODULES = ("capture.cli", "capture.cli_sim", "calibration.cli", "postproc.cli", "tracker.cli", "labsim.cli")
 # (module, exception class name) of each room's root exception.
 ROOT_ERRORS = (
     ("labsim.errors", "LabsimError"),
@@ -33,12 +35,16 @@ def build_app() -> typer.Typer:
         add_completion=False,
         pretty_exceptions_enable=False,
     )
-    for room in ROOMS:
+
+    @app.callback()
+    def _root() -> None:
+        """kinlab: record Kinect trials, calibrate against MOCAP, build ground truth, track."""
+    for modname in CLI_MODULES:
         try:
-            mod = importlib.import_module(f"{room}.cli")
+            mod = importlib.import_module(modname)
         except ModuleNotFoundError as exc:
-            if exc.name in (room, f"{room}.cli"):
-                continue
+            if exc.name == modname:
+                continue  # that room has no commands yet
             raise
         mod.register(app)
     from kinlab import demo
