@@ -7,3 +7,31 @@ The ``kinlab`` dispatcher prints it on one line and exits with status 2.
 
 class PostprocError(Exception):
     """Base class of all errors raised by ``postproc``."""
+
+
+class MocapFileError(PostprocError):
+    """A MOCAP file (TRC, C3D) is malformed, truncated or of an unsupported kind."""
+
+
+class UnitsError(MocapFileError):
+    """A MOCAP file declares units kinlab does not know."""
+
+
+class MarkerSetError(PostprocError):
+    """The marker set lacks markers needed for the joints, or a marker-set file is invalid."""
+
+
+class SyncError(PostprocError):
+    """The capture's MOCAP sync events are missing or cannot be fitted."""
+
+
+class ClockFitError(SyncError):
+    """A clock fit came out absurd (drift, offset or residuals outside physical bounds)."""
+
+
+class CoverageError(PostprocError):
+    """The MOCAP recording does not cover the Kinect trial."""
+
+
+class CalibrationInputError(PostprocError):
+    """The calibration file is missing or unreadable."""
