@@ -1,0 +1,239 @@
+"""Depth preprocessing and body-part detection (thesis §5.2.4, §6.1).
+
+Pipeline of one frame (:func:`detect`):
+
+1. foreground (:func:`foreground`): pixels nearer than the background model by
+   ``bg_margin_mm`` (background subtraction, §4.3.4) or inside a depth gate; median filter
+   (§5.2.4); the largest connected component is the body;
+2. the dense m1 map (§6.1.2): 36 radial directions, search range 0–180 mm converted to pixels
+   at each pixel's depth, a sharp depth *increase* counts (§6.1.1), grid every ``step`` pixels;
+3. Tier-1 points: grid pixels with m1 ≥ 0.85 (endpoint body parts); limbs are 0.5 ≤ m1 < 0.85;
+4. Tier-2 points: bottom-up agglomerative clustering (average linkage) of the Tier-1 points'
+   3D positions, merging stops at the precision (§6.1.3); cluster centres in 3D from depth;
+5. identification (§6.1.4) into head, right/left hand, right/left foot
+   (:data:`tracker.skeleton.ENDPOINTS` order): temporal association with the previous
+   frame's positions (Hungarian assignment with a gate), and the initial-pose heuristic when
+   5 Tier-2 points are found but fewer than 5 identified.
+
+Units: depth images in mm; 3D positions in metres, camera frame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from tracker import skeleton as sk
+
+
+@dataclass(frozen=True)
+class DetectConfig:
+    """Parameters of :func:`detect` (thesis values where the thesis gives them)."""
+
+    step: int = 4  # grid step of the m1 map, pixels (§6.1.2: every 4 pixels)
+    n_dir: int = 36  # radial directions (§6.1.2)
+    range_mm: float = 180.0  # search range (§6.1.2)
+    jump_mm: float = 80.0  # a depth increase larger than this is a "sharp" one (§6.1.1)
+    t_end: float = 0.85  # m1 threshold of endpoint body parts (§6.1.2)
+    t_limb: float = 0.5  # m1 threshold of limbs (§6.1.2)
+    precision_m: float = 0.12  # clustering stops at this cluster distance (§6.1.3)
+    min_points: int = 2  # Tier-2 points from fewer Tier-1 points are dropped
+    bg_margin_mm: float = 100.0  # foreground: this much nearer than the background
+    gate_mm: tuple[float, float] = (400.0, 4500.0)  # valid depth range
+    median_ksize: int = 5
+    min_area: int = 800  # a body component smaller than this (pixels) is no body
+    gate_m: float = 0.30  # temporal association gate (§6.1.4)
+    heuristic_tol_m: float = 0.30  # RMS tolerance of the initial-pose layout (§6.1.4)
+    with_m23: bool = False
+    single_opening: bool = True  # Tier-1 also needs one run of misses on the ring (§5.2.2); False: §6.1 only
+
+
+@dataclass(frozen=True)
+class Detections:
+    """What the detector found in one frame.
+
+    mask : (H, W) bool body foreground. depth : (H, W) uint16 mm, filtered, 0 off the body.
+    m1 : (Hg, Wg) float32 grid map, −1 off the body (m2, m3 likewise, or None).
+    candidates : (M, 3) Tier-2 points, metres. candidates_px : (M, 2) (u, v).
+    endpoints : (5, 3) identified endpoint positions (ENDPOINTS order), NaN where not found.
+    endpoint_px : (5, 2). endpoint_src : (5,) index into candidates or −1.
+    empty : True when no body was found in the frame.
+    """
+
+    mask: np.ndarray = field(repr=False)
+    depth: np.ndarray = field(repr=False)
+    m1: np.ndarray = field(repr=False)
+    candidates: np.ndarray
+    candidates_px: np.ndarray
+    endpoints: np.ndarray
+    endpoint_px: np.ndarray
+    endpoint_src: np.ndarray
+    step: int
+    empty: bool = False
+    m2: np.ndarray | None = field(default=None, repr=False)
+    m3: np.ndarray | None = field(default=None, repr=False)
+
+
+def background_model(frames: np.ndarray) -> np.ndarray:
+    """Per-pixel median of a background clip, ignoring invalid (0) samples.
+
+    frames : (T, H, W) uint16 mm. Returns (H, W) uint16, 0 where never valid.
+    """
+    f = np.asarray(frames, dtype=np.float32)
+    f[f <= 0] = np.nan
+    with np.errstate(all="ignore"):
+        import warnings
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            med = np.nanmedian(f, axis=0)
+    return np.nan_to_num(med, nan=0.0).astype(np.uint16)
+
+
+def foreground(depth: np.ndarray, background: np.ndarray | None, cfg: DetectConfig = DetectConfig()
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """Body foreground of one depth frame (§5.2.4, §6.1).
+
+    depth : (H, W) uint16 mm. background : (H, W) uint16 mm or None (depth gate only).
+    Returns (mask (H, W) bool, filtered depth (H, W) uint16 with 0 off the body).
+    """
+    import cv2
+
+    d = cv2.medianBlur(np.ascontiguousarray(depth, dtype=np.uint16), cfg.median_ksize)
+    lo, hi = cfg.gate_mm
+    fg = (d >= lo) & (d <= hi)
+    if background is not None:
+        bg = background.astype(np.int32)
+        fg &= (bg == 0) | (d.astype(np.int32) < bg - int(cfg.bg_margin_mm))
+    fg8 = fg.astype(np.uint8)
+    fg8 = cv2.morphologyEx(fg8, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
+    n, lab, stats, _ = cv2.connectedComponentsWithStats(fg8, connectivity=8)
+    if n <= 1:
+        return np.zeros(depth.shape, bool), np.zeros(depth.shape, np.uint16)
+    big = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+    if stats[big, cv2.CC_STAT_AREA] < cfg.min_area:
+        return np.zeros(depth.shape, bool), np.zeros(depth.shape, np.uint16)
+    mask = lab == big
+    return mask, np.where(mask, d, 0).astype(np.uint16)
+
+
+def m_maps(depth_fg: np.ndarray, fx: float, cfg: DetectConfig = DetectConfig()):
+    """Dense (m1, m2, m3, opening runs) maps of a foreground depth image; see :func:`tracker.kernels.m_maps`."""
+    from tracker.kernels import m_maps as _k
+
+    return _k(np.ascontiguousarray(depth_fg, dtype=np.uint16), float(fx), int(cfg.step), int(cfg.n_dir),
+              float(cfg.range_mm), float(cfg.jump_mm), bool(cfg.with_m23))
+
+
+def backproject(u: np.ndarray, v: np.ndarray, z_m: np.ndarray, K: np.ndarray) -> np.ndarray:
+    """Pixels (u, v) at depth z (metres) → (..., 3) camera-frame points (undistorted pinhole K)."""
+    return np.stack([(u - K[0, 2]) * z_m / K[0, 0], (v - K[1, 2]) * z_m / K[1, 1], z_m], axis=-1)
+
+
+def project(P: np.ndarray, K: np.ndarray) -> np.ndarray:
+    """Camera-frame points (..., 3) → pixels (..., 2)."""
+    z = np.maximum(P[..., 2], 1e-6)
+    return np.stack([K[0, 0] * P[..., 0] / z + K[0, 2], K[1, 1] * P[..., 1] / z + K[1, 2]], axis=-1)
+
+
+def cluster(points: np.ndarray, precision: float, min_points: int = 1) -> list[np.ndarray]:
+    """Bottom-up agglomerative clustering (average linkage) that stops at ``precision`` (§6.1.3).
+
+    points : (n, 3). Returns the index arrays of the clusters with ≥ ``min_points`` members.
+    """
+    n = len(points)
+    if n == 0:
+        return []
+    if n == 1:
+        return [np.array([0])] if min_points <= 1 else []
+    from scipy.cluster.hierarchy import fcluster, linkage
+
+    Z = linkage(points, method="average")
+    lab = fcluster(Z, t=precision, criterion="distance")
+    out = [np.flatnonzero(lab == c) for c in np.unique(lab)]
+    return [c for c in out if c.size >= min_points]
+
+
+def tier2(m1: np.ndarray, depth_fg: np.ndarray, K: np.ndarray, cfg: DetectConfig = DetectConfig(),
+          runs: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Tier-1 points (m1 ≥ t_end; with ``runs``, one opening only) clustered into Tier-2 points.
+
+    m1, runs : (Hg, Wg) grid maps. Returns ((M, 3) metres, (M, 2) pixels).
+    """
+    t1 = m1 >= cfg.t_end
+    if runs is not None and cfg.single_opening:
+        t1 &= runs <= 1
+    gi, gj = np.nonzero(t1)
+    if gi.size == 0:
+        return np.zeros((0, 3)), np.zeros((0, 2))
+    v, u = gi * cfg.step, gj * cfg.step
+    z = depth_fg[v, u].astype(float) / 1000.0
+    P = backproject(u.astype(float), v.astype(float), z, K)
+    cl = cluster(P, cfg.precision_m, cfg.min_points)
+    C = np.array([P[c].mean(axis=0) for c in cl]).reshape(-1, 3)
+    # depth of a centre: the median of its members' depths (robust to a member on the edge)
+    if len(cl):
+        C[:, 2] = [np.median(z[c]) for c in cl]
+        px = np.array([[u[c].mean(), v[c].mean()] for c in cl])
+        C = backproject(px[:, 0], px[:, 1], C[:, 2], K)
+    else:
+        px = np.zeros((0, 2))
+    return C, px
+
+
+def initial_layout(dims: sk.BodyDims | None = None) -> np.ndarray:
+    """Endpoint layout of the initial pose relative to its centroid, (5, 3) metres (§6.1.4)."""
+    P = sk.forward_kinematics(sk.rest_state()[None], dims or sk.default_dims())[0, sk.ENDPOINT_INDEX]
+    return P - P.mean(axis=0)
+
+
+def identify(cands: np.ndarray, prev: np.ndarray, layout: np.ndarray, cfg: DetectConfig = DetectConfig()
+             ) -> np.ndarray:
+    """Identities of Tier-2 points (§6.1.4). Returns (5,) candidate index per endpoint or −1.
+
+    cands : (M, 3) metres. prev : (5, 3) previous positions of the endpoints (tracked or
+    detected), NaN where unknown. layout : (5, 3) initial-pose layout (:func:`initial_layout`).
+    """
+    from scipy.optimize import linear_sum_assignment
+
+    src = np.full(5, -1)
+    M = len(cands)
+    known = np.flatnonzero(np.all(np.isfinite(prev), axis=1))
+    if M and known.size:
+        Dm = np.linalg.norm(prev[known, None, :] - cands[None, :, :], axis=2)
+        r, c = linear_sum_assignment(Dm)
+        for i, j in zip(r, c):
+            if Dm[i, j] <= cfg.gate_m:
+                src[known[i]] = j
+    if M == 5 and np.sum(src >= 0) < 5:
+        # initial-pose heuristic: head topmost, feet the two lowest, hands between;
+        # right = image left (subject facing the camera)
+        order = np.argsort(cands[:, 1])
+        head, mid, low = order[0], order[1:3], order[3:5]
+        hands = mid[np.argsort(cands[mid, 0])]
+        feet = low[np.argsort(cands[low, 0])]
+        guess = np.array([head, hands[0], hands[1], feet[0], feet[1]])
+        Q = cands[guess] - cands[guess].mean(axis=0)
+        rms = np.sqrt(np.mean(np.sum((Q[:, :2] - layout[:, :2]) ** 2, axis=1)))
+        if rms <= cfg.heuristic_tol_m:
+            src = guess
+    return src
+
+
+def detect(depth: np.ndarray, K: np.ndarray, background: np.ndarray | None, prev: np.ndarray | None = None,
+           layout: np.ndarray | None = None, cfg: DetectConfig = DetectConfig()) -> Detections:
+    """Full detection of one frame (module docstring). depth (H, W) uint16 mm; K (3, 3)."""
+    mask, dfg = foreground(depth, background, cfg)
+    nan5 = np.full((5, 3), np.nan)
+    if not mask.any():
+        Hg, Wg = -(-depth.shape[0] // cfg.step), -(-depth.shape[1] // cfg.step)
+        return Detections(mask, dfg, np.full((Hg, Wg), -1.0, np.float32), np.zeros((0, 3)), np.zeros((0, 2)),
+                          nan5, np.full((5, 2), np.nan), np.full(5, -1), cfg.step, empty=True)
+    m1, m2, m3, runs = m_maps(dfg, K[0, 0], cfg)
+    C, px = tier2(m1, dfg, K, cfg, runs)
+    src = identify(C, nan5 if prev is None else prev, initial_layout() if layout is None else layout, cfg)
+    ep = np.where((src >= 0)[:, None], C[np.maximum(src, 0)] if len(C) else nan5, np.nan)
+    epx = np.where((src >= 0)[:, None], px[np.maximum(src, 0)] if len(C) else np.full((5, 2), np.nan), np.nan)
+    return Detections(mask, dfg, m1, C, px, ep, epx, src, cfg.step, False,
+                      m2 if cfg.with_m23 else None, m3 if cfg.with_m23 else None)
