@@ -78,7 +78,8 @@ def test_m1_is_high_at_endpoints_low_on_torso(rest_frame):
         return r.m1[i, j] if reduce is None else reduce(r.m1[i - 2:i + 3, j - 2:j + 3])
 
     assert m1_at("H", np.max) >= 0.85 and m1_at("RHd", np.max) >= 0.85
-    assert 0 <= m1_at("P") < 0.5  # the torso is wider than the 180 mm range
+    u, v = 0.5 * (uv[sk.PT["P"]] + uv[sk.PT["N"]])
+    assert 0 <= r.m1[int(round(v / r.step)), int(round(u / r.step))] < 0.5  # torso wider than 180 mm
     assert m1_at("RE") >= 0.5  # the limbs are in between or above
 
 
