@@ -14,7 +14,7 @@ from tracker import skeleton as sk
 
 W, H = 640, 480
 K = np.array([[525.0, 0, 319.5], [0, 525.0, 239.5], [0, 0, 1]])
-RADII = {"P-RH": 0.11, "P-LH": 0.11, "P-N": 0.14, "N-H": 0.05, "N-RS": 0.07, "N-LS": 0.07,
+RADII = {"P-RH": 0.11, "P-LH": 0.11, "P-N": 0.165, "N-H": 0.05, "N-RS": 0.07, "N-LS": 0.07,
          "RS-RE": 0.05, "RE-RW": 0.04, "RW-RHd": 0.045, "LS-LE": 0.05, "LE-LW": 0.04, "LW-LHd": 0.045,
          "RH-RK": 0.07, "RK-RA": 0.05, "RA-RFt": 0.045, "LH-LK": 0.07, "LK-LA": 0.05, "LA-LFt": 0.045}
 HEAD_R = 0.10
