@@ -26,6 +26,8 @@ def _spheres(P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         pa, pc = P[sk.PT[a]], P[sk.PT[ch]]
         n = max(2, int(np.linalg.norm(pc - pa) / 0.01) + 1)
         t = np.linspace(0, 1, n)[:, None]
+        if name == "P-N":  # the trunk: its round caps must not swallow the neck and the hips
+            t = np.linspace(0.3, 0.72, n)[:, None]
         c.append(pa + (pc - pa) * t)
         r.append(np.full(n, RADII[name]))
     c.append(P[sk.PT["H"]][None])
