@@ -1,0 +1,184 @@
+"""``calibration.yaml``: the calibrated camera and T_world_camera, as read by postproc and tracker.
+
+Top level = a ROS ``camera_info`` YAML (image_width, image_height, camera_name,
+camera_matrix, distortion_model, distortion_coefficients, rectification_matrix,
+projection_matrix — ROS loaders ignore the other keys), plus::
+
+    kinlab_calibration: 1
+    software_version, date (UTC ISO 8601), board_id, board_file, session
+    method: rigid | virtual_lstsq           # which solver gave T_world_camera
+    T_world_camera: {matrix: 4x4 rows (mm), translation_mm, quaternion_xyzw}
+    T_camera_world: {matrix: 4x4 rows (mm)}
+    residuals: {marker_rms_mm, marker_max_mm, reprojection_rms_px, loo_rms_mm: [...] | null}
+    intrinsics: {rms_px, source}
+    solvers: {rigid: {...}, virtual_lstsq: {..., virtual_offset_mm}, plain_lstsq: {..., degenerate}}
+    placements: [{index, frames, mocap_samples, markers, missing, phantoms, pose_rms_px,
+                  pose_sigma_rot_deg, pose_sigma_t_mm, ippe_ratio, residual_rms_mm}]
+
+:class:`Calibration` is the record other rooms use (``load_calibration``).
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from calibration.camera import CameraModel, camera_from_info_dict, camera_info_dict
+from calibration.errors import InputError
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """What a downstream stage needs: camera, T_world_camera (R (3, 3), t (3,) mm), method, board id, residual."""
+
+    camera: CameraModel
+    R_world_camera: np.ndarray
+    t_world_camera_mm: np.ndarray
+    method: str
+    board_id: str
+    marker_rms_mm: float
+    date: str
+    software_version: str
+
+    def world_to_camera(self, P_world: np.ndarray) -> np.ndarray:
+        """(..., 3) world mm -> camera mm."""
+        return (np.asarray(P_world, float) - self.t_world_camera_mm) @ self.R_world_camera
+
+    def camera_to_world(self, P_cam: np.ndarray) -> np.ndarray:
+        """(..., 3) camera mm -> world mm."""
+        return np.asarray(P_cam, float) @ self.R_world_camera.T + self.t_world_camera_mm
+
+
+def _software_version() -> str:
+    try:
+        from capture.version import version
+
+        return version()
+    except ImportError:
+        return "unknown"
+
+
+def _T(R, t) -> dict:
+    from scipy.spatial.transform import Rotation
+
+    M = np.eye(4)
+    M[:3, :3] = R
+    M[:3, 3] = t
+    return {"matrix": [[float(v) for v in row] for row in M], "translation_mm": [float(v) for v in t],
+            "quaternion_xyzw": [float(v) for v in Rotation.from_matrix(R).as_quat()]}
+
+
+def _f(v):
+    return None if v is None else (float(v) if np.isfinite(v) else None)
+
+
+def calibration_dict(res, session: str, board_file: str, intrinsics_rms: float | None, intrinsics_source: str) -> dict:
+    """Build the calibration.yaml mapping from an ExtrinsicsResult."""
+    rep = res.solvers[res.method]
+    fit = rep.fit
+    d = camera_info_dict(res.camera)
+    d.update({
+        "kinlab_calibration": 1,
+        "software_version": _software_version(),
+        "date": _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat(),
+        "board_id": res.board.board_id,
+        "board_file": board_file,
+        "session": session,
+        "method": res.method,
+        "T_world_camera": _T(fit.R, fit.t),
+        "T_camera_world": {"matrix": _T(fit.R.T, -fit.R.T @ fit.t)["matrix"]},
+        "residuals": {
+            "marker_rms_mm": rep.residual_rms_mm,
+            "marker_max_mm": rep.residual_max_mm,
+            "reprojection_rms_px": rep.reprojection_rms_px,
+            "loo_rms_mm": None if rep.loo_rms_mm is None else list(rep.loo_rms_mm),
+            "per_marker_mm": {k: round(v, 3) for k, v in rep.per_marker_mm.items()},
+        },
+        "intrinsics": {"rms_px": _f(intrinsics_rms), "source": intrinsics_source},
+        "solvers": {},
+        "placements": [],
+        "warnings": list(res.warnings),
+    })
+    for m, r in res.solvers.items():
+        ent = {"T_world_camera": _T(r.fit.R, r.fit.t) if np.all(np.isfinite(r.fit.t)) else None,
+               "marker_rms_mm": _f(r.residual_rms_mm), "reprojection_rms_px": _f(r.reprojection_rms_px),
+               "loo_rms_mm": None if r.loo_rms_mm is None else [_f(v) for v in r.loo_rms_mm],
+               "loo_reprojection_px": None if r.loo_reprojection_px is None else [_f(v) for v in r.loo_reprojection_px],
+               "rank": r.fit.rank, "cond": _f(r.fit.cond) if np.isfinite(r.fit.cond) else "inf",
+               "raw_det": _f(r.fit.raw_det), "degenerate": bool(r.fit.degenerate), "note": r.note}
+        if m == "virtual_lstsq":
+            ent["virtual_offset_mm"] = res.offset_mm
+        d["solvers"][m] = ent
+    for p in res.placements:
+        d["placements"].append({
+            "index": p.index + 1, "frames": list(p.frames), "mocap_samples": list(p.mocap_samples),
+            "markers": len(p.names), "missing": list(p.missing), "phantoms": p.phantoms,
+            "pose_rms_px": p.pose_rms_px, "pose_sigma_rot_deg": p.sigma_rot_deg, "pose_sigma_t_mm": p.sigma_t_mm,
+            "ippe_ratio": _f(p.ippe_ratio) if np.isfinite(p.ippe_ratio) else "inf", "corner_order_flipped": p.flipped,
+            "residual_rms_mm": rep.per_placement_rms_mm[p.index],
+            "T_camera_board": _T(p.R_cb, p.t_cb)["matrix"],
+        })
+    return d
+
+
+def write_yaml(path: str | Path, d: dict) -> Path:
+    import yaml
+
+    p = Path(path)
+    with open(p, "w") as fh:
+        yaml.safe_dump(d, fh, sort_keys=False, default_flow_style=None, width=120)
+    return p
+
+
+def calibration_from_dict(d: dict, source: str) -> Calibration:
+    cam = camera_from_info_dict(d, source)
+    try:
+        M = np.asarray(d["T_world_camera"]["matrix"], float)
+        assert M.shape == (4, 4)
+    except (KeyError, TypeError, ValueError, AssertionError):
+        raise InputError(f"{source}: no T_world_camera.matrix (4x4); is this a calibration.yaml from "
+                         f"`kinlab calibrate extrinsics`?") from None
+    R = M[:3, :3]
+    if abs(np.linalg.det(R) - 1) > 1e-6 or np.linalg.norm(R.T @ R - np.eye(3)) > 1e-6:
+        raise InputError(f"{source}: T_world_camera is not a proper rotation (det {np.linalg.det(R):.4f})")
+    res = d.get("residuals") or {}
+    return Calibration(cam, R, M[:3, 3].copy(), str(d.get("method", "")), str(d.get("board_id", "")),
+                       float(res.get("marker_rms_mm") or np.nan), str(d.get("date", "")), str(d.get("software_version", "")))
+
+
+def load_calibration(path: str | Path) -> Calibration:
+    """Read a calibration.yaml (see module docstring)."""
+    import yaml
+
+    p = Path(path)
+    if not p.is_file():
+        raise InputError(f"calibration file {p} not found; run `kinlab calibrate extrinsics` first")
+    try:
+        d = yaml.safe_load(p.read_text())
+    except yaml.YAMLError as exc:
+        raise InputError(f"{p}: not valid YAML ({str(exc).splitlines()[0]})") from None
+    return calibration_from_dict(d, str(p))
+
+
+def intrinsics_dict(r, sources: str) -> dict:
+    """intrinsics.yaml: ROS camera_info + the calibration's quality figures."""
+    d = camera_info_dict(r.camera)
+    d.update({
+        "kinlab_intrinsics": 1,
+        "software_version": _software_version(),
+        "date": _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat(),
+        "source": sources,
+        "rms_px": r.rms_px,
+        "k3_estimated": r.k3_free,
+        "std": r.std,
+        "coverage": r.coverage,
+        "max_tilt_deg": r.max_tilt_deg,
+        "views_used": r.n_used,
+        "views": [{"label": v.label, "status": v.status, "reason": v.reason,
+                   "rms_px": _f(v.rms_px), "edge_width_px": _f(v.edge_width_px)} for v in r.views],
+        "warnings": list(r.warnings),
+    })
+    return d

@@ -1,0 +1,496 @@
+"""Calibration scenes of the virtual lab: the board waved before the Kinect, or set at K placements in the MOCAP volume.
+
+Thesis §6.4.1: the colour intrinsics are calibrated from chessboard views; then
+the board carrying reflective markers is placed in the MOCAP volume where the
+Kinect sees it, and the MOCAP system records the (unlabelled) markers.
+
+API
+---
+``CalibrationWorld(kind='intrinsics'|'extrinsics', seed=0, placements=4, board=Board(), optics=Optics(),
+T_world_camera=DEFAULT_T_WORLD_CAMERA, **options)``
+
+``.kinect_frames()``
+    iterator of :class:`KinectFrame` (frame_index, device_timestamp_us, host_time_ns,
+    depth (480, 640) uint16 mm — a plane render of the board, 0 where no board —, rgb (480, 640, 3)
+    uint8, phase: ``"wave"`` / ``"hold-03"`` (intrinsics), ``"placement-02"`` / ``"moving"`` (extrinsics),
+    placement: index or -1). Rendering is deterministic per (seed, frame).
+``.write_mocap(path, fmt='trc'|'c3d')``
+    the MOCAP system's export of the run at ``mocap_rate_hz`` (200 Hz), as a static
+    object is reported: unlabelled columns ``U001…`` in random order, a new set of
+    trajectories each time the board is carried to a new placement, sub-mm noise
+    (labsim.mocapsys), one persistent phantom (a reflection near the board), random
+    short ghosts and flickers, and at some placements one marker missing.
+``.write_truth(dir)``
+    ``dir/calibration_truth.json``: true intrinsics, T_world_camera, the board,
+    per placement T_world_board / T_camera_board and its Kinect/MOCAP frame ranges,
+    per frame its placement, and what each MOCAP column really is.
+``.write_board_yaml(path)``
+    the board file ``kinlab calibrate`` reads.
+``.board_pose_camera(frame_index) -> RigidTransform`` (T_camera_board, mm), ``.n_frames``.
+
+The intrinsics run is "waved": the operator holds the board still for
+``hold_frames`` at each of ``views`` key poses spread over the image (corners
+included) and tilted up to ``max_tilt_deg``, and moves between them in
+``move_frames`` (those frames are motion-blurred). The extrinsics run holds the
+board still for ``hold_s`` at each of ``placements`` poses 1.4–2.8 m from the
+camera, carried between them in ``move_s``.
+
+Image model: the printed board (labsim.board albedo) intersected per ray with the
+true distorted camera (2 × 2 supersampling), markers as shaded spheres, a textured
+wall behind, exposure gain varying per frame, optical blur, motion blur along the
+board's image motion, Gaussian read noise, 8-bit quantisation.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from functools import cached_property
+from pathlib import Path
+from typing import Iterator
+
+import numpy as np
+from scipy.spatial.transform import Rotation, Slerp
+
+from labsim.board import Board
+from labsim.errors import LabsimError
+from labsim.mocapsys import MocapNoiseModel, observe
+from labsim.optics import DEFAULT_T_WORLD_CAMERA, Optics, RigidTransform
+
+
+@dataclass(frozen=True)
+class KinectFrame:
+    """One rendered Kinect frame (see module docstring)."""
+
+    frame_index: int
+    device_timestamp_us: int
+    host_time_ns: int
+    depth: np.ndarray
+    rgb: np.ndarray
+    phase: str
+    placement: int
+
+
+def _frame(R: np.ndarray, t: np.ndarray) -> RigidTransform:
+    return RigidTransform(np.asarray(R, float), np.asarray(t, float))
+
+
+class CalibrationWorld:
+    """A calibration run of the virtual lab (see module docstring for the API)."""
+
+    HOST_EPOCH_NS = 1_765_500_000_000_000_000
+
+    def __init__(
+        self,
+        kind: str = "extrinsics",
+        seed: int = 0,
+        placements: int = 4,
+        board: Board | None = None,
+        optics: Optics | None = None,
+        T_world_camera: RigidTransform | None = None,
+        *,
+        fps: float = 30.0,
+        mocap_rate_hz: float = 200.0,
+        views: int = 24,
+        hold_frames: int = 3,
+        move_frames: int = 4,
+        hold_s: float = 0.5,
+        move_s: float = 0.6,
+        max_tilt_deg: float = 40.0,
+        read_noise: float = 2.0,
+        exposure_ms: float = 20.0,
+        mocap_noise_mm: float = 0.3,
+        phantom: bool = True,
+        missing_prob: float = 0.35,
+        missing_markers: dict | None = None,
+        placement_poses: list[RigidTransform] | None = None,
+    ) -> None:
+        if kind not in ("intrinsics", "extrinsics"):
+            raise LabsimError(f"calibscene: kind must be 'intrinsics' or 'extrinsics', got {kind!r}")
+        if kind == "extrinsics" and placements < 1 and placement_poses is None:
+            raise LabsimError(f"calibscene: placements must be >= 1, got {placements}")
+        self.kind = kind
+        self.seed = int(seed)
+        self.board = board or Board()
+        self.optics = optics or Optics()
+        self.T_world_camera = T_world_camera or DEFAULT_T_WORLD_CAMERA
+        self.fps = float(fps)
+        self.mocap_rate_hz = float(mocap_rate_hz)
+        self.read_noise = float(read_noise)
+        self.exposure_s = exposure_ms / 1000.0
+        self.noise_model = MocapNoiseModel(noise_mm=mocap_noise_mm, flicker_rate_hz=0.02, phantom_rate_hz=0.1,
+                                           phantom_mean_frames=60.0, swap_rate_per_min=0.0)
+        self.phantom = phantom
+        self.missing_prob = missing_prob
+        self.missing_markers = missing_markers  # {placement: [marker names]} overrides the random choice
+        self._rng = np.random.default_rng([self.seed, 4242])
+        if kind == "intrinsics":
+            keys = [self._wave_pose(i, views, max_tilt_deg) for i in range(views)]
+            self._build_timeline(keys, hold_frames, move_frames)
+        else:
+            if placement_poses is not None:
+                keys = [_compose(self.T_world_camera.inverse(), p) for p in placement_poses]
+            else:
+                keys = [self._placement_pose(i, placements) for i in range(placements)]
+            self._build_timeline(keys, max(1, round(hold_s * fps)), max(1, round(move_s * fps)))
+        self._background = self._make_background()
+
+    # ------------------------------------------------------------------ poses
+    def _centre_offset(self) -> np.ndarray:
+        b = self.board
+        return np.array([(b.cols - 1) * b.square_mm / 2, (b.rows - 1) * b.square_mm / 2, 0.0])
+
+    def _outline(self) -> np.ndarray:
+        x0, y0, x1, y1 = self.board.extent
+        return np.array([[x0, y0, 0], [x1, y0, 0], [x1, y1, 0], [x0, y1, 0]], float)
+
+    def _fits(self, T_cb: RigidTransform, margin: float = 8.0) -> bool:
+        uv = self.optics.project(T_cb.apply(self._outline()))
+        o = self.optics
+        return bool(np.all(np.isfinite(uv)) and np.all(uv[:, 0] > margin) and np.all(uv[:, 0] < o.width - margin)
+                    and np.all(uv[:, 1] > margin) and np.all(uv[:, 1] < o.height - margin))
+
+    def _wave_pose(self, i: int, n: int, max_tilt: float) -> RigidTransform:
+        """T_camera_board of key pose i of the waving run: spread over a 4 × 3 image grid, tilted."""
+        rng = self._rng
+        o = self.optics
+        gx, gy = i % 4, (i // 4) % 3
+        for _ in range(200):
+            u = (gx + rng.uniform(0.1, 0.9)) / 4 * o.width
+            v = (gy + rng.uniform(0.1, 0.9)) / 3 * o.height
+            z = rng.uniform(1000.0, 1700.0)
+            tilt = rng.uniform(10, max_tilt) if rng.random() < 0.85 else rng.uniform(0, 10)
+            az = rng.uniform(0, 2 * np.pi)
+            rot = Rotation.from_rotvec(np.radians(tilt) * np.array([np.cos(az), np.sin(az), 0.0]))
+            rot = rot * Rotation.from_euler("z", rng.uniform(-15, 15), degrees=True)
+            R = rot.as_matrix()
+            # aim at (u, v); slide toward the image centre until the whole board is in view
+            for f in np.linspace(1.0, 0.0, 21):
+                uu, vv = o.cx + f * (u - o.cx), o.cy + f * (v - o.cy)
+                centre = np.array([(uu - o.cx) / o.fx, (vv - o.cy) / o.fy, 1.0]) * z
+                T = _frame(R, centre - R @ self._centre_offset())
+                if self._fits(T):
+                    return T
+            max_tilt = max(15.0, max_tilt * 0.97)
+        raise LabsimError(f"calibscene: cannot place wave view {i} inside the image; is the board too large?")
+
+    def _placement_pose(self, i: int, n: int) -> RigidTransform:
+        """T_camera_board of static placement i: 1.4–2.8 m away, facing the camera within ±30° yaw, ±15° pitch."""
+        rng = self._rng
+        o = self.optics
+        for _ in range(500):
+            z = rng.uniform(1400.0, 2800.0)
+            half_w = z * (o.width / 2 - 60) / o.fx
+            half_h = z * (o.height / 2 - 50) / o.fy
+            x = rng.uniform(-half_w, half_w) * 0.6
+            y = rng.uniform(-half_h, half_h) * 0.5
+            yaw = rng.uniform(-30, 30)
+            pitch = rng.uniform(-15, 15)
+            roll = rng.uniform(-4, 4)
+            centre = np.array([x, y, z])
+            # board upright in the world: board y ≈ world down, board z away from the camera
+            Rwc = np.asarray(self.T_world_camera.R)
+            down_c = Rwc.T @ np.array([0.0, 0.0, -1.0])
+            zb = centre / np.linalg.norm(centre)
+            yb = down_c - zb * (down_c @ zb)
+            yb /= np.linalg.norm(yb)
+            xb = np.cross(yb, zb)
+            R0 = np.stack([xb, yb, zb], axis=1)
+            R = R0 @ Rotation.from_euler("yxz", [yaw, pitch, roll], degrees=True).as_matrix()
+            T = _frame(R, centre - R @ self._centre_offset())
+            if self._fits(T, margin=15.0):
+                return T
+        raise LabsimError(f"calibscene: cannot find a visible placement {i}")
+
+    def _build_timeline(self, keys: list[RigidTransform], hold: int, move: int) -> None:
+        """Per-frame T_camera_board (pose at mid-exposure), phase and placement."""
+        poses, phase, place = [], [], []
+        self.keys = keys
+        for k, T in enumerate(keys):
+            if k > 0:
+                A, B = keys[k - 1], T
+                slerp = Slerp([0.0, 1.0], Rotation.from_matrix(np.stack([A.R, B.R])))
+                for j in range(1, move + 1):
+                    s = j / (move + 1)
+                    s = s * s * (3 - 2 * s)
+                    poses.append((slerp([s]).as_matrix()[0], (1 - s) * np.asarray(A.t) + s * np.asarray(B.t)))
+                    phase.append("wave" if self.kind == "intrinsics" else "moving")
+                    place.append(-1)
+            for _ in range(hold):
+                poses.append((np.asarray(T.R), np.asarray(T.t)))
+                phase.append(f"hold-{k:02d}" if self.kind == "intrinsics" else f"placement-{k:02d}")
+                place.append(k if self.kind == "extrinsics" else -1)
+        self._poses = poses
+        self._phase = phase
+        self._place = place
+        self._hold, self._move = hold, move
+
+    @property
+    def n_frames(self) -> int:
+        return len(self._poses)
+
+    def board_pose_camera(self, i: float) -> RigidTransform:
+        """T_camera_board at (fractional) frame index i, linearly interpolated between frames."""
+        n = self.n_frames
+        a = int(np.clip(math.floor(i), 0, n - 1))
+        b = min(a + 1, n - 1)
+        s = float(np.clip(i - a, 0.0, 1.0))
+        Ra, ta = self._poses[a]
+        Rb, tb = self._poses[b]
+        if s == 0 or a == b:
+            return _frame(Ra, ta)
+        R = Slerp([0.0, 1.0], Rotation.from_matrix(np.stack([Ra, Rb])))([s]).as_matrix()[0]
+        return _frame(R, (1 - s) * ta + s * tb)
+
+    # ------------------------------------------------------------------ rendering
+    @cached_property
+    def _rays(self) -> np.ndarray:
+        """(H, W, 2) float64 undistorted normalised ray coordinates of the pixel centres."""
+        return self.optics.rays().astype(np.float64)
+
+    def _make_background(self) -> np.ndarray:
+        import cv2
+
+        rng = np.random.default_rng([self.seed, 77])
+        o = self.optics
+        small = rng.uniform(0.25, 0.55, size=(o.height // 16 + 1, o.width // 16 + 1)).astype(np.float32)
+        bg = cv2.resize(small, (o.width, o.height), interpolation=cv2.INTER_CUBIC)
+        bg += rng.normal(0, 0.02, size=bg.shape).astype(np.float32)
+        return np.clip(bg, 0.05, 0.95)
+
+    def _render_board(self, T: RigidTransform) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Radiance (H, W), board coverage (H, W) in [0, 1] and depth (H, W) mm (0 = no board), float32.
+
+        One ray per pixel; the chessboard is box-filtered over the pixel footprint
+        (labsim.board.Board.albedo_filtered), so edges are anti-aliased without bias.
+        """
+        R = np.asarray(T.R, float)
+        t = np.asarray(T.t, float)
+        n = R[:, 2]
+        rays = self._rays
+        nd = rays[..., 0] * n[0] + rays[..., 1] * n[1] + n[2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            lam = float(n @ t) / nd
+        front = lam > 0
+        lam = np.where(front, lam, np.nan)
+        px = lam * rays[..., 0] - t[0]
+        py = lam * rays[..., 1] - t[1]
+        pz = lam - t[2]
+        bx = R[0, 0] * px + R[1, 0] * py + R[2, 0] * pz
+        by = R[0, 1] * px + R[1, 1] * py + R[2, 1] * pz
+        dxv, dxu = np.gradient(bx)
+        dyv, dyu = np.gradient(by)
+        hx = 0.5 * (np.abs(dxu) + np.abs(dxv))
+        hy = 0.5 * (np.abs(dyu) + np.abs(dyv))
+        with np.errstate(invalid="ignore"):
+            alb, cover = self.board.albedo_filtered(bx, by, hx, hy)
+        cover = np.where(front & np.isfinite(cover), cover, 0.0)
+        alb = np.where(cover > 0, alb, 0.0)
+        shade = 0.75 + 0.25 * abs(float(n[2]))
+        depth = np.where(cover > 0.5, lam, 0.0)
+        return (alb * shade).astype(np.float32), cover.astype(np.float32), np.nan_to_num(depth).astype(np.float32)
+
+    def _draw_markers(self, img: np.ndarray, T: RigidTransform) -> None:
+        o = self.optics
+        P = T.apply(self.board.marker_points)
+        uv = o.project(P)
+        r_mm = self.board.marker_diameter_mm / 2
+        for (u, v), p in zip(uv, P):
+            if not np.all(np.isfinite([u, v])) or p[2] <= 0:
+                continue
+            r = o.fx * r_mm / p[2]
+            x0, x1 = int(max(0, math.floor(u - r - 2))), int(min(o.width, math.ceil(u + r + 2)))
+            y0, y1 = int(max(0, math.floor(v - r - 2))), int(min(o.height, math.ceil(v + r + 2)))
+            if x0 >= x1 or y0 >= y1:
+                continue
+            yy, xx = np.mgrid[y0:y1, x0:x1]
+            d = np.hypot(xx - u, yy - v)
+            a = np.clip(r - d + 0.5, 0, 1)
+            shade = 0.55 + 0.4 * np.sqrt(np.clip(1 - (d / max(r, 1e-3)) ** 2, 0, 1))
+            img[y0:y1, x0:x1] = img[y0:y1, x0:x1] * (1 - a) + a * shade
+
+    def render(self, i: int) -> tuple[np.ndarray, np.ndarray]:
+        """(rgb (H, W, 3) uint8, depth (H, W) uint16 mm) of frame i."""
+        import cv2
+
+        rng = np.random.default_rng([self.seed, 1000 + i])
+        T = self.board_pose_camera(i)
+        rad, frac, depth = self._render_board(T)
+        img = self._background * (1 - frac) + rad * frac
+        img = img.astype(np.float32)
+        self._draw_markers(img, T)
+        img = cv2.GaussianBlur(img, (0, 0), 0.6)
+        # motion blur along the image motion of the board centre over the exposure
+        dt = self.exposure_s * self.fps  # exposure in frames
+        c = self._centre_offset()
+        a = self.optics.project(self.board_pose_camera(i - dt / 2).apply(c))
+        b = self.optics.project(self.board_pose_camera(i + dt / 2).apply(c))
+        m = b - a
+        L = float(np.hypot(*m))
+        if L > 0.7:
+            k = int(math.ceil(L)) | 1
+            ker = np.zeros((k, k), np.float32)
+            cc = k // 2
+            cv2.line(ker, (int(round(cc - m[0] / 2)), int(round(cc - m[1] / 2))),
+                     (int(round(cc + m[0] / 2)), int(round(cc + m[1] / 2))), 1.0, 1, cv2.LINE_AA)
+            ker /= ker.sum()
+            img = cv2.filter2D(img, -1, ker, borderType=cv2.BORDER_REPLICATE)
+        gain = rng.uniform(0.85, 1.1)
+        img = img * gain * 235.0 + 8.0
+        rgb = np.stack([img * 1.02, img, img * 0.96], axis=-1)
+        rgb += rng.normal(0, self.read_noise, size=rgb.shape).astype(np.float32)
+        rgb = np.clip(np.rint(rgb), 0, 255).astype(np.uint8)
+        d = np.clip(np.rint(depth), 0, 65535).astype(np.uint16)
+        return rgb, d
+
+    def kinect_frames(self) -> Iterator[KinectFrame]:
+        """Every frame of the run, rendered on demand (see module docstring)."""
+        period_ns = 1e9 / self.fps
+        for i in range(self.n_frames):
+            rgb, depth = self.render(i)
+            host = self.HOST_EPOCH_NS + int(round(i * period_ns)) + 4_000_000
+            dev_us = 1_000_000 + int(round(i * period_ns / 1000.0))
+            yield KinectFrame(i, dev_us, host, depth, rgb, self._phase[i], self._place[i])
+
+    # ------------------------------------------------------------------ MOCAP
+    @property
+    def mocap_n_frames(self) -> int:
+        return int(math.floor((self.n_frames / self.fps) * self.mocap_rate_hz))
+
+    def mocap_frame_to_kinect(self, j: np.ndarray) -> np.ndarray:
+        """Fractional Kinect frame index of MOCAP sample j (both clocks start together in the scene)."""
+        return np.asarray(j, float) / self.mocap_rate_hz * self.fps
+
+    @cached_property
+    def _mocap(self) -> dict:
+        """Exported MOCAP data: names, xyz (T, C, 3), and per column what it is (truth)."""
+        rng = np.random.default_rng([self.seed, 555])
+        Tm = self.mocap_n_frames
+        Mk = self.board.marker_points
+        M = len(Mk)
+        kin = self.mocap_frame_to_kinect(np.arange(Tm))
+        Twc = self.T_world_camera
+        # true marker positions in the world
+        true = np.empty((Tm, M, 3))
+        for j in range(Tm):
+            true[j] = Twc.apply(self.board_pose_camera(kin[j]).apply(Mk))
+        seg = self._segment_of_mocap(kin)
+        K = len(self.keys)
+        missing: dict[int, list[int]] = {}
+        for k in range(K):
+            if self.missing_markers is not None:
+                names = self.missing_markers.get(k, [])
+                missing[k] = [self.board.marker_names.index(n) for n in names]
+            elif rng.random() < self.missing_prob:
+                cand = [m for m, n in enumerate(self.board.marker_names) if n != self.board.asymmetric_marker]
+                missing[k] = [int(rng.choice(cand))]
+            else:
+                missing[k] = []
+        vis = np.ones((Tm, M), bool)
+        for k, ms in missing.items():
+            for m in ms:
+                vis[seg == k, m] = False
+        obs = observe(true, vis, list(self.board.marker_names), self.noise_model, rng, self.mocap_rate_hz)
+        cols, what = [], []
+        # a new trajectory per marker per segment (the board is picked up and carried in between)
+        for k in range(K):
+            sel = seg == k
+            for m in range(M):
+                c = np.full((Tm, 3), np.nan)
+                c[sel] = obs.xyz[sel, m]
+                if np.isfinite(c).any():
+                    cols.append(c)
+                    what.append({"marker": self.board.marker_names[m], "placement": k})
+        for p in range(M, obs.xyz.shape[1]):
+            cols.append(obs.xyz[:, p])
+            what.append({"marker": None, "phantom": obs.names[p]})
+        if self.phantom:
+            # a persistent reflection near the board's first placement, e.g. off the stand
+            Twb0 = _compose(Twc, self.keys[0])
+            x0, y0, x1, y1 = self.board.extent
+            pos = Twb0.apply(np.array([x1 + rng.uniform(40, 120), rng.uniform(y0, y1), rng.uniform(-30, 30)]))
+            c = pos + rng.normal(0, self.noise_model.noise_mm, size=(Tm, 3))
+            cols.append(c)
+            what.append({"marker": None, "phantom": "stand-reflection"})
+        order = rng.permutation(len(cols))
+        xyz = np.stack([cols[o] for o in order], axis=1)
+        names = [f"U{i + 1:03d}" for i in range(len(cols))]
+        return {"names": names, "xyz": xyz, "what": {names[i]: what[o] for i, o in enumerate(order)},
+                "missing": {k: [self.board.marker_names[m] for m in v] for k, v in missing.items()},
+                "injections": obs.injections}
+
+    def _segment_of_mocap(self, kin: np.ndarray) -> np.ndarray:
+        """(T,) placement segment of each MOCAP sample: the carry into placement k belongs to k."""
+        n_keys = len(self.keys)
+        seg = np.zeros(len(kin), int)
+        block = self._hold + self._move
+        # frames: [hold0][move1 hold1][move2 hold2]...
+        for j, f in enumerate(kin):
+            if f < self._hold:
+                seg[j] = 0
+            else:
+                seg[j] = min(n_keys - 1, 1 + int((f - self._hold) // block))
+        return seg
+
+    def write_mocap(self, path: str | Path, fmt: str = "trc") -> Path:
+        """Write the MOCAP export (unlabelled columns U001…, mm, world frame)."""
+        from labsim import mocapfiles
+
+        m = self._mocap
+        path = Path(path)
+        if fmt == "trc":
+            mocapfiles.write_trc(path, m["names"], m["xyz"], self.mocap_rate_hz)
+        elif fmt == "c3d":
+            mocapfiles.write_c3d(path, m["names"], m["xyz"], self.mocap_rate_hz)
+        else:
+            raise LabsimError(f"calibscene: fmt must be 'trc' or 'c3d', got {fmt!r}")
+        return path
+
+    def write_board_yaml(self, path: str | Path) -> Path:
+        return self.board.write_yaml(path)
+
+    def truth(self) -> dict:
+        o = self.optics
+        out = {
+            "kind": self.kind,
+            "seed": self.seed,
+            "intrinsics": {"width": o.width, "height": o.height, "fx": o.fx, "fy": o.fy, "cx": o.cx, "cy": o.cy,
+                           "dist": list(o.dist)},
+            "T_world_camera": self.T_world_camera.matrix().tolist(),
+            "board": self.board.to_dict(),
+            "fps": self.fps,
+            "mocap_rate_hz": self.mocap_rate_hz,
+            "frame_phase": self._phase,
+            "frame_placement": self._place,
+        }
+        pl = []
+        for k, T in enumerate(self.keys):
+            frames = [i for i, p in enumerate(self._phase) if p.endswith(f"-{k:02d}")]
+            ent = {"T_camera_board": T.matrix().tolist(), "frames": [frames[0], frames[-1] + 1]}
+            if self.kind == "extrinsics":
+                ent["T_world_board"] = _compose(self.T_world_camera, T).matrix().tolist()
+                kin = self.mocap_frame_to_kinect(np.arange(self.mocap_n_frames))
+                js = np.nonzero((kin >= frames[0]) & (kin <= frames[-1]))[0]
+                ent["mocap_samples"] = [int(js[0]), int(js[-1]) + 1]
+            pl.append(ent)
+        out["placements"] = pl
+        if self.kind == "extrinsics":
+            m = self._mocap
+            out["mocap_columns"] = m["what"]
+            out["missing_markers"] = {str(k): v for k, v in m["missing"].items()}
+            out["mocap_injections"] = m["injections"]
+        return out
+
+    def write_truth(self, directory: str | Path) -> Path:
+        d = Path(directory)
+        d.mkdir(parents=True, exist_ok=True)
+        p = d / "calibration_truth.json"
+        p.write_text(json.dumps(self.truth(), indent=1))
+        return p
+
+
+def _compose(A: RigidTransform, B: RigidTransform) -> RigidTransform:
+    """A ∘ B (apply B first)."""
+    Ra, Rb = np.asarray(A.R), np.asarray(B.R)
+    return RigidTransform(Ra @ Rb, Ra @ np.asarray(B.t) + np.asarray(A.t))
