@@ -1,0 +1,317 @@
+"""Kinect v1 sensor model: what the OpenNI2 depth (registered to colour) and colour streams deliver.
+
+Depth, from the ideal z-buffer (labsim.raycast) of body + scene, in this order:
+
+1. **Projector shadow and IR-camera occlusion.** The IR projector sits 7.5 cm to the
+   right (+x) of the IR camera and the IR camera 2.5 cm to the left of the colour
+   camera (whose frame the registered depth uses). A surface point gets a depth only if
+   both see it: a scan-line test in each viewpoint (``shadow_scan``) leaves holes on the
+   *left* of foreground objects (projector shadow, width ∝ baseline·(1/z_f − 1/z_b)) and
+   thin ones on their right (IR-camera occlusion).
+2. **Disparity measurement.** Depth comes from disparity ``d = fb / z`` (``fb`` = IR focal
+   length × baseline ≈ 580 px × 0.075 m); the sensor adds noise to ``d`` (per-pixel
+   temporal ``sigma_disp`` plus a per-frame blotchy field ``sigma_disp_field``) and
+   quantises it to 1/8 px, so the axial error and the depth step grow ∝ z²
+   (Khoshelham & Elberink 2012, Eq. 9: σ_z = z²·σ_d / fb).
+3. **Blurred, jagged contours.** The 9×9 correlation window fattens foreground objects:
+   at a depth discontinuity a background pixel next to the foreground takes the
+   foreground depth with probability ``edge_fatten``, or is lost with ``edge_hole``.
+4. **Invalid pixels**: outside ``near_m``–``far_m``; on IR-dark or specular materials
+   (black screen, glass, dark hair, in blotches); at grazing incidence; outside the
+   registration window (the IR camera's field of view mapped into the colour image).
+
+Colour: albedo × (ambient + Lambert) shading, auto-exposure that adapts over ~0.5 s,
+vignetting, sensor noise, slight demosaicing blur, sRGB gamma; the same distorted
+rays as depth, so lens distortion (labsim.optics) is in both images.
+
+Timing: ``KinectClock`` — 30 Hz frames from the device crystal (drift vs host), device
+timestamps in µs with small jitter and an arbitrary offset, host arrival after a
+one-sided USB/driver latency.
+
+API
+---
+``KinectModel`` (frozen parameters), ``KinectClock`` (frozen),
+``depth_artifacts(z, mat, nrm, rays, ir, model, rng) -> (H, W) uint16 mm``,
+``ColourRenderer(optics, rays, albedo, texture, model)`` with ``.static(z, mat, nrm, world_pts)``
+and ``.frame(z, mat, nrm, rng) -> (H, W, 3) uint8``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numba as nb
+import numpy as np
+
+from labsim.errors import LabsimError
+
+
+@dataclass(frozen=True)
+class KinectModel:
+    """Parameters of the Kinect v1 depth and colour model (see module docstring).
+
+    Values marked *calibrated* were chosen by bench/sim_realism.py against the real
+    recording ../shared/data/oni/kinect_room_12frames.oni (docs/sensor-model.md).
+    """
+
+    fb: float = 43.5                   # IR focal length (px) × projector baseline (m)
+    disp_step: float = 0.125           # disparity quantisation (px)
+    sigma_disp: float = 0.045          # px, per-pixel temporal disparity noise (calibrated)
+    sigma_disp_field: float = 0.02     # px, per-frame low-frequency disparity noise (calibrated)
+    projector_x_m: float = 0.050       # projector relative to the colour camera (+x)
+    ir_camera_x_m: float = -0.025      # IR camera relative to the colour camera
+    near_m: float = 0.5
+    far_m: float = 4.5
+    edge_rel: float = 0.04             # |Δz|/z that counts as a depth discontinuity
+    edge_fatten: float = 0.45          # calibrated
+    edge_hole: float = 0.30            # calibrated
+    grazing_cos: float = 0.10          # below: no depth
+    grazing_soft_cos: float = 0.22     # below: depth lost with rising probability
+    ir_ok: float = 0.6                 # IR reflectance at/above which no depth is lost
+    registration_window: tuple[int, int, int, int] = (15, 600, 41, 477)  # u0, u1, v0, v1 (calibrated)
+    rgb_noise: float = 2.2             # 8-bit levels
+    exposure_target: float = 0.20      # mean linear intensity auto-exposure aims at
+    exposure_tau_s: float = 0.5
+    fps: float = 30.0
+
+    def __post_init__(self) -> None:
+        for k in ("fb", "disp_step", "near_m", "far_m", "fps"):
+            if not (getattr(self, k) > 0):
+                raise LabsimError(f"kinect model: {k} must be > 0, got {getattr(self, k)}")
+        for k in ("sigma_disp", "sigma_disp_field", "rgb_noise", "edge_fatten", "edge_hole"):
+            if not (getattr(self, k) >= 0):
+                raise LabsimError(f"kinect model: {k} must be >= 0, got {getattr(self, k)}")
+        if self.far_m <= self.near_m:
+            raise LabsimError(f"kinect model: far_m ({self.far_m}) must exceed near_m ({self.near_m})")
+        if self.edge_fatten + self.edge_hole > 1:
+            raise LabsimError("kinect model: edge_fatten + edge_hole must be <= 1")
+
+
+@dataclass(frozen=True)
+class KinectClock:
+    """Frame timing: frame n (0-based) is exposed at host time ``t0 + n / fps / (1 + drift)``;
+    its device timestamp is ``offset_us + n · 1e6 / fps + jitter`` (µs, the device's own
+    crystal); the host receives it ``latency_min_ns + Exp(latency_extra_ns)`` later."""
+
+    fps: float = 30.0
+    device_offset_us: int = 0
+    drift_ppm: float = 12.0
+    ts_jitter_us: float = 35.0
+    latency_min_ns: int = 14_000_000
+    latency_extra_ns: int = 2_500_000
+
+    def __post_init__(self) -> None:
+        if not (self.fps > 0 and math.isfinite(self.fps)):
+            raise LabsimError(f"kinect clock: fps must be > 0, got {self.fps}")
+        if self.latency_min_ns < 0 or self.latency_extra_ns < 0 or self.ts_jitter_us < 0:
+            raise LabsimError("kinect clock: latencies and jitter must be >= 0")
+
+    @classmethod
+    def random(cls, rng: np.random.Generator, fps: float = 30.0) -> "KinectClock":
+        return cls(fps=fps, device_offset_us=int(rng.integers(10**6, 10**10)), drift_ppm=float(rng.uniform(-30, 30)),
+                   latency_min_ns=int(rng.uniform(10e6, 18e6)), latency_extra_ns=int(rng.uniform(1e6, 4e6)))
+
+    def exposure_ns(self, t0_ns: int, n: np.ndarray) -> np.ndarray:
+        """(N,) true host times (float ns) of frames n (0-based)."""
+        return t0_ns + np.asarray(n, float) * 1e9 / self.fps / (1.0 + self.drift_ppm * 1e-6)
+
+
+@nb.njit(cache=True)
+def shadow_scan(z: np.ndarray, x: np.ndarray, b: float) -> np.ndarray:
+    """(H, W) bool: pixels a viewpoint at +b (m, along camera x) does NOT see.
+
+    z (H, W) depth (m, inf = nothing), x (H, W) normalised x of each pixel's ray.
+    A point seen at normalised x with depth z appears at ``x - b / z`` from the other
+    viewpoint; scanning away from the viewpoint's side, a point is hidden when a
+    nearer point already occupies that or a farther position (order violated).
+    """
+    H, W = z.shape
+    out = np.zeros((H, W), dtype=np.bool_)
+    for v in range(H):
+        if b > 0:
+            m = 1e30
+            for u in range(W - 1, -1, -1):
+                zz = z[v, u]
+                if not np.isfinite(zz):
+                    continue
+                xp = x[v, u] - b / zz
+                if xp >= m:
+                    out[v, u] = True
+                else:
+                    m = xp
+        else:
+            m = -1e30
+            for u in range(W):
+                zz = z[v, u]
+                if not np.isfinite(zz):
+                    continue
+                xp = x[v, u] - b / zz
+                if xp <= m:
+                    out[v, u] = True
+                else:
+                    m = xp
+    return out
+
+
+def _field(rng: np.random.Generator, H: int, W: int, cell: int = 8) -> np.ndarray:
+    """(H, W) float32 smooth N(0, ~1) noise (blotches of about ``cell`` px)."""
+    lo = rng.standard_normal((H // cell + 2, W // cell + 2), dtype=np.float32)
+    up = cv2.resize(lo, (W + 2 * cell, H + 2 * cell), interpolation=cv2.INTER_LINEAR)
+    return up[cell:cell + H, cell:cell + W] * 1.6
+
+
+@nb.njit(cache=True)
+def _depth_kernel(z, mat, nrm, rays, ir, hidden, r_edge, noise, field, blot, fb, step, edge_rel, p_fat, p_hole,
+                  ir_ok, g_lo, g_hi, near, far, u0, u1, v0, v1):
+    H, W = z.shape
+    out = np.zeros((H, W), np.uint16)
+    for v in range(max(v0, 0), min(v1 + 1, H)):
+        for u in range(max(u0, 0), min(u1 + 1, W)):
+            zz = z[v, u]
+            m = mat[v, u]
+            if not np.isfinite(zz) or m < 0 or hidden[v, u]:
+                continue
+            # nearest depth in the 3x3 window (edge fattening / loss at discontinuities)
+            zmin = zz
+            for dv in range(-1, 2):
+                for du in range(-1, 2):
+                    a, b = v + dv, u + du
+                    if 0 <= a < H and 0 <= b < W:
+                        zn = z[a, b]
+                        if zn < zmin:
+                            zmin = zn
+            if zz - zmin > edge_rel * zz:
+                r = r_edge[v, u]
+                if r < p_fat:
+                    zz = zmin
+                elif r < p_fat + p_hole:
+                    continue
+            # surface: IR reflectance and incidence angle; lost in blotches
+            x, y = rays[v, u, 0], rays[v, u, 1]
+            c = abs(nrm[v, u, 0] * x + nrm[v, u, 1] * y + nrm[v, u, 2]) / np.sqrt(x * x + y * y + 1.0)
+            p = (ir_ok - ir[m]) / ir_ok
+            pg = (g_hi - c) / (g_hi - g_lo)
+            if pg > p:
+                p = pg
+            if p > 0.0:
+                ub = 1.0 / (1.0 + np.exp(-1.702 * blot[v, u]))  # ≈ Φ(blot): uniform blotch field
+                if ub < p:
+                    continue
+            d = fb / zz + noise[v, u] + field[v, u]
+            dq = np.floor(d / step + 0.5) * step
+            if dq <= 0.0:
+                continue
+            zq = fb / dq
+            if zq < near or zq > far:
+                continue
+            out[v, u] = np.uint16(np.floor(zq * 1000.0 + 0.5))
+    return out
+
+
+def depth_artifacts(z: np.ndarray, mat: np.ndarray, nrm: np.ndarray, rays: np.ndarray, ir: np.ndarray,
+                    model: KinectModel, rng: np.random.Generator) -> np.ndarray:
+    """Kinect depth (H, W) uint16 mm (0 = no depth) from the ideal z-buffer (steps 1–4 of the module docstring).
+
+    Parameters
+    ----------
+    z : (H, W) float32 ideal depth, metres, +inf where nothing was hit.
+    mat : (H, W) int16 material id (-1 none); nrm : (H, W, 3) float32 unit normals (camera frame).
+    rays : (H, W, 2) undistorted normalised pixel coordinates.
+    ir : (M,) IR reflectance per material.
+    rng : all randomness of this frame (drawn in a fixed order).
+    """
+    H, W = z.shape
+    x = rays[..., 0]
+    hidden = shadow_scan(z, x, model.projector_x_m) | shadow_scan(z, x, model.ir_camera_x_m)
+    r_edge = rng.random((H, W), dtype=np.float32)
+    noise = rng.standard_normal((H, W), dtype=np.float32) * np.float32(model.sigma_disp)
+    field = _field(rng, H, W) * np.float32(model.sigma_disp_field)
+    blot = _field(rng, H, W, cell=6)
+    u0, u1, v0, v1 = model.registration_window
+    return _depth_kernel(z, mat, nrm, rays, np.asarray(ir, np.float64), hidden, r_edge, noise, field, blot,
+                         model.fb, model.disp_step, model.edge_rel, model.edge_fatten, model.edge_hole, model.ir_ok,
+                         model.grazing_cos, model.grazing_soft_cos, model.near_m, model.far_m, u0, u1, v0, v1)
+
+
+@nb.njit(cache=True)
+def _expose(rad, vig, gain, lut, bank, dy, dx):
+    """Exposure, vignetting, sRGB LUT and sensor noise in one pass → (H, W, 3) uint8."""
+    H, W, _ = rad.shape
+    out = np.empty((H, W, 3), np.uint8)
+    for v in range(H):
+        vv = (v - dy) % H
+        for u in range(W):
+            uu = (u - dx) % W
+            g = vig[v, u] * gain
+            for c in range(3):
+                q = int(rad[v, u, c] * g * 4095.0)
+                if q > 4095:
+                    q = 4095
+                elif q < 0:
+                    q = 0
+                val = int(lut[q]) + int(bank[vv, uu, c])
+                out[v, u, c] = 0 if val < 0 else (255 if val > 255 else val)
+    return out
+
+
+class ColourRenderer:
+    """Colour image of the Kinect (see module docstring). Static scene shading is computed once."""
+
+    LIGHT = np.array([0.25, -0.75, -0.6])  # camera frame: from above (−y), slightly right, towards the camera
+
+    def __init__(self, rays: np.ndarray, albedo: np.ndarray, model: KinectModel, noise_seed: int):
+        self.rays = rays
+        self.albedo = albedo.astype(np.float32)
+        self.model = model
+        H, W, _ = rays.shape
+        L = self.LIGHT / np.linalg.norm(self.LIGHT)
+        self.L = L.astype(np.float32)
+        r2 = rays[..., 0] ** 2 + rays[..., 1] ** 2
+        self.vignette = (1.0 - 0.35 * r2).astype(np.float32)[..., None]
+        self.gain = None
+        lut = np.clip((np.arange(4096, dtype=np.float64) / 4095.0) ** (1 / 2.2) * 255.0 + 0.5, 0, 255)
+        self.lut = lut.astype(np.uint8)
+        nrng = np.random.default_rng(noise_seed)
+        self.noise_bank = [np.clip(nrng.normal(0.0, model.rgb_noise, (H, W, 3)), -127, 127).astype(np.int16)
+                           for _ in range(4)]
+        self.static_rad = None
+        self.static_z = None
+
+    def shade(self, mat: np.ndarray, nrm: np.ndarray, tex: np.ndarray | None = None) -> np.ndarray:
+        """(…, 3) linear radiance of surface pixels with materials mat, normals nrm."""
+        a = self.albedo[np.where(mat >= 0, mat, 0)]
+        lam = np.clip(nrm @ self.L, 0.0, 1.0)
+        s = 0.45 + 0.65 * lam
+        rad = a * s[..., None]
+        if tex is not None:
+            rad = rad * tex[..., None]
+        rad[mat < 0] = 0.0
+        return rad.astype(np.float32)
+
+    def set_static(self, z: np.ndarray, mat: np.ndarray, nrm: np.ndarray, tex: np.ndarray) -> None:
+        self.static_z = z
+        self.static_rad = self.shade(mat, nrm, tex)
+
+    def frame(self, z: np.ndarray, mat: np.ndarray, nrm: np.ndarray, body_mask: np.ndarray, rng: np.random.Generator,
+              dt_s: float, hook=None) -> np.ndarray:
+        """(H, W, 3) uint8 RGB of one frame; ``body_mask`` marks pixels where a moving object is the nearest
+        surface; ``hook(rad, z, mat, nrm)`` may paint into the linear radiance in place."""
+        rad = self.static_rad.copy()
+        if body_mask.any():
+            rad[body_mask] = self.shade(mat[body_mask], nrm[body_mask])
+        if hook is not None:
+            hook(rad, z, mat, nrm)
+        mean = float(rad[::8, ::8].mean())
+        target_gain = self.model.exposure_target / max(mean, 1e-4)
+        if self.gain is None:
+            self.gain = target_gain
+        else:
+            k = 1.0 - math.exp(-dt_s / self.model.exposure_tau_s)
+            self.gain += k * (target_gain - self.gain)
+        g = self.gain * float(np.exp(rng.normal(0.0, 0.01)))
+        bank = self.noise_bank[int(rng.integers(len(self.noise_bank)))]
+        dx, dy = int(rng.integers(0, rad.shape[1])), int(rng.integers(0, rad.shape[0]))
+        out = _expose(rad, self.vignette[..., 0], np.float32(g), self.lut, bank, dy, dx)
+        return cv2.GaussianBlur(out, (3, 3), 0.6)

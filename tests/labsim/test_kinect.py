@@ -1,0 +1,102 @@
+"""Kinect v1 depth model: shadow side and width, z² quantisation and noise, ranges, IR-dark loss, registration window."""
+
+import numpy as np
+import pytest
+
+from labsim import kinect
+from labsim.errors import LabsimError
+from labsim.optics import Optics
+
+O = Optics()
+RAYS = O.rays()
+H, W = 480, 640
+
+
+def _scene(z_bg=3.0, z_fg=None, box=(200, 300, 280, 360), ir_fg=1.0):
+    z = np.full((H, W), z_bg, np.float32)
+    mat = np.zeros((H, W), np.int16)
+    nrm = np.zeros((H, W, 3), np.float32)
+    nrm[..., 2] = -1
+    if z_fg is not None:
+        v0, v1, u0, u1 = box
+        z[v0:v1, u0:u1] = z_fg
+        mat[v0:v1, u0:u1] = 1
+    ir = np.array([1.0, ir_fg])
+    return z, mat, nrm, ir
+
+
+def test_projector_shadow_left_of_foreground():
+    m = kinect.KinectModel(edge_hole=0.0, edge_fatten=0.0, sigma_disp=0.0, sigma_disp_field=0.0)
+    z, mat, nrm, ir = _scene(3.5, 1.5)
+    d = kinect.depth_artifacts(z, mat, nrm, RAYS, ir, m, np.random.default_rng(0))
+    row = d[250]
+    left = np.count_nonzero(row[240:280] == 0)
+    right = np.count_nonzero(row[360:400] == 0)
+    expected = O.fx * m.projector_x_m * (1 / 1.5 - 1 / 3.5)  # ≈ 10 px
+    assert abs(left - expected) <= 2.0
+    expected_r = O.fx * abs(m.ir_camera_x_m) * (1 / 1.5 - 1 / 3.5)
+    assert abs(right - expected_r) <= 2.0 and right < left
+
+
+def test_independent_shadow_scan_slow_path():
+    """shadow_scan vs a brute-force check of every pixel against every nearer pixel of its row."""
+    rng = np.random.default_rng(2)
+    z = (1.0 + 3 * rng.random((4, 60))).astype(np.float32)
+    x = np.tile(np.linspace(-0.3, 0.3, 60), (4, 1))
+    b = 0.05
+    fast = kinect.shadow_scan(z, x, b)
+    slow = np.zeros_like(fast)
+    for v in range(4):
+        xp = x[v] - b / z[v]
+        for u in range(60):
+            # hidden if some pixel to its right (towards the viewpoint) maps at or left of it
+            slow[v, u] = np.any(xp[u + 1:] <= xp[u])
+    assert np.array_equal(fast, slow)
+
+
+def test_quantisation_step_grows_with_z_squared():
+    m = kinect.KinectModel(sigma_disp=0.0, sigma_disp_field=0.0)
+    for zt in (1.0, 2.0, 3.0, 4.0):
+        zs = np.linspace(zt - 0.2, zt + 0.2, W, dtype=np.float32)
+        z = np.tile(zs, (H, 1))
+        mat = np.zeros((H, W), np.int16)
+        nrm = np.zeros((H, W, 3), np.float32)
+        nrm[..., 2] = -1
+        d = kinect.depth_artifacts(z, mat, nrm, RAYS, np.array([1.0]), m, np.random.default_rng(0))
+        vals = np.unique(d[d > 0])
+        step = np.median(np.diff(vals))
+        assert step == pytest.approx(zt ** 2 * m.disp_step / m.fb * 1000, rel=0.15)  # 2.9 mm at 1 m, 46 mm at 4 m
+
+
+def test_noise_grows_with_z_squared():
+    m = kinect.KinectModel()
+    stds = []
+    for zt in (1.0, 3.0):
+        z, mat, nrm, ir = _scene(zt)
+        fr = np.stack([kinect.depth_artifacts(z, mat, nrm, RAYS, ir, m, np.random.default_rng(i))[200:280, 250:350]
+                       for i in range(8)]).astype(float)
+        ok = (fr > 0).all(axis=0)
+        stds.append(np.median(fr.std(axis=0)[ok]))
+    assert 5.0 < stds[1] / max(stds[0], 0.1) < 14.0  # ≈ 9 = (3/1)², blurred by quantisation
+
+
+def test_range_window_and_ir_dark():
+    m = kinect.KinectModel()
+    z, mat, nrm, ir = _scene(5.2, 0.4, box=(100, 200, 100, 200))
+    d = kinect.depth_artifacts(z, mat, nrm, RAYS, ir, m, np.random.default_rng(0))
+    assert (d == 0).all()  # beyond 4.5 m and nearer than 0.5 m
+    z, mat, nrm, ir = _scene(2.5, 2.0, box=(150, 300, 150, 300), ir_fg=0.02)
+    d = kinect.depth_artifacts(z, mat, nrm, RAYS, ir, m, np.random.default_rng(0))
+    assert (d[160:290, 160:290] == 0).mean() > 0.9  # IR-black surface: no depth
+    assert (d[100:140, 400:500] > 0).mean() > 0.95
+    u0, u1, v0, v1 = m.registration_window
+    assert (d[:v0] == 0).all() and (d[:, :u0] == 0).all() and (d[:, u1 + 1:] == 0).all()
+
+
+def test_bad_model():
+    with pytest.raises(LabsimError, match="far_m"):
+        kinect.KinectModel(near_m=5.0)
+    with pytest.raises(LabsimError, match="fps"):
+        kinect.KinectModel(fps=-30)
+    with pytest.raises(LabsimError, match="fps"):
+        kinect.KinectClock(fps=0)
