@@ -51,6 +51,137 @@ def info(file: Path = typer.Argument(..., help="A .trc or .c3d file."),
     con.print(tab)
 
 
+@mocap_app.command("clean")
+def clean_cmd(file: Path = typer.Argument(..., help="A .trc or .c3d file (never modified)."),
+              out: Path = typer.Option(..., "-o", "--out", help="Output .trc or .c3d (must differ from the input)."),
+              markerset: Optional[Path] = typer.Option(None, "--markerset", help="Marker-set YAML (joint: markers)."),
+              max_gap_s: float = typer.Option(1.0, "--max-gap", help="Longest gap (s) filled; longer ones stay missing."),
+              as_json: bool = typer.Option(False, "--json", help="Print the cleaning report as JSON.")) -> None:
+    """Reject phantoms/spikes/swaps, fill gaps, write a cleaned copy (+ OUT.status.json provenance)."""
+    import dataclasses
+
+    from postproc.clean import CleanParams, clean
+    from postproc.errors import PostprocError
+    from postproc.gapfill import FillParams
+    from postproc.markerset import load_markerset
+    from postproc.mocapfile import read_mocap, write_mocap
+    from postproc.quality import quality_report
+
+    if out.suffix.lower() not in (".trc", ".c3d"):
+        raise PostprocError(f"{out}: output must end in .trc or .c3d")
+    if out.resolve() == file.resolve():
+        raise PostprocError(f"{out}: refusing to overwrite the input file; choose another output name")
+    if out.exists():
+        raise PostprocError(f"{out} already exists; choose a new output name (kinlab never overwrites)")
+    d = read_mocap(file)
+    ms = load_markerset(markerset) if markerset else None
+    params = CleanParams(fill=dataclasses.replace(FillParams(), max_gap_s=max_gap_s))
+    cr = clean(d, ms, params)
+    write_mocap(cr.data, out)
+    prov = out.with_suffix(out.suffix + ".status.json")
+    from postproc.status import NAMES
+
+    q = quality_report(cr, ms)
+    prov.write_text(json.dumps({"input": str(file), "output": str(out), "report": cr.report, "quality": q,
+                                "status_codes": NAMES, "markers": list(cr.data.labels),
+                                "swaps": [list(x) for x in cr.swaps], "phantom_columns": list(cr.phantom_columns),
+                                "status": cr.status.T.tolist()}))
+    if as_json:
+        _echo_json({"output": str(out), "provenance": str(prov), "report": cr.report, "score": q["score"]})
+    else:
+        r = cr.report
+        typer.echo(f"{out}: {r['markers']} markers x {r['frames']} frames; phantom columns removed "
+                   f"{r['phantom_columns']}, swaps repaired {r['swaps_repaired']}, rejected {r['rejected_spike']} "
+                   f"spike + {r['rejected_distance']} distance samples ({r['rejected_percent']} %), filled "
+                   f"{r['filled']}, left missing {r['left_missing']}; score {q['score']}; provenance {prov}")
+
+
+@mocap_app.command("selftest")
+def selftest_cmd(file: Path = typer.Argument(..., help="A .trc or .c3d file."),
+                 gaps: int = typer.Option(40, "--gaps", help="Gaps cut per gap length."),
+                 seed: int = typer.Option(0, "--seed"),
+                 as_json: bool = typer.Option(False, "--json")) -> None:
+    """Cut synthetic gaps (0.05–1 s) into your measured samples and report fill RMSE (mm) per method."""
+    import numpy as np
+
+    from postproc.mocapfile import read_mocap
+    from postproc.selftest import DEFAULT_GAPS_S, selftest
+
+    d = read_mocap(file)
+    from rich.console import Console
+    from rich.progress import Progress
+
+    with Progress(console=Console(stderr=True), transient=True) as p:
+        task = p.add_task("cutting and filling gaps", total=gaps * len(DEFAULT_GAPS_S))
+        rows = selftest(d, np.random.default_rng(seed), n_gaps=gaps, progress=lambda: p.advance(task))
+    if as_json:
+        import dataclasses
+
+        _echo_json([dataclasses.asdict(r) for r in rows])
+        return
+    from rich.table import Table
+
+    tab = Table("gap (s)", "gaps", "common", "method", "coverage", "RMSE mm (common)", "RMSE mm (own)",
+                title=f"{file}: gap-fill self-test")
+    for r in rows:
+        tab.add_row(f"{r.gap_s:.2f}", str(r.n_gaps), str(r.n_common), r.method, f"{r.coverage:.2f}",
+                    f"{r.rmse_mm:.2f}", f"{r.rmse_own_mm:.2f}")
+    Console().print(tab)
+
+
+@mocap_app.command("best")
+def best_cmd(files: list[Path] = typer.Argument(..., help="Two or more trials of one motion (.trc/.c3d)."),
+             markerset: Optional[Path] = typer.Option(None, "--markerset")) -> None:
+    """Score several trials by MOCAP quality after cleaning and name the best (thesis §6.4.3)."""
+    from postproc.clean import clean, is_unlabelled
+    from postproc.markerset import choose_markerset, load_markerset
+    from postproc.mocapfile import read_mocap
+    from postproc.quality import trial_score
+
+    ms_user = load_markerset(markerset) if markerset else None
+    scores = []
+    for f in files:
+        d = read_mocap(f)
+        try:
+            ms = choose_markerset(tuple(n for n in d.labels if not is_unlabelled(n)), str(f), ms_user)
+        except Exception:
+            ms = None
+        scores.append((trial_score(clean(d, ms), ms), f))
+    for s, f in sorted(scores, key=lambda x: -x[0]):
+        typer.echo(f"{s:8.2f}  {f}")
+    typer.echo(f"best: {max(scores, key=lambda x: x[0])[1]}")
+
+
+def postproc_cmd(session: Path = typer.Argument(..., help="Session folder (with capture.mcap)."),
+                 mocap: Optional[Path] = typer.Option(None, "--mocap", help="MOCAP file (default: mocap.c3d/trc in SESSION)."),
+                 calibration: Optional[Path] = typer.Option(None, "--calibration", help="calibration.yaml"),
+                 markerset: Optional[Path] = typer.Option(None, "--markerset", help="Marker-set YAML."),
+                 no_refine: bool = typer.Option(False, "--no-refine", help="Skip the depth-consistency refinement."),
+                 force: bool = typer.Option(False, "--force", help="Replace an existing groundtruth.mcap."),
+                 as_json: bool = typer.Option(False, "--json", help="Print the report as JSON.")) -> None:
+    """Build groundtruth.mcap (cleaned markers, joints in the camera frame at Kinect times), subject.yaml,
+    report/quality.json and report/marker_availability.png."""
+    from postproc.groundtruth import Options, run
+
+    rep = run(session, Options(mocap=mocap, calibration=calibration, markerset=markerset, refine=not no_refine,
+                               force=force, progress=not as_json))
+    if as_json:
+        typer.echo(json.dumps(rep, indent=2, default=str))
+        return
+    c = rep["clock"]["lower_envelope"]
+    ref = rep["refinement"]
+    typer.echo(f"{rep['groundtruth']}: {rep['kinect']['frames']} Kinect frames, joints flags {rep['kinect']['joint_flags']}")
+    typer.echo(f"clock: offset {c['offset_ns'] / 1e9:.6f} s, drift {c['drift_ppm']:.2f} ppm from {c['n_events']} events; "
+               f"first-frame method differs by {rep['clock']['first_frame_minus_final_ms']:.2f} ms")
+    if ref:
+        typer.echo(f"refinement: {ref['offset_ms']:+.3f} ms ± {ref['sigma_ms']:.3f} ms "
+                   f"({'applied' if ref['applied'] else 'NOT applied'}; {ref['frames']} frames)")
+    typer.echo(f"quality score {rep['quality']['score']}, measured {rep['quality']['percent_measured']} %, "
+               f"{rep['cleaning']['phantom_columns']} phantom columns, {rep['cleaning']['swaps_repaired']} swaps; "
+               f"report {Path(rep['availability_png']).parent / 'quality.json'}")
+
+
 def register(app: typer.Typer) -> None:
     """Add ``mocap`` (sub-app) and ``postproc`` to the kinlab console."""
     app.add_typer(mocap_app, name="mocap")
+    app.command("postproc")(postproc_cmd)

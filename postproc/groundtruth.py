@@ -1,0 +1,319 @@
+"""``kinlab postproc SESSION``: from the vendor's marker file to per-Kinect-frame joint ground truth.
+
+Pipeline (thesis §6.4.1, §6.4.3): read the MOCAP file → pick the marker set → clean
+(phantoms, swaps, spikes, distance checks, gap filling) → fit the MOCAP clock to the host
+clock from the sync events (lower envelope; first-frame method beside it) → refine the
+residual offset by depth consistency → joints at each Kinect frame's aligned capture time
+(interpolated, flagged) in the camera frame → subject model → write ``groundtruth.mcap``,
+``subject.yaml``, ``report/quality.json`` and ``report/marker_availability.png``.
+
+Nothing here reads ``truth/``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from postproc.errors import CoverageError, PostprocError, SyncError
+
+GT_FILE = "groundtruth.mcap"
+TOPIC_MARKERS = "/groundtruth/markers"
+TOPIC_JOINTS = "/groundtruth/joints"
+TOPIC_VIZ = "/groundtruth/joints_viz"
+TOPIC_MARKERS_VIZ = "/groundtruth/markers_viz"
+
+
+@dataclass(frozen=True)
+class Options:
+    mocap: Path | None = None
+    calibration: Path | None = None
+    markerset: Path | None = None
+    refine: bool = True
+    refine_every: int = 2          #: use every n-th Kinect frame for the refinement
+    search_s: float = 0.2
+    force: bool = False
+    seed: int = 0
+    progress: bool = True
+
+
+def _warn(warnings: list[str], msg: str) -> None:
+    warnings.append(msg)
+    print(f"kinlab: warning: {msg}", file=sys.stderr)
+
+
+def find_mocap(session_dir: Path) -> Path:
+    c = [session_dir / n for n in ("mocap.c3d", "mocap.trc") if (session_dir / n).exists()]
+    if not c:
+        raise PostprocError(f"{session_dir}: no mocap.c3d or mocap.trc in the session folder; pass --mocap FILE")
+    return c[0]
+
+
+def _status_measured(status: np.ndarray) -> np.ndarray:
+    from postproc.status import MEASURED_LIKE
+
+    return np.isin(status, [int(s) for s in MEASURED_LIKE])
+
+
+def run(session: Path, opt: Options) -> dict:
+    """Run the pipeline on ``session`` (a folder with capture.mcap, or the capture.mcap itself)."""
+    from capture.session import SessionReader
+
+    session = Path(session)
+    sdir = session.parent if session.is_file() else session
+    if (sdir / GT_FILE).exists() and not opt.force:
+        raise PostprocError(f"{sdir / GT_FILE} already exists; pass --force to replace it (the capture is never touched)")
+    if opt.calibration is None:
+        raise PostprocError("no calibration: pass --calibration calibration.yaml (from `kinlab calibrate`)")
+    with SessionReader(session) as reader:
+        return _run(reader, sdir, opt)
+
+
+def _run(reader, sdir: Path, opt: Options) -> dict:  # type: ignore[no-untyped-def]
+    from capture import topics
+    from capture.session import SessionWriter
+
+    from postproc.calib_io import load_calibration
+    from postproc.clean import clean
+    from postproc.clock import first_frame_fit, fit_clock
+    from postproc.markerset import JOINTS, choose_markerset, joint_centres, joint_markers, load_markerset
+    from postproc.mocapfile import read_mocap
+    from postproc.refine import refine_offset
+    from postproc.resample import FLAG_MISSING, interpolate
+    from postproc.subject import bone_lengths, depth_suppression, subject_doc, write_subject
+
+    t_start = time.perf_counter()
+    timings: dict[str, float] = {}
+    warnings: list[str] = []
+    out_path = sdir / GT_FILE
+    cap_path = reader.path
+    mocap_path = Path(opt.mocap) if opt.mocap else find_mocap(sdir)
+
+    # 1. MOCAP file, marker set, cleaning
+    t = time.perf_counter()
+    raw = read_mocap(mocap_path)
+    ms_user = load_markerset(opt.markerset) if opt.markerset else None
+    from postproc.clean import is_unlabelled
+
+    ms = choose_markerset(tuple(n for n in raw.labels if not is_unlabelled(n)), str(mocap_path), ms_user)
+    cr = clean(raw, ms)
+    timings["read_clean_s"] = time.perf_counter() - t
+    d = cr.data
+    T = d.n_frames
+    measured = _status_measured(cr.status)
+
+    # 2. clock
+    t = time.perf_counter()
+    events = reader.sync_events()
+    fit = fit_clock(events, d.rate_hz, d.first_frame, str(cap_path))
+    ff = first_frame_fit(events, d.rate_hz, d.first_frame, str(cap_path))
+    if abs(fit.offset_ns - ff.offset_ns) > 0.5e9:
+        _warn(warnings, f"{cap_path}: the first-frame and lower-envelope clock fits differ by "
+                        f"{(ff.offset_ns - fit.offset_ns) / 1e6:.1f} ms; check the MOCAP link log")
+    ev_frames = np.array([e.mocap_frame for e in events if e.kind == "frame" and e.mocap_frame >= 0])
+    last_file_frame = d.first_frame + T - 1
+    if ev_frames.size and (ev_frames.max() > last_file_frame + 2 * d.rate_hz or ev_frames.min() < d.first_frame - 2 * d.rate_hz):
+        _warn(warnings, f"{mocap_path}: the link reported MOCAP frames {ev_frames.min()}..{ev_frames.max()}, "
+                        f"the file holds {d.first_frame}..{last_file_frame}; is it the file of this trial?")
+    stamps = reader.frame_stamps("depth")
+    if not stamps:
+        raise PostprocError(f"{cap_path}: no depth frame stamps (topic {topics.FRAME_STAMPS}); nothing to align to")
+    k_index = np.array([s.frame_index for s in stamps], dtype=np.int64)
+    k_stamp = np.array([s.stamp_ns for s in stamps], dtype=np.int64)
+    timings["clock_s"] = time.perf_counter() - t
+
+    # 3. coverage
+    fidx = fit.mocap_frame(k_stamp) - d.first_frame
+    inside = (fidx >= 0) & (fidx <= T - 1)
+    if not inside.any():
+        raise CoverageError(f"{mocap_path}: the MOCAP recording (frames {d.first_frame}..{last_file_frame}) does not "
+                            f"overlap the Kinect trial in {cap_path} at all; is it the file of this trial?")
+    if not inside.all():
+        out_k = k_index[~inside]
+        _warn(warnings, f"{mocap_path}: MOCAP recording ({d.duration_s:.2f} s) is shorter than the Kinect trial: "
+                        f"{out_k.size} Kinect frames (index {out_k.min()}..{out_k.max()}) lie outside it and get no "
+                        "ground truth (flagged missing)")
+
+    # 4. calibration
+    calib = load_calibration(opt.calibration)
+    meta = reader.metadata
+    sess_meta = meta.get("session", {}) if isinstance(meta, dict) else {}
+    if calib.board_id and sess_meta.get("board_id") and calib.board_id != sess_meta.get("board_id"):
+        _warn(warnings, f"{opt.calibration}: calibration board '{calib.board_id}' differs from the session's "
+                        f"board '{sess_meta.get('board_id')}'; is this the calibration of this set-up?")
+    started = str(sess_meta.get("started_at", ""))[:10]
+    if calib.date and started and calib.date[:10] != started:
+        _warn(warnings, f"{opt.calibration}: calibration from {calib.date[:10]}, the session was recorded on "
+                        f"{started}; recalibrate if the Kinect or MOCAP cameras moved")
+
+    # 5. refinement
+    t = time.perf_counter()
+    joint_mk = [d.index(m) for m in ms.markers]
+    M_meas = d.positions[:, joint_mk].copy()
+    M_meas[~measured[:, joint_mk]] = np.nan
+    ref = None
+    if opt.refine:
+        sel = set(k_index[inside][:: max(1, opt.refine_every)].tolist())
+
+        def frames():
+            for f in reader.iter_frames(topics.DEPTH):
+                if f.sequence in sel:
+                    yield f.stamp_ns, f.image
+
+        ref = refine_offset(M_meas, d.first_frame, fit, calib, _progress(frames(), len(sel), "refining clock", opt),
+                            np.random.default_rng(opt.seed), search_s=opt.search_s)
+        if ref.at_edge or not np.isfinite(ref.offset_ns):
+            _warn(warnings, f"{cap_path}: depth-consistency refinement found no minimum inside ±{opt.search_s:g} s "
+                            f"(best {ref.offset_ns / 1e6:.1f} ms); the clock is left unrefined")
+        elif ref.n_samples < 100:
+            _warn(warnings, f"{cap_path}: only {ref.n_samples} marker samples with depth; refinement not applied")
+        else:
+            fit = dataclasses.replace(fit, refinement_ns=float(ref.offset_ns), refinement_sigma_ns=float(ref.sigma_ns))
+    timings["refine_s"] = time.perf_counter() - t
+
+    # 6. joints at Kinect times, camera frame
+    t = time.perf_counter()
+    Jw = joint_centres(d.positions, d.labels, ms)
+    jm = joint_markers(ms)
+    Jmeas = np.stack([measured[:, [d.index(m) for m in jm[j]]].all(axis=1) for j in JOINTS], axis=1)
+    fidx = fit.mocap_frame(k_stamp) - d.first_frame
+    Jk, flags = interpolate(Jw, Jmeas, fidx)
+    Jc = calib.world_to_camera(Jk)  # mm
+    timings["resample_s"] = time.perf_counter() - t
+
+    # 7. subject model
+    subj = sess_meta.get("subject", "") or "unknown"
+    doc = subject_doc(subj, bone_lengths(Jw, Jmeas), depth_suppression(d.positions, measured, d.labels, ms),
+                      {"mocap": str(mocap_path), "capture": str(cap_path), "markerset": ms.name})
+    write_subject(sdir / "subject.yaml", doc)
+
+    # 8. groundtruth.mcap
+    t = time.perf_counter()
+    tmp = out_path.with_name(out_path.name + ".part")
+    if tmp.exists():
+        tmp.unlink()
+    host_mocap = fit.host_ns(d.first_frame + np.arange(T)).astype(np.int64)
+    with SessionWriter(tmp, compression="zstd", fsync=False) as w:
+        w.add_metadata("postproc", {
+            "mocap_file": str(mocap_path), "capture": str(cap_path), "calibration": str(opt.calibration),
+            "markerset": ms.name, "clock": json.dumps(fit.to_dict()), "first_frame_clock": json.dumps(ff.to_dict())})
+        _write_markers(w, d, cr.status, host_mocap)
+        _write_joints(w, Jc, flags, k_index, k_stamp, fidx + d.first_frame)
+    os.replace(tmp, out_path)
+    timings["write_s"] = time.perf_counter() - t
+
+    # 9. report
+    t = time.perf_counter()
+    from postproc.quality import plot_availability, quality_report
+
+    rep_dir = sdir / "report"
+    rep_dir.mkdir(exist_ok=True)
+    png = rep_dir / "marker_availability.png"
+    plot_availability(cr.status, d.labels, d.rate_hz, png, title=f"{mocap_path.name}: marker status over time")
+    q = quality_report(cr, ms)
+    jf = flags
+    report = {
+        "session": str(sdir), "mocap_file": str(mocap_path), "calibration": str(opt.calibration),
+        "markerset": ms.name, "mocap": {"frames": T, "rate_hz": d.rate_hz, "first_frame": d.first_frame,
+                                         "markers": d.n_markers, "notes": list(raw.notes)},
+        "cleaning": cr.report, "quality": q,
+        "swaps": [list(s) for s in cr.swaps], "phantom_columns": list(cr.phantom_columns),
+        "clock": {"lower_envelope": fit.to_dict(), "first_frame": ff.to_dict(),
+                  "first_frame_minus_final_ms": (ff.offset_ns - fit.offset_ns - fit.refinement_ns) / 1e6},
+        "refinement": None if ref is None else {
+            "offset_ms": ref.offset_ns / 1e6, "sigma_ms": ref.sigma_ns / 1e6, "frames": ref.n_frames,
+            "samples": ref.n_samples, "cost_at_zero_mm2": ref.cost_at_zero, "cost_at_best_mm2": ref.cost_at_best,
+            "at_edge": ref.at_edge, "applied": fit.refinement_ns != 0.0},
+        "kinect": {"frames": int(k_index.size), "outside_mocap": int((~inside).sum()),
+                   "joint_flags": {"measured": int((jf == 0).sum()), "spans_filled_gap": int((jf == 1).sum()),
+                                   "missing": int((jf == FLAG_MISSING).sum())}},
+        "subject_file": str(sdir / "subject.yaml"), "groundtruth": str(out_path),
+        "availability_png": str(png), "warnings": warnings,
+    }
+    timings["report_s"] = time.perf_counter() - t
+    timings["total_s"] = time.perf_counter() - t_start
+    report["timings"] = {k: round(v, 3) for k, v in timings.items()}
+    (rep_dir / "quality.json").write_text(json.dumps(report, indent=2, default=_json_default))
+    return report
+
+
+def _json_default(o: object) -> object:
+    if isinstance(o, (np.integer,)):
+        return int(o)
+    if isinstance(o, (np.floating,)):
+        return float(o)
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(type(o).__name__)
+
+
+def _progress(it, total: int, what: str, opt: Options):  # type: ignore[no-untyped-def]
+    if not opt.progress:
+        yield from it
+        return
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+    with Progress(TextColumn(what), BarColumn(), MofNCompleteColumn(), TextColumn("{task.speed} fps" if False else ""),
+                  TimeRemainingColumn(), console=Console(stderr=True), transient=True) as p:
+        task = p.add_task(what, total=total)
+        for x in it:
+            yield x
+            p.advance(task)
+
+
+def _write_markers(w, d, status: np.ndarray, host_ns: np.ndarray) -> None:  # type: ignore[no-untyped-def]
+    P = d.positions / 1000.0
+    names = list(d.labels)
+    for i in range(d.n_frames):
+        w.write(TOPIC_MARKERS, "kinlab_msgs/msg/MarkerFrame",
+                {"mocap_frame": int(d.first_frame + i), "stamp_ns": int(host_ns[i]), "frame_id": "world",
+                 "names": names, "x": P[i, :, 0], "y": P[i, :, 1], "z": P[i, :, 2], "status": status[i]},
+                log_time_ns=int(host_ns[i]), sequence=int(d.first_frame + i))
+
+
+_COLORS = {0: (0.1, 0.9, 0.2, 1.0), 1: (1.0, 0.7, 0.0, 1.0)}
+
+
+def _write_joints(w, Jc_mm: np.ndarray, flags: np.ndarray, k_index: np.ndarray, k_stamp: np.ndarray,  # type: ignore[no-untyped-def]
+                  mocap_frame: np.ndarray) -> None:
+    from capture import msgs, topics
+
+    from postproc.markerset import BONES, JOINTS
+
+    J = {n: i for i, n in enumerate(JOINTS)}
+    Jm = Jc_mm / 1000.0
+    names = list(JOINTS)
+    for f in range(Jm.shape[0]):
+        st = int(k_stamp[f])
+        w.write(TOPIC_JOINTS, "kinlab_msgs/msg/JointSet",
+                {"stamp_ns": st, "kinect_frame": int(k_index[f]), "mocap_frame": float(mocap_frame[f]),
+                 "frame_id": topics.COLOR_FRAME, "names": names, "x": Jm[f, :, 0], "y": Jm[f, :, 1],
+                 "z": Jm[f, :, 2], "flags": flags[f]}, log_time_ns=st, sequence=int(k_index[f]))
+        ok = [j for j in range(len(JOINTS)) if flags[f, j] != 2]
+        hdr = {"stamp": msgs.time_msg(st), "frame_id": topics.COLOR_FRAME}
+        pts = [{"x": float(Jm[f, j, 0]), "y": float(Jm[f, j, 1]), "z": float(Jm[f, j, 2])} for j in ok]
+        cols = [dict(zip("rgba", _COLORS[int(flags[f, j])])) for j in ok]
+        lines = []
+        P = 0.5 * (Jm[f, J["RH"]] + Jm[f, J["LH"]])
+        for a, b in BONES:
+            pa = P if a == "P" else Jm[f, J[a]]
+            pb = Jm[f, J[b]]
+            if np.isfinite(pa).all() and np.isfinite(pb).all():
+                lines += [{"x": float(pa[0]), "y": float(pa[1]), "z": float(pa[2])},
+                          {"x": float(pb[0]), "y": float(pb[1]), "z": float(pb[2])}]
+        arr = {"markers": [
+            {"header": hdr, "ns": "joints", "id": 0, "type": 7, "action": 0, "pose": {"orientation": {"w": 1.0}},
+             "scale": {"x": 0.04, "y": 0.04, "z": 0.04}, "color": {"r": 0.1, "g": 0.9, "b": 0.2, "a": 1.0},
+             "points": pts, "colors": cols},
+            {"header": hdr, "ns": "bones", "id": 1, "type": 5, "action": 0, "pose": {"orientation": {"w": 1.0}},
+             "scale": {"x": 0.01}, "color": {"r": 0.9, "g": 0.9, "b": 0.9, "a": 1.0}, "points": lines},
+        ]}
+        w.write(TOPIC_VIZ, "visualization_msgs/msg/MarkerArray", arr, log_time_ns=st, sequence=int(k_index[f]))

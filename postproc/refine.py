@@ -1,0 +1,161 @@
+"""Residual clock offset from depth consistency (what thesis §6.4.3 "manually adjusted").
+
+Markers sit on the body surface, so a marker projected through the calibration into a depth
+frame taken at the same instant lands on a pixel whose depth is (nearly) the marker's own
+depth. With a wrong time offset δ, moving markers land on the wrong place (background,
+another limb) and the depth disagrees. The cost of δ is a robust mean over Kinect frames
+and markers of ``min((D(u, v) - z)², c²)`` (truncated: occluded markers, whose pixel shows
+something in front, add a constant); δ is searched on a coarse grid over ±``search_s`` and
+a fine grid around the best coarse value, the minimum located by a parabola through the
+three best fine points. The uncertainty is the spread of that minimum over bootstrap
+resamples of the Kinect frames.
+
+Depth frames are streamed once (generators), never all held in memory.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from postproc.calib_io import Calibration
+from postproc.clock import ClockFit
+
+
+@dataclass(frozen=True)
+class Refinement:
+    offset_ns: float      #: residual offset to add to the clock's offset (= minus the best δ)
+    sigma_ns: float       #: bootstrap standard deviation
+    n_frames: int
+    n_samples: int
+    cost_at_zero: float
+    cost_at_best: float
+    grid_ns: np.ndarray   #: (G,) offsets evaluated
+    cost: np.ndarray      #: (G,) mean truncated cost (mm²)
+    at_edge: bool         #: the minimum lies on the edge of the search range (unreliable)
+
+
+def _grid(search_s: float, coarse_ms: float, fine_ms: float, fine_half_ms: float) -> np.ndarray:
+    c = np.arange(-search_s * 1e3, search_s * 1e3 + 1e-9, coarse_ms)
+    f = np.arange(-fine_half_ms, fine_half_ms + 1e-9, fine_ms)
+    return np.unique(np.round(np.concatenate([c, f]), 6)) * 1e6  # ns
+
+
+def residuals(markers: np.ndarray, first_frame: int, clock: ClockFit, calib: Calibration,
+              frames, grid_ns: np.ndarray) -> np.ndarray:  # type: ignore[no-untyped-def]
+    """Depth residuals ``D(u, v) - z`` of every marker, frame and candidate offset.
+
+    markers : (T, K, 3) world mm, NaN where not measured; frames : iterable of (stamp_ns, depth (H, W) uint16 mm).
+    Returns (F, G, K) float32 mm, NaN where the marker is missing, off-image or the pixel has no depth.
+    """
+    T, K, _ = markers.shape
+    G = grid_ns.size
+    out = []
+    for stamp_ns, depth in frames:
+        r = np.full((G, K), np.nan, dtype=np.float32)
+        f = clock.mocap_frame(np.asarray(stamp_ns + grid_ns, dtype=np.float64)) - first_frame  # (G,)
+        i = np.floor(f).astype(np.int64)
+        ok = (i >= 0) & (i + 1 < T)
+        if ok.any():
+            ii = i[ok]
+            u = (f[ok] - ii)[:, None, None]
+            p = markers[ii] * (1 - u) + markers[ii + 1] * u  # (g, K, 3)
+            pc = calib.world_to_camera(p.reshape(-1, 3))
+            uv = calib.project(pc)
+            H, W = depth.shape
+            col = np.round(uv[:, 0])
+            row = np.round(uv[:, 1])
+            inside = np.isfinite(col) & (col >= 0) & (col < W) & (row >= 0) & (row < H)
+            d = np.zeros(col.size)
+            d[inside] = depth[row[inside].astype(np.int64), col[inside].astype(np.int64)]
+            rr = np.where(inside & (d > 0), d - pc[:, 2], np.nan)
+            r[ok] = rr.reshape(int(ok.sum()), K)
+        out.append(r)
+    return np.array(out, dtype=np.float32).reshape(-1, G, K)
+
+
+def frame_costs(r: np.ndarray, trunc_mm: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per-frame truncated deviation of each marker's residual from its own median over the trial.
+
+    A marker's residual is constant over time at the right offset (its depth bias — marker radius,
+    surface shape — does not depend on time); a wrong offset adds ``v_z · δ`` and lateral slips.
+    r : (F, G, K). Returns (sum of min(dev², c²) (F, G), count (F, G)).
+    """
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        med = np.nanmedian(r, axis=0)  # (G, K)
+    c2 = trunc_mm * trunc_mm
+    # centre: mean of the samples within c of the median (smoother in δ than the median itself)
+    near = np.abs(r - med[None]) < trunc_mm
+    cnt = near.sum(axis=0)
+    centre = np.where(cnt > 0, np.where(near, r, 0).sum(axis=0) / np.maximum(cnt, 1), med)
+    dev2 = (r - centre[None]) ** 2
+    # a marker counts only if, at some offset, its residual is stable in most frames (it lies on a
+    # surface facing the camera, or behind a stable occluder); markers on the silhouette see
+    # the background at a depth that varies with the motion and carry no timing signal
+    with np.errstate(invalid="ignore"):
+        stable = np.nanmean(np.where(np.isfinite(dev2), dev2 < c2, np.nan), axis=0) if r.shape[0] else np.zeros(r.shape[1:])
+    use = np.nanmax(np.nan_to_num(stable, nan=0.0), axis=0) > 0.5  # (K,)
+    dev2 = np.minimum(dev2[:, :, use], c2)
+    valid = np.isfinite(dev2)
+    return np.where(valid, dev2, 0).sum(axis=2).astype(np.float64), valid.sum(axis=2).astype(np.float64)
+
+
+def _argmin_parabola(grid: np.ndarray, cost: np.ndarray, half_ns: float = 3e6) -> float:
+    """Offset of the cost minimum: vertex of a least-squares parabola through the points within
+    ``half_ns`` of the best grid point (at least three), else the best grid point."""
+    ok = np.isfinite(cost)
+    if not ok.any():
+        return float("nan")
+    j = int(np.argmin(np.where(ok, cost, np.inf)))
+    sel = ok & (np.abs(grid - grid[j]) <= half_ns)
+    if sel.sum() < 3:
+        k = np.argsort(np.abs(grid - grid[j]) + np.where(ok, 0, np.inf))[:3]
+        sel = np.zeros_like(ok)
+        sel[k] = True
+    x = (grid[sel] - grid[j]) / 1e6
+    y = cost[sel]
+    if np.ptp(x) == 0:
+        return float(grid[j])
+    a, b, _ = np.polyfit(x, y, 2)
+    if a > 0:
+        xm = -b / (2 * a)
+        if x.min() <= xm <= x.max():
+            return float(grid[j] + xm * 1e6)
+    return float(grid[j])
+
+
+def refine_offset(markers: np.ndarray, first_frame: int, clock: ClockFit, calib: Calibration, frames,
+                  rng: np.random.Generator, search_s: float = 0.2, coarse_ms: float = 2.0, fine_ms: float = 0.25,
+                  fine_half_ms: float = 8.0, n_boot: int = 200, trunc_mm: float = 30.0) -> Refinement:  # type: ignore[no-untyped-def]
+    """Search the residual offset (see module docstring). ``markers`` must hold measured samples only."""
+    grid = _grid(search_s, coarse_ms, fine_ms, fine_half_ms)
+    S, N = frame_costs(residuals(markers, first_frame, clock, calib, frames, grid), trunc_mm)
+    tot_n = N.sum(axis=0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        cost = S.sum(axis=0) / tot_n
+    fine = np.abs(grid) <= fine_half_ms * 1e6 + 1
+    jbest = int(np.nanargmin(cost)) if np.isfinite(cost).any() else 0
+    if not fine[jbest]:
+        # the coarse minimum lies outside the fine window: refine around it on the coarse grid only
+        best = _argmin_parabola(grid, cost)
+    else:
+        best = _argmin_parabola(grid[fine], cost[fine])
+    boots = []
+    F = S.shape[0]
+    if F >= 5:
+        sel = fine if fine[jbest] else np.ones_like(fine)
+        for _ in range(n_boot):
+            idx = rng.integers(0, F, F)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                cb = S[idx][:, sel].sum(axis=0) / N[idx][:, sel].sum(axis=0)
+            boots.append(_argmin_parabola(grid[sel], cb))
+    sigma = float(np.nanstd(boots)) if boots else float("nan")
+    j0 = int(np.argmin(np.abs(grid)))
+    at_edge = bool(abs(best) >= search_s * 1e9 - coarse_ms * 1e6)
+    # δ* matches Kinect frame k with the MOCAP sample at host time stamp_k + δ*, so the clock's
+    # host time of every MOCAP frame moves by -δ*
+    return Refinement(-best, sigma, F, int(N[:, j0].sum()), float(cost[j0]), float(np.nanmin(cost)), grid, cost, at_edge)

@@ -1,0 +1,114 @@
+"""Clock fit (lower envelope vs first-frame), resampling, subject model — synthetic oracles."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from capture.records import SyncEvent
+from postproc.clock import ClockFit, first_frame_fit, fit_clock
+from postproc.errors import ClockFitError, SyncError
+from postproc.markerset import JOINTS, THESIS26, THESIS28, joint_centres
+from postproc.resample import FLAG_FILLED, FLAG_MEASURED, FLAG_MISSING, interpolate
+from postproc.subject import bone_lengths, depth_suppression
+from postproc_synth import MARKER_R, RADIUS, body_motion
+
+
+def _events(rng: np.random.Generator, n: int = 6000, rate: float = 200.0, drift_ppm: float = 35.0,
+            start_ns: float = 5e9, lat_min_ns: float = 1.2e6, lat_mean_ns: float = 1.5e6,
+            first: int = 1) -> tuple[list[SyncEvent], np.ndarray]:
+    frames = np.arange(first, first + n)
+    true = start_ns + (frames - first) / rate * 1e9 / (1 + drift_ppm * 1e-6)
+    host = true + lat_min_ns + rng.exponential(lat_mean_ns, size=n)
+    ev = [SyncEvent("trigger", int(start_ns - 4e7), -1, -1, "START sent")]
+    ev += [SyncEvent("frame", int(h), int(f), -1, "") for f, h in zip(frames, host)]
+    return ev, true
+
+
+def test_lower_envelope_recovers_drift_and_offset_up_to_min_latency(rng: np.random.Generator) -> None:
+    ev, true = _events(rng)
+    fit = fit_clock(ev, 200.0, 1)
+    assert abs(fit.drift_ppm - 35.0) < 0.5
+    err = fit.host_ns(np.arange(1, 6001)) - true
+    # the link's minimum latency (1.2 ms) is invisible to the events: it stays in the offset
+    assert abs(err.mean() - 1.2e6) < 0.05e6 and np.ptp(err) < 0.05e6
+    ff = first_frame_fit(ev, 200.0, 1)
+    assert ff.drift_ppm == 0.0
+    # first-frame method: one latency sample + drift over the trial (35 ppm * 30 s ≈ 1 ms)
+    assert np.abs(ff.host_ns(np.arange(1, 6001)) - true).max() > 0.8e6
+    d = ClockFit.from_dict(fit.to_dict())
+    assert d == fit
+    f = np.array([1.0, 2500.5, 6000.0])
+    assert np.allclose(fit.mocap_frame(fit.host_ns(f)), f)
+
+
+def test_robust_to_corrupted_events(rng: np.random.Generator) -> None:
+    ev, true = _events(rng)
+    bad = [SyncEvent("frame", e.host_time_ns - int(4e8), e.mocap_frame, -1, "") if i % 97 == 5 else e
+           for i, e in enumerate(ev)]
+    fit = fit_clock(bad, 200.0, 1)
+    assert fit.n_outliers > 0
+    err = fit.host_ns(np.arange(1, 6001)) - true
+    assert abs(err.mean() - 1.2e6) < 0.1e6 and abs(fit.drift_ppm - 35.0) < 1.0
+
+
+def test_no_sync_events_and_absurd_fits() -> None:
+    with pytest.raises(SyncError, match="no MOCAP frame sync events"):
+        fit_clock([SyncEvent("trigger", 5, -1, -1, "START sent")], 200.0, 1, "S1/capture.mcap")
+    rng = np.random.default_rng(2)
+    ev, _ = _events(rng, rate=100.0)  # frames come at 100 Hz, file says 200 Hz: drift -500000 ppm
+    with pytest.raises(ClockFitError, match="ppm"):
+        fit_clock(ev, 200.0, 1, "S1/capture.mcap")
+
+
+def test_interpolate_cubic_exact_and_flags() -> None:
+    T = 50
+    t = np.arange(T, dtype=float)
+    traj = np.stack([t ** 3 * 1e-2, 2 * t ** 2, -t], axis=1)[:, None, :].repeat(2, axis=1)
+    measured = np.ones((T, 2), dtype=bool)
+    traj[20, 1] = np.nan
+    measured[30, 1] = False  # a filled sample
+    f = np.array([0.0, 5.25, 19.5, 29.7, 48.9, 49.5, -0.1])
+    v, fl = interpolate(traj, measured, f)
+    tt = f[1]
+    assert np.allclose(v[1, 0], [tt ** 3 * 1e-2, 2 * tt ** 2, -tt], atol=1e-9)  # cubic exact inside
+    assert fl[2, 1] == FLAG_MISSING and np.isnan(v[2, 1]).all()  # bracket hits the missing sample
+    assert fl[3, 1] == FLAG_FILLED and fl[3, 0] == FLAG_MEASURED
+    assert np.isfinite(v[4, 0]).all()  # near the end: linear
+    assert fl[5, 0] == FLAG_MISSING and fl[6, 0] == FLAG_MISSING  # outside the recording
+
+
+def test_interpolate_matches_slow_path(rng: np.random.Generator) -> None:
+    """Independent path: scipy's cubic Lagrange (BarycentricInterpolator) on the 4 neighbours."""
+    from scipy.interpolate import BarycentricInterpolator
+
+    traj = rng.normal(size=(40, 3, 3)).cumsum(axis=0)
+    f = rng.uniform(1, 37, size=25)
+    v, _ = interpolate(traj, np.ones((40, 3), bool), f)
+    for n, x in enumerate(f):
+        i = int(np.floor(x))
+        bi = BarycentricInterpolator(np.arange(i - 1, i + 3), traj[i - 1:i + 3].reshape(4, -1))
+        assert np.allclose(v[n].ravel(), bi(x), atol=1e-9)
+
+
+def test_joint_centres_neck_and_subject_model(rng: np.random.Generator) -> None:
+    J13, M = body_motion(400, 200.0, rng)
+    J = joint_centres(M, THESIS26.markers, THESIS26)
+    names = [j for j in JOINTS if j != "N"]
+    for i, j in enumerate(names):
+        assert np.allclose(J[:, JOINTS.index(j)], J13[:, i])
+    assert np.allclose(J[:, 1], 0.5 * (J13[:, names.index("RS")] + J13[:, names.index("LS")]))
+    meas = np.ones(M.shape[:2], dtype=bool)
+    sup = depth_suppression(M, meas, THESIS26.markers, THESIS26)
+    for j in names:
+        assert abs(sup[j]["value"] - RADIUS[j]) < 1e-6  # half the pair distance minus the marker radius
+    assert sup["N"]["value"] is not None and "derived" in sup["N"]["note"]
+    bl = bone_lengths(J, np.ones(J.shape[:2], dtype=bool))
+    L = np.linalg.norm(J[:, JOINTS.index("RE")] - J[:, JOINTS.index("RW")], axis=1)
+    assert abs(bl["RE-RW"]["length"] - np.median(L)) < 0.01 and bl["RE-RW"]["n"] == 400
+    # thesis28: neck from STRN / C7
+    M28 = np.concatenate([M, M[:, :2] + 5.0], axis=1)
+    labels = THESIS26.markers + ("STRN", "C7")
+    J28 = joint_centres(M28, labels, THESIS28)
+    assert np.allclose(J28[:, 1], 0.5 * (M28[:, -1] + M28[:, -2]))
+    assert MARKER_R == 7.0
