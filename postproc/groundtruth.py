@@ -122,26 +122,9 @@ def _run(reader, sdir: Path, opt: Options) -> dict:  # type: ignore[no-untyped-d
     if ev_frames.size and (ev_frames.max() > last_file_frame + 2 * d.rate_hz or ev_frames.min() < d.first_frame - 2 * d.rate_hz):
         _warn(warnings, f"{mocap_path}: the link reported MOCAP frames {ev_frames.min()}..{ev_frames.max()}, "
                         f"the file holds {d.first_frame}..{last_file_frame}; is it the file of this trial?")
-    stamps = reader.frame_stamps("depth")
-    if not stamps:
-        raise PostprocError(f"{cap_path}: no depth frame stamps (topic {topics.FRAME_STAMPS}); nothing to align to")
-    k_index = np.array([s.frame_index for s in stamps], dtype=np.int64)
-    k_stamp = np.array([s.stamp_ns for s in stamps], dtype=np.int64)
     timings["clock_s"] = time.perf_counter() - t
 
-    # 3. coverage
-    fidx = fit.mocap_frame(k_stamp) - d.first_frame
-    inside = (fidx >= 0) & (fidx <= T - 1)
-    if not inside.any():
-        raise CoverageError(f"{mocap_path}: the MOCAP recording (frames {d.first_frame}..{last_file_frame}) does not "
-                            f"overlap the Kinect trial in {cap_path} at all; is it the file of this trial?")
-    if not inside.all():
-        out_k = k_index[~inside]
-        _warn(warnings, f"{mocap_path}: MOCAP recording ({d.duration_s:.2f} s) is shorter than the Kinect trial: "
-                        f"{out_k.size} Kinect frames (index {out_k.min()}..{out_k.max()}) lie outside it and get no "
-                        "ground truth (flagged missing)")
-
-    # 4. calibration
+    # 3. calibration
     calib = load_calibration(opt.calibration)
     meta = reader.metadata
     sess_meta = meta.get("session", {}) if isinstance(meta, dict) else {}
@@ -153,30 +136,61 @@ def _run(reader, sdir: Path, opt: Options) -> dict:  # type: ignore[no-untyped-d
         _warn(warnings, f"{opt.calibration}: calibration from {calib.date[:10]}, the session was recorded on "
                         f"{started}; recalibrate if the Kinect or MOCAP cameras moved")
 
-    # 5. refinement
+    # 4. one pass over the depth frames: their stamps, and the refinement on every n-th one
     t = time.perf_counter()
     joint_mk = [d.index(m) for m in ms.markers]
     M_meas = d.positions[:, joint_mk].copy()
     M_meas[~measured[:, joint_mk]] = np.nan
     ref = None
+    seen: list[tuple[int, int]] = []
     if opt.refine:
-        sel = set(k_index[inside][:: max(1, opt.refine_every)].tolist())
+        n_depth = reader.topics.get(topics.DEPTH).count if topics.DEPTH in reader.topics else 0
+        every = max(1, opt.refine_every)
 
         def frames():
             for f in reader.iter_frames(topics.DEPTH):
-                if f.sequence in sel:
+                seen.append((f.sequence, f.stamp_ns))
+                if (len(seen) - 1) % every:
+                    continue
+                fi = fit.mocap_frame(np.array([f.stamp_ns]))[0] - d.first_frame
+                if 0 <= fi <= T - 1:
                     yield f.stamp_ns, f.image
 
-        ref = refine_offset(M_meas, d.first_frame, fit, calib, _progress(frames(), len(sel), "refining clock", opt),
+        ref = refine_offset(M_meas, d.first_frame, fit, calib, _progress(frames(), n_depth // every, "refining clock", opt),
                             np.random.default_rng(opt.seed), search_s=opt.search_s)
-        if ref.at_edge or not np.isfinite(ref.offset_ns):
+        if not seen:
+            raise PostprocError(f"{cap_path}: no depth frames (topic {topics.DEPTH}); nothing to align to")
+        if ref.n_frames == 0 or not np.isfinite(ref.offset_ns):
+            _warn(warnings, f"{cap_path}: no depth frame overlaps the MOCAP recording with usable markers; "
+                            "the clock is left unrefined")
+        elif ref.at_edge:
             _warn(warnings, f"{cap_path}: depth-consistency refinement found no minimum inside ±{opt.search_s:g} s "
                             f"(best {ref.offset_ns / 1e6:.1f} ms); the clock is left unrefined")
         elif ref.n_samples < 100:
             _warn(warnings, f"{cap_path}: only {ref.n_samples} marker samples with depth; refinement not applied")
         else:
             fit = dataclasses.replace(fit, refinement_ns=float(ref.offset_ns), refinement_sigma_ns=float(ref.sigma_ns))
+        k_index = np.array([s[0] for s in seen], dtype=np.int64)
+        k_stamp = np.array([s[1] for s in seen], dtype=np.int64)
+    else:
+        stamps = reader.frame_stamps("depth")
+        if not stamps:
+            raise PostprocError(f"{cap_path}: no depth frame stamps (topic {topics.FRAME_STAMPS}); nothing to align to")
+        k_index = np.array([s.frame_index for s in stamps], dtype=np.int64)
+        k_stamp = np.array([s.stamp_ns for s in stamps], dtype=np.int64)
     timings["refine_s"] = time.perf_counter() - t
+
+    # 5. coverage
+    fidx = fit.mocap_frame(k_stamp) - d.first_frame
+    inside = (fidx >= 0) & (fidx <= T - 1)
+    if not inside.any():
+        raise CoverageError(f"{mocap_path}: the MOCAP recording (frames {d.first_frame}..{last_file_frame}) does not "
+                            f"overlap the Kinect trial in {cap_path} at all; is it the file of this trial?")
+    if not inside.all():
+        out_k = k_index[~inside]
+        _warn(warnings, f"{mocap_path}: MOCAP recording ({d.duration_s:.2f} s) is shorter than the Kinect trial: "
+                        f"{out_k.size} Kinect frames (index {out_k.min()}..{out_k.max()}) lie outside it and get no "
+                        "ground truth (flagged missing)")
 
     # 6. joints at Kinect times, camera frame
     t = time.perf_counter()
@@ -270,13 +284,17 @@ def _progress(it, total: int, what: str, opt: Options):  # type: ignore[no-untyp
 
 
 def _write_markers(w, d, status: np.ndarray, host_ns: np.ndarray) -> None:  # type: ignore[no-untyped-def]
+    from capture import msgs
+
+    C = msgs.typestore().types["kinlab_msgs/msg/MarkerFrame"]
     P = d.positions / 1000.0
     names = list(d.labels)
     for i in range(d.n_frames):
-        w.write(TOPIC_MARKERS, "kinlab_msgs/msg/MarkerFrame",
-                {"mocap_frame": int(d.first_frame + i), "stamp_ns": int(host_ns[i]), "frame_id": "world",
-                 "names": names, "x": P[i, :, 0], "y": P[i, :, 1], "z": P[i, :, 2], "status": status[i]},
-                log_time_ns=int(host_ns[i]), sequence=int(d.first_frame + i))
+        m = C(mocap_frame=int(d.first_frame + i), stamp_ns=int(host_ns[i]), frame_id="world", names=names,
+              x=np.ascontiguousarray(P[i, :, 0]), y=np.ascontiguousarray(P[i, :, 1]),
+              z=np.ascontiguousarray(P[i, :, 2]), status=np.ascontiguousarray(status[i], dtype=np.uint8))
+        w.write(TOPIC_MARKERS, "kinlab_msgs/msg/MarkerFrame", m, log_time_ns=int(host_ns[i]),
+                sequence=int(d.first_frame + i))
 
 
 _COLORS = {0: (0.1, 0.9, 0.2, 1.0), 1: (1.0, 0.7, 0.0, 1.0)}
@@ -284,36 +302,46 @@ _COLORS = {0: (0.1, 0.9, 0.2, 1.0), 1: (1.0, 0.7, 0.0, 1.0)}
 
 def _write_joints(w, Jc_mm: np.ndarray, flags: np.ndarray, k_index: np.ndarray, k_stamp: np.ndarray,  # type: ignore[no-untyped-def]
                   mocap_frame: np.ndarray) -> None:
+    """JointSet (own type) and a visualization_msgs/MarkerArray (joint spheres coloured by flag, bones)."""
+    from dataclasses import replace
+
     from capture import msgs, topics
 
     from postproc.markerset import BONES, JOINTS
 
+    ts = msgs.typestore().types
+    JS = ts["kinlab_msgs/msg/JointSet"]
+    Pt, Col, Hdr, Time = (ts["geometry_msgs/msg/Point"], ts["std_msgs/msg/ColorRGBA"], ts["std_msgs/msg/Header"],
+                          ts["builtin_interfaces/msg/Time"])
+    MA = ts["visualization_msgs/msg/MarkerArray"]
+    sphere = msgs.build("visualization_msgs/msg/Marker", {
+        "ns": "joints", "id": 0, "type": 7, "action": 0, "pose": {"orientation": {"w": 1.0}},
+        "scale": {"x": 0.04, "y": 0.04, "z": 0.04}, "color": {"r": 0.1, "g": 0.9, "b": 0.2, "a": 1.0}})
+    lines_t = msgs.build("visualization_msgs/msg/Marker", {
+        "ns": "bones", "id": 1, "type": 5, "action": 0, "pose": {"orientation": {"w": 1.0}},
+        "scale": {"x": 0.01}, "color": {"r": 0.9, "g": 0.9, "b": 0.9, "a": 1.0}})
+    cols = {k: Col(r=v[0], g=v[1], b=v[2], a=v[3]) for k, v in _COLORS.items()}
     J = {n: i for i, n in enumerate(JOINTS)}
     Jm = Jc_mm / 1000.0
     names = list(JOINTS)
     for f in range(Jm.shape[0]):
         st = int(k_stamp[f])
-        w.write(TOPIC_JOINTS, "kinlab_msgs/msg/JointSet",
-                {"stamp_ns": st, "kinect_frame": int(k_index[f]), "mocap_frame": float(mocap_frame[f]),
-                 "frame_id": topics.COLOR_FRAME, "names": names, "x": Jm[f, :, 0], "y": Jm[f, :, 1],
-                 "z": Jm[f, :, 2], "flags": flags[f]}, log_time_ns=st, sequence=int(k_index[f]))
+        js = JS(stamp_ns=st, kinect_frame=int(k_index[f]), mocap_frame=float(mocap_frame[f]),
+                frame_id=topics.COLOR_FRAME, names=names, x=np.ascontiguousarray(Jm[f, :, 0]),
+                y=np.ascontiguousarray(Jm[f, :, 1]), z=np.ascontiguousarray(Jm[f, :, 2]),
+                flags=np.ascontiguousarray(flags[f], dtype=np.uint8))
+        w.write(TOPIC_JOINTS, "kinlab_msgs/msg/JointSet", js, log_time_ns=st, sequence=int(k_index[f]))
+        hdr = Hdr(stamp=Time(sec=st // 1_000_000_000, nanosec=st % 1_000_000_000), frame_id=topics.COLOR_FRAME)
         ok = [j for j in range(len(JOINTS)) if flags[f, j] != 2]
-        hdr = {"stamp": msgs.time_msg(st), "frame_id": topics.COLOR_FRAME}
-        pts = [{"x": float(Jm[f, j, 0]), "y": float(Jm[f, j, 1]), "z": float(Jm[f, j, 2])} for j in ok]
-        cols = [dict(zip("rgba", _COLORS[int(flags[f, j])])) for j in ok]
+        pts = [Pt(x=float(Jm[f, j, 0]), y=float(Jm[f, j, 1]), z=float(Jm[f, j, 2])) for j in ok]
+        pc = [cols[int(flags[f, j])] for j in ok]
         lines = []
         P = 0.5 * (Jm[f, J["RH"]] + Jm[f, J["LH"]])
         for a, b in BONES:
             pa = P if a == "P" else Jm[f, J[a]]
             pb = Jm[f, J[b]]
             if np.isfinite(pa).all() and np.isfinite(pb).all():
-                lines += [{"x": float(pa[0]), "y": float(pa[1]), "z": float(pa[2])},
-                          {"x": float(pb[0]), "y": float(pb[1]), "z": float(pb[2])}]
-        arr = {"markers": [
-            {"header": hdr, "ns": "joints", "id": 0, "type": 7, "action": 0, "pose": {"orientation": {"w": 1.0}},
-             "scale": {"x": 0.04, "y": 0.04, "z": 0.04}, "color": {"r": 0.1, "g": 0.9, "b": 0.2, "a": 1.0},
-             "points": pts, "colors": cols},
-            {"header": hdr, "ns": "bones", "id": 1, "type": 5, "action": 0, "pose": {"orientation": {"w": 1.0}},
-             "scale": {"x": 0.01}, "color": {"r": 0.9, "g": 0.9, "b": 0.9, "a": 1.0}, "points": lines},
-        ]}
+                lines += [Pt(x=float(pa[0]), y=float(pa[1]), z=float(pa[2])),
+                          Pt(x=float(pb[0]), y=float(pb[1]), z=float(pb[2]))]
+        arr = MA(markers=[replace(sphere, header=hdr, points=pts, colors=pc), replace(lines_t, header=hdr, points=lines)])
         w.write(TOPIC_VIZ, "visualization_msgs/msg/MarkerArray", arr, log_time_ns=st, sequence=int(k_index[f]))

@@ -1,0 +1,65 @@
+"""Post-processing speed on a 90 s trial (200 Hz MOCAP = 18000 frames, 2700 Kinect depth frames).
+
+Target (issue 5): ``kinlab postproc`` in < 10 s on this machine. The trial is the virtual lab's
+when given (``--session DIR`` with capture.mcap, mocap.*, calibration.yaml), else a synthetic
+one from tests/postproc/postproc_synth.py (spheres in front of a wall; generation not timed).
+Prints the median of ``--runs`` runs and the per-stage split of the last.
+
+    .venv/bin/python bench/postproc_speed.py [--runs 3] [--session DIR]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--runs", type=int, default=3)
+    ap.add_argument("--session", type=Path, default=None)
+    ap.add_argument("--duration", type=float, default=90.0)
+    a = ap.parse_args()
+    from postproc.groundtruth import Options, run
+
+    tmp = Path(tempfile.mkdtemp(prefix="kinlab_speed_"))
+    try:
+        if a.session is None:
+            sys.path.insert(0, str(REPO / "tests" / "postproc"))
+            from postproc_synth import make_session
+
+            sess = tmp / "S1_M01_T1"
+            t = time.perf_counter()
+            make_session(sess, np.random.default_rng(0), duration_s=a.duration, mocap_extra_s=1.0)
+            print(f"synthetic {a.duration:g} s trial generated in {time.perf_counter() - t:.1f} s (not timed)")
+            calib = sess / "calibration.yaml"
+        else:
+            sess = a.session
+            calib = sess / "calibration.yaml"
+        times = []
+        rep = {}
+        for i in range(a.runs):
+            t = time.perf_counter()
+            rep = run(sess, Options(calibration=calib, force=True, progress=False))
+            times.append(time.perf_counter() - t)
+        print(f"machine: {os.cpu_count()} cores, load {os.getloadavg()[0]:.2f} (uptime load, shared)")
+        print(f"MOCAP {rep['mocap']['frames']} frames @ {rep['mocap']['rate_hz']:g} Hz, Kinect {rep['kinect']['frames']} frames")
+        print(f"kinlab postproc: median {statistics.median(times):.2f} s over {a.runs} runs "
+              f"(all: {', '.join(f'{x:.2f}' for x in times)}); target < 10 s")
+        print("stages (last run):", rep["timings"])
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    main()
