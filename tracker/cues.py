@@ -1,0 +1,114 @@
+"""Particle weighting cues (thesis §6.3, §4.3.4): explicit distance, depth, implicit distance.
+
+Each cue returns a distance per particle (N,); :func:`rescale` maps a cue's distances over
+the particle set linearly onto [0, 1] (§4.3.4 "we rescale all the distances into unit scale
+ranging from 0 to 1 linearly"), and :func:`log_weight` combines them as
+``log w = −ln(A) · Σ_c α_c d_c`` — the log of ``Π_c (A^(−d_c))^(α_c)`` (Eq. 4.15, Eq. 4.18).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from tracker import skeleton as sk
+
+
+@dataclass(frozen=True)
+class Observation:
+    """What the cues compare particles with, for one frame.
+
+    depth : (H, W) float32 metres of the body foreground, 0 off the body.
+    m1 : (Hg, Wg) float32 grid m1 map (−1 off the body), ``step`` pixels apart.
+    endpoints : (5, 3) identified endpoint positions (ENDPOINTS order), NaN where not found.
+    K : (3, 3) pinhole intrinsics.
+    """
+
+    depth: np.ndarray = field(repr=False)
+    m1: np.ndarray = field(repr=False)
+    step: int
+    endpoints: np.ndarray
+    K: np.ndarray
+
+
+def _pixels(pts: np.ndarray, obs: Observation) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Integer pixels of points (N, S, 3) and an in-image mask."""
+    K = obs.K
+    z = np.maximum(pts[..., 2], 1e-3)
+    u = np.rint(K[0, 0] * pts[..., 0] / z + K[0, 2]).astype(np.int64)
+    v = np.rint(K[1, 1] * pts[..., 1] / z + K[1, 2]).astype(np.int64)
+    H, W = obs.depth.shape
+    inside = (u >= 0) & (v >= 0) & (u < W) & (v < H) & (pts[..., 2] > 0)
+    return np.clip(u, 0, W - 1), np.clip(v, 0, H - 1), inside
+
+
+def _per_bone_mean(d: np.ndarray, bone: np.ndarray) -> np.ndarray:
+    """Mean of the per-sample distances d (N, S) over each bone, then over the bones (Eq. 4.16 / n bones)."""
+    ub, inv = np.unique(bone, return_inverse=True)
+    counts = np.bincount(inv).astype(float)
+    sums = np.zeros((d.shape[0], ub.size))
+    for k in range(ub.size):  # a handful of bones per partition
+        sums[:, k] = d[:, inv == k].sum(axis=1)
+    return (sums / counts).mean(axis=1)
+
+
+def depth_cue(pts: np.ndarray, samples: sk.BoneSamples, obs: Observation, cap: float = 0.3) -> np.ndarray:
+    """Depth cue (§6.3, Eq. 4.16): points along the bones vs observed depth. (N,) metres.
+
+    pts : (N, S, 3) sample points (joint-centre line). The surface a sample should see lies
+    ``samples.suppression`` in front of it (per-joint depth suppression). A sample that
+    falls off the body foreground gets the penalty ``cap`` (§4.3.4 penalty), and so does a
+    depth difference beyond it.
+    """
+    u, v, inside = _pixels(pts, obs)
+    D = obs.depth[v, u]
+    on = inside & (D > 0)
+    diff = np.abs(D - (pts[..., 2] - samples.suppression[None, :]))
+    d = np.where(on, np.minimum(diff, cap), cap)
+    return _per_bone_mean(d, samples.bone)
+
+
+def implicit_cue(pts: np.ndarray, samples: sk.BoneSamples, low: np.ndarray, obs: Observation) -> np.ndarray:
+    """Implicit distance cue (§6.3): the torso prefers low m1, the limbs high. (N,) in [0, 1].
+
+    low : (S,) bool, True for samples on torso bones. Off the body a sample scores 1.
+    """
+    u, v, inside = _pixels(pts, obs)
+    gi = np.minimum(np.rint(v / obs.step).astype(np.int64), obs.m1.shape[0] - 1)
+    gj = np.minimum(np.rint(u / obs.step).astype(np.int64), obs.m1.shape[1] - 1)
+    m = obs.m1[gi, gj]
+    on = inside & (m >= 0)
+    d = np.where(low[None, :], m, 1.0 - m)
+    d = np.where(on, d, 1.0)
+    return _per_bone_mean(d, samples.bone)
+
+
+def explicit_cue(P: np.ndarray, which: tuple[int, ...], obs: Observation, suppression: np.ndarray) -> np.ndarray | None:
+    """Explicit distance cue (§6.3): Σ ‖predicted − detected‖ over the detected endpoints in ``which``.
+
+    P : (N, 19, 3) model points. which : indices into ENDPOINTS. suppression : (19,) metres;
+    the detector sees the surface, so the prediction is moved toward the camera by it.
+    Returns (N,) metres, or None when none of ``which`` was detected (the cue is then absent).
+    """
+    rows = [k for k in which if np.all(np.isfinite(obs.endpoints[k]))]
+    if not rows:
+        return None
+    idx = sk.ENDPOINT_INDEX[rows]
+    pred = P[:, idx].copy()
+    pred[..., 2] -= suppression[idx][None, :]
+    return np.linalg.norm(pred - obs.endpoints[rows][None], axis=2).sum(axis=1)
+
+
+def rescale(d: np.ndarray) -> np.ndarray:
+    """Linear rescaling of one cue's distances over the particle set onto [0, 1] (§4.3.4)."""
+    lo, hi = float(d.min()), float(d.max())
+    if hi - lo < 1e-12:
+        return np.zeros_like(d)
+    return (d - lo) / (hi - lo)
+
+
+def log_weight(dists: list[tuple[float, np.ndarray]], A: float) -> np.ndarray:
+    """``log w = −ln A · Σ α_c d_c`` over (α_c, rescaled d_c) (Eq. 4.15, Eq. 4.18). (N,)."""
+    total = sum(a * d for a, d in dists)
+    return -np.log(A) * total

@@ -1,0 +1,254 @@
+"""Partitioned particle filter (thesis §3.3.4 Figure 3.4, §4.3.3, §6.3, Table 6.1).
+
+One time step (:meth:`ParticleFilter.step`): for each of the 9 partitions in order
+(:data:`PARTITIONS`), resample to the partition's particle count from the previous weights
+(systematic), apply the partition's dynamics (zero-order Gaussian, or first-order with the
+estimate's velocity), optionally replace a share of the particles by IK proposals, weight the
+particles with the partition's cues; after the last partition every particle is weighted
+once more with all cues on the whole body (final weighting); the estimate is the weighted
+mean. The particle set carried to the next frame is the final resample.
+
+Cues per partition (§6.3): the explicit distance cue uses the head for the torso, the hand
+for a forearm, the foot for a calf, none for upper arms and thighs, all detected endpoints
+for the final weighting; the depth and implicit cues use the bones of the partition (all
+bones in the final weighting).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from tracker import cues
+from tracker import ik
+from tracker import resample as rs
+from tracker import skeleton as sk
+from tracker.errors import TrackerError
+
+_B = {n: i for i, n in enumerate(sk.BONE_NAMES)}
+_E = {n: i for i, n in enumerate(sk.ENDPOINTS)}
+_TORSO_BONES = ("P-RH", "P-LH", "P-N", "N-RS", "N-LS")
+
+
+@dataclass(frozen=True)
+class Partition:
+    """One partition of Table 6.1: its DOFs, the bones its cues look at, its endpoints."""
+
+    name: str
+    dofs: tuple[int, ...]
+    bones: tuple[int, ...]
+    endpoints: tuple[int, ...]
+    limb: str | None = None  # IK limb whose root angles (and bend) this partition holds
+
+
+def _p(name, dofs, bones, eps=(), limb=None):
+    return Partition(name, tuple(sk.DOF[d] for d in dofs), tuple(_B[b] for b in bones),
+                     tuple(_E[e] for e in eps), limb)
+
+
+#: Table 6.1: 25 DOF in 9 partitions.
+PARTITIONS = (
+    _p("torso", ("tx", "ty", "tz", "root_rx", "root_ry", "root_rz", "back_z", "head_x", "head_z"),
+       ("P-RH", "P-LH", "P-N", "N-H", "N-RS", "N-LS"), ("H",)),
+    _p("r_upper_arm", ("rsho_x", "rsho_y", "rsho_z"), ("RS-RE",), (), "rarm"),
+    _p("l_upper_arm", ("lsho_x", "lsho_y", "lsho_z"), ("LS-LE",), (), "larm"),
+    _p("r_forearm", ("relb_x",), ("RE-RW", "RW-RHd"), ("RHd",)),
+    _p("l_forearm", ("lelb_x",), ("LE-LW", "LW-LHd"), ("LHd",)),
+    _p("r_thigh", ("rhip_x", "rhip_y", "rhip_z"), ("RH-RK",), (), "rleg"),
+    _p("l_thigh", ("lhip_x", "lhip_y", "lhip_z"), ("LH-LK",), (), "lleg"),
+    _p("r_calf", ("rknee_x",), ("RK-RA", "RA-RFt"), ("RFt",)),
+    _p("l_calf", ("lknee_x",), ("LK-LA", "LA-LFt"), ("LFt",)),
+)
+_LIMB_END = {"rarm": _E["RHd"], "larm": _E["LHd"], "rleg": _E["RFt"], "lleg": _E["LFt"]}
+
+
+def default_sigma() -> np.ndarray:
+    """Zero-order dynamics: standard deviation per DOF (28,) — metres, radians per frame."""
+    s = np.zeros(sk.D)
+    s[0:3] = 0.02
+    s[3:6] = 0.04
+    s[6:9] = 0.05
+    s[9:12] = 0.08
+    s[[12, 13, 14, 16, 17, 18]] = 0.12
+    s[[15, 19]] = 0.15
+    s[[20, 21, 22, 24, 25, 26]] = 0.08
+    s[[23, 27]] = 0.12
+    return s
+
+
+@dataclass(frozen=True)
+class PFConfig:
+    """Parameters of the partitioned particle filter.
+
+    particles : (9,) particle count per partition (:data:`PARTITIONS` order).
+    sigma : (28,) dynamics standard deviation per DOF; DOFs outside every partition stay fixed.
+    A : survival constant of ``w = A^(−d)`` (Eq. 4.15; the thesis uses 100).
+    alpha_* : cue exponents of Eq. 4.18, in [0, 1].
+    velocity : first-order dynamics (add the estimate's last velocity, damped by ``velocity_damp``).
+    ik_share : share of each limb partition's particles drawn around the limb IK solution for
+        a detected hand/foot (0 disables, §7.2).
+    reinit_after : re-initialise after this many consecutive collapsed frames (0: never);
+        a frame has collapsed when fewer than ``collapse_on_body`` of the estimate's torso
+        samples fall on the body foreground.
+    """
+
+    particles: tuple[int, ...] = (400, 150, 150, 60, 60, 150, 150, 60, 60)
+    sigma: tuple[float, ...] = tuple(default_sigma())
+    A: float = 100.0
+    alpha_explicit: float = 1.0
+    alpha_depth: float = 1.0
+    alpha_implicit: float = 0.5
+    depth_cap: float = 0.3
+    sample_step: float = 0.06
+    velocity: bool = False
+    velocity_damp: float = 0.7
+    ik_share: float = 0.3
+    ik_swivel_sigma: float = 0.3
+    ik_sigma: float = 0.05
+    reinit_after: int = 5
+    collapse_on_body: float = 0.5
+
+    def __post_init__(self) -> None:
+        if len(self.particles) != len(PARTITIONS) or min(self.particles) < 1:
+            raise TrackerError(f"--particles needs {len(PARTITIONS)} positive counts "
+                               f"({', '.join(p.name for p in PARTITIONS)}), got {self.particles}")
+        if len(self.sigma) != sk.D:
+            raise TrackerError(f"sigma needs {sk.D} values")
+        if not (0.0 <= self.ik_share <= 1.0):
+            raise TrackerError(f"ik_share must be within [0, 1], got {self.ik_share}")
+        if self.A <= 1.0:
+            raise TrackerError(f"A must be > 1, got {self.A}")
+
+    def thesis(self) -> "PFConfig":
+        """The thesis configuration: zero-order dynamics, no IK proposals, no re-initialisation."""
+        return replace(self, velocity=False, ik_share=0.0, reinit_after=0)
+
+
+@dataclass(frozen=True)
+class StepResult:
+    """Output of one filter step.
+
+    state : (28,) estimate (weighted mean). joints : (19, 3) its model points, metres.
+    ess : effective sample size of the final weights. on_body : share of the estimate's
+    torso samples on the body foreground. collapsed : on_body below the threshold.
+    """
+
+    state: np.ndarray
+    joints: np.ndarray
+    ess: float
+    on_body: float
+    collapsed: bool
+
+
+@dataclass
+class ParticleFilter:
+    """The tracker's filter state; ``rng`` injected."""
+
+    dims: sk.BodyDims
+    cfg: PFConfig
+    rng: np.random.Generator
+    X: np.ndarray = field(init=False, repr=False)
+    estimate: np.ndarray = field(init=False, repr=False)
+    velocity: np.ndarray = field(init=False, repr=False)
+    collapsed_run: int = 0
+
+    def __post_init__(self) -> None:
+        self._sig = np.asarray(self.cfg.sigma, float)
+        step = self.cfg.sample_step
+        self._samples = [sk.bone_samples(self.dims, p.bones, step) for p in PARTITIONS]
+        self._all = sk.bone_samples(self.dims, tuple(range(sk.NB)), step)
+        torso = tuple(_B[b] for b in _TORSO_BONES)
+        self._low = [np.isin(s.bone, torso) for s in self._samples]
+        self._all_low = np.isin(self._all.bone, torso)
+        self._torso_s = sk.bone_samples(self.dims, torso, step)
+        self._sup = np.asarray(self.dims.suppression)
+        self.X = np.zeros((0, sk.D))
+        self.estimate = np.full(sk.D, np.nan)
+        self.velocity = np.zeros(sk.D)
+
+    @property
+    def initialised(self) -> bool:
+        return self.X.shape[0] > 0
+
+    def initialise(self, x0: np.ndarray, spread: float = 0.0) -> None:
+        """Start from state x0 (28,); ``spread`` scales a Gaussian around it by ``sigma``."""
+        N = self.cfg.particles[0]
+        X = np.repeat(np.asarray(x0, float)[None], N, axis=0)
+        if spread > 0:
+            X += self.rng.normal(0.0, 1.0, X.shape) * self._sig * spread
+            X = sk.reflect(X)
+        self.X = X
+        self.estimate = np.asarray(x0, float).copy()
+        self.velocity = np.zeros(sk.D)
+        self.collapsed_run = 0
+
+    def _weigh(self, X, samples, low, endpoints, obs) -> np.ndarray:
+        P = sk.forward_kinematics(X, self.dims)
+        pts = sk.sample_points(P, samples)
+        terms = []
+        if self.cfg.alpha_depth > 0:
+            terms.append((self.cfg.alpha_depth, cues.rescale(cues.depth_cue(pts, samples, obs, self.cfg.depth_cap))))
+        if self.cfg.alpha_implicit > 0:
+            terms.append((self.cfg.alpha_implicit, cues.rescale(cues.implicit_cue(pts, samples, low, obs))))
+        if self.cfg.alpha_explicit > 0 and endpoints:
+            d = cues.explicit_cue(P, endpoints, obs, self._sup)
+            if d is not None:
+                terms.append((self.cfg.alpha_explicit, cues.rescale(d)))
+        return cues.log_weight(terms, self.cfg.A) if terms else np.zeros(len(X))
+
+    def step(self, obs: cues.Observation) -> StepResult:
+        """Advance one frame with observation ``obs``; see the module docstring."""
+        if not self.initialised:
+            raise TrackerError("particle filter used before initialisation")
+        cfg, rng = self.cfg, self.rng
+        X = self.X
+        W = np.full(len(X), 1.0 / len(X))
+        drift = self.velocity * cfg.velocity_damp if cfg.velocity else None
+        for k, part in enumerate(PARTITIONS):
+            idx = np.array(part.dofs)
+            X = X[rs.systematic(W, cfg.particles[k], rng)]
+            if drift is not None:
+                X[:, idx] += drift[idx]
+            X[:, idx] += rng.normal(0.0, 1.0, (len(X), idx.size)) * self._sig[idx]
+            X[:, idx] = sk.reflect(X[:, idx], sk.LIMITS, idx)
+            if part.limb is not None and cfg.ik_share > 0:
+                X = self._ik_proposals(X, part, obs)
+            lw = self._weigh(X, self._samples[k], self._low[k], part.endpoints, obs)
+            W = rs.normalise_log(lw)
+        lw = self._weigh(X, self._all, self._all_low, tuple(range(5)), obs)
+        W = rs.normalise_log(lw)
+        est = W @ X
+        est = sk.reflect(est[None])[0]
+        self.X = X[rs.systematic(W, cfg.particles[0], rng)]
+        self.velocity = est - self.estimate if np.all(np.isfinite(self.estimate)) else np.zeros(sk.D)
+        self.estimate = est
+        P = sk.forward_kinematics(est[None], self.dims)
+        on = self._on_body(P, obs)
+        collapsed = on < cfg.collapse_on_body
+        self.collapsed_run = self.collapsed_run + 1 if collapsed else 0
+        return StepResult(est, P[0], rs.ess(W), on, collapsed)
+
+    def _on_body(self, P: np.ndarray, obs: cues.Observation) -> float:
+        pts = sk.sample_points(P, self._torso_s)
+        u, v, inside = cues._pixels(pts, obs)
+        return float(np.mean(inside & (obs.depth[v, u] > 0)))
+
+    def _ik_proposals(self, X: np.ndarray, part: Partition, obs: cues.Observation) -> np.ndarray:
+        """Replace a share of the particles by the limb IK solution for a detected end (§7.2)."""
+        det = obs.endpoints[_LIMB_END[part.limb]]
+        if not np.all(np.isfinite(det)):
+            return X
+        n = int(round(self.cfg.ik_share * len(X)))
+        if n == 0:
+            return X
+        pick = self.rng.choice(len(X), size=n, replace=False)
+        target = ik.end_target(part.limb, det, X[pick], self.dims)
+        Y = ik.limb_ik(X[pick], part.limb, target, self.dims, self.rng, self.cfg.ik_swivel_sigma)
+        a = ik.LIMBS[part.limb]
+        idx = np.r_[a[3]:a[3] + 3, a[4]]
+        Y[:, idx] += self.rng.normal(0.0, self.cfg.ik_sigma, (n, idx.size))
+        Y[:, idx] = sk.reflect(Y[:, idx], sk.LIMITS, idx)
+        X = X.copy()
+        X[pick] = Y
+        return X
