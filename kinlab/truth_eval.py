@@ -1,0 +1,66 @@
+"""Scoring stage outputs against the virtual lab's hidden truth — for the demo and benchmarks only.
+
+No stage imports this module: stages never see ``truth/`` (ARCHITECTURE.md).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+
+def calibration_errors(calibration_yaml: Path, truth_json: Path) -> dict[str, float]:
+    """Rotation (deg) and translation (mm) error of T_world_camera, and intrinsics errors (px)."""
+    from calibration.calibfile import load_calibration
+
+    cal = load_calibration(calibration_yaml)
+    t = json.loads(Path(truth_json).read_text())
+    T = np.asarray(t.get("T_world_camera", t.get("T_world_camera_mm")), float)
+    dR = cal.R_world_camera.T @ T[:3, :3]
+    ang = float(np.degrees(np.arccos(np.clip((np.trace(dR) - 1) / 2, -1, 1))))
+    dt = float(np.linalg.norm(cal.t_world_camera_mm - T[:3, 3]))
+    K = np.asarray(cal.camera.K, float)
+    ti = t["intrinsics"]
+    return {"rotation_deg": ang, "translation_mm": dt, "fx_px": float(K[0, 0] - ti["fx"]),
+            "fy_px": float(K[1, 1] - ti["fy"]), "cx_px": float(K[0, 2] - ti["cx"]), "cy_px": float(K[1, 2] - ti["cy"]),
+            "marker_rms_mm": float(cal.marker_rms_mm)}
+
+
+def groundtruth_errors(session: Path) -> dict[str, float]:
+    """RMS (mm) of postproc's joints at Kinect times against the true joints, where postproc says 'measured'."""
+    from capture.session import SessionReader
+
+    truth = np.load(Path(session) / "truth" / "kinect_joints.npz")
+    true_by_frame = {int(f): j for f, j in zip(truth["frame_index"], truth["joints_camera_mm"])}
+    err = []
+    n = 0
+    with SessionReader(session, "groundtruth.mcap") as r:
+        for m in r.iter_messages(["/groundtruth/joints"]):
+            g = m.msg
+            tj = true_by_frame.get(int(g.kinect_frame))
+            if tj is None:
+                continue
+            est = np.stack([g.x, g.y, g.z], axis=-1) * 1000.0
+            ok = (np.asarray(g.flags) == 0) & np.isfinite(est).all(1) & np.isfinite(tj).all(1)
+            n += 1
+            if ok.any():
+                err.append(np.linalg.norm(est[ok] - tj[ok], axis=1))
+    e = np.concatenate(err) if err else np.array([np.nan])
+    return {"frames": n, "joint_rms_mm": float(np.sqrt(np.nanmean(e**2))), "joint_max_mm": float(np.nanmax(e))}
+
+
+def clock_errors(session: Path, quality_json: Path) -> dict[str, float]:
+    """Clock fit (postproc report) vs the true MOCAP clock."""
+    t = json.loads((Path(session) / "truth" / "truth.json").read_text())["mocap_clock"]
+    q = json.loads(Path(quality_json).read_text())
+    clk = q.get("clock", {})
+    out: dict[str, float] = {}
+    t_first = t["first_frame_host_ns"]
+    for key in ("first_frame_host_ns", "first_frame_host_ns_refined", "first_frame_host_ns_firstframe"):
+        if key in clk:
+            out[key.replace("first_frame_host_ns", "offset_error_ms") or "offset_error_ms"] = (clk[key] - t_first) / 1e6
+    if "drift_ppm" in clk:
+        out["drift_error_ppm"] = float(clk["drift_ppm"] - t["drift_ppm"])
+    return out
