@@ -32,6 +32,7 @@ from postproc.errors import MocapFileError, UnitsError
 from postproc.markers import MarkerData, infer_up_axis, unit_factor
 
 _INTEL, _DEC, _MIPS = 84, 85, 86
+_NAME_CHARS = frozenset(b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789_ ")
 
 
 def _dec_to_ieee(raw: bytes | np.ndarray) -> np.ndarray:
@@ -83,11 +84,20 @@ class _Params:
                 break
             if off + 2 + nchar + 2 > end:
                 raise self._err(f"parameter entry at byte {off} runs past the parameter section")
-            name = self.b[off + 2:off + 2 + nchar].decode("ascii", "replace").strip().upper()
+            rawname = self.b[off + 2:off + 2 + nchar]
+            if not all(ch in _NAME_CHARS for ch in rawname):
+                raise self._err(f"entry at byte {off} has an invalid name {rawname[:20]!r} "
+                                "(group and parameter names are letters, digits and '_')")
+            name = rawname.decode("ascii").strip().upper()
             p = off + 2 + nchar
             nxt = self._i16(p)
             body = p + 2
             if gid < 0:
+                if body >= end:
+                    raise self._err(f"group '{name}' runs past the parameter section")
+                dlen = self.b[body]
+                if nxt > 0 and body + 1 + dlen > p + nxt:
+                    raise self._err(f"group '{name}': its description ({dlen} bytes) overruns the next entry")
                 self.groups[-gid] = name
             else:
                 if body + 2 > end:
@@ -101,6 +111,11 @@ class _Params:
                 dstart = body + 2 + ndim
                 if dstart + size > end:
                     raise self._err(f"parameter '{name}' (dims {dims}) runs past the parameter section")
+                if dstart + size >= end:
+                    raise self._err(f"parameter '{name}' runs past the parameter section")
+                dlen = self.b[dstart + size]
+                if nxt > 0 and dstart + size + 1 + dlen > p + nxt:
+                    raise self._err(f"parameter '{name}': its data and description overrun the next entry")
                 raw_params.append((gid, name, typ, dims, self.b[dstart:dstart + size]))
             if nxt == 0:
                 break

@@ -39,6 +39,12 @@ class FillParams:
     context: int = 8
     donor_max_spread_mm: float = 8.0
     n_rigid_donors: int = 4
+    #: a rigid donor cluster must predict the marker across the gap (before -> after + after -> before)
+    #: within this sum, else rigid fill declines (2 x the donor tolerance)
+    rigid_max_cross_mm: float = 16.0
+    #: without a local check, spline rather than pattern up to this gap (bench/gapfill.py: on the three
+    #: real files the spline beats pattern fill up to ~0.3 s, pattern wins beyond)
+    spline_medium_s: float = 0.3
 
 
 def fill_spline(P: np.ndarray, k: int, a: int, b: int, context: int = 8) -> np.ndarray | None:
@@ -118,7 +124,8 @@ def _rigid_predict(P: np.ndarray, k: int, ref: int, donors_: list[int], frames: 
 
 
 def fill_rigid(P: np.ndarray, k: int, a: int, b: int, cand: list[int], n_donors: int = 4,
-               spread: np.ndarray | None = None, tol: float = 8.0) -> np.ndarray | None:
+               spread: np.ndarray | None = None, tol: float = 8.0, local_spline: bool = False,
+               context: int = 8, max_cross_err_mm: float = np.inf) -> np.ndarray | None:
     """Rigid-body estimate of marker ``k`` on [a, b) from donor markers ``cand`` (best first).
 
     Donor sets are clusters of mutually near-rigid markers (pairwise ``spread`` <= ``tol`` mm);
@@ -147,13 +154,45 @@ def fill_rigid(P: np.ndarray, k: int, a: int, b: int, cand: list[int], n_donors:
             best, best_err = ds, err
         if len(refs) == 1:
             break
-    if best is None:
+    if best is None or best_err > max_cross_err_mm:
         return None
     frames = np.arange(a, b)
+    if local_spline and len(refs) == 2:
+        est = _rigid_local_spline(P, k, a, b, best, refs[0], context)
+        if est is not None:
+            return est
     ests = [_rigid_predict(P, k, r, best, frames) for r in refs]
     if any(e is None for e in ests):
         return None
     return _blend(ests, refs, a, b)  # type: ignore[arg-type]
+
+
+def _rigid_local_spline(P: np.ndarray, k: int, a: int, b: int, ds: list[int], ref: int, context: int) -> np.ndarray | None:
+    """Marker ``k`` in the donors' frame, spline-interpolated across the gap, carried by the donors.
+
+    The marker's coordinates relative to the segment (donor cluster ``ds``) are measured on up to
+    ``context`` frames each side of the gap (where marker and donors are present), a cubic spline
+    through them bridges the gap (soft-tissue drift), and the donors' motion maps it back.
+    Off by default: on the real files of bench/gapfill.py it was worse than the linear blend for
+    gaps >= 0.3 s (the spline of the local coordinates overshoots).
+    """
+    T = P.shape[0]
+    v = np.isfinite(P[:, :, 0])
+    ok = v[:, k] & v[:, ds].all(axis=1)
+    left = np.flatnonzero(ok[max(0, a - 4 * context):a])[-context:] + max(0, a - 4 * context)
+    right = np.flatnonzero(ok[b:min(T, b + 4 * context)])[:context] + b
+    if left.size < 2 or right.size < 2:
+        return None
+    ctx = np.concatenate([left, right])
+    src = P[ref, ds]
+    sv = np.linalg.svd(src - src.mean(axis=0), compute_uv=False)
+    if sv[1] < 5.0:
+        return None
+    Rc, tc = _kabsch(src, P[ctx][:, ds])
+    loc = np.einsum("nji,nj->ni", Rc, P[ctx, k] - tc)  # R^T (m - t)
+    lg = CubicSpline(ctx.astype(float), loc, axis=0, bc_type="natural")(np.arange(a, b, dtype=float))
+    Rg, tg = _kabsch(src, P[a:b][:, ds])
+    return np.einsum("nij,nj->ni", Rg, lg) + tg
 
 
 def fill_pattern(P: np.ndarray, k: int, a: int, b: int, cand: list[int], max_tries: int = 6) -> np.ndarray | None:
@@ -182,8 +221,9 @@ METHODS = {"spline": Status.SPLINE, "rigid": Status.RIGID, "pattern": Status.PAT
 
 
 def fill_one(P: np.ndarray, k: int, a: int, b: int, method: str, stats: DistanceStats | None,
-             params: FillParams = FillParams()) -> np.ndarray | None:
-    """Fill gap [a, b) of marker ``k`` by ``method`` ('spline' | 'rigid' | 'pattern'); None if impossible."""
+             params: FillParams = FillParams(), rate_hz: float = 100.0) -> np.ndarray | None:
+    """Fill gap [a, b) of marker ``k`` by ``method`` ('spline' | 'rigid' | 'pattern' | 'auto' = the
+    cleaning policy, which needs ``rate_hz``); None if impossible."""
     if method == "spline":
         if a == 0 or b >= P.shape[0]:
             return None
@@ -192,15 +232,92 @@ def fill_one(P: np.ndarray, k: int, a: int, b: int, method: str, stats: Distance
         stats = distance_stats(P)
     cand = donors(stats, k, params.donor_max_spread_mm)
     if method == "rigid":
-        return fill_rigid(P, k, a, b, cand, params.n_rigid_donors, stats.spread, params.donor_max_spread_mm)
+        return fill_rigid(P, k, a, b, cand, params.n_rigid_donors, stats.spread, params.donor_max_spread_mm,
+                          max_cross_err_mm=params.rigid_max_cross_mm)
+    if method == "auto":
+        return fill_policy(P, k, a, b, cand, stats, rate_hz, params)[0]
     if method == "pattern":
         return fill_pattern(P, k, a, b, cand)
     raise ValueError(f"unknown fill method {method!r}")
 
 
+def _try(P: np.ndarray, k: int, a: int, b: int, m: str, cand: list[int], stats: DistanceStats,
+         params: FillParams) -> np.ndarray | None:
+    T = P.shape[0]
+    if m == "spline":
+        return fill_spline(P, k, a, b, params.context) if 0 < a and b < T else None
+    if m == "rigid":
+        return fill_rigid(P, k, a, b, cand, params.n_rigid_donors, stats.spread,
+                          params.donor_max_spread_mm, max_cross_err_mm=params.rigid_max_cross_mm)
+    return fill_pattern(P, k, a, b, cand)
+
+
+def _local_check(P: np.ndarray, k: int, a: int, b: int, methods: list[str], cand: list[int],
+                 stats: DistanceStats, params: FillParams) -> dict[str, float]:
+    """RMSE of each method on pseudo-gaps of the same length cut into the measured samples next
+    to the real gap (before and after, where there is room); {} when there is no room."""
+    T = P.shape[0]
+    n = b - a
+    c = params.context
+    v = np.isfinite(P[:, k, 0])
+    sites = []
+    if a - n - 2 * c >= 0 and v[a - n - 2 * c:a].all():
+        sites.append(a - n - c)
+    if b + n + 2 * c <= T and v[b:b + n + 2 * c].all():
+        sites.append(b + c)
+    if not sites:
+        return {}
+    err: dict[str, list[float]] = {m: [] for m in methods}
+    for s0 in sites:
+        Q = P.copy()
+        truth = P[s0:s0 + n, k].copy()
+        Q[s0:s0 + n, k] = np.nan
+        for m in methods:
+            e = _try(Q, k, s0, s0 + n, m, cand, stats, params)
+            if e is not None:
+                err[m].append(float(np.mean(np.sum((e - truth) ** 2, axis=1))))
+    return {m: float(np.sqrt(np.mean(x))) for m, x in err.items() if len(x) == len(sites)}
+
+
+def fill_policy(P: np.ndarray, k: int, a: int, b: int, cand: list[int], stats: DistanceStats, rate_hz: float,
+                params: FillParams = FillParams()) -> tuple[np.ndarray | None, str]:
+    """The policy of :func:`fill_gaps` for one gap [a, b) of marker ``k``: (estimate or None, method).
+
+    Gaps up to ``spline_max_s``: spline (else rigid, else pattern). Longer gaps up to
+    ``max_gap_s``: rigid when a donor cluster predicts the marker across the gap; otherwise
+    pattern or spline, whichever has the smaller error on pseudo-gaps of the same length cut
+    into the marker's own measured samples beside the gap (local cross-validation), and without
+    room for that: spline up to ``spline_medium_s``, pattern beyond. Longer gaps: not filled.
+    """
+    n = b - a
+    if n > int(round(params.max_gap_s * rate_hz)):
+        return None, ""
+    if n <= int(round(params.spline_max_s * rate_hz)):
+        for m in ("spline", "rigid", "pattern"):
+            est = _try(P, k, a, b, m, cand, stats, params)
+            if est is not None:
+                return est, m
+        return None, ""
+    est = _try(P, k, a, b, "rigid", cand, stats, params)
+    if est is not None:  # validated across the gap (rigid_max_cross_mm)
+        return est, "rigid"
+    ests = {m: _try(P, k, a, b, m, cand, stats, params) for m in ("pattern", "spline")}
+    avail = [m for m, e in ests.items() if e is not None]
+    if not avail:
+        return None, ""
+    if len(avail) == 2:
+        check = _local_check(P, k, a, b, avail, cand, stats, params)
+        if len(check) == 2:
+            m = min(check, key=check.get)  # type: ignore[arg-type]
+            return ests[m], m
+        m = "spline" if n <= int(round(params.spline_medium_s * rate_hz)) else "pattern"
+        return ests[m], m
+    return ests[avail[0]], avail[0]
+
+
 def fill_gaps(P: np.ndarray, status: np.ndarray, rate_hz: float, params: FillParams = FillParams(),
               stats: DistanceStats | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Fill every gap of every marker by the policy; return (filled positions, status).
+    """Fill every gap of every marker by the policy (:func:`fill_policy`); return (positions, status).
 
     P : (T, K, 3) mm, NaN where missing or rejected (only finite samples are used as sources).
     status : (T, K) uint8 :class:`Status` codes (MEASURED / SWAPPED for present samples).
@@ -212,28 +329,14 @@ def fill_gaps(P: np.ndarray, status: np.ndarray, rate_hz: float, params: FillPar
     T, K, _ = P.shape
     if stats is None:
         stats = distance_stats(P)
-    spline_max = int(round(params.spline_max_s * rate_hz))
-    max_gap = int(round(params.max_gap_s * rate_hz))
     v = np.isfinite(P[:, :, 0])
     for k in range(K):
         if not v[:, k].any():
             continue
         cand = donors(stats, k, params.donor_max_spread_mm)
         for a, b in runs(~v[:, k]):
-            n = b - a
-            if n > max_gap:
-                continue
-            order = ["spline", "rigid", "pattern"] if n <= spline_max else ["rigid", "pattern"]
-            for m in order:
-                if m == "spline":
-                    est = fill_spline(P, k, a, b, params.context) if 0 < a and b < T else None
-                elif m == "rigid":
-                    est = fill_rigid(P, k, a, b, cand, params.n_rigid_donors, stats.spread,
-                                     params.donor_max_spread_mm)
-                else:
-                    est = fill_pattern(P, k, a, b, cand)
-                if est is not None:
-                    out[a:b, k] = est
-                    st[a:b, k] = METHODS[m]
-                    break
+            est, m = fill_policy(P, k, a, b, cand, stats, rate_hz, params)
+            if est is not None:
+                out[a:b, k] = est
+                st[a:b, k] = METHODS[m]
     return out, st

@@ -4,8 +4,9 @@ For each gap length, ``n_gaps`` gaps are cut at random (marker, start) places wh
 marker was measured for the gap plus ``context`` frames on each side; all gaps of one
 length are cut into one copy at once (so donors are sometimes missing too, as in real
 data), distance statistics are learned from that copy, and every method fills every gap.
-RMSE (mm) per method is over the samples of the gaps that *all* methods could fill (a fair
-comparison); coverage says which fraction of the gaps each method could fill at all.
+RMSE (mm) per method is over the samples of the gaps that *all three* methods could fill (a fair
+comparison); coverage says which fraction of the gaps each method could fill at all. ``auto``
+is the cleaning policy (what ``kinlab mocap clean`` does); its own RMSE covers every gap it filled.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from postproc.segments import distance_stats
 
 DEFAULT_GAPS_S = (0.05, 0.1, 0.2, 0.3, 0.5, 0.75, 1.0)
 METHODS = ("spline", "rigid", "pattern")
+ALL_METHODS = METHODS + ("auto",)  # auto = the cleaning policy (spline short, rigid else pattern long)
 
 
 @dataclass(frozen=True)
@@ -32,6 +34,8 @@ class SelftestRow:
     coverage: float      # fraction of cut gaps this method filled
     rmse_mm: float       # over the common set
     rmse_own_mm: float   # over every gap this method filled
+    rmse_pair_mm: float = float("nan")         # over the gaps this method and the spline both filled
+    spline_pair_mm: float = float("nan")       # the spline's RMSE over those same gaps
 
 
 def _cut_sites(valid: np.ndarray, n: int, ctx: int, n_gaps: int, rng: np.random.Generator) -> list[tuple[int, int]]:
@@ -71,19 +75,22 @@ def selftest(d: MarkerData, rng: np.random.Generator, gaps_s: tuple[float, ...] 
         for k, a in sites:
             P[a:a + n, k] = np.nan
         stats = distance_stats(P)
-        errs: dict[str, list[np.ndarray | None]] = {m: [] for m in METHODS}
+        errs: dict[str, list[np.ndarray | None]] = {m: [] for m in ALL_METHODS}
         for k, a in sites:
             truth = P0[a:a + n, k]
-            for m in METHODS:
-                est = fill_one(P, k, a, a + n, m, stats, params)
+            for m in ALL_METHODS:
+                est = fill_one(P, k, a, a + n, m, stats, params, d.rate_hz)
                 errs[m].append(None if est is None else np.sum((est - truth) ** 2, axis=1))
             if progress is not None:
                 progress()
         common = [i for i in range(len(sites)) if all(errs[m][i] is not None for m in METHODS)]
-        for m in METHODS:
+        for m in ALL_METHODS:
             own = [e for e in errs[m] if e is not None]
             com = [errs[m][i] for i in common]
             rmse = float(np.sqrt(np.mean(np.concatenate(com)))) if com else float("nan")
             rmse_own = float(np.sqrt(np.mean(np.concatenate(own)))) if own else float("nan")
-            rows.append(SelftestRow(g, n, m, len(sites), len(common), len(own) / len(sites), rmse, rmse_own))
+            pair = [i for i in range(len(sites)) if errs[m][i] is not None and errs["spline"][i] is not None]
+            rp = float(np.sqrt(np.mean(np.concatenate([errs[m][i] for i in pair])))) if pair else float("nan")
+            sp = float(np.sqrt(np.mean(np.concatenate([errs["spline"][i] for i in pair])))) if pair else float("nan")
+            rows.append(SelftestRow(g, n, m, len(sites), len(common), len(own) / len(sites), rmse, rmse_own, rp, sp))
     return rows

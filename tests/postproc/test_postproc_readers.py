@@ -208,7 +208,7 @@ def test_corrupted_c3d_never_crashes(shared_data: Path, tmp_path: Path) -> None:
         pblock = raw[0]
         lo, hi = 0, (pblock - 1) * 512 + 3 * 512
         ok = err = 0
-        for i in range(80):
+        for i in range(150):
             b = bytearray(raw)
             for j in rng.integers(lo, hi, size=int(rng.integers(1, 6))):
                 b[j] = int(rng.integers(0, 256))
