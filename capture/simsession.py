@@ -1,11 +1,11 @@
 """Simulated sessions: the virtual lab recorded through the real recorder and session writer.
 
 ``kinlab sim trial|calibration|dataset`` land here. A simulated trial directory
-looks like a real one (ARCHITECTURE.md) plus ``truth/``:
+looks like a real one (ARCHITECTURE.md) plus the hidden ground truth, which
+labsim writes into the ``truth`` sub-folder (read by tests and benchmarks only):
 
     S1_M02_T1/capture.mcap   recorded by capture.recorder from the ``sim`` device + ``sim`` MOCAP link
     S1_M02_T1/mocap.trc      the virtual MOCAP system's export (or mocap.c3d)
-    S1_M02_T1/truth/         hidden ground truth — tests and benchmarks only
 
 A simulated calibration run is a folder with two sessions — ``intrinsics/``
 (the board waved before the camera) and ``extrinsics/`` (the board at K
