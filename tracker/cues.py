@@ -22,7 +22,7 @@ class Observation:
     depth : (H, W) float32 metres of the body foreground, 0 off the body.
     m1 : (Hg, Wg) float32 grid m1 map (−1 off the body), ``step`` pixels apart.
     endpoints : (5, 3) identified endpoint positions (ENDPOINTS order), NaN where not found.
-    K : (3, 3) pinhole intrinsics.
+    K : (3, 3) intrinsics; dist : (5,) plumb-bob distortion of the (colour-registered) image.
     """
 
     depth: np.ndarray = field(repr=False)
@@ -30,14 +30,16 @@ class Observation:
     step: int
     endpoints: np.ndarray
     K: np.ndarray
+    dist: np.ndarray | None = None
 
 
 def _pixels(pts: np.ndarray, obs: Observation) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Integer pixels of points (N, S, 3) and an in-image mask."""
-    K = obs.K
-    z = np.maximum(pts[..., 2], 1e-3)
-    u = np.rint(K[0, 0] * pts[..., 0] / z + K[0, 2]).astype(np.int64)
-    v = np.rint(K[1, 1] * pts[..., 1] / z + K[1, 2]).astype(np.int64)
+    from tracker.detect import project
+
+    uv = project(pts, obs.K, obs.dist)
+    u = np.rint(uv[..., 0]).astype(np.int64)
+    v = np.rint(uv[..., 1]).astype(np.int64)
     H, W = obs.depth.shape
     inside = (u >= 0) & (v >= 0) & (u < W) & (v < H) & (pts[..., 2] > 0)
     return np.clip(u, 0, W - 1), np.clip(v, 0, H - 1), inside

@@ -126,15 +126,35 @@ def m_maps(depth_fg: np.ndarray, fx: float, cfg: DetectConfig = DetectConfig()):
               float(cfg.range_mm), float(cfg.jump_mm), bool(cfg.with_m23))
 
 
-def backproject(u: np.ndarray, v: np.ndarray, z_m: np.ndarray, K: np.ndarray) -> np.ndarray:
-    """Pixels (u, v) at depth z (metres) → (..., 3) camera-frame points (undistorted pinhole K)."""
-    return np.stack([(u - K[0, 2]) * z_m / K[0, 0], (v - K[1, 2]) * z_m / K[1, 1], z_m], axis=-1)
+def backproject(u: np.ndarray, v: np.ndarray, z_m: np.ndarray, K: np.ndarray, dist: np.ndarray | None = None
+                ) -> np.ndarray:
+    """Pixels (u, v) at depth z (metres) → (..., 3) camera-frame points.
+
+    ``dist`` (5,) plumb-bob k1 k2 p1 p2 k3: the depth image is registered to the colour image,
+    whose pixels are distorted; they are undistorted first (OpenCV).
+    """
+    u, v, z_m = np.asarray(u, float), np.asarray(v, float), np.asarray(z_m, float)
+    if dist is not None and np.any(np.asarray(dist) != 0) and u.size:
+        import cv2
+
+        pts = np.stack([u.ravel(), v.ravel()], axis=1).reshape(-1, 1, 2)
+        n = cv2.undistortPoints(pts, K, np.asarray(dist, float)).reshape(-1, 2)
+        xn, yn = n[:, 0].reshape(u.shape), n[:, 1].reshape(u.shape)
+    else:
+        xn, yn = (u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1]
+    return np.stack([xn * z_m, yn * z_m, z_m], axis=-1)
 
 
-def project(P: np.ndarray, K: np.ndarray) -> np.ndarray:
-    """Camera-frame points (..., 3) → pixels (..., 2)."""
+def project(P: np.ndarray, K: np.ndarray, dist: np.ndarray | None = None) -> np.ndarray:
+    """Camera-frame points (..., 3) → pixels (..., 2), with plumb-bob distortion if ``dist`` (5,)."""
     z = np.maximum(P[..., 2], 1e-6)
-    return np.stack([K[0, 0] * P[..., 0] / z + K[0, 2], K[1, 1] * P[..., 1] / z + K[1, 2]], axis=-1)
+    x, y = P[..., 0] / z, P[..., 1] / z
+    if dist is not None and np.any(np.asarray(dist) != 0):
+        k1, k2, p1, p2, k3 = np.asarray(dist, float)[:5]
+        r2 = x * x + y * y
+        rad = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
+        x, y = x * rad + 2 * p1 * x * y + p2 * (r2 + 2 * x * x), y * rad + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
+    return np.stack([K[0, 0] * x + K[0, 2], K[1, 1] * y + K[1, 2]], axis=-1)
 
 
 def cluster(points: np.ndarray, precision: float, min_points: int = 1) -> list[np.ndarray]:
@@ -156,7 +176,7 @@ def cluster(points: np.ndarray, precision: float, min_points: int = 1) -> list[n
 
 
 def tier2(m1: np.ndarray, depth_fg: np.ndarray, K: np.ndarray, cfg: DetectConfig = DetectConfig(),
-          runs: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+          runs: np.ndarray | None = None, dist: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Tier-1 points (m1 ≥ t_end; with ``runs``, one opening only) clustered into Tier-2 points.
 
     m1, runs : (Hg, Wg) grid maps. Returns ((M, 3) metres, (M, 2) pixels).
@@ -169,14 +189,14 @@ def tier2(m1: np.ndarray, depth_fg: np.ndarray, K: np.ndarray, cfg: DetectConfig
         return np.zeros((0, 3)), np.zeros((0, 2))
     v, u = gi * cfg.step, gj * cfg.step
     z = depth_fg[v, u].astype(float) / 1000.0
-    P = backproject(u.astype(float), v.astype(float), z, K)
+    P = backproject(u.astype(float), v.astype(float), z, K, dist)
     cl = cluster(P, cfg.precision_m, cfg.min_points)
     C = np.array([P[c].mean(axis=0) for c in cl]).reshape(-1, 3)
     # depth of a centre: the median of its members' depths (robust to a member on the edge)
     if len(cl):
         C[:, 2] = [np.median(z[c]) for c in cl]
         px = np.array([[u[c].mean(), v[c].mean()] for c in cl])
-        C = backproject(px[:, 0], px[:, 1], C[:, 2], K)
+        C = backproject(px[:, 0], px[:, 1], C[:, 2], K, dist)
     else:
         px = np.zeros((0, 2))
     return C, px
@@ -188,12 +208,15 @@ def initial_layout(dims: sk.BodyDims | None = None) -> np.ndarray:
     return P - P.mean(axis=0)
 
 
-def identify(cands: np.ndarray, prev: np.ndarray, layout: np.ndarray, cfg: DetectConfig = DetectConfig()
-             ) -> np.ndarray:
+def identify(cands: np.ndarray, prev: np.ndarray, layout: np.ndarray, cfg: DetectConfig = DetectConfig(),
+             roots: np.ndarray | None = None, reach: np.ndarray | None = None) -> np.ndarray:
     """Identities of Tier-2 points (§6.1.4). Returns (5,) candidate index per endpoint or −1.
 
     cands : (M, 3) metres. prev : (5, 3) previous positions of the endpoints (tracked or
     detected), NaN where unknown. layout : (5, 3) initial-pose layout (:func:`initial_layout`).
+    roots, reach : optional (5, 3) positions of each endpoint's chain root (neck, shoulders,
+    hips) and (5,) chain lengths — beyond the thesis: an endpoint the temporal gate missed may
+    take a left-over candidate within reach of its root (nearest to its previous position).
     """
     from scipy.optimize import linear_sum_assignment
 
@@ -217,13 +240,30 @@ def identify(cands: np.ndarray, prev: np.ndarray, layout: np.ndarray, cfg: Detec
         Q = cands[guess] - cands[guess].mean(axis=0)
         rms = np.sqrt(np.mean(np.sum((Q[:, :2] - layout[:, :2]) ** 2, axis=1)))
         if rms <= cfg.heuristic_tol_m:
-            src = guess
+            return guess
+    if roots is not None and reach is not None and M:
+        free_id = [i for i in range(5) if src[i] < 0 and np.all(np.isfinite(prev[i])) and np.all(np.isfinite(roots[i]))]
+        free_c = [j for j in range(M) if j not in set(src.tolist())]
+        if free_id and free_c:
+            C = cands[free_c]
+            cost = np.linalg.norm(prev[free_id, None, :] - C[None], axis=2)
+            far = np.linalg.norm(roots[free_id, None, :] - C[None], axis=2) > reach[free_id, None]
+            cost[far] = 1e6
+            r, c = linear_sum_assignment(cost)
+            for i, j in zip(r, c):
+                if cost[i, j] < 1e6:
+                    src[free_id[i]] = free_c[j]
     return src
 
 
 def detect(depth: np.ndarray, K: np.ndarray, background: np.ndarray | None, prev: np.ndarray | None = None,
-           layout: np.ndarray | None = None, cfg: DetectConfig = DetectConfig()) -> Detections:
-    """Full detection of one frame (module docstring). depth (H, W) uint16 mm; K (3, 3)."""
+           layout: np.ndarray | None = None, cfg: DetectConfig = DetectConfig(),
+           dist: np.ndarray | None = None, roots: np.ndarray | None = None,
+           reach: np.ndarray | None = None) -> Detections:
+    """Full detection of one frame (module docstring). depth (H, W) uint16 mm; K (3, 3); dist (5,) or None.
+
+    roots, reach : see :func:`identify` (reach gating of left-over candidates).
+    """
     mask, dfg = foreground(depth, background, cfg)
     nan5 = np.full((5, 3), np.nan)
     if not mask.any():
@@ -231,8 +271,9 @@ def detect(depth: np.ndarray, K: np.ndarray, background: np.ndarray | None, prev
         return Detections(mask, dfg, np.full((Hg, Wg), -1.0, np.float32), np.zeros((0, 3)), np.zeros((0, 2)),
                           nan5, np.full((5, 2), np.nan), np.full(5, -1), cfg.step, empty=True)
     m1, m2, m3, runs = m_maps(dfg, K[0, 0], cfg)
-    C, px = tier2(m1, dfg, K, cfg, runs)
-    src = identify(C, nan5 if prev is None else prev, initial_layout() if layout is None else layout, cfg)
+    C, px = tier2(m1, dfg, K, cfg, runs, dist)
+    src = identify(C, nan5 if prev is None else prev, initial_layout() if layout is None else layout, cfg,
+                   roots, reach)
     ep = np.where((src >= 0)[:, None], C[np.maximum(src, 0)] if len(C) else nan5, np.nan)
     epx = np.where((src >= 0)[:, None], px[np.maximum(src, 0)] if len(C) else np.full((5, 2), np.nan), np.nan)
     return Detections(mask, dfg, m1, C, px, ep, epx, src, cfg.step, False,

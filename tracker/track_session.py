@@ -1,0 +1,126 @@
+"""``kinlab track``: load a session, track it (optionally several seeds), write the outputs."""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict, replace
+from pathlib import Path
+
+import numpy as np
+
+from tracker import inputs, metrics, outputs, runner
+from tracker import pf as pfm
+from tracker import skeleton as sk
+from tracker.errors import TrackerError
+
+
+def _frames(session: Path, progress: bool, total: int, label: str):
+    from capture.session import SessionReader
+
+    with SessionReader(session) as r:
+        it = r.iter_frames("depth")
+        if not progress:
+            yield from it
+            return
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+        from rich.console import Console
+
+        cols = (TextColumn(label), BarColumn(), MofNCompleteColumn(), TextColumn("{task.fields[fps]:.1f} fps"),
+                TimeRemainingColumn())
+        with Progress(*cols, console=Console(stderr=True), transient=False) as prog:
+            task = prog.add_task(label, total=total, fps=0.0)
+            t0 = time.perf_counter()
+            for k, f in enumerate(it, 1):
+                yield f
+                prog.update(task, advance=1, fps=k / max(time.perf_counter() - t0, 1e-9))
+
+
+def run(session: Path, calibration: Path | None = None, subject: Path | None = None, particles=None, seed: int = 0,
+        runs: int = 1, init: str = "truth", thesis: bool = False, no_ik: bool = False, velocity: bool = False,
+        no_reinit: bool = False, max_frames: int | None = None, video: bool = True, progress: bool = True,
+        force: bool = False) -> dict:
+    """Track ``session``; returns the metrics document (also written to report/metrics.json)."""
+    session = Path(session)
+    if (session / outputs.TRACK_FILE).exists() and not force:
+        raise TrackerError(f"{session / outputs.TRACK_FILE} exists; pass --force to replace it")
+    if init not in ("truth", "auto"):
+        raise TrackerError(f"--init {init!r}: use truth or auto")
+    if runs < 1:
+        raise TrackerError(f"--runs {runs}: must be at least 1")
+    inp = inputs.load(session, calibration, subject, need_gt=(init == "truth"))
+    cfg = pfm.PFConfig() if particles is None else pfm.PFConfig(particles=tuple(particles))
+    if thesis:
+        cfg = cfg.thesis()
+    if no_ik:
+        cfg = replace(cfg, ik_share=0.0)
+    if velocity:
+        cfg = replace(cfg, velocity=True)
+    if no_reinit:
+        cfg = replace(cfg, reinit_after=0)
+    rep = session / "report"
+    rep.mkdir(exist_ok=True)
+    results, scores = [], []
+    total = inp.n_depth if max_frames is None else min(inp.n_depth, max_frames)
+    for i in range(runs):
+        opts = runner.TrackOptions(pf=cfg, init=init, seed=seed + i, max_frames=max_frames)
+        ov = outputs.Overlay(rep / "overlay.mp4", inp.K, inp.dist) if (video and i == 0) else None
+
+        def on_frame(f, det, P, st, ov=ov):
+            if ov is not None:
+                g = None if inp.gt is None else inp.gt.get(int(f.sequence))
+                ov.frame(f.image, P, g, det.endpoint_px, st)
+
+        res = runner.track(inp, _frames(session, progress, total, f"track {session.name} seed {seed + i}"), opts,
+                           on_frame if ov is not None else None)
+        if ov is not None:
+            ov.close()
+            if ov.last is not None:
+                import cv2
+
+                cv2.imwrite(str(rep / "overlay_last.png"), ov.last)
+        results.append(res)
+        scores.append(metrics.score(res.joints, runner.gt_array(inp, res.frames)))
+    res, s = results[0], scores[0]
+    meta = {"config": asdict(cfg), "init": init, "seed": seed, "calibration": inp.calibration,
+            "subject_file": inp.subject_file, "capture": str(session / "capture.mcap")}
+    outputs.write_tracking(session / outputs.TRACK_FILE, res, meta)
+    marks = res.status != 0
+    have_gt = s.n_scored > 0
+    if have_gt:
+        metrics.plot_jae(s, rep / "jae.png", f"{session.name}: JAE with deviation (OAE {s.oae * 100:.1f} cm)")
+        metrics.plot_ae(s, rep / "ae.png", f"{session.name}: AE over frames", marks=marks)
+    oaes = np.array([x.oae for x in scores])
+    doc = {
+        "session": str(session), "frames": int(len(res.frames)),
+        "status_counts": {runner.STATUS[k]: int(np.sum(res.status == k)) for k in runner.STATUS},
+        "no_body_frames": [int(k) for k in res.frames[res.status == 1]],
+        "fps": res.fps, "detect_ms": float(np.mean(res.detect_s) * 1000), "filter_ms": float(np.mean(res.filter_s) * 1000),
+        "init": init, "seeds": [seed + i for i in range(runs)], "config": asdict(cfg),
+        "oae": s.oae if have_gt else None, "oae_std": s.oae_std if have_gt else None,
+        "oae_runs": [float(v) for v in oaes] if have_gt else None,
+        "oae_std_over_runs": float(np.std(oaes)) if (have_gt and runs > 1) else None,
+        "jae": dict(zip(sk.EVAL_JOINTS, s.jae)) if have_gt else None,
+        "jae_std": dict(zip(sk.EVAL_JOINTS, s.jae_std)) if have_gt else None,
+        "within_10cm": s.within_10cm if have_gt else None,
+        "n_scored": s.n_scored, "n_gt_missing": s.n_gt_missing, "n_untracked": s.n_untracked,
+        "ae": list(s.ae), "ground_truth": bool(inp.gt), "tracking_file": str(session / outputs.TRACK_FILE),
+    }
+    outputs.write_metrics(rep / "metrics.json", doc)
+    return doc
+
+
+def summary(doc: dict) -> str:
+    lines = [f"{doc['tracking_file']}: {doc['frames']} frames, {doc['fps']:.1f} frames/s on one core "
+             f"(detection {doc['detect_ms']:.1f} ms, filter {doc['filter_ms']:.1f} ms per frame)"]
+    sc = doc["status_counts"]
+    lines.append("frames: " + ", ".join(f"{k} {v}" for k, v in sc.items() if v))
+    if doc["oae"] is None:
+        lines.append("no ground truth (groundtruth.mcap): not scored")
+    else:
+        extra = "" if doc["oae_std_over_runs"] is None else f", over {len(doc['seeds'])} seeds ±{doc['oae_std_over_runs'] * 100:.2f} cm"
+        lines.append(f"OAE {doc['oae'] * 100:.1f} cm (std {doc['oae_std'] * 100:.1f}{extra}); "
+                     f"{doc['within_10cm'] * 100:.0f}% of joints within 10 cm; "
+                     f"{doc['n_gt_missing']} joint samples without ground truth excluded")
+        lines.append("JAE cm: " + " ".join(f"{k} {v * 100:.1f}" for k, v in doc["jae"].items()))
+    return "\n".join(lines)
