@@ -168,11 +168,13 @@ def postproc_cmd(session: Path = typer.Argument(..., help="Session folder (with 
     if as_json:
         typer.echo(json.dumps(rep, indent=2, default=str))
         return
-    c = rep["clock"]["lower_envelope"]
+    c = rep["clock"]["final"]
     ref = rep["refinement"]
     typer.echo(f"{rep['groundtruth']}: {rep['kinect']['frames']} Kinect frames, joints flags {rep['kinect']['joint_flags']}")
-    typer.echo(f"clock: offset {c['offset_ns'] / 1e9:.6f} s, drift {c['drift_ppm']:.2f} ppm from {c['n_events']} events; "
-               f"first-frame method differs by {rep['clock']['first_frame_minus_final_ms']:.2f} ms")
+    env = rep["clock"]["lower_envelope"]
+    typer.echo(f"clock ({c['method']}): offset {c['offset_ns'] / 1e9:.6f} s, drift {c['drift_ppm']:.2f} ppm from "
+               f"{c['n_events']} events; lower envelope {(env['offset_ns'] - c['offset_ns']) / 1e6:+.3f} ms, "
+               f"first-frame method {(rep['clock']['first_frame_host_ns_firstframe'] - c['offset_ns']) / 1e6:+.3f} ms")
     if ref:
         typer.echo(f"refinement: {ref['offset_ms']:+.3f} ms ± {ref['sigma_ms']:.3f} ms "
                    f"({'applied' if ref['applied'] else 'NOT applied'}; {ref['frames']} frames)")

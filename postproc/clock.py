@@ -151,3 +151,38 @@ def check_fit(fit: ClockFit, source: str) -> None:
     if fit.n_outliers > 0.2 * fit.n_events:
         raise ClockFitError(f"{source}: {fit.n_outliers} of {fit.n_events} sync events lie far below the fitted clock; "
                             "their frame numbers are inconsistent — check the MOCAP link log")
+
+
+def box_fit(sync_events: list, rate_hz: float, first_frame: int, source: str = "capture") -> ClockFit | None:
+    """Sync-box-anchored clock, when the link logs box timestamps (docs/syncbox-protocol.md).
+
+    The box stamps the trigger edge and every frame pulse on its own microsecond counter, with no
+    transfer latency; the host knows when it sent the trigger ('trigger' event without a box time).
+    The box-to-host rate comes from the lower envelope of (box time, host receive time) over the
+    frame reports (the slope is unbiased by the one-sided latency), the offset from the trigger:
+    ``host(box) = t_sent + slope · (box - box_trigger)``. Returns None when the events lack the
+    trigger pair or box times. Its error is the box's trigger-edge latency (sub-ms for a DTR edge).
+    """
+    sent = [e for e in sync_events if e.kind == "trigger" and e.box_time_us < 0]
+    ack = [e for e in sync_events if e.kind == "trigger" and e.box_time_us >= 0]
+    fr = [e for e in sync_events if e.kind == "frame" and e.mocap_frame >= 0 and e.box_time_us >= 0]
+    if not sent or not ack or len(fr) < 3:
+        return None
+    n = np.array([e.mocap_frame for e in fr], dtype=np.float64)
+    box = np.array([e.box_time_us for e in fr], dtype=np.float64)
+    host = np.array([e.host_time_ns for e in fr], dtype=np.float64)
+    b0 = float(box.min())
+    h0 = float(host.min())
+    # box µs -> host ns: slope from the lower envelope (in ms units for conditioning)
+    _, slope_ms = _lower_line((box - b0) * 1e-3, (host - h0) * 1e-6)
+    # frame -> box µs: the pulses are regular; robust straight line (median residual)
+    A = np.vstack([n - first_frame, np.ones_like(n)]).T
+    (per_frame_us, box_first_us), *_ = np.linalg.lstsq(A, box, rcond=None)
+    t_sent = float(sent[0].host_time_ns)
+    box_trig = float(ack[0].box_time_us)
+    offset = t_sent + slope_ms * (box_first_us - box_trig) * 1e3  # ns (slope_ms is ms host per ms box)
+    host_per_frame_ns = slope_ms * per_frame_us * 1e3
+    drift_ppm = (1e9 / rate_hz / host_per_frame_ns - 1.0) * 1e6
+    fit = ClockFit("box-anchored", float(offset), float(drift_ppm), rate_hz, first_frame, len(fr))
+    check_fit(fit, source)
+    return fit

@@ -82,7 +82,7 @@ def _run(reader, sdir: Path, opt: Options) -> dict:  # type: ignore[no-untyped-d
 
     from postproc.calib_io import load_calibration
     from postproc.clean import clean
-    from postproc.clock import first_frame_fit, fit_clock
+    from postproc.clock import box_fit, first_frame_fit, fit_clock
     from postproc.markerset import JOINTS, choose_markerset, joint_centres, joint_markers, load_markerset
     from postproc.mocapfile import read_mocap
     from postproc.refine import refine_offset
@@ -112,8 +112,17 @@ def _run(reader, sdir: Path, opt: Options) -> dict:  # type: ignore[no-untyped-d
     # 2. clock
     t = time.perf_counter()
     events = reader.sync_events()
-    fit = fit_clock(events, d.rate_hz, d.first_frame, str(cap_path))
+    env = fit_clock(events, d.rate_hz, d.first_frame, str(cap_path))
     ff = first_frame_fit(events, d.rate_hz, d.first_frame, str(cap_path))
+    box = box_fit(events, d.rate_hz, d.first_frame, str(cap_path))
+    fit = env
+    if box is not None:
+        gap_ms = (box.offset_ns - env.offset_ns) / 1e6
+        if -20.0 < gap_ms <= 0.5:  # the envelope sits above the true clock by the link's minimum latency
+            fit = box
+        else:
+            _warn(warnings, f"{cap_path}: the sync box's clock ({gap_ms:+.2f} ms from the lower envelope) is not "
+                            "consistent with the link's receive times; using the lower envelope")
     if abs(fit.offset_ns - ff.offset_ns) > 0.5e9:
         _warn(warnings, f"{cap_path}: the first-frame and lower-envelope clock fits differ by "
                         f"{(ff.offset_ns - fit.offset_ns) / 1e6:.1f} ms; check the MOCAP link log")
@@ -239,8 +248,18 @@ def _run(reader, sdir: Path, opt: Options) -> dict:  # type: ignore[no-untyped-d
                                          "markers": d.n_markers, "notes": list(raw.notes)},
         "cleaning": cr.report, "quality": q,
         "swaps": [list(s) for s in cr.swaps], "phantom_columns": list(cr.phantom_columns),
-        "clock": {"lower_envelope": fit.to_dict(), "first_frame": ff.to_dict(),
-                  "first_frame_minus_final_ms": (ff.offset_ns - fit.offset_ns - fit.refinement_ns) / 1e6},
+        "clock": {"base": fit.method, "final": fit.to_dict(), "lower_envelope": env.to_dict(),
+                  "box_anchored": None if box is None else box.to_dict(), "first_frame": ff.to_dict(),
+                  "first_frame_minus_final_ms": (ff.offset_ns - fit.offset_ns - fit.refinement_ns) / 1e6,
+                  # host time of the file's first MOCAP frame by each method (refined = as aligned to the
+                  # Kinect frame stamps, which is what the ground truth uses)
+                  "first_frame_host_ns": fit.offset_ns, "first_frame_host_ns_envelope": env.offset_ns,
+                  "first_frame_host_ns_box": None if box is None else box.offset_ns,
+                  "first_frame_host_ns_firstframe": ff.offset_ns,
+                  "first_frame_host_ns_refined": fit.offset_ns + fit.refinement_ns,
+                  "drift_ppm": fit.drift_ppm,
+                  "kinect_stamp_offset_ms": (fit.refinement_ns / 1e6) if (box is not None and fit is not env
+                                                                           and fit.refinement_ns) else None},
         "refinement": None if ref is None else {
             "offset_ms": ref.offset_ns / 1e6, "sigma_ms": ref.sigma_ns / 1e6, "frames": ref.n_frames,
             "samples": ref.n_samples, "cost_at_zero_mm2": ref.cost_at_zero, "cost_at_best_mm2": ref.cost_at_best,

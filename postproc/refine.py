@@ -96,8 +96,9 @@ def frame_costs(r: np.ndarray, trunc_mm: float) -> tuple[np.ndarray, np.ndarray]
     # a marker counts only if, at some offset, its residual is stable in most frames (it lies on a
     # surface facing the camera, or behind a stable occluder); markers on the silhouette see
     # the background at a depth that varies with the motion and carry no timing signal
-    with np.errstate(invalid="ignore"):
-        stable = np.nanmean(np.where(np.isfinite(dev2), dev2 < c2, np.nan), axis=0) if r.shape[0] else np.zeros(r.shape[1:])
+    fin = np.isfinite(dev2)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        stable = (fin & (dev2 < c2)).sum(axis=0) / fin.sum(axis=0)  # (G, K), NaN where never seen
     use = np.nanmax(np.nan_to_num(stable, nan=0.0), axis=0) > 0.5  # (K,)
     dev2 = np.minimum(dev2[:, :, use], c2)
     valid = np.isfinite(dev2)

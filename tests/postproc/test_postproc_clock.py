@@ -112,3 +112,32 @@ def test_joint_centres_neck_and_subject_model(rng: np.random.Generator) -> None:
     J28 = joint_centres(M28, labels, THESIS28)
     assert np.allclose(J28[:, 1], 0.5 * (M28[:, -1] + M28[:, -2]))
     assert MARKER_R == 7.0
+
+
+def test_box_anchored_clock_removes_the_link_latency(rng: np.random.Generator) -> None:
+    """With the sync box's own timestamps (trigger edge + frame pulses) the offset has no latency bias."""
+    from postproc.clock import box_fit
+
+    rate, drift, box_drift = 200.0, 35.0, -12.0
+    t_sent = 5e9
+    start = t_sent + 6.1e7
+    n = 4000
+    frames = np.arange(1, n + 1)
+    true = start + (frames - 1) / rate * 1e9 / (1 + drift * 1e-6)
+
+    def box_us(h: np.ndarray) -> np.ndarray:
+        return np.floor(7_000_000 + h * 1e-3 * (1 + box_drift * 1e-6))
+
+    host = true + 1.3e6 + rng.exponential(1.5e6, size=n)
+    ev = [SyncEvent("trigger", int(t_sent), -1, -1, "START sent"),
+          SyncEvent("trigger", int(t_sent + 2e6), -1, int(box_us(np.array([t_sent]))[0]), "ack")]
+    ev += [SyncEvent("frame", int(h), int(f), int(b), "") for f, h, b in zip(frames, host, box_us(true))]
+    fit = box_fit(ev, rate, 1)
+    assert fit is not None and fit.method == "box-anchored"
+    err = fit.host_ns(frames) - true
+    assert np.abs(err).max() < 0.05e6  # < 50 µs (µs quantisation of the box counter)
+    assert abs(fit.drift_ppm - drift) < 1.0
+    env = fit_clock(ev, rate, 1)
+    assert abs((env.host_ns(frames) - true).mean() - 1.3e6) < 0.05e6
+    # without box times there is no box fit
+    assert box_fit([e for e in ev if e.box_time_us < 0 or e.kind == "trigger"], rate, 1) is None

@@ -41,7 +41,8 @@ def test_postproc_end_to_end(session: tuple[Path, dict], tmp_path: Path) -> None
     code, out, err = run_cli(["postproc", str(d), "--calibration", str(d / "calibration.yaml"), "--json"])
     assert code == 0, err
     rep = json.loads(out)
-    fit = ClockFit.from_dict(rep["clock"]["lower_envelope"])
+    fit = ClockFit.from_dict(rep["clock"]["final"])
+    assert rep["clock"]["base"] == "lower-envelope" and rep["clock"]["box_anchored"] is None
     frames = np.arange(1, 1000)
     err_ms = np.abs(fit.host_ns(frames) - truth["host_true"][frames - 1]).max() / 1e6
     assert err_ms < 0.5, rep["refinement"]
