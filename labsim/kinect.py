@@ -13,7 +13,9 @@ Depth, from the ideal z-buffer (labsim.raycast) of body + scene, in this order:
    temporal ``sigma_disp`` plus a per-frame blotchy field ``sigma_disp_field``) and
    quantises it to 1/8 px, so the axial error and the depth step grow ∝ z²
    (Khoshelham & Elberink 2012, Eq. 9: σ_z = z²·σ_d / fb).
-3. **Blurred, jagged contours.** The 9×9 correlation window fattens foreground objects:
+3. **Blurred, jagged contours.** Beside every shadow/occlusion hole the 9×9 correlation
+   window sees part of the unlit pattern, so matching fails there too with a probability
+   falling from ``shadow_grow_p`` to 0 over ``shadow_grow_px`` pixels (projector shadows only). The window also fattens foreground objects:
    at a depth discontinuity a background pixel next to the foreground takes the
    foreground depth with probability ``edge_fatten``, or is lost with ``edge_hole``.
 4. **Invalid pixels**: outside ``near_m``–``far_m``; on IR-dark or specular materials
@@ -58,12 +60,16 @@ class KinectModel:
 
     fb: float = 43.5                   # IR focal length (px) × projector baseline (m)
     disp_step: float = 0.125           # disparity quantisation (px)
-    sigma_disp: float = 0.045          # px, per-pixel temporal disparity noise (calibrated)
-    sigma_disp_field: float = 0.02     # px, per-frame low-frequency disparity noise (calibrated)
-    projector_x_m: float = 0.050       # projector relative to the colour camera (+x)
-    ir_camera_x_m: float = -0.025      # IR camera relative to the colour camera
+    sigma_disp: float = 0.030          # px, per-pixel temporal disparity noise (calibrated)
+    sigma_disp_field: float = 0.012    # px, per-frame low-frequency disparity noise (calibrated)
+    projector_x_m: float = 0.040       # projector relative to the colour camera (+x): effective value (calibrated;
+                                       # physically ≈ 0.05 m = 7.5 cm from the IR camera, which is 2.5 cm left of colour)
+    ir_camera_x_m: float = -0.018      # IR camera relative to the colour camera: effective value (calibrated;
+                                       # the physical 2.5 cm, less the cracks OpenNI's registration fills)
     near_m: float = 0.5
     far_m: float = 4.5
+    shadow_grow_px: int = 1            # matching also fails this far beside a projector shadow (calibrated)
+    shadow_grow_p: float = 0.5         # loss probability right beside the shadow, falling linearly (calibrated)
     edge_rel: float = 0.04             # |Δz|/z that counts as a depth discontinuity
     edge_fatten: float = 0.45          # calibrated
     edge_hole: float = 0.30            # calibrated
@@ -85,6 +91,8 @@ class KinectModel:
                 raise LabsimError(f"kinect model: {k} must be >= 0, got {getattr(self, k)}")
         if self.far_m <= self.near_m:
             raise LabsimError(f"kinect model: far_m ({self.far_m}) must exceed near_m ({self.near_m})")
+        if not (isinstance(self.shadow_grow_px, int) and 1 <= self.shadow_grow_px <= 16):
+            raise LabsimError(f"kinect model: shadow_grow_px must be an integer 1–16, got {self.shadow_grow_px!r}")
         if self.edge_fatten + self.edge_hole > 1:
             raise LabsimError("kinect model: edge_fatten + edge_hole must be <= 1")
 
@@ -163,15 +171,31 @@ def _field(rng: np.random.Generator, H: int, W: int, cell: int = 8) -> np.ndarra
 
 
 @nb.njit(cache=True)
-def _depth_kernel(z, mat, nrm, rays, ir, hidden, r_edge, noise, field, blot, fb, step, edge_rel, p_fat, p_hole,
-                  ir_ok, g_lo, g_hi, near, far, u0, u1, v0, v1):
+def _depth_kernel(z, mat, nrm, rays, ir, hidden, shadow, r_edge, noise, field, blot, fb, step, edge_rel, p_fat, p_hole,
+                  ir_ok, g_lo, g_hi, near, far, u0, u1, v0, v1, grow, grow_p, r_grow):
     H, W = z.shape
     out = np.zeros((H, W), np.uint16)
     for v in range(max(v0, 0), min(v1 + 1, H)):
+        # distance along the row to the nearest projector-shadow pixel, right and left
+        nxt = 10**6
+        dist_r = np.full(W, 10**6, np.int64)
+        for u in range(W - 1, -1, -1):
+            if shadow[v, u]:
+                nxt = u
+            dist_r[u] = nxt - u
+        prev = -10**6
+        dist_l = np.full(W, 10**6, np.int64)
+        for u in range(W):
+            if shadow[v, u]:
+                prev = u
+            dist_l[u] = u - prev
         for u in range(max(u0, 0), min(u1 + 1, W)):
             zz = z[v, u]
             m = mat[v, u]
             if not np.isfinite(zz) or m < 0 or hidden[v, u]:
+                continue
+            dmin = min(dist_r[u], dist_l[u])
+            if dmin <= grow and r_grow[v, u] < grow_p * (1.0 - (dmin - 1) / grow):
                 continue
             # nearest depth in the 3x3 window (edge fattening / loss at discontinuities)
             zmin = zz
@@ -224,15 +248,18 @@ def depth_artifacts(z: np.ndarray, mat: np.ndarray, nrm: np.ndarray, rays: np.nd
     """
     H, W = z.shape
     x = rays[..., 0]
-    hidden = shadow_scan(z, x, model.projector_x_m) | shadow_scan(z, x, model.ir_camera_x_m)
+    shadow = shadow_scan(z, x, model.projector_x_m)
+    hidden = shadow | shadow_scan(z, x, model.ir_camera_x_m)
     r_edge = rng.random((H, W), dtype=np.float32)
+    r_grow = rng.random((H, W), dtype=np.float32)
     noise = rng.standard_normal((H, W), dtype=np.float32) * np.float32(model.sigma_disp)
     field = _field(rng, H, W) * np.float32(model.sigma_disp_field)
     blot = _field(rng, H, W, cell=6)
     u0, u1, v0, v1 = model.registration_window
-    return _depth_kernel(z, mat, nrm, rays, np.asarray(ir, np.float64), hidden, r_edge, noise, field, blot,
+    return _depth_kernel(z, mat, nrm, rays, np.asarray(ir, np.float64), hidden, shadow, r_edge, noise, field, blot,
                          model.fb, model.disp_step, model.edge_rel, model.edge_fatten, model.edge_hole, model.ir_ok,
-                         model.grazing_cos, model.grazing_soft_cos, model.near_m, model.far_m, u0, u1, v0, v1)
+                         model.grazing_cos, model.grazing_soft_cos, model.near_m, model.far_m, u0, u1, v0, v1,
+                         model.shadow_grow_px, model.shadow_grow_p, r_grow)
 
 
 @nb.njit(cache=True)

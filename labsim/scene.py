@@ -74,8 +74,16 @@ def chair_boxes(ch: dict) -> list[tuple[np.ndarray, int]]:
 STATIC_CHAIR = dict(seat_top=0.46, seat_w=0.46, seat_d=0.44, back_h=0.42, seat_t=0.05, centre=(0.75, 0.35), yaw=0.35)
 
 
-def lab_scene(chair: dict | str | None = None, clutter: bool = True) -> Scene:
-    """The room, clutter (desk with a black screen, cabinet, window glass, poster) and an optional chair."""
+NEAR_CLUTTER = [  # objects near the Kinect, as in the real recording's room (used by bench/sim_realism.py)
+    (_box((-0.62, -1.75, 0.90), (0.16, 0.15, 0.90)), MAT_CABINET),     # tall shelf front left, ~1.2 m away
+    (_box((0.78, -1.40, 0.55), (0.22, 0.20, 0.55)), MAT_WOOD),         # cabinet front right, ~1.6 m away
+    (_box((0.80, -1.45, 1.18), (0.12, 0.10, 0.08)), MAT_CABINET),      # a box on it
+]
+
+
+def lab_scene(chair: dict | str | None = None, clutter: bool = True, near_clutter: bool = False) -> Scene:
+    """The room, clutter (desk with a black screen, cabinet, window glass, poster), an optional chair,
+    and optionally objects near the camera (``near_clutter``, for the static-room comparison)."""
     R = ROOM
     planes = [((0, 0, 1.0), 0.0, MAT_FLOOR), ((0, 1.0, 0), R["back_y"], MAT_WALL),
               ((1.0, 0, 0), R["left_x"], MAT_WALL), ((1.0, 0, 0), R["right_x"], MAT_WALL),
@@ -92,6 +100,8 @@ def lab_scene(chair: dict | str | None = None, clutter: bool = True) -> Scene:
             (_box((2.44, -0.4, 1.55), (0.015, 0.75, 0.55)), MAT_GLASS),             # window in the right wall
             (_box((0.3, 1.24, 1.55), (0.35, 0.01, 0.25)), MAT_POSTER),              # poster on the back wall
         ]
+    if near_clutter:
+        boxes += list(NEAR_CLUTTER)
     ch = None
     if chair == "static":
         ch = STATIC_CHAIR

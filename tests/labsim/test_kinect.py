@@ -26,7 +26,7 @@ def _scene(z_bg=3.0, z_fg=None, box=(200, 300, 280, 360), ir_fg=1.0):
 
 
 def test_projector_shadow_left_of_foreground():
-    m = kinect.KinectModel(edge_hole=0.0, edge_fatten=0.0, sigma_disp=0.0, sigma_disp_field=0.0)
+    m = kinect.KinectModel(edge_hole=0.0, edge_fatten=0.0, sigma_disp=0.0, sigma_disp_field=0.0, shadow_grow_p=0.0)
     z, mat, nrm, ir = _scene(3.5, 1.5)
     d = kinect.depth_artifacts(z, mat, nrm, RAYS, ir, m, np.random.default_rng(0))
     row = d[250]
@@ -36,6 +36,16 @@ def test_projector_shadow_left_of_foreground():
     assert abs(left - expected) <= 2.0
     expected_r = O.fx * abs(m.ir_camera_x_m) * (1 / 1.5 - 1 / 3.5)
     assert abs(right - expected_r) <= 2.0 and right < left
+
+
+def test_shadow_grows_by_correlation_window():
+    base = dict(edge_hole=0.0, edge_fatten=0.0, sigma_disp=0.0, sigma_disp_field=0.0)
+    z, mat, nrm, ir = _scene(3.5, 1.5)
+    n = []
+    for p in (0.0, 0.6):
+        d = kinect.depth_artifacts(z, mat, nrm, RAYS, ir, kinect.KinectModel(shadow_grow_p=p, **base), np.random.default_rng(0))
+        n.append(np.count_nonzero(d[200:300, 230:280] == 0) / 100)
+    assert 0.6 < n[1] - n[0] < 0.6 * 4 * 2  # at most shadow_grow_px px more on each side of the shadow
 
 
 def test_independent_shadow_scan_slow_path():
@@ -69,15 +79,18 @@ def test_quantisation_step_grows_with_z_squared():
 
 
 def test_noise_grows_with_z_squared():
-    m = kinect.KinectModel()
-    stds = []
+    """Noise is constant in disparity, so the depth error grows ∝ z² (Khoshelham & Elberink 2012)."""
+    m = kinect.KinectModel(sigma_disp=0.08)
+    zstd, dstd = [], []
     for zt in (1.0, 3.0):
         z, mat, nrm, ir = _scene(zt)
         fr = np.stack([kinect.depth_artifacts(z, mat, nrm, RAYS, ir, m, np.random.default_rng(i))[200:280, 250:350]
-                       for i in range(8)]).astype(float)
+                       for i in range(10)]).astype(float)
         ok = (fr > 0).all(axis=0)
-        stds.append(np.median(fr.std(axis=0)[ok]))
-    assert 5.0 < stds[1] / max(stds[0], 0.1) < 14.0  # ≈ 9 = (3/1)², blurred by quantisation
+        zstd.append(np.sqrt(np.mean(fr.var(axis=0)[ok])))
+        dstd.append(np.sqrt(np.mean((m.fb / (fr / 1000.0)).var(axis=0)[ok])))
+    assert 0.7 < dstd[1] / dstd[0] < 1.4
+    assert 6.0 < zstd[1] / zstd[0] < 12.0  # (3/1)² = 9
 
 
 def test_range_window_and_ir_dark():
