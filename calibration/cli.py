@@ -131,6 +131,9 @@ def register(app: typer.Typer) -> None:
         b = load_board(board)
         src = open_frames([session])
         base = src.session_dir or session.parent
+        if src.kind == "session" and (base / "calibration.mcap").exists():
+            raise InputError(f"{base / 'calibration.mcap'} already exists; kinlab never overwrites a session file — "
+                             f"move it away to recalibrate")
         if intrinsics is None:
             cand = base / "intrinsics.yaml"
             if not cand.is_file():
@@ -158,11 +161,15 @@ def register(app: typer.Typer) -> None:
         rdir = report_dir or (out.parent / "report")
         want = {p.frames[0] + (p.frames[1] - p.frames[0]) // 2: p.index for p in res.placements}
         images = {}
-        for i, (_, img) in enumerate(src.open()):
-            if i in want:
-                images[want[i]] = img
-            if len(images) == len(want):
-                break
+        it = src.open()
+        try:
+            for i, (_, img) in enumerate(it):
+                if i in want:
+                    images[want[i]] = img
+                if len(images) == len(want):
+                    break
+        finally:
+            it.close()
         overlays = write_overlays(res, images, rdir)
         jpath, mpath = write_reports(res, rdir, str(out))
         extra = ""
@@ -210,7 +217,7 @@ def _write_session_mcap(src, res) -> str:
     if path.exists():
         raise InputError(f"{path} already exists; kinlab never overwrites a session file — move it away to recalibrate")
     with SessionReader(src.path) as r:
-        tr = r.time_range()
+        tr = r.time_range
     stamp = int(tr[1]) if tr else 0
     fit = res.fit
     with SessionWriter(path) as w:

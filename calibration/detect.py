@@ -102,7 +102,10 @@ def detect(image: np.ndarray, cols: int, rows: int, fast: bool = True, refine: b
     ok, c = cv2.findChessboardCorners(gray, (cols, rows), flags=flags)
     detector = "classic"
     if not ok:
-        ok, c = cv2.findChessboardCornersSB(gray, (cols, rows), flags=cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY)
+        # the SB detector is slow on frames without a board: only try it where the quick check sees one
+        if not cv2.checkChessboard(gray, (cols, rows)):
+            return None
+        ok, c = cv2.findChessboardCornersSB(gray, (cols, rows), flags=cv2.CALIB_CB_ACCURACY)
         detector = "sb"
         if not ok:
             return None
@@ -137,9 +140,11 @@ def probe_pattern_size(image: np.ndarray, cols: int, rows: int) -> tuple[int, in
                     cands.append((a, b))
     cands.sort(key=lambda ab: -(ab[0] * ab[1]))  # larger first: a sub-pattern also matches
     for a, b in cands:
+        if not cv2.checkChessboard(gray, (a, b)):  # quick rejection before the slow detector
+            continue
         ok, _ = cv2.findChessboardCornersSB(gray, (a, b), flags=0)
         if ok:
-            return (a, b)
+            return (b, a) if (a > b) != (cols > rows) else (a, b)  # in the board file's orientation
     return None
 
 
@@ -167,3 +172,41 @@ def check_pattern_size(images_labels: list, cols: int, rows: int, source: str) -
             raise DetectionError(
                 f"board file {source} says {cols}x{rows} inner corners, but view {label} shows a chessboard of at "
                 f"least {big[0]}x{big[1]}; fix 'pattern' in the board file")
+
+
+class PatternGuard:
+    """Stops early when frames plainly show a chessboard that never matches the board file's size.
+
+    Call :meth:`seen` for every frame in order with its detection (or None). After
+    ``patience`` frames in which OpenCV's quick check sees a chessboard but the full
+    ``cols × rows`` pattern is not found (and before any success), the frame is probed
+    for other sizes; a hit raises DetectionError naming both sizes.
+    """
+
+    def __init__(self, cols: int, rows: int, source: str, patience: int = 4) -> None:
+        self.cols, self.rows, self.source, self.patience = cols, rows, source, patience
+        self.found = 0
+        self.misses = 0
+        self.checked_larger = 0
+
+    def seen(self, label: str, image: np.ndarray, det: "Detection | None") -> None:
+        import cv2
+
+        if det is not None:
+            self.found += 1
+            if self.checked_larger < 2:  # a detector may lock onto a sub-board of a larger board
+                self.checked_larger += 1
+                check_pattern_size([(label, image)], self.cols, self.rows, self.source)
+            return
+        if self.found or self.misses > self.patience:
+            return
+        if cv2.checkChessboard(to_gray(image), (self.cols, self.rows)):
+            self.misses += 1
+            if self.misses == self.patience:
+                other = probe_pattern_size(image, self.cols, self.rows)
+                if other is not None:
+                    from calibration.errors import DetectionError
+
+                    raise DetectionError(
+                        f"board file {self.source} says {self.cols}x{self.rows} inner corners, but {label} shows a "
+                        f"{other[0]}x{other[1]} chessboard; fix 'pattern' in the board file")

@@ -20,7 +20,7 @@ import numpy as np
 from calibration.board import BoardSpec, require_markers
 from calibration.camera import CameraModel
 from calibration.correspond import Correspondence, match_markers
-from calibration.detect import check_pattern_size, detect, probe_pattern_size
+from calibration.detect import PatternGuard, detect, probe_pattern_size
 from calibration.errors import CorrespondenceError, DegenerateError, DetectionError
 from calibration.mocapfile import MocapRecording
 from calibration.pose import PoseCandidate, pose_candidates, pose_covariance
@@ -194,15 +194,17 @@ def detect_all(frames, board: BoardSpec, cam: CameraModel | None, progress=None)
     corners, labels = [], []
     size = None
     first = None
+    guard = None
     for label, img in frames:
         if size is None:
             size = (img.shape[1], img.shape[0])
             first = img
             if cam is not None:
                 cam.check_size(size[0], size[1], f"frame {label}")
+        if guard is None:
+            guard = PatternGuard(board.cols, board.rows, board.source or board.board_id)
         d = detect(img, board.cols, board.rows)
-        if d is not None and not any(c is not None for c in corners):
-            check_pattern_size([(label, img)], board.cols, board.rows, board.source or board.board_id)
+        guard.seen(f"frame {label}", img, d)
         corners.append(None if d is None else d.corners)
         labels.append(label)
         if progress is not None:

@@ -44,9 +44,8 @@ def _session_source(p: Path) -> FrameSource:
     from capture.session import SessionReader
 
     try:
-        r = SessionReader(p)
-        info = r.topics().get(topics.COLOR)
-        r.close()
+        with SessionReader(p) as r:
+            info = r.topics.get(topics.COLOR)
     except CaptureError as exc:
         raise InputError(f"{p}: cannot read the session ({exc})") from None
     if info is None:

@@ -16,7 +16,7 @@ import numpy as np
 
 from calibration.board import BoardSpec
 from calibration.camera import CameraModel
-from calibration.detect import Detection, check_pattern_size, detect, probe_pattern_size
+from calibration.detect import Detection, PatternGuard, detect, probe_pattern_size
 from calibration.errors import DetectionError, InputError
 
 
@@ -132,7 +132,7 @@ def calibrate_intrinsics(
     cols, rows = board.pattern_size
     results: list[ViewResult] = []
     dets: list[tuple[int, Detection]] = []
-    probe: list[tuple[str, np.ndarray]] = []  # first detected views, checked for a larger pattern
+    guard = PatternGuard(cols, rows, board.source or board.board_id)
     size = None
     first_image = None
     for i, (label, img) in enumerate(views):
@@ -143,6 +143,7 @@ def calibrate_intrinsics(
         elif (img.shape[1], img.shape[0]) != size:
             raise InputError(f"view {label}: size {img.shape[1]}x{img.shape[0]} differs from the first view's {size[0]}x{size[1]}")
         d = detect(img, cols, rows)
+        guard.seen(f"view {label}", img, d)
         if d is None:
             results.append(ViewResult(label, "no board", f"no full {cols}x{rows} chessboard found"))
         elif not (d.edge_width_px <= max_edge_width_px):
@@ -151,14 +152,11 @@ def calibrate_intrinsics(
         else:
             results.append(ViewResult(label, "candidate", edge_width_px=d.edge_width_px))
             dets.append((i, d))
-        if d is not None and len(probe) < 2:
-            probe.append((label, img))
         if progress is not None:
             progress(1)
     if size is None:
         raise InputError("no views given")
     n_total = len(results)
-    check_pattern_size(probe, cols, rows, board.source or board.board_id)
     if sequence and dets:  # motion check against the neighbouring frames
         keep = []
         by_idx = dict(dets)

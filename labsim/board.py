@@ -131,7 +131,9 @@ class Board:
         footprint along board x and y, mm. The chessboard is the product of two square
         waves, so its box-filtered value is the product of the filtered square waves, each
         a difference of the triangle-wave integral (exact for axis-aligned footprints,
-        unbiased — symmetric — otherwise). Returns (albedo, coverage), both (...) in [0, 1].
+        unbiased — symmetric — otherwise). The pattern's outer boundary uses a product of
+        filtered windows, approximate within one footprint of that boundary (not near any
+        inner corner). Returns (albedo, coverage), both (...) in [0, 1].
         """
         s = self.square_mm
         hx = np.maximum(hx, 1e-6)

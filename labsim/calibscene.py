@@ -268,7 +268,29 @@ class CalibrationWorld:
         R = np.asarray(T.R, float)
         t = np.asarray(T.t, float)
         n = R[:, 2]
-        rays = self._rays
+        o = self.optics
+        H, W = o.height, o.width
+        alb_full = np.zeros((H, W), np.float32)
+        cov_full = np.zeros((H, W), np.float32)
+        dep_full = np.zeros((H, W), np.float32)
+        # only the pixels near the board: bounding box of its projected outline (sampled edges: distortion bends them)
+        x0, y0, x1, y1 = self.board.extent
+        s = np.linspace(0.0, 1.0, 9)
+        edge = np.concatenate([np.stack([x0 + (x1 - x0) * s, np.full_like(s, y0)], 1),
+                               np.stack([x0 + (x1 - x0) * s, np.full_like(s, y1)], 1),
+                               np.stack([np.full_like(s, x0), y0 + (y1 - y0) * s], 1),
+                               np.stack([np.full_like(s, x1), y0 + (y1 - y0) * s], 1)])
+        P = T.apply(np.hstack([edge, np.zeros((len(edge), 1))]))
+        if np.any(P[:, 2] <= 0):
+            u0, v0, u1, v1 = 0, 0, W, H
+        else:
+            uv = o.project(P)
+            u0, v0 = np.floor(np.nanmin(uv, axis=0) - 4).astype(int)
+            u1, v1 = np.ceil(np.nanmax(uv, axis=0) + 5).astype(int)
+            u0, v0, u1, v1 = max(u0, 0), max(v0, 0), min(u1, W), min(v1, H)
+        if u1 - u0 < 3 or v1 - v0 < 3:
+            return alb_full, cov_full, dep_full
+        rays = self._rays[v0:v1, u0:u1]
         nd = rays[..., 0] * n[0] + rays[..., 1] * n[1] + n[2]
         with np.errstate(divide="ignore", invalid="ignore"):
             lam = float(n @ t) / nd
@@ -289,7 +311,10 @@ class CalibrationWorld:
         alb = np.where(cover > 0, alb, 0.0)
         shade = 0.75 + 0.25 * abs(float(n[2]))
         depth = np.where(cover > 0.5, lam, 0.0)
-        return (alb * shade).astype(np.float32), cover.astype(np.float32), np.nan_to_num(depth).astype(np.float32)
+        alb_full[v0:v1, u0:u1] = alb * shade
+        cov_full[v0:v1, u0:u1] = cover
+        dep_full[v0:v1, u0:u1] = np.nan_to_num(depth)
+        return alb_full, cov_full, dep_full
 
     def _draw_markers(self, img: np.ndarray, T: RigidTransform) -> None:
         o = self.optics
@@ -317,8 +342,7 @@ class CalibrationWorld:
         rng = np.random.default_rng([self.seed, 1000 + i])
         T = self.board_pose_camera(i)
         rad, frac, depth = self._render_board(T)
-        img = self._background * (1 - frac) + rad * frac
-        img = img.astype(np.float32)
+        img = self._background + frac * (rad - self._background)
         self._draw_markers(img, T)
         img = cv2.GaussianBlur(img, (0, 0), 0.6)
         # motion blur along the image motion of the board centre over the exposure
@@ -336,11 +360,17 @@ class CalibrationWorld:
                      (int(round(cc + m[0] / 2)), int(round(cc + m[1] / 2))), 1.0, 1, cv2.LINE_AA)
             ker /= ker.sum()
             img = cv2.filter2D(img, -1, ker, borderType=cv2.BORDER_REPLICATE)
-        gain = rng.uniform(0.85, 1.1)
-        img = img * gain * 235.0 + 8.0
-        rgb = np.stack([img * 1.02, img, img * 0.96], axis=-1)
-        rgb += rng.normal(0, self.read_noise, size=rgb.shape).astype(np.float32)
-        rgb = np.clip(np.rint(rgb), 0, 255).astype(np.uint8)
+        gain = np.float32(rng.uniform(0.85, 1.1) * 235.0)
+        img = img * gain + np.float32(8.0)
+        rgb = np.empty(img.shape + (3,), np.float32)
+        for ch, tint in enumerate((1.02, 1.0, 0.96)):
+            np.multiply(img, np.float32(tint), out=rgb[..., ch])
+        noise = rng.standard_normal(rgb.shape, dtype=np.float32)
+        noise *= np.float32(self.read_noise)
+        rgb += noise
+        rgb += np.float32(0.5)  # round half up on the cast
+        np.clip(rgb, 0, 255, out=rgb)
+        rgb = rgb.astype(np.uint8)
         d = np.clip(np.rint(depth), 0, 65535).astype(np.uint16)
         return rgb, d
 
