@@ -1,10 +1,10 @@
 """No stage package may open the virtual lab's hidden truth (ARCHITECTURE: truth/ is read only by labsim, tests, bench).
 
 The check scans the stage source trees (capture, calibration, postproc, tracker) for a
-path use of ``truth``: the word delimited by quotes or slashes (``"truth"``,
-``'truth/…'``, ``/truth/``) or the truth file names labsim writes. Mentions in prose
-(docstrings with ``truth/`` in backticks, "ground truth", ``groundtruth.mcap``) are
-fine. The only stage code allowed to name the folder is the simulation adapter (a
+path use of ``truth``: ``dir / "truth"``, a string holding ``truth/…``, ``join``/``Path``/``open``
+with a ``"truth"`` argument, or the truth file names labsim writes. Mentions in prose
+(docstrings with ``truth/`` in backticks, "ground truth", ``groundtruth.mcap``) and the
+word as a value (the tracker's ``--init truth`` = initialise from postproc's ground truth) are fine. The only stage code allowed to name the folder is the simulation adapter (a
 module importing labsim) handing it to ``labsim``'s ``write_truth(…)``.
 """
 
@@ -13,7 +13,11 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[2]
 STAGES = ("capture", "calibration", "postproc", "tracker")
-PATH_USE = re.compile(r"""(["'/\\])truth(["'/\\])|truth\.json|mocap_truth\.npz|kinect_joints\.npz""")
+PATH_USE = re.compile(
+    r"""/\s*["']truth["']"""                  # session / "truth"
+    r"""|(["'/\\])truth[/\\]"""              # "truth/…", ".../truth/…"
+    r"""|(join|Path|open)\([^)]*["']truth["']"""  # os.path.join(d, "truth"), Path(d, "truth")
+    r"""|truth\.json|mocap_truth\.npz|kinect_joints\.npz""")
 SUFFIXES = (".py", ".yaml", ".yml", ".json", ".toml", ".msg", ".sh", ".cfg", ".txt")
 
 
@@ -44,8 +48,10 @@ def test_detector_catches_violations(tmp_path):
     pkg.mkdir()
     (pkg / "x.py").write_text('data = open(session / "truth" / "poses.npz")\n')
     (pkg / "y.py").write_text('j = json.loads(Path(d, "truth.json").read_text())\n')
-    (pkg / "ok.py").write_text('"""Nothing here reads ``truth/``."""\ngt = "groundtruth.mcap"\nT = "/groundtruth/joints"\n')
+    (pkg / "ok.py").write_text('"""Nothing here reads ``truth/``."""\ngt = "groundtruth.mcap"\nT = "/groundtruth/joints"\n'
+                               'init: str = "truth"\nif opts.init == "truth":\n    pass\n')
+    (pkg / "z.py").write_text('p = os.path.join(d, "truth")\nq = "sessions/S1/truth/kinect.npz"\n')
     (pkg / "adapter.py").write_text('from labsim.world import TrialWorld\nw.write_truth(out / "truth")\n')
     (pkg / "bad_adapter.py").write_text('import labsim\nx = np.load(out / "truth" / "a.npz")\n')
     found = _offending(pkg)
-    assert [f.split(":")[0] for f in found] == ["stage/bad_adapter.py", "stage/x.py", "stage/y.py"]
+    assert [f.split(":")[0] for f in found] == ["stage/bad_adapter.py", "stage/x.py", "stage/y.py", "stage/z.py", "stage/z.py"]
