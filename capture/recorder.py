@@ -181,6 +181,7 @@ class Recorder:
         self._link_thread: threading.Thread | None = None
         self._link_info: dict[str, str] = {}
         self.mocap_lost = ""
+        self.threads: dict[str, threading.Thread] = {}  # name -> thread, for benchmarks (CPU per thread)
 
     # ------------------------------------------------------------------ helpers
     def _now(self) -> int | None:
@@ -465,6 +466,7 @@ class Recorder:
             self.device.start()
             self._grab_thread = threading.Thread(target=self._grab, name="kinlab-grab", daemon=True)
             writer_thread = threading.Thread(target=self._writer_loop, args=(w,), name="kinlab-writer", daemon=True)
+            self.threads = {"grab": self._grab_thread, "writer": writer_thread}
             if self.link is not None and not self.virtual:
                 self._link_thread = threading.Thread(target=self._link_loop, name="kinlab-mocap", daemon=True)
             if self.opts.status:
@@ -475,6 +477,7 @@ class Recorder:
             writer_thread.start()
             self._grab_thread.start()
             if self._link_thread is not None:
+                self.threads["mocap"] = self._link_thread
                 self._link_thread.start()
             while self._grab_thread.is_alive():
                 self._grab_thread.join(0.1)

@@ -5,7 +5,8 @@ person-sized blob and a ball moving across), with Kinect-like depth — depth fr
 a quantised disparity (1/8 px steps, f·b = 580 px × 75 mm) plus disparity noise,
 a shadow band of holes beside the near object, random dropouts, no reading
 beyond 4.5 m — and colour with sensor noise. ``read()`` then only indexes the
-pool, so an unthrottled benchmark measures the recorder, not the pattern.
+pool (and copies the frame, as a driver hands over a fresh buffer), so an
+unthrottled benchmark measures the recorder, not the pattern.
 
 Spec ``pattern:key=value,...`` (all optional):
   fps=30          frames per second per stream (0 = as fast as read)
@@ -158,9 +159,10 @@ class PatternDevice:
         ts = int(round(idx * period_us))
         k = idx % self.pool_n
         assert self._depth is not None and self._color is not None, "open() first"
+        # fresh arrays, as a real driver hands over: the recorder's memory use is then the real one
         out = [
-            DeviceFrame("depth", idx, ts, self._depth[k]),
-            DeviceFrame("color", idx, ts + 100, self._color[k]),
+            DeviceFrame("depth", idx, ts, self._depth[k].copy()),
+            DeviceFrame("color", idx, ts + 100, self._color[k].copy()),
         ]
         self._tick += 1
         self._index += 1

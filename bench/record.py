@@ -1,0 +1,279 @@
+"""Benchmark of the recorder (issue 2): bounded memory at 30 Hz, unthrottled rate, vs the thesis design.
+
+Three measurements, each in its own process (so peak RSS figures do not mix):
+
+1. ``realtime``  pattern device, 30 Hz, 640x480 depth + colour, zstd, for --minutes:
+   dropped / late frames, RSS sampled every second (reported at 1, 5, 10 min and
+   the peak up to each mark), CPU share of the writer and grab threads.
+2. ``burst``     pattern device unthrottled (fps=0) for --burst-seconds, per
+   compression (zstd, lz4, none): sustained frame-pair rate as a multiple of real
+   time (30 pairs/s) and file size / raw size.
+3. ``thesis``    the thesis design (§6.4.1): every frame kept in RAM during the
+   trial, written after (same pattern frames, --thesis-seconds of 30 Hz worth),
+   peak RSS and the write-after time.
+
+    .venv/bin/python bench/record.py --minutes 10          # the full run
+    .venv/bin/python bench/record.py --minutes 1 --burst-seconds 10 --thesis-seconds 20   # short
+
+``--zstd-level N`` is an experiment only: it swaps the zstd level the mcap
+writer uses (default 3) for the burst runs, to show what a SessionWriter
+option would buy. It is printed with every figure it affects.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+RAW_PAIR = 640 * 480 * 2 + 640 * 480 * 3
+
+
+def _machine() -> str:
+    cpu = ""
+    try:
+        for line in open("/proc/cpuinfo"):
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return f"{platform.node()} {os.cpu_count()} cores {cpu}; load {os.getloadavg()[0]:.2f} {os.getloadavg()[1]:.2f} {os.getloadavg()[2]:.2f}"
+
+
+class _Sampler:
+    """RSS every ``period`` s, in a daemon thread."""
+
+    def __init__(self, period: float = 1.0) -> None:
+        import psutil
+
+        self.proc = psutil.Process()
+        self.period = period
+        self.samples: list[tuple[float, int]] = []
+        self._stop = threading.Event()
+        self.t0 = time.monotonic()
+        self._t = threading.Thread(target=self._run, daemon=True)
+        self._t.start()
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            self.samples.append((time.monotonic() - self.t0, self.proc.memory_info().rss))
+            self._stop.wait(self.period)
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._t.join()
+        self.samples.append((time.monotonic() - self.t0, self.proc.memory_info().rss))
+
+    def peak(self, until_s: float | None = None) -> int:
+        return max(r for t, r in self.samples if until_s is None or t <= until_s)
+
+    def at(self, t_s: float) -> int:
+        return min(self.samples, key=lambda s: abs(s[0] - t_s))[1]
+
+
+def _thread_cpu(threads: dict) -> dict[str, float]:
+    import psutil
+
+    by_id = {t.id: t.user_time + t.system_time for t in psutil.Process().threads()}
+    return {name: by_id.get(th.native_id, float("nan")) for name, th in threads.items()}
+
+
+def _set_zstd_level(level: int | None) -> None:
+    if level is None:
+        return
+    import mcap.writer
+    import zstandard
+
+    comp = zstandard.ZstdCompressor(level=level)
+
+    class _Z:
+        @staticmethod
+        def compress(data):
+            return comp.compress(data)
+
+    mcap.writer.zstandard = _Z
+
+
+def worker_realtime(minutes: float, out: Path) -> dict:
+    from capture.devices import open_device
+    from capture.recorder import Recorder, RecordOptions
+
+    dev = open_device("pattern:fps=30")
+    rec = Recorder(dev, out, options=RecordOptions(seconds=minutes * 60, status=False), device_spec="pattern:fps=30")
+    sampler = _Sampler(1.0)
+    cpu: dict[str, float] = {}
+    done = threading.Event()
+
+    def grab_cpu():  # read the threads' CPU times just before they end
+        while not done.wait(1.0):
+            if rec.threads:
+                cpu.update({k: v for k, v in _thread_cpu(rec.threads).items() if v == v})
+    t = threading.Thread(target=grab_cpu, daemon=True)
+    t.start()
+    t0 = time.process_time()
+    res = rec.run(handle_signals=False)
+    done.set()
+    t.join()
+    proc_cpu = time.process_time() - t0
+    sampler.stop()
+    marks = sorted({m for m in (1, 5, 10) if m <= minutes + 1e-9} | {minutes})
+    return {
+        "minutes": minutes,
+        "pairs": res.frames_written.get("depth", 0),
+        "expected_pairs": res.ledger.get("depth", {}).get("expected", 0),
+        "dropped": res.dropped,
+        "late": res.late,
+        "rss_mb_at": {f"{m:g} min": sampler.at(m * 60) / 2**20 for m in marks},
+        "peak_rss_mb_until": {f"{m:g} min": sampler.peak(m * 60 + 0.5) / 2**20 for m in marks},
+        "rss_mb_first_10s": sampler.peak(10) / 2**20,
+        "writer_cpu_share": cpu.get("writer", float("nan")) / res.wall_s,
+        "grab_cpu_share": cpu.get("grab", float("nan")) / res.wall_s,
+        "process_cpu_share": proc_cpu / res.wall_s,
+        "peak_buffer_mb": res.peak_buffer_mb,
+        "size_ratio": res.bytes_written / max(1, res.frames_written.get("depth", 0) * RAW_PAIR),
+        "wall_s": res.wall_s,
+    }
+
+
+def worker_burst(seconds: float, compression: str, out: Path, zstd_level: int | None) -> dict:
+    from capture.devices import open_device
+    from capture.recorder import Recorder, RecordOptions
+
+    _set_zstd_level(zstd_level if compression == "zstd" else None)
+    dev = open_device("pattern:fps=0")
+    rec = Recorder(dev, out, options=RecordOptions(seconds=seconds, status=False, compression=compression),
+                   device_spec="pattern:fps=0")
+    sampler = _Sampler(0.5)
+    res = rec.run(handle_signals=False)
+    sampler.stop()
+    n = res.frames_written.get("depth", 0)
+    return {
+        "compression": compression + (f" (level {zstd_level}, experiment)" if compression == "zstd" and zstd_level
+                                      else " (level 3)" if compression == "zstd" else ""),
+        "pairs": n,
+        "pairs_per_s": n / res.duration_s,
+        "x_real_time": n / res.duration_s / 30.0,
+        "size_ratio": res.bytes_written / max(1, n * RAW_PAIR),
+        "dropped": res.dropped,
+        "late": res.late,
+        "peak_rss_mb": sampler.peak() / 2**20,
+    }
+
+
+def worker_thesis(seconds: float, out: Path) -> dict:
+    """All frames in RAM during the trial (as the grab thread copies them), written after."""
+    from capture import topics
+    from capture.devices import open_device
+    from capture.session import SessionWriter
+
+    dev = open_device("pattern:fps=0")
+    dev.open()
+    dev.start()
+    sampler = _Sampler(0.2)
+    n_pairs = int(seconds * 30)
+    frames = []
+    t = 0
+    for i in range(n_pairs):
+        for f in dev.read(1.0):
+            frames.append((f.stream, f.frame_index, f.device_timestamp_us, f.image.copy()))
+    rss_end_of_trial = sampler.proc.memory_info().rss
+    t0 = time.monotonic()
+    with SessionWriter(out) as w:
+        for stream, idx, ts, img in frames:
+            t = 1_000_000_000 + ts * 1000
+            w.write_image(topics.STREAM_TOPICS[stream], img, encoding="16UC1" if stream == "depth" else "rgb8",
+                          stamp_ns=t, log_time_ns=t, sequence=idx)
+    write_s = time.monotonic() - t0
+    sampler.stop()
+    return {
+        "seconds_of_30hz": seconds,
+        "pairs": n_pairs,
+        "peak_rss_mb": sampler.peak() / 2**20,
+        "rss_mb_end_of_trial": rss_end_of_trial / 2**20,
+        "mb_per_minute_of_trial": (rss_end_of_trial - sampler.samples[0][1]) / 2**20 / seconds * 60,
+        "write_after_s": write_s,
+    }
+
+
+def _run_worker(args: list[str]) -> dict:
+    r = subprocess.run([sys.executable, __file__, "--worker", *args], capture_output=True, text=True)
+    if r.returncode != 0:
+        raise SystemExit(f"worker {args} failed:\n{r.stderr}")
+    return json.loads(r.stdout.strip().splitlines()[-1])
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--minutes", type=float, default=10.0)
+    ap.add_argument("--burst-seconds", type=float, default=20.0)
+    ap.add_argument("--thesis-seconds", type=float, default=60.0)
+    ap.add_argument("--zstd-level", type=int, default=None, help="experiment: zstd level for the burst runs")
+    ap.add_argument("--skip-realtime", action="store_true")
+    ap.add_argument("--worker", nargs="+", help=argparse.SUPPRESS)
+    a = ap.parse_args()
+    if a.worker:
+        kind, *rest = a.worker
+        out = Path(rest[-1])
+        if kind == "realtime":
+            res = worker_realtime(float(rest[0]), out)
+        elif kind == "burst":
+            res = worker_burst(float(rest[0]), rest[1], out, None if rest[2] == "-" else int(rest[2]))
+        else:
+            res = worker_thesis(float(rest[0]), out)
+        print(json.dumps(res))
+        return
+
+    print(f"machine: {_machine()}")
+    print(f"python {platform.python_version()}, started {time.strftime('%Y-%m-%d %H:%M:%S UTC', time.gmtime())}")
+    with tempfile.TemporaryDirectory(prefix="kinlab-bench-") as tmp:
+        tmp = Path(tmp)
+        results: dict = {}
+        for comp in ("zstd", "lz4", "none"):
+            r = _run_worker(["burst", str(a.burst_seconds), comp, str(a.zstd_level) if a.zstd_level else "-",
+                             str(tmp / f"burst_{comp}.mcap")])
+            (tmp / f"burst_{comp}.mcap").unlink()
+            results[f"burst_{comp}"] = r
+            print(f"[burst {a.burst_seconds:g} s unthrottled] {r['compression']:<26} {r['pairs_per_s']:6.1f} pairs/s"
+                  f" = {r['x_real_time']:.2f}x real time, size {r['size_ratio']:.3f} of raw, dropped {r['dropped']},"
+                  f" late (buffer full, grab waited) {r['late']}, peak RSS {r['peak_rss_mb']:.0f} MB", flush=True)
+        if a.zstd_level:
+            r = _run_worker(["burst", str(a.burst_seconds), "zstd", "-", str(tmp / "burst_z3.mcap")])
+            results["burst_zstd_default"] = r
+            print(f"[burst] zstd (level 3, as shipped) {r['pairs_per_s']:6.1f} pairs/s = {r['x_real_time']:.2f}x,"
+                  f" size {r['size_ratio']:.3f}", flush=True)
+        th = _run_worker(["thesis", str(a.thesis_seconds), str(tmp / "thesis.mcap")])
+        results["thesis"] = th
+        print(f"[thesis design] {a.thesis_seconds:g} s of 30 Hz frames in RAM then written: peak RSS"
+              f" {th['peak_rss_mb']:.0f} MB (+{th['mb_per_minute_of_trial']:.0f} MB per minute of trial), write-after"
+              f" {th['write_after_s']:.1f} s", flush=True)
+        if not a.skip_realtime:
+            rt = _run_worker(["realtime", str(a.minutes), str(tmp / "realtime.mcap")])
+            results["realtime"] = rt
+            print(f"[kinlab recorder, 30 Hz zstd, {a.minutes:g} min] pairs {rt['pairs']} of {rt['expected_pairs']}"
+                  f" expected, dropped {rt['dropped']}, late {rt['late']}; size {rt['size_ratio']:.3f} of raw")
+            print("   RSS MB at " + ", ".join(f"{k}: {v:.0f}" for k, v in rt["rss_mb_at"].items())
+                  + " | peak until " + ", ".join(f"{k}: {v:.0f}" for k, v in rt["peak_rss_mb_until"].items())
+                  + f" | peak in first 10 s: {rt['rss_mb_first_10s']:.0f}")
+            print(f"   CPU share of one core: writer thread {100 * rt['writer_cpu_share']:.1f}%, grab thread"
+                  f" {100 * rt['grab_cpu_share']:.1f}%, whole process {100 * rt['process_cpu_share']:.1f}%;"
+                  f" peak buffer fill {rt['peak_buffer_mb']:.1f} MB")
+            print(f"   side by side: peak RSS kinlab {rt['peak_rss_mb_until'][f'{a.minutes:g} min']:.0f} MB for"
+                  f" {a.minutes:g} min vs thesis design {th['peak_rss_mb']:.0f} MB for {a.thesis_seconds:g} s"
+                  f" (it would need ~{th['mb_per_minute_of_trial'] * a.minutes / 1024:.1f} GB for {a.minutes:g} min)")
+        print(f"finished {time.strftime('%H:%M:%S UTC', time.gmtime())}; load now {os.getloadavg()[0]:.2f}")
+        print("json: " + json.dumps(results))
+
+
+if __name__ == "__main__":
+    main()
