@@ -129,14 +129,20 @@ def fk_local(s: Subject, angles: np.ndarray, root_pos: np.ndarray) -> Pose:
 
 # ---------------------------------------------------------------- primitives
 
-CAPSULES = (  # (node a, node b or None for hand tip fraction, radius field, material)
-    ("neck", "headj", "neck_r", MAT_SKIN),
-    ("rsho", "relb", "upper_arm_r", MAT_SHIRT), ("lsho", "lelb", "upper_arm_r", MAT_SHIRT),
-    ("relb", "rwri", "forearm_r", MAT_SKIN), ("lelb", "lwri", "forearm_r", MAT_SKIN),
-    ("rwri", "rhand", "hand_r", MAT_SKIN), ("lwri", "lhand", "hand_r", MAT_SKIN),
-    ("rhip", "rkne", "thigh_r", MAT_TROUSERS), ("lhip", "lkne", "thigh_r", MAT_TROUSERS),
-    ("rkne", "rank", "shank_r", MAT_TROUSERS), ("lkne", "lank", "shank_r", MAT_TROUSERS),
-    ("rheel", "rtoe", "foot_r", MAT_SHOES), ("lheel", "ltoe", "foot_r", MAT_SHOES),
+# (node a, node b, radius field, material, from, to): a capsule on the part [from, to] of a→b.
+# Limbs are two capsules each, the distal one as thin as the joint (where the markers sit on the skin).
+CAPSULES = (
+    ("neck", "headj", "neck_r", MAT_SKIN, 0.0, 1.0),
+    ("rsho", "relb", "upper_arm_r", MAT_SHIRT, 0.0, 0.55), ("rsho", "relb", "elbow_r", MAT_SHIRT, 0.55, 1.0),
+    ("lsho", "lelb", "upper_arm_r", MAT_SHIRT, 0.0, 0.55), ("lsho", "lelb", "elbow_r", MAT_SHIRT, 0.55, 1.0),
+    ("relb", "rwri", "forearm_r", MAT_SKIN, 0.0, 0.5), ("relb", "rwri", "wrist_r", MAT_SKIN, 0.5, 1.0),
+    ("lelb", "lwri", "forearm_r", MAT_SKIN, 0.0, 0.5), ("lelb", "lwri", "wrist_r", MAT_SKIN, 0.5, 1.0),
+    ("rwri", "rhand", "hand_r", MAT_SKIN, 0.0, 0.75), ("lwri", "lhand", "hand_r", MAT_SKIN, 0.0, 0.75),
+    ("rhip", "rkne", "thigh_r", MAT_TROUSERS, 0.0, 0.55), ("rhip", "rkne", "knee_r", MAT_TROUSERS, 0.55, 1.0),
+    ("lhip", "lkne", "thigh_r", MAT_TROUSERS, 0.0, 0.55), ("lhip", "lkne", "knee_r", MAT_TROUSERS, 0.55, 1.0),
+    ("rkne", "rank", "shank_r", MAT_TROUSERS, 0.0, 0.55), ("rkne", "rank", "ankle_r", MAT_TROUSERS, 0.55, 1.0),
+    ("lkne", "lank", "shank_r", MAT_TROUSERS, 0.0, 0.55), ("lkne", "lank", "ankle_r", MAT_TROUSERS, 0.55, 1.0),
+    ("rheel", "rtoe", "foot_r", MAT_SHOES, 0.0, 1.0), ("lheel", "ltoe", "foot_r", MAT_SHOES, 0.0, 1.0),
 )
 
 
@@ -160,16 +166,14 @@ def primitives(s: Subject, pose: Pose) -> BodyPrims:
     P, W = pose.P, pose.W
     T = P.shape[0]
     caps = np.empty((T, len(CAPSULES), 7))
-    for j, (a, b, rf, _m) in enumerate(CAPSULES):
+    for j, (a, b, rf, _m, f0, f1) in enumerate(CAPSULES):
         pa, pb = P[:, IDX[a]], P[:, IDX[b]]
-        if b in ("rhand", "lhand"):
-            pb = pa + 0.75 * (pb - pa)
-        caps[:, j, :3], caps[:, j, 3:6], caps[:, j, 6] = pa, pb, getattr(s, rf)
+        caps[:, j, :3], caps[:, j, 3:6], caps[:, j, 6] = pa + f0 * (pb - pa), pa + f1 * (pb - pa), getattr(s, rf)
     t = s.thoracic
     sc = s.height / 1.75
     ell_specs = [  # (frame node, anchor node, local offset, semi-axes, material)
         ("headj", "headc", (0, 0, 0), (s.head_x, s.head_y, s.head_z), MAT_SKIN),
-        ("headj", "headc", (0, 0.014, 0.016), (s.head_x + 0.005, s.head_y - 0.004, s.head_z - 0.008), MAT_HAIR),
+        ("headj", "headc", (0, 0.006, 0.016), (s.head_x + 0.005, s.head_y - 0.004, s.head_z - 0.008), MAT_HAIR),
         ("chest", "chest", (0, 0.0, 0.28 * t), (s.chest_x, s.chest_y, 0.47 * t), MAT_SHIRT),
         ("waist", "waist", (0, 0.0, 0.14 * t), (0.5 * (s.abdomen_x + s.chest_x), s.abdomen_y, 0.45 * t), MAT_SHIRT),
         ("root", "root", (0, 0.01, 0.04 * sc), (s.pelvis_x, s.pelvis_y, 0.14 * sc), MAT_TROUSERS),

@@ -104,7 +104,7 @@ def _both(**kw) -> dict:
 
 SIT_EXACT = ("r_hip_elev", "l_hip_elev", "r_kn", "l_kn", "dy")
 HANDS_ON_HIPS = _both(flex=-15.0, abd=42.0, hor=0.0, rot=75.0, el=105.0)
-GUARD = _both(flex=35.0, abd=18.0, hor=25.0, rot=20.0, el=120.0)
+GUARD = _both(flex=40.0, abd=20.0, hor=8.0, rot=5.0, el=115.0)
 
 
 def _leg(side: str, elev=0.0, kn=2.0, abd=2.0) -> dict:

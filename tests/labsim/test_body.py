@@ -88,3 +88,18 @@ def test_yaml_subject_bad(tmp_path, text, msg):
     with pytest.raises(LabsimError, match=msg) as e:
         load_subject_yaml(p)
     assert "bad.yaml" in str(e.value)
+
+
+def test_markers_sit_outside_every_body_primitive():
+    """A marker on the skin must not be buried in another primitive (else no MOCAP camera sees it)."""
+    s, p = _pose("M01", t=np.array([0.0]))
+    bp = body.primitives(s, p)
+    M = body.markers(s, p)[0]
+    for k, m in enumerate(M):
+        for a, b, r in [(c[:3], c[3:6], c[6]) for c in bp.caps[0]]:
+            t = np.clip(np.dot(m - a, b - a) / np.dot(b - a, b - a), 0, 1)
+            assert np.linalg.norm(m - (a + t * (b - a))) > r + 0.003, body.MARKERS_26.names[k]
+        for e in bp.ells[0]:
+            R, sx = e[3:12].reshape(3, 3), e[12:15]
+            q = (R.T @ (m - e[:3])) / sx
+            assert np.linalg.norm(q) > 1.0, body.MARKERS_26.names[k]
