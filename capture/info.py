@@ -15,6 +15,7 @@ import numpy as np
 
 from capture import topics
 from capture.pairing import pair_stats
+from capture.records import DropRecord, FrameStamp, SessionEvent, SyncEvent
 
 IMAGE_STREAMS = ("depth", "color", "background_depth", "background_color")
 
@@ -59,19 +60,23 @@ def summarise(path: str | Path, *, with_frames: bool = False) -> dict[str, Any]:
 
     with SessionReader(path) as r:
         tr = r.time_range
-        stamps = r.frame_stamps()
+        # one pass over the small records (they share chunks with the images, so each pass
+        # decompresses the whole file)
+        stamps, drops, events, sync = [], [], [], []
+        kinds = {topics.FRAME_STAMPS: (FrameStamp, stamps), topics.DROPS: (DropRecord, drops),
+                 topics.EVENTS: (SessionEvent, events), topics.SYNC: (SyncEvent, sync)}
+        for m in r.iter_messages(list(kinds)):
+            cls, dst = kinds[m.topic]
+            dst.append(cls.from_msg(m.msg))
         by_stream: dict[str, list] = {}
         for s in stamps:
             by_stream.setdefault(s.stream, []).append(s)
         streams = {name: _stream_summary(by_stream.get(name, []), with_frames) for name in IMAGE_STREAMS
                    if name in by_stream}
-        drops = r.drops()
         per: dict[str, Counter] = {}
         for d in drops:
             per.setdefault(d.stream, Counter())[d.reason] += d.count
-        events = r.events()
-        sync = r.sync_events()
-        kinds = Counter(e.kind for e in sync)
+        sync_kinds = Counter(e.kind for e in sync)
         frames = [e for e in sync if e.kind == "frame"]
         fps_vals = [v.get("device_fps") for v in streams.values() if v.get("count", 0) > 1]
         period = 1e9 / (np.nanmedian(fps_vals) if fps_vals and np.isfinite(np.nanmedian(fps_vals)) else 30.0)
@@ -95,7 +100,7 @@ def summarise(path: str | Path, *, with_frames: bool = False) -> dict[str, Any]:
             "pairing": pairing,
             "sync": {
                 "events": len(sync),
-                "kinds": dict(kinds),
+                "kinds": dict(sync_kinds),
                 "first_mocap_frame": frames[0].mocap_frame if frames else None,
                 "last_mocap_frame": frames[-1].mocap_frame if frames else None,
                 "trigger_host_time_ns": next((e.host_time_ns for e in sync if e.kind == "trigger"), None),

@@ -436,25 +436,28 @@ class Recorder:
         if self.out_file.exists():
             raise CaptureError(f"{self.out_file} already exists; kinlab never overwrites a recording")
         self._info = self.device.open()
+        w = None
         try:
             if self.link is not None:
                 self._link_info = self.link.open() or {}
             w = SessionWriter(self.out_file, compression=self.opts.compression, chunk_size=self.opts.chunk_size,
                               fsync=self.opts.fsync)
+            w.add_metadata("device", {"spec": self.device_spec, **self._info.metadata()})
+            w.add_metadata("mocap", {"spec": self.mocap_spec, **self._link_info})
+            w.add_metadata("recorder", {
+                "buffer_mb": repr(self.opts.buffer_mb), "policy": self.opts.policy,
+                "compression": self.opts.compression, "chunk_size": str(self.opts.chunk_size),
+                "background_s": repr(self.opts.background_s),
+                "seconds": "" if self.opts.seconds is None else repr(self.opts.seconds),
+            })
         except BaseException:
+            if w is not None:
+                w.abandon()
             if self.link is not None:
                 self.link.close()
             self.device.close()
             raise
         self._writer = w
-        w.add_metadata("device", {"spec": self.device_spec, **self._info.metadata()})
-        w.add_metadata("mocap", {"spec": self.mocap_spec, **self._link_info})
-        w.add_metadata("recorder", {
-            "buffer_mb": repr(self.opts.buffer_mb), "policy": self.opts.policy,
-            "compression": self.opts.compression, "chunk_size": str(self.opts.chunk_size),
-            "background_s": repr(self.opts.background_s),
-            "seconds": "" if self.opts.seconds is None else repr(self.opts.seconds),
-        })
         old_handlers = {}
         if handle_signals and threading.current_thread() is threading.main_thread():
             for sig in (signal.SIGINT, signal.SIGTERM):
@@ -490,6 +493,18 @@ class Recorder:
             self.buffer.put_control("end", None)
             while writer_thread.is_alive():
                 writer_thread.join(0.1)
+        except BaseException:  # e.g. the device failed to start: leave a closed, readable file
+            self._stop("grab_error", "recording aborted")
+            self.buffer.close()
+            self.buffer.put_control("end", None)
+            wt = self.threads.get("writer")
+            if wt is not None and wt.is_alive():
+                wt.join(10)
+            try:
+                w.close()
+            except CaptureError:
+                w.abandon()
+            raise
         finally:
             for sig, h in old_handlers.items():
                 signal.signal(sig, h)

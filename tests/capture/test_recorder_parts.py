@@ -147,3 +147,31 @@ def test_device_info_metadata_is_flat_strings():
     assert all(isinstance(v, str) for v in md.values())
     assert [float(v) for v in md["K"].split()] == [1, 0, 2, 0, 1, 3, 0, 0, 1]
     assert md["depth_registration"] == "x"
+
+
+def test_pattern_device_is_seeded_and_sensor_like():
+    from capture.devices import open_device
+
+    a, b, c = (open_device(f"pattern:fps=0,seed={s}") for s in (1, 1, 2))
+    for d in (a, b, c):
+        d.open()
+        d.start()
+    fa, fb, fc = a.read(1), b.read(1), c.read(1)
+    assert [f.stream for f in fa] == ["depth", "color"] and fa[0].frame_index == 0
+    assert np.array_equal(fa[0].image, fb[0].image) and not np.array_equal(fa[0].image, fc[0].image)
+    depth = fa[0].image
+    holes = (depth == 0).mean()
+    assert depth.dtype == np.uint16 and depth.shape == (480, 640) and 0.005 < holes < 0.2
+    assert 1000 < depth[depth > 0].min() and depth.max() <= 4500
+    assert fa[1].image.dtype == np.uint8 and fa[1].image.shape == (480, 640, 3)
+    assert a.read(1)[0].frame_index == 1
+
+
+def test_pattern_bad_option_names_the_key():
+    from capture.devices import open_device
+    from capture.devices.base import DeviceError
+
+    with pytest.raises(DeviceError, match="bad option 'colour=red'"):
+        open_device("pattern:colour=red")
+    with pytest.raises(DeviceError, match="fps='fast' is not a number"):
+        open_device("pattern:fps=fast")
