@@ -20,6 +20,7 @@ Units: depth images in mm; 3D positions in metres, camera frame.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -45,6 +46,8 @@ class DetectConfig:
     min_area: int = 800  # a body component smaller than this (pixels) is no body
     gate_m: float = 0.30  # temporal association gate (§6.1.4)
     heuristic_tol_m: float = 0.30  # RMS tolerance of the initial-pose layout (§6.1.4)
+    heuristic_subsets: bool = True  # beyond §6.1.4: best 5 of up to heuristic_max points
+    heuristic_max: int = 9
     with_m23: bool = False
     single_opening: bool = True  # Tier-1 also needs one run of misses on the ring (§5.2.2); False: §6.1 only
 
@@ -91,31 +94,51 @@ def background_model(frames: np.ndarray) -> np.ndarray:
     return np.nan_to_num(med, nan=0.0).astype(np.uint16)
 
 
+def _fg(d: np.ndarray, bg: np.ndarray | None, cfg: DetectConfig) -> np.ndarray:
+    lo, hi = cfg.gate_mm
+    fg = (d >= lo) & (d <= hi)
+    if bg is not None:
+        import cv2
+
+        thr = cv2.subtract(bg, np.full_like(bg, int(cfg.bg_margin_mm)))  # saturating uint16
+        fg &= (bg == 0) | (d < thr)
+    return fg
+
+
 def foreground(depth: np.ndarray, background: np.ndarray | None, cfg: DetectConfig = DetectConfig()
                ) -> tuple[np.ndarray, np.ndarray]:
     """Body foreground of one depth frame (§5.2.4, §6.1).
 
     depth : (H, W) uint16 mm. background : (H, W) uint16 mm or None (depth gate only).
     Returns (mask (H, W) bool, filtered depth (H, W) uint16 with 0 off the body).
+    The work (median filter, opening, connected components) is done inside the bounding
+    box of the raw foreground only.
     """
     import cv2
 
-    d = cv2.medianBlur(np.ascontiguousarray(depth, dtype=np.uint16), cfg.median_ksize)
-    lo, hi = cfg.gate_mm
-    fg = (d >= lo) & (d <= hi)
-    if background is not None:
-        bg = background.astype(np.int32)
-        fg &= (bg == 0) | (d.astype(np.int32) < bg - int(cfg.bg_margin_mm))
-    fg8 = fg.astype(np.uint8)
-    fg8 = cv2.morphologyEx(fg8, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
+    H, W = depth.shape
+    empty = (np.zeros(depth.shape, bool), np.zeros(depth.shape, np.uint16))
+    raw = _fg(depth, background, cfg)
+    rows, cols = np.flatnonzero(raw.any(axis=1)), np.flatnonzero(raw.any(axis=0))
+    if rows.size == 0:
+        return empty
+    m = cfg.median_ksize + 2
+    r0, r1 = max(rows[0] - m, 0), min(rows[-1] + m + 1, H)
+    c0, c1 = max(cols[0] - m, 0), min(cols[-1] + m + 1, W)
+    d = cv2.medianBlur(np.ascontiguousarray(depth[r0:r1, c0:c1], dtype=np.uint16), cfg.median_ksize)
+    fg = _fg(d, None if background is None else background[r0:r1, c0:c1], cfg)
+    fg8 = cv2.morphologyEx(fg.astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
     n, lab, stats, _ = cv2.connectedComponentsWithStats(fg8, connectivity=8)
     if n <= 1:
-        return np.zeros(depth.shape, bool), np.zeros(depth.shape, np.uint16)
+        return empty
     big = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
     if stats[big, cv2.CC_STAT_AREA] < cfg.min_area:
-        return np.zeros(depth.shape, bool), np.zeros(depth.shape, np.uint16)
-    mask = lab == big
-    return mask, np.where(mask, d, 0).astype(np.uint16)
+        return empty
+    mask = np.zeros(depth.shape, bool)
+    mask[r0:r1, c0:c1] = lab == big
+    out = np.zeros(depth.shape, np.uint16)
+    out[r0:r1, c0:c1] = np.where(mask[r0:r1, c0:c1], d, 0)
+    return mask, out
 
 
 def m_maps(depth_fg: np.ndarray, fx: float, cfg: DetectConfig = DetectConfig()):
@@ -190,7 +213,9 @@ def tier2(m1: np.ndarray, depth_fg: np.ndarray, K: np.ndarray, cfg: DetectConfig
     v, u = gi * cfg.step, gj * cfg.step
     z = depth_fg[v, u].astype(float) / 1000.0
     P = backproject(u.astype(float), v.astype(float), z, K, dist)
-    cl = cluster(P, cfg.precision_m, cfg.min_points)
+    # clustered on the lateral (x, y) metres: a foot pointing at the camera is one blob in the
+    # image although its toe and heel differ in depth by more than the precision
+    cl = cluster(P[:, :2], cfg.precision_m, cfg.min_points)
     C = np.array([P[c].mean(axis=0) for c in cl]).reshape(-1, 3)
     # depth of a centre: the median of its members' depths (robust to a member on the edge)
     if len(cl):
@@ -202,6 +227,7 @@ def tier2(m1: np.ndarray, depth_fg: np.ndarray, K: np.ndarray, cfg: DetectConfig
     return C, px
 
 
+@functools.lru_cache(maxsize=16)
 def initial_layout(dims: sk.BodyDims | None = None) -> np.ndarray:
     """Endpoint layout of the initial pose relative to its centroid, (5, 3) metres (§6.1.4)."""
     P = sk.forward_kinematics(sk.rest_state()[None], dims or sk.default_dims())[0, sk.ENDPOINT_INDEX]
@@ -229,18 +255,26 @@ def identify(cands: np.ndarray, prev: np.ndarray, layout: np.ndarray, cfg: Detec
         for i, j in zip(r, c):
             if Dm[i, j] <= cfg.gate_m:
                 src[known[i]] = j
-    if M == 5 and np.sum(src >= 0) < 5:
-        # initial-pose heuristic: head topmost, feet the two lowest, hands between;
-        # right = image left (subject facing the camera)
-        order = np.argsort(cands[:, 1])
-        head, mid, low = order[0], order[1:3], order[3:5]
-        hands = mid[np.argsort(cands[mid, 0])]
-        feet = low[np.argsort(cands[low, 0])]
-        guess = np.array([head, hands[0], hands[1], feet[0], feet[1]])
-        Q = cands[guess] - cands[guess].mean(axis=0)
-        rms = np.sqrt(np.mean(np.sum((Q[:, :2] - layout[:, :2]) ** 2, axis=1)))
-        if rms <= cfg.heuristic_tol_m:
-            return guess
+    if 5 <= M <= cfg.heuristic_max and np.sum(src >= 0) < 5 and (M == 5 or cfg.heuristic_subsets):
+        # initial-pose heuristic (§6.1.4, for exactly 5 points; beyond the thesis, optionally
+        # the best-fitting 5 of up to heuristic_max): head topmost, feet the two lowest, hands
+        # between; right = image left (subject facing the camera)
+        from itertools import combinations
+
+        best, best_rms = None, np.inf
+        for sub in combinations(range(M), 5):
+            sub = np.array(sub)
+            order = sub[np.argsort(cands[sub, 1])]
+            head, mid, low = order[0], order[1:3], order[3:5]
+            hands = mid[np.argsort(cands[mid, 0])]
+            feet = low[np.argsort(cands[low, 0])]
+            guess = np.array([head, hands[0], hands[1], feet[0], feet[1]])
+            Q = cands[guess] - cands[guess].mean(axis=0)
+            rms = np.sqrt(np.mean(np.sum((Q[:, :2] - layout[:, :2]) ** 2, axis=1)))
+            if rms < best_rms:
+                best, best_rms = guess, rms
+        if best_rms <= cfg.heuristic_tol_m:
+            return best
     if roots is not None and reach is not None and M:
         free_id = [i for i in range(5) if src[i] < 0 and np.all(np.isfinite(prev[i])) and np.all(np.isfinite(roots[i]))]
         free_c = [j for j in range(M) if j not in set(src.tolist())]

@@ -85,7 +85,9 @@ class PFConfig:
     sigma : (28,) dynamics standard deviation per DOF; DOFs outside every partition stay fixed.
     A : survival constant of ``w = A^(−d)`` (Eq. 4.15; the thesis uses 100).
     alpha_* : cue exponents of Eq. 4.18, in [0, 1].
-    velocity : first-order dynamics (add the estimate's last velocity, damped by ``velocity_damp``).
+    velocity : first-order dynamics: a share ``velocity_share`` of the particles moves by the
+        estimate's last velocity (damped by ``velocity_damp``) before the noise, the rest stays
+        zero-order — a mixture that follows fast motions without shaking slow ones.
     ik_share : share of each limb partition's particles drawn around the limb IK solution for
         a detected hand/foot (0 disables, §7.2).
     reinit_after : re-initialise after this many consecutive collapsed frames (0: never);
@@ -103,6 +105,7 @@ class PFConfig:
     sample_step: float = 0.06
     velocity: bool = False
     velocity_damp: float = 0.7
+    velocity_share: float = 0.5
     ik_share: float = 0.3
     ik_swivel_sigma: float = 0.3
     ik_sigma: float = 0.05
@@ -209,7 +212,8 @@ class ParticleFilter:
             idx = np.array(part.dofs)
             X = X[rs.systematic(W, cfg.particles[k], rng)]
             if drift is not None:
-                X[:, idx] += drift[idx]
+                movers = rng.random(len(X)) < cfg.velocity_share
+                X[np.ix_(movers, idx)] += drift[idx]
             X[:, idx] += rng.normal(0.0, 1.0, (len(X), idx.size)) * self._sig[idx]
             X[:, idx] = sk.reflect(X[:, idx], sk.LIMITS, idx)
             if part.limb is not None and cfg.ik_share > 0:
