@@ -127,7 +127,8 @@ def run(out: Path) -> None:
     else:
         dt = _run(console, ["track", str(trial), "--seed", "1"])
         m = json.loads((trial / "report" / "metrics.json").read_text())
-        text = f"OAE {m.get('OAE_cm', float('nan')):.1f} cm, {m.get('fps', float('nan')):.1f} frames/s"
+        text = (f"OAE {100 * m['oae']:.1f} cm (thesis: 10.7 cm over its 110 real videos), "
+                f"{100 * m['within_10cm']:.0f} % of joints within 10 cm, {m['fps']:.1f} frames/s")
         summary.append(("track", f"{dt:.0f} s", text))
 
     table = Table(title=f"kinlab demo — {out} ({time.perf_counter() - t_all:.0f} s)")
