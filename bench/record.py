@@ -89,6 +89,27 @@ def _thread_cpu(threads: dict) -> dict[str, float]:
     return {name: by_id.get(th.native_id, float("nan")) for name, th in threads.items()}
 
 
+class _ThreadCPU:
+    """Last seen CPU seconds of the recorder's threads (read every 0.5 s while they live)."""
+
+    def __init__(self, rec) -> None:
+        self.rec = rec
+        self.cpu: dict[str, float] = {}
+        self._done = threading.Event()
+        self._t = threading.Thread(target=self._run, daemon=True)
+        self._t.start()
+
+    def _run(self) -> None:
+        while not self._done.wait(0.5):
+            if self.rec.threads:
+                self.cpu.update({k: v for k, v in _thread_cpu(self.rec.threads).items() if v == v})
+
+    def stop(self) -> dict[str, float]:
+        self._done.set()
+        self._t.join()
+        return self.cpu
+
+
 def _set_zstd_level(level: int | None) -> None:
     if level is None:
         return
@@ -112,19 +133,10 @@ def worker_realtime(minutes: float, out: Path) -> dict:
     dev = open_device("pattern:fps=30")
     rec = Recorder(dev, out, options=RecordOptions(seconds=minutes * 60, status=False), device_spec="pattern:fps=30")
     sampler = _Sampler(1.0)
-    cpu: dict[str, float] = {}
-    done = threading.Event()
-
-    def grab_cpu():  # read the threads' CPU times just before they end
-        while not done.wait(1.0):
-            if rec.threads:
-                cpu.update({k: v for k, v in _thread_cpu(rec.threads).items() if v == v})
-    t = threading.Thread(target=grab_cpu, daemon=True)
-    t.start()
+    tc = _ThreadCPU(rec)
     t0 = time.process_time()
     res = rec.run(handle_signals=False)
-    done.set()
-    t.join()
+    cpu = tc.stop()
     proc_cpu = time.process_time() - t0
     sampler.stop()
     marks = sorted({m for m in (1, 5, 10) if m <= minutes + 1e-9} | {minutes})
@@ -155,9 +167,12 @@ def worker_burst(seconds: float, compression: str, out: Path, zstd_level: int | 
     rec = Recorder(dev, out, options=RecordOptions(seconds=seconds, status=False, compression=compression),
                    device_spec="pattern:fps=0")
     sampler = _Sampler(0.5)
+    tc = _ThreadCPU(rec)
     res = rec.run(handle_signals=False)
+    cpu = tc.stop()
     sampler.stop()
     n = res.frames_written.get("depth", 0)
+    writer_ms = 1000 * cpu.get("writer", float("nan")) / max(1, n)
     return {
         "compression": compression + (f" (level {zstd_level}, experiment)" if compression == "zstd" and zstd_level
                                       else " (level 3)" if compression == "zstd" else ""),
@@ -168,6 +183,8 @@ def worker_burst(seconds: float, compression: str, out: Path, zstd_level: int | 
         "dropped": res.dropped,
         "late": res.late,
         "peak_rss_mb": sampler.peak() / 2**20,
+        "writer_cpu_ms_per_pair": writer_ms,
+        "writer_bound_x_real_time": 1000 / writer_ms / 30.0,
     }
 
 
@@ -246,7 +263,9 @@ def main() -> None:
             results[f"burst_{comp}"] = r
             print(f"[burst {a.burst_seconds:g} s unthrottled] {r['compression']:<26} {r['pairs_per_s']:6.1f} pairs/s"
                   f" = {r['x_real_time']:.2f}x real time, size {r['size_ratio']:.3f} of raw, dropped {r['dropped']},"
-                  f" late (buffer full, grab waited) {r['late']}, peak RSS {r['peak_rss_mb']:.0f} MB", flush=True)
+                  f" late (buffer full, grab waited) {r['late']}, peak RSS {r['peak_rss_mb']:.0f} MB;"
+                  f" writer thread {r['writer_cpu_ms_per_pair']:.1f} CPU-ms per pair = {r['writer_bound_x_real_time']:.2f}x"
+                  f" real time if it had a core to itself", flush=True)
         if a.zstd_level:
             r = _run_worker(["burst", str(a.burst_seconds), "zstd", "-", str(tmp / "burst_z3.mcap")])
             results["burst_zstd_default"] = r

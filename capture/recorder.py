@@ -243,7 +243,9 @@ class Recorder:
         topic = topics.STREAM_TOPICS[stream]
         stamp = self.clock.update(f.device_timestamp_us, host_ns)
         with self._lk:
-            self._drops(self.ledger.delivered(stream, f.frame_index, host_ns, self._prev_index.get(f.stream)))
+            gaps = self.ledger.delivered(stream, f.frame_index, host_ns, self._prev_index.get(f.stream))
+        self.c.dropped += sum(g.count for g in gaps)  # frames the device skipped count as dropped
+        self._drops(gaps)
         self._prev_index[f.stream] = f.frame_index
         self.c.delivered[stream] = self.c.delivered.get(stream, 0) + 1
         if not bg and f.stream in self._stamps:  # pairing on the device clock (shared by both streams)

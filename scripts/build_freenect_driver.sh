@@ -6,6 +6,7 @@
 #
 #   bash scripts/build_freenect_driver.sh            # build in a temporary folder and install
 #   KEEP_BUILD=/tmp/fn bash scripts/build_freenect_driver.sh   # keep the build folder
+#   BUILD_ONLY=1 KEEP_BUILD=/tmp/fn bash scripts/build_freenect_driver.sh   # build, install nothing
 set -euo pipefail
 
 if [ "$(id -u)" -ne 0 ]; then
@@ -40,6 +41,10 @@ cmake --build build -j"$(nproc)" >/dev/null
 lib=$(find build -name 'libFreenectDriver.so*' -type f | head -n 1)
 [ -n "$lib" ] || { echo "build_freenect_driver: the build produced no libFreenectDriver.so" >&2; exit 1; }
 
+if [ -n "${BUILD_ONLY:-}" ]; then
+  echo "build_freenect_driver: built $work/$lib (BUILD_ONLY: not installed)"
+  exit 0
+fi
 # 5. install next to Debian's drivers; Debian's runtime loads only lib*.so.0 names
 runtime=$(dpkg -L libopenni2-0 | grep -m1 '/libOpenNI2\.so\.0$')
 drivers="$(dirname "$runtime")/OpenNI2/Drivers"
