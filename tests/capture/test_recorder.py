@@ -142,15 +142,18 @@ def test_bad_record_options_are_clear_errors(tmp_path, capsys, args, word):
     assert not (tmp_path / "s").exists()
 
 
-def test_sigterm_stops_cleanly(tmp_path):
-    p = popen_cli(["record", tmp_path / "s", "--device", "pattern", "--no-status"])
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_sigterm_or_ctrl_c_stops_cleanly(tmp_path, sig):
+    p = popen_cli(["record", tmp_path / "s", "--device", "pattern"])  # status line on (stderr is a pipe)
     deadline = time.monotonic() + 30
     f = tmp_path / "s" / "capture.mcap"
     while time.monotonic() < deadline and not (f.exists() and f.stat().st_size > 5e6):
         time.sleep(0.05)
-    p.send_signal(signal.SIGTERM)
+    p.send_signal(sig)
     _, err = p.communicate(timeout=30)
     assert p.returncode == 0, err
+    status = [ln for ln in err.splitlines() if "fps" in ln and "buffer" in ln and "MB written" in ln]
+    assert status, err  # the status line (fps per stream, buffer fill, drops, MB written)
     with SessionReader(f) as r:
         assert not r.recovered and r.metadata["recording"]["stop_reason"] == "interrupted"
         assert len(_indices(r, "depth")) > 3
