@@ -6,9 +6,11 @@ Steps, in order (every decision is recorded per sample in ``status`` and counted
 1. Unlabelled columns (``Unlabeled01``, ``*12``, ``M003``, empty names) are phantoms by
    definition: removed, counted.
 2. Label swaps: for candidate pairs (a joint's two markers, a marker and its left/right
-   counterpart), a frame where exchanging the two labels makes both trajectories continue
-   far better than keeping them (prediction ``2 x[t-1] - x[t-2]``) toggles the pair's swap
-   state; stretches between two such frames are relabelled (``SWAPPED``).
+   counterpart), a frame where exchanging the two labels makes the trajectories continue
+   far better than keeping them (linear prediction from the last two present samples, also
+   across short gaps; with one marker absent: the other appears where the absent one was
+   predicted — a hand-over) toggles the pair's swap state; stretches between two such frames
+   are relabelled (``SWAPPED``).
 3. Spikes: a sample far off the mid-point of its neighbours (acceleration above
    ``a_max``) is rejected.
 4. Distance constraints: distances to markers that keep a near-constant distance to the
@@ -95,25 +97,63 @@ def swap_pairs(labels: tuple[str, ...], ms: MarkerSet | None) -> list[tuple[int,
     return sorted(out)
 
 
-def repair_swaps(P: np.ndarray, pairs: list[tuple[int, int]], params: CleanParams) -> list[tuple[int, int, int, int]]:
+def _predict(X: np.ndarray, max_gap: int) -> np.ndarray:
+    """(T, 3) linear prediction of each sample from the last two present samples before it
+    (also across short gaps, up to ``max_gap`` frames); NaN where there are none.
+
+    X : (T, 3) with NaN rows for missing samples.
+    """
+    T = X.shape[0]
+    ok = np.isfinite(X[:, 0])
+    idx = np.where(ok, np.arange(T), -1)
+    last = np.maximum.accumulate(idx)            # last present index <= t
+    l1 = np.concatenate([[-1], last[:-1]])       # last present index < t
+    l2 = np.full(T, -1)
+    good = l1 >= 0
+    l2[good] = np.concatenate([[-1], last[:-1]])[l1[good]]  # last present index < l1
+    out = np.full((T, 3), np.nan)
+    t = np.arange(T)
+    sel = (l1 >= 0) & (l2 >= 0) & (t - l1 <= max_gap) & (l1 - l2 <= max_gap)
+    a, b = l1[sel], l2[sel]
+    out[sel] = X[a] + (X[a] - X[b]) * ((t[sel] - a) / (a - b))[:, None]
+    return out
+
+
+def repair_swaps(P: np.ndarray, pairs: list[tuple[int, int]], params: CleanParams,
+                 max_gap: int = 20) -> list[tuple[int, int, int, int]]:
     """Find and undo label swaps in place. P (T, K, 3) mm. Returns (a, b, start, stop) per stretch.
 
-    Events are found on the data as recorded: entering and leaving a swapped stretch both
-    look like an exchange of the two trajectories; events toggle the swap state.
+    Events are found on the data as recorded: entering and leaving a swapped stretch both look
+    like an exchange of the two trajectories against their linear prediction from the last two
+    present samples (also across short gaps, where a swap often starts); events toggle the state.
     """
     T = P.shape[0]
-    done = []
+    done: list[tuple[int, int, int, int]] = []
     if T < 3:
         return done
     for a, b in pairs:
-        xa, xb = P[2:, a], P[2:, b]
-        pa = 2 * P[1:-1, a] - P[:-2, a]
-        pb = 2 * P[1:-1, b] - P[:-2, b]
-        keep = np.linalg.norm(xa - pa, axis=1) + np.linalg.norm(xb - pb, axis=1)
-        swap = np.linalg.norm(xb - pa, axis=1) + np.linalg.norm(xa - pb, axis=1)
+        pa, pb = _predict(P[:, a], max_gap), _predict(P[:, b], max_gap)
+        xa, xb = P[:, a], P[:, b]
+        ka, kb = np.linalg.norm(xa - pa, axis=1), np.linalg.norm(xb - pb, axis=1)   # keep
+        sa, sb = np.linalg.norm(xb - pa, axis=1), np.linalg.norm(xa - pb, axis=1)   # swapped
         with np.errstate(invalid="ignore"):
+            both = np.isfinite(ka + kb + sa + sb)
+            keep = np.where(both, ka + kb, np.where(np.isfinite(kb + sb), kb, ka))
+            swap = np.where(both, sa + sb, np.where(np.isfinite(kb + sb), sb, sa))
+            # one marker without a prediction (it reappears after a long gap): judge by the other
             ev = (keep - swap > params.swap_min_jump_mm) & (swap < params.swap_ratio * keep)
-        events = (np.flatnonzero(ev) + 2).tolist()
+            # hand-over: one marker vanishes and the other, unseen for a while, appears right where
+            # the vanished one was predicted (within a quarter of their usual distance)
+            dab = np.linalg.norm(xa - xb, axis=1)
+            if np.isfinite(dab).any():
+                tol = 0.25 * float(np.nanmedian(dab))
+                fa, fb = np.isfinite(xa[:, 0]), np.isfinite(xb[:, 0])
+                jump = params.swap_min_jump_mm
+                away_a = ~np.isfinite(pa[:, 0]) | ((ka - sb > jump) & (sb < params.swap_ratio * ka))
+                away_b = ~np.isfinite(pb[:, 0]) | ((kb - sa > jump) & (sa < params.swap_ratio * kb))
+                ev |= fa & ~fb & away_a & (sb < tol)
+                ev |= fb & ~fa & away_b & (sa < tol)
+        events = np.flatnonzero(ev).tolist()
         for i in range(0, len(events), 2):
             s = events[i]
             e = events[i + 1] if i + 1 < len(events) else T

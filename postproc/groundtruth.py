@@ -37,7 +37,8 @@ class Options:
     calibration: Path | None = None
     markerset: Path | None = None
     refine: bool = True
-    refine_every: int = 2          #: use every n-th Kinect frame for the refinement
+    refine_max_frames: int = 1500  #: the refinement uses every Kinect frame up to this many, else every n-th
+    refine_max_sigma_ms: float = 2.0  #: apply the refinement only when its bootstrap σ is below this
     search_s: float = 0.2
     force: bool = False
     seed: int = 0
@@ -154,7 +155,7 @@ def _run(reader, sdir: Path, opt: Options) -> dict:  # type: ignore[no-untyped-d
     seen: list[tuple[int, int]] = []
     if opt.refine:
         n_depth = reader.topics.get(topics.DEPTH).count if topics.DEPTH in reader.topics else 0
-        every = max(1, opt.refine_every)
+        every = max(1, -(-n_depth // max(1, opt.refine_max_frames)))
 
         def frames():
             for f in reader.iter_frames(topics.DEPTH):
@@ -177,6 +178,10 @@ def _run(reader, sdir: Path, opt: Options) -> dict:  # type: ignore[no-untyped-d
                             f"(best {ref.offset_ns / 1e6:.1f} ms); the clock is left unrefined")
         elif ref.n_samples < 100:
             _warn(warnings, f"{cap_path}: only {ref.n_samples} marker samples with depth; refinement not applied")
+        elif not (ref.sigma_ns <= opt.refine_max_sigma_ms * 1e6):
+            _warn(warnings, f"{cap_path}: depth-consistency refinement is not determined (bootstrap σ "
+                            f"{ref.sigma_ns / 1e6:.1f} ms > {opt.refine_max_sigma_ms:g} ms; the subject hardly moves?); "
+                            "not applied — the clock is the sync-event fit alone")
         else:
             fit = dataclasses.replace(fit, refinement_ns=float(ref.offset_ns), refinement_sigma_ns=float(ref.sigma_ns))
         k_index = np.array([s[0] for s in seen], dtype=np.int64)

@@ -3,12 +3,15 @@
 Markers sit on the body surface, so a marker projected through the calibration into a depth
 frame taken at the same instant lands on a pixel whose depth is (nearly) the marker's own
 depth. With a wrong time offset δ, moving markers land on the wrong place (background,
-another limb) and the depth disagrees. The cost of δ is a robust mean over Kinect frames
-and markers of ``min((D(u, v) - z)², c²)`` (truncated: occluded markers, whose pixel shows
-something in front, add a constant); δ is searched on a coarse grid over ±``search_s`` and
-a fine grid around the best coarse value, the minimum located by a parabola through the
-three best fine points. The uncertainty is the spread of that minimum over bootstrap
-resamples of the Kinect frames.
+another limb) and the depth disagrees. Each marker's residual ``r = D(u, v) - z`` should be
+constant over time at the right offset (its bias — marker radius, surface shape — does not depend
+on δ); the cost of δ is the mean over Kinect frames and markers of ``min((r - centre_k)², c²)``
+(truncated so that occluded markers, whose pixel shows something in front, add a constant;
+markers whose residual is never stable — silhouette markers seeing the background — are left
+out). δ is searched on a uniform 1 ms grid over ±``search_s``, the minimum located by a
+least-squares parabola through the points within ±3 ms of the best. The uncertainty is the
+spread of that minimum over bootstrap resamples of the Kinect frames (the whole search redone),
+so a cost without a clear minimum (a static subject) shows as a large σ.
 
 Depth frames are streamed once (generators), never all held in memory.
 """
@@ -34,12 +37,6 @@ class Refinement:
     grid_ns: np.ndarray   #: (G,) offsets evaluated
     cost: np.ndarray      #: (G,) mean truncated cost (mm²)
     at_edge: bool         #: the minimum lies on the edge of the search range (unreliable)
-
-
-def _grid(search_s: float, coarse_ms: float, fine_ms: float, fine_half_ms: float) -> np.ndarray:
-    c = np.arange(-search_s * 1e3, search_s * 1e3 + 1e-9, coarse_ms)
-    f = np.arange(-fine_half_ms, fine_half_ms + 1e-9, fine_ms)
-    return np.unique(np.round(np.concatenate([c, f]), 6)) * 1e6  # ns
 
 
 def residuals(markers: np.ndarray, first_frame: int, clock: ClockFit, calib: Calibration,
@@ -130,33 +127,33 @@ def _argmin_parabola(grid: np.ndarray, cost: np.ndarray, half_ns: float = 3e6) -
 
 
 def refine_offset(markers: np.ndarray, first_frame: int, clock: ClockFit, calib: Calibration, frames,
-                  rng: np.random.Generator, search_s: float = 0.2, coarse_ms: float = 2.0, fine_ms: float = 0.25,
-                  fine_half_ms: float = 8.0, n_boot: int = 200, trunc_mm: float = 30.0) -> Refinement:  # type: ignore[no-untyped-def]
-    """Search the residual offset (see module docstring). ``markers`` must hold measured samples only."""
-    grid = _grid(search_s, coarse_ms, fine_ms, fine_half_ms)
+                  rng: np.random.Generator, search_s: float = 0.2, step_ms: float = 1.0, n_boot: int = 200,
+                  trunc_mm: float = 30.0) -> Refinement:  # type: ignore[no-untyped-def]
+    """Search the residual offset (see module docstring). ``markers`` must hold measured samples only.
+
+    The grid is uniform (``step_ms`` over ±``search_s``) so that no offset is favoured; the
+    bootstrap redoes the whole search on resampled frames, so a cost without a clear minimum
+    (a static subject gives no timing signal) shows as a large ``sigma_ns``.
+    """
+    half = search_s * 1e3
+    grid = np.arange(-half, half + 1e-9, step_ms) * 1e6
     S, N = frame_costs(residuals(markers, first_frame, clock, calib, frames, grid), trunc_mm)
     tot_n = N.sum(axis=0)
     with np.errstate(invalid="ignore", divide="ignore"):
         cost = S.sum(axis=0) / tot_n
-    fine = np.abs(grid) <= fine_half_ms * 1e6 + 1
-    jbest = int(np.nanargmin(cost)) if np.isfinite(cost).any() else 0
-    if not fine[jbest]:
-        # the coarse minimum lies outside the fine window: refine around it on the coarse grid only
-        best = _argmin_parabola(grid, cost)
-    else:
-        best = _argmin_parabola(grid[fine], cost[fine])
+    best = _argmin_parabola(grid, cost)
     boots = []
     F = S.shape[0]
-    if F >= 5:
-        sel = fine if fine[jbest] else np.ones_like(fine)
+    if F >= 5 and np.isfinite(best):
         for _ in range(n_boot):
             idx = rng.integers(0, F, F)
             with np.errstate(invalid="ignore", divide="ignore"):
-                cb = S[idx][:, sel].sum(axis=0) / N[idx][:, sel].sum(axis=0)
-            boots.append(_argmin_parabola(grid[sel], cb))
+                cb = S[idx].sum(axis=0) / N[idx].sum(axis=0)
+            boots.append(_argmin_parabola(grid, cb))
     sigma = float(np.nanstd(boots)) if boots else float("nan")
     j0 = int(np.argmin(np.abs(grid)))
-    at_edge = bool(abs(best) >= search_s * 1e9 - coarse_ms * 1e6)
+    at_edge = bool(np.isfinite(best) and abs(best) >= search_s * 1e9 - 2 * step_ms * 1e6)
     # δ* matches Kinect frame k with the MOCAP sample at host time stamp_k + δ*, so the clock's
     # host time of every MOCAP frame moves by -δ*
-    return Refinement(-best, sigma, F, int(N[:, j0].sum()), float(cost[j0]), float(np.nanmin(cost)), grid, cost, at_edge)
+    return Refinement(-best, sigma, F, int(N[:, j0].sum()), float(cost[j0]) if F else float("nan"),
+                      float(np.nanmin(cost)) if np.isfinite(cost).any() else float("nan"), grid, cost, at_edge)

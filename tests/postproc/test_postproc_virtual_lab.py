@@ -1,0 +1,101 @@
+"""postproc against the virtual lab's hidden truth (tests may read truth/; postproc never does).
+
+One short simulated trial (M16, running in place: the refinement needs motion) through the real
+recorder (``kinlab sim trial``), an ideal calibration
+built from truth.json (calibration error is the calibration room's test), ``kinlab postproc``.
+Thresholds are looser than the benchmark's (bench/postproc_virtual.py: several seeds, 12 s
+trials) because this trial is 4 s long.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from capture.session import SessionReader
+from postproc.clock import ClockFit
+from postproc_helpers import run_cli
+
+
+def _ideal_calibration(truth_json: Path, out: Path) -> None:
+    import yaml
+
+    t = json.loads(truth_json.read_text())
+    i = t["intrinsics"]
+    M = np.array(t["T_world_camera_mm"])
+    out.write_text(yaml.safe_dump({
+        "camera_info": {"image_width": i["width"], "image_height": i["height"],
+                        "camera_matrix": {"data": [i["fx"], 0, i["cx"], 0, i["fy"], i["cy"], 0, 0, 1]},
+                        "distortion_coefficients": {"data": i["dist_k1_k2_p1_p2_k3"]}},
+        "T_world_camera": {"R": M[:3, :3].tolist(), "t": M[:3, 3].tolist()}, "units": "mm"}))
+
+
+@pytest.fixture(scope="module")
+def vtrial(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
+    d = tmp_path_factory.mktemp("vlab") / "S1_M16_T1"
+    code, _, err = run_cli(["sim", "trial", str(d), "--motion", "M16", "--seed", "3", "--seconds", "4",
+                            "--background", "0.3", "--mocap-format", "c3d"])
+    if code != 0:
+        pytest.fail(f"kinlab sim trial failed: {err[-2000:]}")
+    _ideal_calibration(d / "truth" / "truth.json", d.parent / "calibration.yaml")
+    code, out, err = run_cli(["postproc", str(d), "--calibration", str(d.parent / "calibration.yaml"), "--json"])
+    assert code == 0, err
+    return d, json.loads(out)
+
+
+def test_clock_against_truth(vtrial: tuple[Path, dict]) -> None:
+    d, rep = vtrial
+    truth = json.loads((d / "truth" / "truth.json").read_text())
+    mt = np.load(d / "truth" / "mocap_truth.npz")
+    frames, expo = mt["mocap_frame"].astype(float), mt["exposure_host_ns"].astype(float)
+
+    def err_ms(key: str) -> float:
+        f = ClockFit.from_dict({**rep["clock"][key], "refinement_ns": 0.0})
+        return float(np.mean(f.host_ns(frames) - expo) / 1e6)
+
+    assert rep["clock"]["base"] == "box-anchored"
+    assert abs(err_ms("box_anchored")) < 0.1
+    # the lower envelope keeps the link's minimum latency (0.5–2 ms in the virtual lab)
+    lat_min = truth["mocap_clock"]["receive_latency_min_ns"] / 1e6
+    assert abs(err_ms("lower_envelope") - lat_min) < 0.3
+    for key in ("box_anchored", "lower_envelope"):
+        assert abs(rep["clock"][key]["drift_ppm"] - truth["mocap_clock"]["drift_ppm"]) < 5.0
+
+
+def test_alignment_at_kinect_frames_and_joints(vtrial: tuple[Path, dict]) -> None:
+    d, rep = vtrial
+    mt = np.load(d / "truth" / "mocap_truth.npz")
+    kt = np.load(d / "truth" / "kinect_joints.npz")
+    frames, expo = mt["mocap_frame"].astype(float), mt["exposure_host_ns"].astype(float)
+    true_by = {int(f): (e, j) for f, e, j in zip(kt["frame_index"], kt["exposure_host_ns"], kt["joints_camera_mm"])}
+    rate = rep["mocap"]["rate_hz"]
+    align, errs = [], []
+    with SessionReader(d, "groundtruth.mcap") as r:
+        for m in r.iter_messages(["/groundtruth/joints"]):
+            g = m.msg
+            e, tj = true_by[int(g.kinect_frame)]
+            if expo[0] < e < expo[-1] and np.isfinite(g.mocap_frame):
+                align.append((g.mocap_frame - np.interp(float(e), expo, frames)) / rate * 1e3)
+            est = np.stack([g.x, g.y, g.z], axis=-1) * 1000.0
+            sel = (np.asarray(g.flags) == 0) & np.isfinite(tj).all(1)
+            if sel.any():
+                errs.append(np.linalg.norm(est[sel] - tj[sel], axis=1))
+    align_ms = float(np.mean(align))
+    # the Kinect stamps lag the exposure by the device's transfer latency (~17 ms in the virtual
+    # lab); without the refinement the alignment is off by that much, with it within 2 ms here
+    assert rep["refinement"]["applied"]
+    assert abs(align_ms) < 2.0, (align_ms, rep["refinement"])
+    e = np.concatenate(errs)
+    assert e.size > 500 and np.sqrt(np.mean(e ** 2)) < 2.0
+
+
+def test_phantoms_removed_and_outputs(vtrial: tuple[Path, dict]) -> None:
+    d, rep = vtrial
+    truth = json.loads((d / "truth" / "truth.json").read_text())
+    ph = {i["column"] for i in truth["mocap_injections"] if i["kind"] == "phantom"}
+    assert ph <= set(rep["phantom_columns"])
+    assert rep["cleaning"]["rejected_percent"] < 1.0
+    assert (d / "report" / "marker_availability.png").exists() and (d / "subject.yaml").exists()
