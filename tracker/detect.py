@@ -43,9 +43,10 @@ class DetectConfig:
     bg_margin_mm: float = 100.0  # foreground: this much nearer than the background
     gate_mm: tuple[float, float] = (400.0, 4500.0)  # valid depth range
     median_ksize: int = 5
+    fill_shadows: int = 2  # passes of 5×5 max-filling of invalid pixels before the median (0: off)
     min_area: int = 800  # a body component smaller than this (pixels) is no body
     gate_m: float = 0.30  # temporal association gate (§6.1.4)
-    heuristic_tol_m: float = 0.30  # RMS tolerance of the initial-pose layout (§6.1.4)
+    heuristic_tol_m: float = 0.15  # RMS tolerance of the initial-pose layout (§6.1.4)
     heuristic_subsets: bool = True  # beyond §6.1.4: best 5 of up to heuristic_max points
     heuristic_max: int = 9
     with_m23: bool = False
@@ -125,7 +126,18 @@ def foreground(depth: np.ndarray, background: np.ndarray | None, cfg: DetectConf
     m = cfg.median_ksize + 2
     r0, r1 = max(rows[0] - m, 0), min(rows[-1] + m + 1, H)
     c0, c1 = max(cols[0] - m, 0), min(cols[-1] + m + 1, W)
-    d = cv2.medianBlur(np.ascontiguousarray(depth[r0:r1, c0:c1], dtype=np.uint16), cfg.median_ksize)
+    d = np.ascontiguousarray(depth[r0:r1, c0:c1], dtype=np.uint16)
+    if cfg.fill_shadows:
+        # invalid pixels (the Kinect's projector shadows beside an arm, dark spots) take the
+        # farthest valid depth around them: the surface the shadow lies on, so that the shadow
+        # between an arm and the torso is no false "depth increase" seen from the torso
+        kern = np.ones((5, 5), np.uint8)
+        for _ in range(cfg.fill_shadows):
+            hole = d == 0
+            if not hole.any():
+                break
+            d = np.where(hole, cv2.dilate(d, kern), d)
+    d = cv2.medianBlur(d, cfg.median_ksize)
     fg = _fg(d, None if background is None else background[r0:r1, c0:c1], cfg)
     fg8 = cv2.morphologyEx(fg.astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
     n, lab, stats, _ = cv2.connectedComponentsWithStats(fg8, connectivity=8)

@@ -104,9 +104,9 @@ class PFConfig:
     depth_cap: float = 0.3
     sample_step: float = 0.06
     velocity: bool = False
-    velocity_damp: float = 0.7
-    velocity_share: float = 0.5
-    ik_share: float = 0.3
+    velocity_damp: float = 0.5
+    velocity_share: float = 0.25
+    ik_share: float = 0.15
     ik_swivel_sigma: float = 0.3
     ik_sigma: float = 0.05
     reinit_after: int = 5
