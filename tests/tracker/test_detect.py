@@ -135,3 +135,16 @@ def test_cluster_stops_at_precision():
     pts = np.array([[0, 0, 0], [0.02, 0, 0], [0.5, 0, 0], [0.52, 0, 0], [2, 0, 0.0]])
     cl = dt.cluster(pts, 0.1, min_points=2)
     assert sorted(map(tuple, cl)) == [(0, 1), (2, 3)]
+
+
+def test_project_backproject_round_trip_with_distortion(rng):
+    K = render.K
+    dist = np.array([0.192, -0.521, 0.0012, -0.0008, 0.0])
+    P = np.column_stack([rng.uniform(-0.8, 0.8, 50), rng.uniform(-0.6, 0.6, 50), rng.uniform(1.5, 4.0, 50)])
+    uv = dt.project(P, K, dist)
+    import cv2
+
+    ref, _ = cv2.projectPoints(P, np.zeros(3), np.zeros(3), K, dist)  # OpenCV as the independent path
+    np.testing.assert_allclose(uv, ref.reshape(-1, 2), atol=1e-6)
+    Q = dt.backproject(uv[:, 0], uv[:, 1], P[:, 2], K, dist)
+    np.testing.assert_allclose(Q, P, atol=1e-4)
