@@ -18,7 +18,7 @@ used by the ASF/AMC retargeting).
 ``primitives(subject, pose) -> BodyPrims`` capsules (T, Nc, 7) [a, b, r] and ellipsoids
 (T, Ne, 15) [centre, R row-major, semi-axes], metres, world frame; materials per primitive.
 ``MarkerSet`` (``MARKERS_26`` default, ``MARKERS_28`` with C7/STRN) and
-``markers(subject, pose, markerset) -> (T, K, 3)`` marker centres;
+``markers(subject, pose, markerset) -> (T, K, 3)`` marker centres, ``marker_normals`` (T, K, 3);
 ``joints(subject, pose, markerset) -> (T, 14, 3)`` true joint centres in ``JOINTS`` order.
 """
 
@@ -249,6 +249,15 @@ def markers(s: Subject, pose: Pose, ms: MarkerSet = MARKERS_26) -> np.ndarray:
     for k, (node, frame, d, rf) in enumerate(ms.specs):
         r = getattr(s, rf) + MARKER_RADIUS
         out[:, k] = pose.P[:, IDX[node]] + pose.W[:, IDX[frame]] @ (np.asarray(d, float) * r)
+    return out
+
+
+def marker_normals(s: Subject, pose: Pose, ms: MarkerSet = MARKERS_26) -> np.ndarray:
+    """(T, K, 3) unit outward skin normals at the markers (the offset direction in the frame node's axes)."""
+    out = np.empty((pose.P.shape[0], len(ms.names), 3))
+    for k, (_node, frame, d, _rf) in enumerate(ms.specs):
+        v = np.asarray(d, float)
+        out[:, k] = pose.W[:, IDX[frame]] @ (v / np.linalg.norm(v))
     return out
 
 

@@ -175,16 +175,16 @@ def _depth_kernel(z, mat, nrm, rays, ir, hidden, shadow, r_edge, noise, field, b
                   ir_ok, g_lo, g_hi, near, far, u0, u1, v0, v1, grow, grow_p, r_grow):
     H, W = z.shape
     out = np.zeros((H, W), np.uint16)
+    dist_r = np.empty(W, np.int64)
+    dist_l = np.empty(W, np.int64)
     for v in range(max(v0, 0), min(v1 + 1, H)):
         # distance along the row to the nearest projector-shadow pixel, right and left
         nxt = 10**6
-        dist_r = np.full(W, 10**6, np.int64)
         for u in range(W - 1, -1, -1):
             if shadow[v, u]:
                 nxt = u
             dist_r[u] = nxt - u
         prev = -10**6
-        dist_l = np.full(W, 10**6, np.int64)
         for u in range(W):
             if shadow[v, u]:
                 prev = u
@@ -263,17 +263,18 @@ def depth_artifacts(z: np.ndarray, mat: np.ndarray, nrm: np.ndarray, rays: np.nd
 
 
 @nb.njit(cache=True)
-def _expose(rad, vig, gain, lut, bank, dy, dx):
-    """Exposure, vignetting, sRGB LUT and sensor noise in one pass → (H, W, 3) uint8."""
-    H, W, _ = rad.shape
+def _expose(static, body, body_mask, vig, gain, lut, bank, dy, dx):
+    """Composite (body over static radiance), exposure, vignetting, sRGB LUT and sensor noise → (H, W, 3) uint8."""
+    H, W, _ = static.shape
     out = np.empty((H, W, 3), np.uint8)
     for v in range(H):
         vv = (v - dy) % H
         for u in range(W):
             uu = (u - dx) % W
             g = vig[v, u] * gain
+            src = body if body_mask[v, u] else static
             for c in range(3):
-                q = int(rad[v, u, c] * g * 4095.0)
+                q = int(src[v, u, c] * g * 4095.0)
                 if q > 4095:
                     q = 4095
                 elif q < 0:
@@ -325,12 +326,23 @@ class ColourRenderer:
               dt_s: float, hook=None) -> np.ndarray:
         """(H, W, 3) uint8 RGB of one frame; ``body_mask`` marks pixels where a moving object is the nearest
         surface; ``hook(rad, z, mat, nrm)`` may paint into the linear radiance in place."""
-        rad = self.static_rad.copy()
-        if body_mask.any():
-            rad[body_mask] = self.shade(mat[body_mask], nrm[body_mask])
         if hook is not None:
+            rad = self.static_rad.copy()
+            if body_mask.any():
+                rad[body_mask] = self.shade(mat[body_mask], nrm[body_mask])
             hook(rad, z, mat, nrm)
-        mean = float(rad[::8, ::8].mean())
+            mean = float(rad[::8, ::8].mean())
+            brad, bmask = rad, np.zeros(body_mask.shape, np.bool_)
+        else:
+            # composite lazily: static radiance + shaded body pixels (no full-image copy)
+            brad = np.zeros_like(self.static_rad)
+            if body_mask.any():
+                brad[body_mask] = self.shade(mat[body_mask], nrm[body_mask])
+            sub = self.static_rad[::8, ::8].copy()
+            ms = body_mask[::8, ::8]
+            sub[ms] = brad[::8, ::8][ms]
+            mean = float(sub.mean())
+            bmask = body_mask
         target_gain = self.model.exposure_target / max(mean, 1e-4)
         if self.gain is None:
             self.gain = target_gain
@@ -339,6 +351,8 @@ class ColourRenderer:
             self.gain += k * (target_gain - self.gain)
         g = self.gain * float(np.exp(rng.normal(0.0, 0.01)))
         bank = self.noise_bank[int(rng.integers(len(self.noise_bank)))]
-        dx, dy = int(rng.integers(0, rad.shape[1])), int(rng.integers(0, rad.shape[0]))
-        out = _expose(rad, self.vignette[..., 0], np.float32(g), self.lut, bank, dy, dx)
+        H, W = body_mask.shape
+        dx, dy = int(rng.integers(0, W)), int(rng.integers(0, H))
+        base = self.static_rad if hook is None else brad
+        out = _expose(base, brad, bmask, self.vignette[..., 0], np.float32(g), self.lut, bank, dy, dx)
         return cv2.GaussianBlur(out, (3, 3), 0.6)

@@ -4,12 +4,13 @@ An 8-camera system (thesis §6.4.1: 8-camera Motion Analysis) on a ring around t
 capture volume. A marker sample is reconstructed when at least ``min_cameras``
 cameras have a free line of sight to it; a line is blocked when it passes through a
 body capsule/ellipsoid (shrunk by ``tol`` so that the marker's own segment, on whose
-skin it sits, does not block the cameras on its side) or a chair box.
+skin it sits, does not block the cameras on its side) or a chair box, and when the
+camera lies within ``max_angle_deg`` (80°) of the marker's outward skin normal.
 
 API
 ---
-``ring_cameras(n=8, radius=4.2, height=2.5) -> (C, 3)`` camera centres (m, world).
-``visibility(markers (T, K, 3) m, caps (T, Nc, 7), ells (T, Ne, 15), boxes (Nb, 15), cams (C, 3), min_cameras, tol)
+``room_cameras(room) -> (8, 3)`` and ``ring_cameras(n=8, radius=4.2, height=2.5) -> (C, 3)`` camera centres (m, world).
+``visibility(markers (T, K, 3) m, normals (T, K, 3), caps (T, Nc, 7), ells (T, Ne, 15), boxes (Nb, 15), cams (C, 3), min_cameras, tol)
 -> (T, K) bool`` and ``n_seen (T, K) int``.
 """
 
@@ -22,10 +23,21 @@ import numpy as np
 
 
 def ring_cameras(n: int = 8, radius: float = 4.2, height: float = 2.5) -> np.ndarray:
-    """(n, 3) camera centres evenly on a ring, alternating slightly in height."""
+    """(n, 3) camera centres evenly on a ring, alternating slightly in height (for open volumes)."""
     a = np.arange(n) * 2 * math.pi / n + math.pi / n
     z = height + 0.25 * (np.arange(n) % 2)
     return np.stack([radius * np.cos(a), radius * np.sin(a), z], axis=1)
+
+
+def room_cameras(room: dict, height: float = 2.45) -> np.ndarray:
+    """(8, 3) cameras high up along the walls of labsim.scene's room (corners, side and back
+    walls, one beside the Kinect), 0.15 m inside the walls."""
+    xl, xr, yb = room["left_x"] + 0.15, room["right_x"] - 0.15, room["back_y"] - 0.15
+    yf = -2.75
+    ym = 0.5 * (yb + yf)
+    xy = [(xl, yb), (0.0, yb), (xr, yb), (xr, ym), (xr, yf), (0.9, yf), (xl, yf), (xl, ym)]
+    z = [height + 0.2 * (i % 2) for i in range(8)]
+    return np.array([(x, y, zz) for (x, y), zz in zip(xy, z)])
 
 
 @nb.njit(cache=True, inline="always")
@@ -99,7 +111,7 @@ def _seg_hits_box(p0, p1, e):
 
 
 @nb.njit(cache=True, parallel=False)
-def _visibility(M, caps, ells, boxes, cams, tol):
+def _visibility(M, N, caps, ells, boxes, cams, tol, min_cos):
     T, K, _ = M.shape
     C = cams.shape[0]
     seen = np.zeros((T, K), np.int32)
@@ -109,6 +121,10 @@ def _visibility(M, caps, ells, boxes, cams, tol):
             n = 0
             for c in range(C):
                 p0 = (cams[c, 0], cams[c, 1], cams[c, 2])
+                dx, dy, dz = p0[0] - p1[0], p0[1] - p1[1], p0[2] - p1[2]
+                dl = np.sqrt(dx * dx + dy * dy + dz * dz)
+                if (dx * N[t, k, 0] + dy * N[t, k, 1] + dz * N[t, k, 2]) < min_cos * dl:
+                    continue  # camera behind the skin the marker sits on, or too grazing
                 blocked = False
                 for i in range(caps.shape[1]):
                     r = caps[t, i, 6] - tol
@@ -135,9 +151,15 @@ def _visibility(M, caps, ells, boxes, cams, tol):
     return seen
 
 
-def visibility(markers: np.ndarray, caps: np.ndarray, ells: np.ndarray, boxes: np.ndarray, cams: np.ndarray,
-               min_cameras: int = 2, tol: float = 0.004) -> tuple[np.ndarray, np.ndarray]:
-    """(T, K) bool visible and (T, K) number of cameras that see each marker (see module docstring)."""
+def visibility(markers: np.ndarray, normals: np.ndarray, caps: np.ndarray, ells: np.ndarray, boxes: np.ndarray,
+               cams: np.ndarray, min_cameras: int = 2, tol: float = 0.004,
+               max_angle_deg: float = 80.0) -> tuple[np.ndarray, np.ndarray]:
+    """(T, K) bool visible and (T, K) number of cameras that see each marker (see module docstring).
+
+    normals : (T, K, 3) unit outward skin normals at the markers; a camera more than
+    ``max_angle_deg`` off the normal does not see the marker (its base and the skin hide it).
+    """
     f = lambda a: np.ascontiguousarray(a, dtype=np.float64)  # noqa: E731
-    seen = _visibility(f(markers), f(caps), f(ells), f(boxes).reshape(-1, 15), f(cams), float(tol))
+    seen = _visibility(f(markers), f(normals), f(caps), f(ells), f(boxes).reshape(-1, 15), f(cams), float(tol),
+                       float(np.cos(np.radians(max_angle_deg))))
     return seen >= min_cameras, seen

@@ -138,7 +138,7 @@ class TrialWorld:
         self.trigger_ns: int | None = None
         self.stop_ns: int | None = None
         self._mocap = None
-        self.mocap_cameras = mocapcams.ring_cameras()
+        self.mocap_cameras = mocapcams.room_cameras(scene_mod.ROOM)
 
     # ------------------------------------------------------------------ public facts
     def metadata(self) -> dict:
@@ -224,7 +224,9 @@ class TrialWorld:
         prims = body.primitives(self.subject, pose)
         M = body.markers(self.subject, pose, self.markerset)
         J = body.joints(self.subject, pose, self.markerset)
-        vis, nseen = mocapcams.visibility(M, prims.caps, prims.ells, self.scene.boxes if self.scene.chair else np.zeros((0, 15)),
+        Nrm = body.marker_normals(self.subject, pose, self.markerset)
+        chair = np.array([b for b, _ in scene_mod.chair_boxes(self.scene.chair)]) if self.scene.chair else np.zeros((0, 15))
+        vis, nseen = mocapcams.visibility(M, Nrm, prims.caps, prims.ells, chair,
                                           self.mocap_cameras, self.mocap_model.min_cameras)
         present = tm >= 0
         vis &= present[:, None]
