@@ -67,6 +67,7 @@ class TrackResult:
     candidates_px: list = field(repr=False)
     detect_s: np.ndarray = field(repr=False)
     filter_s: np.ndarray = field(repr=False)
+    cpu_s: np.ndarray = field(repr=False, default_factory=lambda: np.zeros(0))
 
     @property
     def joints(self) -> np.ndarray:
@@ -75,7 +76,14 @@ class TrackResult:
 
     @property
     def fps(self) -> float:
+        """Frames per wall-clock second of detection + filter (one thread)."""
         t = float(np.sum(self.detect_s) + np.sum(self.filter_s))
+        return len(self.frames) / t if t > 0 else float("nan")
+
+    @property
+    def fps_cpu(self) -> float:
+        """Frames per CPU second of detection + filter (not inflated by a shared, loaded machine)."""
+        t = float(np.sum(self.cpu_s))
         return len(self.frames) / t if t > 0 else float("nan")
 
 
@@ -87,12 +95,14 @@ def track(inp: Inputs, frames: Iterable, opts: TrackOptions,
     layout = dt.initial_layout(inp.dims)
     reach = _reach(inp.dims)
     out_f, out_s, pts, sts, status, eps, cands, cpx, tdet, tpf = [], [], [], [], [], [], [], [], [], []
+    tcpu: list[float] = []
     prev_det = np.full((5, 3), np.nan)
     nan_pts = np.full((len(sk.POINTS), 3), np.nan)
     for n, f in enumerate(frames):
         if opts.max_frames is not None and n >= opts.max_frames:
             break
         t0 = time.perf_counter()
+        c0 = time.process_time()
         roots = None
         if filt.initialised:
             Pe = sk.forward_kinematics(filt.estimate[None], inp.dims)[0]
@@ -131,6 +141,7 @@ def track(inp: Inputs, frames: Iterable, opts: TrackOptions,
                         filt.initialise(x0, spread=0.5)
                         st = 3
         t2 = time.perf_counter()
+        tcpu.append(time.process_time() - c0)
         out_f.append(int(f.sequence))
         out_s.append(int(f.stamp_ns))
         pts.append(P)
@@ -146,7 +157,7 @@ def track(inp: Inputs, frames: Iterable, opts: TrackOptions,
     return TrackResult(np.array(out_f, np.int64), np.array(out_s, np.int64),
                        np.array(pts).reshape(-1, len(sk.POINTS), 3), np.array(sts).reshape(-1, sk.D),
                        np.array(status, np.uint8), np.array(eps).reshape(-1, 5, 3), cands, cpx,
-                       np.array(tdet), np.array(tpf))
+                       np.array(tdet), np.array(tpf), np.array(tcpu))
 
 
 def gt_array(inp: Inputs, frames: np.ndarray) -> np.ndarray:

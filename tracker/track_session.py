@@ -95,7 +95,7 @@ def run(session: Path, calibration: Path | None = None, subject: Path | None = N
         "session": str(session), "frames": int(len(res.frames)),
         "status_counts": {runner.STATUS[k]: int(np.sum(res.status == k)) for k in runner.STATUS},
         "no_body_frames": [int(k) for k in res.frames[res.status == 1]],
-        "fps": res.fps, "detect_ms": float(np.mean(res.detect_s) * 1000), "filter_ms": float(np.mean(res.filter_s) * 1000),
+        "fps": res.fps, "fps_cpu": res.fps_cpu, "detect_ms": float(np.mean(res.detect_s) * 1000), "filter_ms": float(np.mean(res.filter_s) * 1000),
         "init": init, "seeds": [seed + i for i in range(runs)], "config": asdict(cfg),
         "oae": s.oae if have_gt else None, "oae_std": s.oae_std if have_gt else None,
         "oae_runs": [float(v) for v in oaes] if have_gt else None,
@@ -111,7 +111,8 @@ def run(session: Path, calibration: Path | None = None, subject: Path | None = N
 
 
 def summary(doc: dict) -> str:
-    lines = [f"{doc['tracking_file']}: {doc['frames']} frames, {doc['fps']:.1f} frames/s on one core "
+    lines = [f"{doc['tracking_file']}: {doc['frames']} frames, {doc['fps']:.1f} frames/s wall, "
+             f"{doc['fps_cpu']:.1f} frames per CPU second, one thread "
              f"(detection {doc['detect_ms']:.1f} ms, filter {doc['filter_ms']:.1f} ms per frame)"]
     sc = doc["status_counts"]
     lines.append("frames: " + ", ".join(f"{k} {v}" for k, v in sc.items() if v))
