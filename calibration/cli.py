@@ -10,9 +10,6 @@ from typing import List, Optional
 
 import typer
 
-CALIB_INFO_TOPIC = "/calibration/color/camera_info"
-CALIB_TF_TOPIC = "/tf_static"
-
 
 def _progress(total, what: str):
     from rich.console import Console
@@ -75,18 +72,13 @@ def register(app: typer.Typer) -> None:
         """Colour intrinsics from chessboard views (plumb_bob, k3 only if the data support it)."""
         import json
 
-        from calibration.board import load_board
-        from calibration.calibfile import intrinsics_dict, write_yaml
-        from calibration.inputs import open_frames
-        from calibration.intrinsics import calibrate_intrinsics
+        import yaml
 
-        b = load_board(board)
-        src = open_frames(inputs)
-        res = _run_with_progress(src.count, "detecting", lambda adv: calibrate_intrinsics(
-            src.open(), b, max_views=max_views, min_views=min_views, max_edge_width_px=max_edge_width,
-            sequence=(src.kind == "session") if sequence is None else sequence, progress=adv))
-        d = intrinsics_dict(res, ", ".join(map(str, inputs)))
-        write_yaml(out, d)
+        from calibration.pipeline import run_intrinsics
+
+        res = run_intrinsics(inputs, board, out, sequence=sequence, max_views=max_views, min_views=min_views,
+                             max_edge_width_px=max_edge_width, progress=_run_with_progress)
+        d = yaml.safe_load(out.read_text())
         if json_out:
             _echo(json.dumps({k: d[k] for k in ("image_width", "image_height", "camera_matrix", "distortion_coefficients",
                                                 "rms_px", "views_used", "k3_estimated", "coverage", "warnings")}))
@@ -115,66 +107,13 @@ def register(app: typer.Typer) -> None:
         """Camera-to-World from the board at static placements (both solvers side by side)."""
         import json
 
-        from calibration.board import load_board
-        from calibration.calibfile import calibration_dict, write_yaml
-        from calibration.camera import load_camera
-        from calibration.errors import InputError
-        from calibration.extrinsics import METHODS, calibrate_extrinsics, detect_all
-        from calibration.inputs import open_frames
-        from calibration.mocapfile import read_mocap
-        from calibration.report import summary, write_overlays, write_reports
+        from calibration.pipeline import run_extrinsics
+        from calibration.report import summary
 
-        if method not in METHODS:
-            raise InputError(f"--method must be one of {', '.join(METHODS)}, got '{method}'")
-        if not virtual_offset_mm > 0:
-            raise InputError(f"--virtual-offset-mm must be positive, got {virtual_offset_mm}")
-        b = load_board(board)
-        src = open_frames([session])
-        base = src.session_dir or session.parent
-        if src.kind == "session" and (base / "calibration.mcap").exists():
-            raise InputError(f"{base / 'calibration.mcap'} already exists; kinlab never overwrites a session file — "
-                             f"move it away to recalibrate")
-        if intrinsics is None:
-            cand = base / "intrinsics.yaml"
-            if not cand.is_file():
-                raise InputError(f"no --intrinsics given and no {cand}; run `kinlab calibrate intrinsics` on the "
-                                 f"intrinsics run first and pass its output with --intrinsics")
-            intrinsics = cand
-        cam = load_camera(intrinsics)
-        if mocap is None:
-            for name in ("mocap.trc", "mocap.c3d"):
-                if (base / name).is_file():
-                    mocap = base / name
-                    break
-            else:
-                raise InputError(f"no --mocap given and no mocap.trc / mocap.c3d in {base}; pass the MOCAP export with --mocap")
-        mo = read_mocap(mocap)
-        corners, labels, size, first = _run_with_progress(
-            src.count, "detecting", lambda adv: detect_all(src.open(), b, cam, progress=adv))
-        res = calibrate_extrinsics(corners, labels, mo, b, cam, method=method, offset_mm=virtual_offset_mm,
-                                   first_image=first)
-        import yaml
-
-        intr_d = yaml.safe_load(Path(intrinsics).read_text()) or {}
-        d = calibration_dict(res, str(session), str(board), intr_d.get("rms_px"), str(intrinsics))
-        write_yaml(out, d)
-        rdir = report_dir or (out.parent / "report")
-        want = {p.frames[0] + (p.frames[1] - p.frames[0]) // 2: p.index for p in res.placements}
-        images = {}
-        it = src.open()
-        try:
-            for i, (_, img) in enumerate(it):
-                if i in want:
-                    images[want[i]] = img
-                if len(images) == len(want):
-                    break
-        finally:
-            it.close()
-        overlays = write_overlays(res, images, rdir)
-        jpath, mpath = write_reports(res, rdir, str(out))
-        extra = ""
-        if src.kind == "session":
-            extra = _write_session_mcap(src, res)
+        res, outs = run_extrinsics(session, board, out, intrinsics=intrinsics, mocap=mocap, method=method,
+                                   offset_mm=virtual_offset_mm, report_dir=report_dir, progress=_run_with_progress)
+        rdir, overlays = outs["report_dir"], outs["overlays"]
+        extra = f", and {outs['mcap']}" if outs["mcap"] else ""
         if json_out:
             _echo(json.dumps(summary(res)))
         else:
@@ -200,29 +139,3 @@ def register(app: typer.Typer) -> None:
 
         paths, stats = check_trial(calibration, trial, mocap, out, frames, mocap_offset_s)
         _echo(f"wrote {len(paths)} overlays to {paths[0].parent if paths else out}: {stats}")
-
-
-def _write_session_mcap(src, res) -> str:
-    """calibration.mcap beside the capture: CameraInfo + TFMessage (world -> colour camera)."""
-    import numpy as np
-
-    from calibration.errors import InputError
-
-    try:
-        from capture import topics
-        from capture.session import SessionReader, SessionWriter
-    except ImportError:
-        return ""
-    path = src.session_dir / "calibration.mcap"
-    if path.exists():
-        raise InputError(f"{path} already exists; kinlab never overwrites a session file — move it away to recalibrate")
-    with SessionReader(src.path) as r:
-        tr = r.time_range
-    stamp = int(tr[1]) if tr else 0
-    fit = res.fit
-    with SessionWriter(path) as w:
-        w.write_camera_info(CALIB_INFO_TOPIC, K=res.camera.K, D=res.camera.D, width=res.camera.width,
-                            height=res.camera.height, stamp_ns=stamp, log_time_ns=stamp)
-        w.write_transform(parent=topics.WORLD_FRAME, child=topics.COLOR_FRAME, R=fit.R, t_m=np.asarray(fit.t) / 1000.0,
-                          stamp_ns=stamp, log_time_ns=stamp, topic=CALIB_TF_TOPIC)
-    return f", and {path}"

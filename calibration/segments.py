@@ -67,25 +67,37 @@ def image_placements(corners: list[np.ndarray | None], max_motion_px: float = 0.
 
 
 def mocap_placements(xyz: np.ndarray, names: tuple[str, ...], rate_hz: float, max_speed_mm_s: float = 40.0,
-                     min_duration_s: float = 0.15, min_points: int = 4) -> list[MocapPlacement]:
+                     min_duration_s: float = 0.1, min_points: int = 4) -> list[MocapPlacement]:
     """Static placements in a (T, C, 3) MOCAP array (NaN = missing).
 
-    A sample is static when the median speed of its visible points (over ±50 ms) is
-    below ``max_speed_mm_s``; static runs shorter than ``min_duration_s`` are dropped,
+    A sample is static when the median speed of its visible points is below
+    ``max_speed_mm_s``; each point's speed is taken over ±100 ms (so that 2 mm MOCAP noise
+    still reads as still), the window clipped to that point's trajectory (a static board's
+    trajectories end when it is picked up); static runs shorter than ``min_duration_s`` are dropped,
     and 10 % of each run is trimmed at both ends before averaging.
     Each placement keeps the columns visible in at least half of its samples.
     """
-    T = xyz.shape[0]
-    h = max(1, int(round(0.05 * rate_hz)))
-    static = np.zeros(T, bool)
-    for i in range(T):
-        a, b = max(0, i - h), min(T - 1, i + h)
-        if a == b:
+    T, C = xyz.shape[:2]
+    h = max(1, int(round(0.1 * rate_hz)))
+    speeds = np.full((T, C), np.nan)
+    idx = np.arange(T)
+    for c in range(C):
+        fin = np.isfinite(xyz[:, c]).all(axis=1)
+        if fin.sum() < 2:
             continue
-        d = np.linalg.norm(xyz[b] - xyz[a], axis=1) / ((b - a) / rate_hz)
-        d = d[np.isfinite(d)]
-        if len(d) >= min_points:
-            static[i] = np.median(d) < max_speed_mm_s
+        # start / end (inclusive) of the finite run each sample belongs to
+        starts = np.where(fin & ~np.r_[False, fin[:-1]], idx, -1)
+        ends = np.where(fin & ~np.r_[fin[1:], False], idx, T)
+        run_start = np.maximum.accumulate(starts)
+        run_end = np.minimum.accumulate(ends[::-1])[::-1]
+        a = np.maximum(run_start, idx - h)
+        b = np.minimum(run_end, idx + h)
+        ok = fin & (b - a >= h)  # a window clipped to the trajectory, at least half as long
+        a, b = a[ok], b[ok]
+        speeds[ok, c] = np.linalg.norm(xyz[b, c] - xyz[a, c], axis=1) / ((b - a) / rate_hz)
+    n_valid = np.isfinite(speeds).sum(axis=1)
+    med = np.nanmedian(np.where(n_valid[:, None] > 0, speeds, 0.0), axis=1)  # rows with no point: 0, masked below
+    static = (n_valid >= min_points) & (med < max_speed_mm_s)
     out = []
     i = 0
     min_len = max(2, int(min_duration_s * rate_hz))

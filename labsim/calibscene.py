@@ -451,17 +451,12 @@ class CalibrationWorld:
                 "injections": obs.injections}
 
     def _segment_of_mocap(self, kin: np.ndarray) -> np.ndarray:
-        """(T,) placement segment of each MOCAP sample: the carry into placement k belongs to k."""
+        """(T,) placement of each MOCAP sample's trajectories: a new set starts when the board is picked up
+        after its last still frame (the carry into placement k belongs to k)."""
         n_keys = len(self.keys)
-        seg = np.zeros(len(kin), int)
-        block = self._hold + self._move
-        # frames: [hold0][move1 hold1][move2 hold2]...
-        for j, f in enumerate(kin):
-            if f < self._hold:
-                seg[j] = 0
-            else:
-                seg[j] = min(n_keys - 1, 1 + int((f - self._hold) // block))
-        return seg
+        last_hold = self._hold - 1 + np.arange(n_keys) * (self._hold + self._move)  # Kinect frame index
+        seg = np.searchsorted(last_hold, kin, side="left")
+        return np.minimum(seg, n_keys - 1)
 
     def write_mocap(self, path: str | Path, fmt: str = "trc") -> Path:
         """Write the MOCAP export (unlabelled columns U001…, mm, world frame)."""

@@ -49,7 +49,6 @@ def test_board_not_found_in_any_frame(lab, tmp_path, rng):
     _noise_images(tmp_path / "empty", 5, rng)
     code, _, err = run_cli(["calibrate", "intrinsics", tmp_path / "empty", "--board", lab["board"], "-o", tmp_path / "i.yaml"])
     _check(code, err, "no 8x6 chessboard found in any of the 5 views")
-    (tmp_path / "mocap.trc").write_text("")
     w = CalibrationWorld("extrinsics", seed=SEED, placements=2, hold_s=0.3, move_s=0.3)
     w.write_mocap(tmp_path / "m.trc")
     code, _, err = _extr(lab, tmp_path / "empty", tmp_path / "m.trc", tmp_path / "c.yaml")
@@ -112,18 +111,17 @@ def test_ambiguous_correspondence(lab, ext, tmp_path):
 
 
 def test_degenerate_placements(lab, tmp_path):
+    from scipy.spatial.transform import Rotation
+
     base = CalibrationWorld("extrinsics", seed=SEED, placements=1)
     Twb = _compose(base.T_world_camera, base.keys[0])
-    moved = RigidTransform(Twb.R, np.asarray(Twb.t) + np.array([3.0, 0.0, 2.0]))
+    dR = Rotation.from_euler("z", 1.5, degrees=True).as_matrix()
+    moved = RigidTransform(np.asarray(Twb.R) @ dR, np.asarray(Twb.t) + np.array([40.0, 0.0, 10.0]))
     w = CalibrationWorld("extrinsics", seed=SEED, placement_poses=[Twb, moved], hold_s=0.3, move_s=0.3)
     write_pngs(w.kinect_frames(), tmp_path / "frames")
     w.write_mocap(tmp_path / "m.trc")
     code, _, err = _extr(lab, tmp_path / "frames", tmp_path / "m.trc", tmp_path / "c.yaml")
-    # the board barely moved: it is one placement to both the image and the MOCAP segmentation, or two near-identical ones
-    if code == 0:
-        pytest.fail("two placements 4 mm apart were accepted")
-    _check(code, err)
-    assert "nearly the same" in err or "static board placement" in err
+    _check(code, err, "the 2 placements are nearly the same", "move the board to different positions and tilts")
 
 
 def test_intrinsics_from_another_resolution(lab, ext, tmp_path):

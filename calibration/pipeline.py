@@ -1,0 +1,127 @@
+"""One call per calibration step, as the CLI and ``kinlab demo`` run them (files in, files out).
+
+``run_intrinsics(inputs, board_yaml, out_yaml, sequence=None, progress=None) -> IntrinsicsResult``
+``run_extrinsics(session, board_yaml, out_yaml, intrinsics=None, mocap=None, method='rigid',
+offset_mm=200.0, report_dir=None, progress=None) -> (ExtrinsicsResult, outputs dict)``
+
+``progress`` is a callable ``(total_or_None, label) -> advance`` context factory or None
+(the CLI passes a rich progress bar).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from calibration.errors import InputError
+
+CALIB_INFO_TOPIC = "/calibration/color/camera_info"
+CALIB_TF_TOPIC = "/tf_static"
+
+
+def _no_progress(total, label, fn):
+    return fn(None)
+
+
+def run_intrinsics(inputs: list[Path], board_yaml: Path, out_yaml: Path, *, sequence: bool | None = None,
+                   max_views: int = 30, min_views: int = 6, max_edge_width_px: float = 4.0, progress=None):
+    """Calibrate intrinsics from a session / image folder / images and write intrinsics.yaml."""
+    from calibration.board import load_board
+    from calibration.calibfile import intrinsics_dict, write_yaml
+    from calibration.inputs import open_frames
+    from calibration.intrinsics import calibrate_intrinsics
+
+    b = load_board(board_yaml)
+    src = open_frames(list(inputs))
+    seq = (src.kind == "session") if sequence is None else sequence
+    res = (progress or _no_progress)(src.count, "detecting", lambda adv: calibrate_intrinsics(
+        src.open(), b, max_views=max_views, min_views=min_views, max_edge_width_px=max_edge_width_px,
+        sequence=seq, progress=adv))
+    write_yaml(out_yaml, intrinsics_dict(res, ", ".join(map(str, inputs))))
+    return res
+
+
+def run_extrinsics(session: Path, board_yaml: Path, out_yaml: Path, *, intrinsics: Path | None = None,
+                   mocap: Path | None = None, method: str = "rigid", offset_mm: float = 200.0,
+                   report_dir: Path | None = None, progress=None):
+    """Camera-to-World from a static-board run; writes calibration.yaml, report/, and calibration.mcap for a session.
+
+    Returns (ExtrinsicsResult, {"calibration", "report_dir", "overlays", "report_json", "report_md", "mcap"}).
+    """
+    import yaml
+
+    from calibration.board import load_board
+    from calibration.calibfile import calibration_dict, write_yaml
+    from calibration.camera import load_camera
+    from calibration.extrinsics import METHODS, calibrate_extrinsics, detect_all
+    from calibration.inputs import open_frames
+    from calibration.mocapfile import read_mocap
+    from calibration.report import write_overlays, write_reports
+
+    session, out_yaml = Path(session), Path(out_yaml)
+    if method not in METHODS:
+        raise InputError(f"--method must be one of {', '.join(METHODS)}, got '{method}'")
+    if not offset_mm > 0:
+        raise InputError(f"--virtual-offset-mm must be positive, got {offset_mm}")
+    b = load_board(board_yaml)
+    src = open_frames([session])
+    base = src.session_dir or session.parent
+    if src.kind == "session" and (base / "calibration.mcap").exists():
+        raise InputError(f"{base / 'calibration.mcap'} already exists; kinlab never overwrites a session file — "
+                         f"move it away to recalibrate")
+    if intrinsics is None:
+        cand = base / "intrinsics.yaml"
+        if not cand.is_file():
+            raise InputError(f"no --intrinsics given and no {cand}; run `kinlab calibrate intrinsics` on the "
+                             f"intrinsics run first and pass its output with --intrinsics")
+        intrinsics = cand
+    cam = load_camera(intrinsics)
+    if mocap is None:
+        for name in ("mocap.trc", "mocap.c3d"):
+            if (base / name).is_file():
+                mocap = base / name
+                break
+        else:
+            raise InputError(f"no --mocap given and no mocap.trc / mocap.c3d in {base}; pass the MOCAP export with --mocap")
+    mo = read_mocap(mocap)
+    corners, labels, _, first = (progress or _no_progress)(
+        src.count, "detecting", lambda adv: detect_all(src.open(), b, cam, progress=adv))
+    res = calibrate_extrinsics(corners, labels, mo, b, cam, method=method, offset_mm=offset_mm, first_image=first)
+    intr_d = yaml.safe_load(Path(intrinsics).read_text()) or {}
+    write_yaml(out_yaml, calibration_dict(res, str(session), str(board_yaml), intr_d.get("rms_px"), str(intrinsics)))
+    rdir = Path(report_dir) if report_dir else out_yaml.parent / "report"
+    want = {p.frames[0] + (p.frames[1] - p.frames[0]) // 2: p.index for p in res.placements}
+    images = {}
+    it = src.open()
+    try:
+        for i, (_, img) in enumerate(it):
+            if i in want:
+                images[want[i]] = img
+            if len(images) == len(want):
+                break
+    finally:
+        it.close()
+    overlays = write_overlays(res, images, rdir)
+    jpath, mpath = write_reports(res, rdir, str(out_yaml))
+    mcap = write_session_mcap(src, res) if src.kind == "session" else None
+    return res, {"calibration": out_yaml, "report_dir": rdir, "overlays": overlays, "report_json": jpath,
+                 "report_md": mpath, "mcap": mcap}
+
+
+def write_session_mcap(src, res) -> Path:
+    """calibration.mcap beside the capture: CameraInfo + TFMessage (world -> colour camera, metres)."""
+    import numpy as np
+
+    from capture import topics
+    from capture.session import SessionReader, SessionWriter
+
+    path = src.session_dir / "calibration.mcap"
+    with SessionReader(src.path) as r:
+        tr = r.time_range
+    stamp = int(tr[1]) if tr else 0
+    fit = res.fit
+    with SessionWriter(path) as w:
+        w.write_camera_info(CALIB_INFO_TOPIC, K=res.camera.K, D=res.camera.D, width=res.camera.width,
+                            height=res.camera.height, stamp_ns=stamp, log_time_ns=stamp)
+        w.write_transform(parent=topics.WORLD_FRAME, child=topics.COLOR_FRAME, R=fit.R, t_m=np.asarray(fit.t) / 1000.0,
+                          stamp_ns=stamp, log_time_ns=stamp, topic=CALIB_TF_TOPIC)
+    return path
