@@ -43,7 +43,7 @@ def ideal_calibration(truth_json: Path, out: Path) -> None:
     doc = {"camera_info": {"image_width": i["width"], "image_height": i["height"],
                            "camera_matrix": {"data": [i["fx"], 0, i["cx"], 0, i["fy"], i["cy"], 0, 0, 1]},
                            "distortion_model": "plumb_bob", "distortion_coefficients": {"data": i["dist_k1_k2_p1_p2_k3"]}},
-           "T_world_camera": {"R": M[:3, :3].tolist(), "t": M[:3, 3].tolist()}, "units": "mm"}
+           "T_world_camera": {"matrix": M.tolist()}}
     out.write_text(yaml.safe_dump(doc))
 
 

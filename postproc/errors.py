@@ -31,7 +31,3 @@ class ClockFitError(SyncError):
 
 class CoverageError(PostprocError):
     """The MOCAP recording does not cover the Kinect trial."""
-
-
-class CalibrationInputError(PostprocError):
-    """The calibration file is missing or unreadable."""

@@ -112,11 +112,11 @@ def camera_pose() -> tuple[np.ndarray, np.ndarray]:
 def write_calibration(path, R: np.ndarray, t: np.ndarray, board_id: str = "board-A", date: str = "2026-12-12") -> None:  # type: ignore[no-untyped-def]
     import yaml
 
-    doc = {"camera_info": {"image_width": 640, "image_height": 480,
-                           "camera_matrix": {"rows": 3, "cols": 3, "data": K_CAM.ravel().tolist()},
-                           "distortion_model": "plumb_bob",
-                           "distortion_coefficients": {"rows": 1, "cols": 5, "data": [0.0] * 5}},
-           "T_world_camera": {"R": R.tolist(), "t": t.tolist()}, "units": "mm", "board_id": board_id, "date": date}
+    doc = {"kinlab_calibration": 1, "image_width": 640, "image_height": 480,
+           "camera_matrix": {"rows": 3, "cols": 3, "data": K_CAM.ravel().tolist()},
+           "distortion_model": "plumb_bob", "distortion_coefficients": {"rows": 1, "cols": 5, "data": [0.0] * 5},
+           "T_world_camera": {"matrix": np.vstack([np.hstack([R, t[:, None]]), [[0, 0, 0, 1]]]).tolist()},
+           "board_id": board_id, "date": date}
     path.write_text(yaml.safe_dump(doc))
 
 

@@ -30,7 +30,7 @@ def _ideal_calibration(truth_json: Path, out: Path) -> None:
         "camera_info": {"image_width": i["width"], "image_height": i["height"],
                         "camera_matrix": {"data": [i["fx"], 0, i["cx"], 0, i["fy"], i["cy"], 0, 0, 1]},
                         "distortion_coefficients": {"data": i["dist_k1_k2_p1_p2_k3"]}},
-        "T_world_camera": {"R": M[:3, :3].tolist(), "t": M[:3, 3].tolist()}, "units": "mm"}))
+        "T_world_camera": {"matrix": M.tolist()}}))
 
 
 @pytest.fixture(scope="module")
@@ -99,3 +99,28 @@ def test_phantoms_removed_and_outputs(vtrial: tuple[Path, dict]) -> None:
     assert ph <= set(rep["phantom_columns"])
     assert rep["cleaning"]["rejected_percent"] < 1.0
     assert (d / "report" / "marker_availability.png").exists() and (d / "subject.yaml").exists()
+
+
+def test_subject_model_against_truth(vtrial: tuple[Path, dict]) -> None:
+    """Bone lengths vs the true joints; depth suppression vs the true limb radii of the subject."""
+    import yaml
+
+    from postproc.markerset import BONES
+
+    d, _ = vtrial
+    truth = json.loads((d / "truth" / "truth.json").read_text())
+    subj = yaml.safe_load((d / "subject.yaml").read_text())
+    kt = np.load(d / "truth" / "kinect_joints.npz")
+    J = kt["joints_world_mm"][kt["in_trial"]]
+    I = {n: i for i, n in enumerate(truth["joint_order"])}
+    P = 0.5 * (J[:, I["RH"]] + J[:, I["LH"]])
+    for a, b in BONES:
+        pa = P if a == "P" else J[:, I[a]]
+        L = float(np.median(np.linalg.norm(pa - J[:, I[b]], axis=1)))
+        assert abs(subj["bones"][f"{a}-{b}"]["length"] - L) < 1.0, (a, b)
+    s = truth["subject"]
+    radius = {"H": s["head_y"], "RS": s["shoulder_r"], "RE": s["elbow_r"], "RW": s["wrist_r"], "RH": s["pelvis_y"],
+              "RK": s["knee_r"], "RA": s["ankle_r"]}
+    for j, r in radius.items():
+        for jj in {j, "L" + j[1:] if j[0] == "R" else j}:
+            assert abs(subj["depth_suppression"][jj]["value"] - 1000.0 * r) < 1.0, jj
