@@ -37,12 +37,14 @@ def main() -> None:
     w.trigger(w.rig.exposure_ns(0))
     w.write_mocap(Path(tempfile.mkdtemp()) / "w.trc")
     totals = []
+    cpu = []
     for r in range(a.repeats):
         w = TrialWorld(a.subject, a.motion, seed=r, seconds=a.seconds)
         st = {"render": [], "depth_model": [], "colour": [], "other": []}
         rig = w.rig
         rig.static_buffers()
         t_all = time.perf_counter()
+        c_all = time.process_time()
         for n in range(w.n_frames):
             t0 = time.perf_counter()
             tm = float(w._motion_time(rig.exposure_ns(n)))
@@ -62,9 +64,11 @@ def main() -> None:
             st["depth_model"].append(t3 - t2)
             st["colour"].append(t4 - t3)
         t_k = time.perf_counter() - t_all
+        c_k = time.process_time() - c_all
         # the real path once more for the frame iterator overhead check (short)
         w.trigger(w.rig.exposure_ns(0) + 20_000_000)
         t0 = time.perf_counter()
+        c0 = time.process_time()
         d = Path(tempfile.mkdtemp())
         w.write_mocap(d / "m.trc")
         t_m = time.perf_counter() - t0
@@ -73,6 +77,7 @@ def main() -> None:
         w.write_truth(d / "truth")
         t_w = time.perf_counter() - t0
         n_mocap = len(w.mocap_frames())
+        c_m = time.process_time() - c0
         total = t_k + t_m + t_w
         totals.append(total)
         print(f"run {r}: {w.n_frames} Kinect frames, {n_mocap} MOCAP frames, trial {w.duration_s:.1f} s")
@@ -80,8 +85,12 @@ def main() -> None:
             print(f"  kinect {k:12s} median {1000 * np.median(v):6.2f} ms/frame, total {sum(v):6.1f} s")
         print(f"  kinect all      {t_k:6.1f} s ({1000 * t_k / w.n_frames:.1f} ms/frame)")
         print(f"  mocap (pose, occlusion, noise, TRC) {t_m:6.1f} s; C3D + truth {t_w:5.1f} s")
-        print(f"  total {total:6.1f} s = {total / w.duration_s:.2f} x real time")
-    print(f"median total {np.median(totals):.1f} s for {a.seconds:.0f} s of trial = {np.median(totals) / a.seconds:.2f} x real time")
+        print(f"  total {total:6.1f} s wall = {total / w.duration_s:.2f} x real time; "
+              f"CPU time of this process {c_k + c_m:6.1f} s = {(c_k + c_m) / w.duration_s:.2f} x real time")
+        cpu.append((c_k + c_m) / w.duration_s)
+    print(f"median total {np.median(totals):.1f} s for {a.seconds:.0f} s of trial = {np.median(totals) / a.seconds:.2f} x real time "
+          f"(wall); CPU {np.median(cpu):.2f} x real time; load after: "
+          f"{subprocess.run(['uptime'], capture_output=True, text=True).stdout.strip()}")
 
 
 if __name__ == "__main__":
