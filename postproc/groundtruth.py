@@ -142,7 +142,8 @@ def _run(reader, sdir: Path, opt: Options) -> dict:  # type: ignore[no-untyped-d
         _warn(warnings, f"{opt.calibration}: calibration board '{calib.board_id}' differs from the session's "
                         f"board '{sess_meta.get('board_id')}'; is this the calibration of this set-up?")
     started = str(sess_meta.get("started_at", ""))[:10]
-    if calib.date and started and calib.date[:10] != started:
+    virtual_clock = str(sess_meta.get("clock", "")).startswith("virtual")  # the virtual lab's epoch is arbitrary
+    if calib.date and started and not virtual_clock and calib.date[:10] != started:
         _warn(warnings, f"{opt.calibration}: calibration from {calib.date[:10]}, the session was recorded on "
                         f"{started}; recalibrate if the Kinect or MOCAP cameras moved")
 

@@ -132,3 +132,15 @@ def test_missing_calibration_and_mocap(session: tuple[Path, dict], tmp_path: Pat
     (d / "mocap.c3d").unlink()
     code, _, err = run_cli(["postproc", str(d), "--calibration", str(d / "calibration.yaml")])
     assert code == 2 and "--mocap" in err
+
+
+def test_calibration_from_another_day_warns(session: tuple[Path, dict], tmp_path: Path) -> None:
+    import yaml
+
+    d = _copy(session, tmp_path)
+    doc = yaml.safe_load((d / "calibration.yaml").read_text())
+    doc["date"] = "2026-11-02T09:00:00+00:00"
+    (d / "calibration.yaml").write_text(yaml.safe_dump(doc))
+    code, _, err = run_cli(["postproc", str(d), "--calibration", str(d / "calibration.yaml"), "--no-refine"])
+    assert code == 0, err
+    assert "warning" in err and "2026-11-02" in err and "2026-12-12" in err
