@@ -103,3 +103,15 @@ def test_markers_sit_outside_every_body_primitive():
             R, sx = e[3:12].reshape(3, 3), e[12:15]
             q = (R.T @ (m - e[:3])) / sx
             assert np.linalg.norm(q) > 1.0, body.MARKERS_26.names[k]
+
+
+def test_subject_record_roundtrip_via_json():
+    import json
+
+    from labsim.subject import Subject
+
+    s = get_subject("S5")
+    d = json.loads(json.dumps(s.to_dict()))
+    for k in ("shirt_rgb", "trousers_rgb", "skin_rgb", "hair_rgb"):
+        d[k] = tuple(d[k])
+    assert Subject(**d) == s
