@@ -102,6 +102,19 @@ def explicit_cue(P: np.ndarray, which: tuple[int, ...], obs: Observation, suppre
     return np.linalg.norm(pred - obs.endpoints[rows][None], axis=2).sum(axis=1)
 
 
+def bone_cues(pts: np.ndarray, samples: sk.BoneSamples, low: np.ndarray, obs: Observation, cap: float = 0.3,
+              want_depth: bool = True, want_implicit: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`depth_cue` and :func:`implicit_cue` in one compiled pass (tracker.kernels). (N,), (N,)."""
+    from tracker.kernels import bone_cues as _k
+
+    _, slot = np.unique(samples.bone, return_inverse=True)
+    dist = np.zeros(5) if obs.dist is None else np.asarray(obs.dist, float)[:5]
+    return _k(np.ascontiguousarray(pts), np.ascontiguousarray(obs.K, float), np.ascontiguousarray(dist),
+              obs.depth, obs.m1, int(obs.step), np.ascontiguousarray(samples.suppression, float),
+              slot.astype(np.int64), int(slot.max()) + 1, np.ascontiguousarray(low, bool), float(cap),
+              bool(want_depth), bool(want_implicit))
+
+
 def rescale(d: np.ndarray) -> np.ndarray:
     """Linear rescaling of one cue's distances over the particle set onto [0, 1] (§4.3.4)."""
     lo, hi = float(d.min()), float(d.max())

@@ -80,3 +80,123 @@ def m_maps(depth: np.ndarray, fx: float, step: int, n_dir: int, range_mm: float,
                 m2[gi, gj] = a2 / n_dir
                 m3[gi, gj] = a3 / n_dir
     return m1, m2, m3, runs
+
+
+@numba.njit(cache=True)
+def forward_kinematics(X: np.ndarray, lengths: np.ndarray, gather: np.ndarray, parent: np.ndarray,
+                       child: np.ndarray, key: np.ndarray, u: np.ndarray, n_points: int) -> np.ndarray:
+    """Compiled forward kinematics (same maths as ``tracker.skeleton.forward_kinematics``).
+
+    X (N, 28); gather (K, 3) state index per joint axis (−1: absent); parent, child, key (B,)
+    per bone (key −1: rigid in its parent's frame); u (B, 3) unit bone directions.
+    Returns (N, n_points, 3). Root bones have key −2 (they take the root frame as is).
+    """
+    N = X.shape[0]
+    K = gather.shape[0]
+    B = parent.shape[0]
+    P = np.empty((N, n_points, 3))
+    Rj = np.empty((K, 3, 3))
+    F = np.empty((n_points, 3, 3))
+    for n in range(N):
+        for k in range(K):
+            ax = X[n, gather[k, 0]] if gather[k, 0] >= 0 else 0.0
+            ay = X[n, gather[k, 1]] if gather[k, 1] >= 0 else 0.0
+            az = X[n, gather[k, 2]] if gather[k, 2] >= 0 else 0.0
+            cx, sx, cy, sy, cz, sz = np.cos(ax), np.sin(ax), np.cos(ay), np.sin(ay), np.cos(az), np.sin(az)
+            Rj[k, 0, 0] = cz * cy
+            Rj[k, 0, 1] = cz * sy * sx - sz * cx
+            Rj[k, 0, 2] = cz * sy * cx + sz * sx
+            Rj[k, 1, 0] = sz * cy
+            Rj[k, 1, 1] = sz * sy * sx + cz * cx
+            Rj[k, 1, 2] = sz * sy * cx - cz * sx
+            Rj[k, 2, 0] = -sy
+            Rj[k, 2, 1] = cy * sx
+            Rj[k, 2, 2] = cy * cx
+        P[n, 0, 0] = X[n, 0]
+        P[n, 0, 1] = X[n, 1]
+        P[n, 0, 2] = X[n, 2]
+        F[0] = Rj[0]
+        for b in range(B):
+            ip, ic, kk = parent[b], child[b], key[b]
+            if kk < 0:
+                for i in range(3):
+                    for j in range(3):
+                        F[ic, i, j] = F[ip, i, j]
+            else:
+                for i in range(3):
+                    for j in range(3):
+                        acc = 0.0
+                        for m in range(3):
+                            acc += F[ip, i, m] * Rj[kk, m, j]
+                        F[ic, i, j] = acc
+            for i in range(3):
+                P[n, ic, i] = P[n, ip, i] + lengths[b] * (F[ic, i, 0] * u[b, 0] + F[ic, i, 1] * u[b, 1] + F[ic, i, 2] * u[b, 2])
+    return P
+
+
+@numba.njit(cache=True)
+def bone_cues(pts: np.ndarray, K: np.ndarray, dist: np.ndarray, depth: np.ndarray, m1: np.ndarray, step: int,
+              suppression: np.ndarray, bone_slot: np.ndarray, n_slots: int, low: np.ndarray, cap: float,
+              want_depth: bool, want_implicit: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Depth cue and implicit distance cue of N particles in one pass (same maths as ``tracker.cues``).
+
+    pts (N, S, 3) sample points; K (3, 3); dist (5,); depth (H, W) float32 metres (0 off the
+    body); m1 (Hg, Wg) (−1 off the body); suppression (S,); bone_slot (S,) 0..n_slots−1;
+    low (S,) bool (torso samples). Returns (depth distances (N,), implicit distances (N,)),
+    each the mean over bones of the per-bone mean (Eq. 4.16 / number of bones).
+    """
+    N, S = pts.shape[0], pts.shape[1]
+    H, W = depth.shape
+    Hg, Wg = m1.shape
+    k1, k2, p1, p2, k3 = dist[0], dist[1], dist[2], dist[3], dist[4]
+    counts = np.zeros(n_slots)
+    for s in range(S):
+        counts[bone_slot[s]] += 1.0
+    dd = np.zeros(N)
+    di = np.zeros(N)
+    sd = np.zeros(n_slots)
+    si = np.zeros(n_slots)
+    for n in range(N):
+        sd[:] = 0.0
+        si[:] = 0.0
+        for s in range(S):
+            X, Y, Z = pts[n, s, 0], pts[n, s, 1], pts[n, s, 2]
+            inside = Z > 0
+            u = -1
+            v = -1
+            if inside:
+                x, y = X / Z, Y / Z
+                r2 = x * x + y * y
+                rad = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+                xd = x * rad + 2 * p1 * x * y + p2 * (r2 + 2 * x * x)
+                yd = y * rad + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
+                u = int(np.rint(K[0, 0] * xd + K[0, 2]))
+                v = int(np.rint(K[1, 1] * yd + K[1, 2]))
+                inside = 0 <= u < W and 0 <= v < H
+            b = bone_slot[s]
+            if want_depth:
+                d = cap
+                if inside:
+                    D = depth[v, u]
+                    if D > 0:
+                        d = abs(D - (Z - suppression[s]))
+                        if d > cap:
+                            d = cap
+                sd[b] += d
+            if want_implicit:
+                d = 1.0
+                if inside:
+                    gi = min(int(np.rint(v / step)), Hg - 1)
+                    gj = min(int(np.rint(u / step)), Wg - 1)
+                    m = m1[gi, gj]
+                    if m >= 0:
+                        d = m if low[s] else 1.0 - m
+                si[b] += d
+        a = 0.0
+        c = 0.0
+        for b in range(n_slots):
+            a += sd[b] / counts[b]
+            c += si[b] / counts[b]
+        dd[n] = a / n_slots
+        di[n] = c / n_slots
+    return dd, di

@@ -190,10 +190,12 @@ class ParticleFilter:
         P = sk.forward_kinematics(X, self.dims)
         pts = sk.sample_points(P, samples)
         terms = []
+        dd, di = cues.bone_cues(pts, samples, low, obs, self.cfg.depth_cap,
+                                self.cfg.alpha_depth > 0, self.cfg.alpha_implicit > 0)
         if self.cfg.alpha_depth > 0:
-            terms.append((self.cfg.alpha_depth, cues.rescale(cues.depth_cue(pts, samples, obs, self.cfg.depth_cap))))
+            terms.append((self.cfg.alpha_depth, cues.rescale(dd)))
         if self.cfg.alpha_implicit > 0:
-            terms.append((self.cfg.alpha_implicit, cues.rescale(cues.implicit_cue(pts, samples, low, obs))))
+            terms.append((self.cfg.alpha_implicit, cues.rescale(di)))
         if self.cfg.alpha_explicit > 0 and endpoints:
             d = cues.explicit_cue(P, endpoints, obs, self._sup)
             if d is not None:

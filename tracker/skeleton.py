@@ -271,28 +271,58 @@ def _joint_rot(X: np.ndarray, key: str) -> np.ndarray:
     return _rot(X[:, i], z, z)
 
 
+_KEYS = tuple(_ROT)
+_KEY_INDEX = {k: i for i, k in enumerate(_KEYS)}
+# (N, 28) → (N, 11, 3) angle gather: index into the state, or D (a zero column) for absent axes
+_GATHER = np.array([[i0 + a if a < n else D for a in range(3)] for i0, n in (_ROT[k] for k in _KEYS)])
+_PLAN = tuple((PT[parent], PT[child], None if key is None else _KEY_INDEX[key], key == "root", u)
+              for (_, parent, child, key, u) in BONES)
+
+
+_NB_GATHER = np.where(_GATHER == D, -1, _GATHER).astype(np.int64)
+_NB_PARENT = np.array([p[0] for p in _PLAN], np.int64)
+_NB_CHILD = np.array([p[1] for p in _PLAN], np.int64)
+_NB_KEY = np.array([-1 if (p[2] is None or p[3]) else p[2] for p in _PLAN], np.int64)
+_NB_U = np.array([p[4] for p in _PLAN], float)
+
+
 def forward_kinematics(X: np.ndarray, dims: BodyDims) -> np.ndarray:
-    """Model points of N particles in the camera frame (Eq. 4.9).
+    """Model points of N particles in the camera frame (Eq. 4.9), compiled (numba).
 
     X : (N, 28) states (:data:`DOF_NAMES`). Returns (N, 19, 3) positions in metres,
     :data:`POINTS` order. Use ``[:, EVAL_INDEX]`` for the 14 evaluation joints.
+    :func:`forward_kinematics_np` is the same in numpy, :func:`forward_kinematics_slow` the
+    4×4 oracle.
+    """
+    from tracker.kernels import forward_kinematics as _fk
+
+    X = np.ascontiguousarray(X, dtype=float)
+    if X.ndim != 2 or X.shape[1] != D:
+        raise ValueError(f"X must be (N, {D}), got {X.shape}")
+    return _fk(X, np.asarray(dims.lengths, float), _NB_GATHER, _NB_PARENT, _NB_CHILD, _NB_KEY, _NB_U, len(POINTS))
+
+
+def forward_kinematics_np(X: np.ndarray, dims: BodyDims) -> np.ndarray:
+    """Model points of N particles in the camera frame (Eq. 4.9), numpy (batched rotations).
+
+    X : (N, 28). Returns (N, 19, 3).
     """
     X = np.asarray(X, dtype=float)
     if X.ndim != 2 or X.shape[1] != D:
         raise ValueError(f"X must be (N, {D}), got {X.shape}")
     N = X.shape[0]
+    A = np.concatenate([X, np.zeros((N, 1))], axis=1)[:, _GATHER]  # (N, 11, 3)
+    Rj = _rot(A[..., 0], A[..., 1], A[..., 2])  # (N, 11, 3, 3)
     P = np.empty((N, len(POINTS), 3))
     P[:, 0] = X[:, 0:3]
-    frames = {"P": _joint_rot(X, "root")}  # accumulated rotation of the frame at each point
+    frames: list = [None] * len(POINTS)  # accumulated rotation of the frame at each point
+    frames[0] = Rj[:, _KEY_INDEX["root"]]
     L = dims.lengths
-    for b, (name, parent, child, key, u) in enumerate(BONES):
-        Rpar = frames[parent]
-        if key is None or key == "root":
-            R = Rpar
-        else:
-            R = Rpar @ _joint_rot(X, key)
-        P[:, PT[child]] = P[:, PT[parent]] + L[b] * (R @ u)
-        frames[child] = R
+    for b, (ip, ic, k, is_root, u) in enumerate(_PLAN):
+        Rpar = frames[ip]
+        R = Rpar if (k is None or is_root) else Rpar @ Rj[:, k]
+        P[:, ic] = P[:, ip] + L[b] * (R @ u)
+        frames[ic] = R
     return P
 
 

@@ -123,3 +123,18 @@ def test_config_checks_name_the_parameter():
         pf.PFConfig(particles=(10, 10))
     with pytest.raises(TrackerError, match="ik_share"):
         pf.PFConfig(ik_share=1.5)
+
+
+def test_compiled_cues_match_numpy_cues(rng):
+    x = synth.arms_and_step(20)[12]
+    P = sk.forward_kinematics(x[None], DIMS)
+    obs, _ = _obs(render.render(P[0]), P[0])
+    obs = cues.Observation(obs.depth, obs.m1, obs.step, obs.endpoints, obs.K, np.array([0.19, -0.5, 0.001, -0.001, 0.0]))
+    X = np.repeat(x[None], 50, axis=0) + rng.normal(0, 0.08, (50, sk.D))
+    Q = sk.forward_kinematics(X, DIMS)
+    s = sk.bone_samples(DIMS, (0, 2, 6, 7, 12))
+    low = np.isin(s.bone, [0, 2])
+    pts = sk.sample_points(Q, s)
+    dd, di = cues.bone_cues(pts, s, low, obs)
+    np.testing.assert_allclose(dd, cues.depth_cue(pts, s, obs), atol=1e-6)
+    np.testing.assert_allclose(di, cues.implicit_cue(pts, s, low, obs), atol=1e-6)

@@ -22,6 +22,7 @@ def test_fk_matches_slow_homogeneous_loop(rng):
     assert P.shape == (40, 19, 3)
     for i in range(40):
         np.testing.assert_allclose(P[i], sk.forward_kinematics_slow(X[i], dims), atol=1e-12)
+    np.testing.assert_allclose(sk.forward_kinematics_np(X, dims), P, atol=1e-12)  # numpy path = numba path
 
 
 def test_fk_keeps_bone_lengths(rng):
