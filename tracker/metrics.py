@@ -89,7 +89,11 @@ def plot_jae(s: Scores, path: str | Path, title: str = "") -> Path:
 
     fig, ax = plt.subplots(figsize=(7, 3.2), dpi=100)
     x = np.arange(len(s.joints))
-    ax.bar(x, np.array(s.jae) * 100, yerr=np.array(s.jae_std) * 100, capsize=3, color="#4c72b0")
+    jae, sd = np.array(s.jae) * 100, np.array(s.jae_std) * 100
+    ax.bar(x, np.nan_to_num(jae), yerr=np.nan_to_num(sd), capsize=3, color="#4c72b0")
+    for i in np.flatnonzero(~np.isfinite(jae)):
+        ax.text(i, 0.5, "no GT", rotation=90, ha="center", va="bottom", fontsize=8, color="0.4")
+    ax.set_ylim(bottom=0)
     ax.set_xticks(x, s.joints)
     ax.set_ylabel("JAE [cm]")
     ax.set_title(title or f"JAE with deviation (OAE {s.oae * 100:.1f} cm)")
