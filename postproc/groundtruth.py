@@ -293,15 +293,31 @@ def _json_default(o: object) -> object:
     raise TypeError(type(o).__name__)
 
 
+class _FpsColumn:
+    """Rich column: frames per second of a task."""
+
+    def __init__(self) -> None:
+        from rich.progress import ProgressColumn
+
+        class _C(ProgressColumn):
+            def render(self, task):  # type: ignore[no-untyped-def]
+                from rich.text import Text
+
+                return Text(f"{task.speed:5.0f} fps" if task.speed else "    - fps")
+
+        self.col = _C()
+
+
 def _progress(it, total: int, what: str, opt: Options):  # type: ignore[no-untyped-def]
+    """Yield from ``it`` with a rich progress bar on stderr (frames, fps, ETA)."""
     if not opt.progress:
         yield from it
         return
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
-    with Progress(TextColumn(what), BarColumn(), MofNCompleteColumn(), TextColumn("{task.speed} fps" if False else ""),
-                  TimeRemainingColumn(), console=Console(stderr=True), transient=True) as p:
+    with Progress(TextColumn(what), BarColumn(), MofNCompleteColumn(), _FpsColumn().col, TimeRemainingColumn(),
+                  console=Console(stderr=True), transient=True) as p:
         task = p.add_task(what, total=total)
         for x in it:
             yield x
