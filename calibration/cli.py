@@ -99,7 +99,7 @@ def register(app: typer.Typer) -> None:
         out: Path = typer.Option(..., "-o", "--out", help="Output calibration.yaml."),
         intrinsics: Optional[Path] = typer.Option(None, "--intrinsics", help="intrinsics.yaml (default: beside the session)."),
         mocap: Optional[Path] = typer.Option(None, "--mocap", help="MOCAP export of the run (default: mocap.trc/.c3d beside the session)."),
-        method: str = typer.Option("rigid", help="Solver whose T_world_camera is written: rigid | virtual_lstsq."),
+        method: str = typer.Option("rigid", help="Solver whose T_world_camera is written: rigid | virtual_lstsq | corner_pnp."),
         virtual_offset_mm: float = typer.Option(200.0, help="Displacement of the thesis' virtual markers along the board normal."),
         report_dir: Optional[Path] = typer.Option(None, help="Where overlays and reports go (default: report/ beside the output)."),
         json_out: bool = typer.Option(False, "--json", help="Print the solver summary as JSON on stdout."),

@@ -25,9 +25,10 @@ from calibration.errors import CorrespondenceError, DegenerateError, DetectionEr
 from calibration.mocapfile import MocapRecording
 from calibration.pose import PoseCandidate, pose_candidates, pose_covariance
 from calibration.segments import ImagePlacement, image_placements, mocap_placements
-from calibration.world import Fit, rotation_angle_deg, solve_plain, solve_rigid, solve_virtual
+from calibration.world import Fit, rotation_angle_deg, solve_corner_pnp, solve_plain, solve_rigid, solve_virtual
 
-METHODS = ("rigid", "virtual_lstsq")
+METHODS = ("rigid", "virtual_lstsq", "corner_pnp")
+SOLVERS = ("rigid", "virtual_lstsq", "plain_lstsq", "corner_pnp")
 
 
 @dataclass(frozen=True)
@@ -41,7 +42,8 @@ class Placement:
     flipped : the corner order was turned 180° (symmetric board) to agree with the markers.
     names : (Q,) matched marker names; P_cam, P_world : (Q, 3) mm; n_world, n_cam : (3,) board normals.
     missing : marker names not seen by the MOCAP; phantoms : number of unmatched MOCAP points; corr_rms_mm.
-    corners : (N, 2) mean detected corners; label : label of the middle frame.
+    corners : (N, 2) mean detected corners (in the chosen order); label : label of the middle frame.
+    world_corners : (N, 3) the same corners in the world, through the MOCAP-fitted board pose, mm.
     """
 
     index: int
@@ -64,6 +66,7 @@ class Placement:
     corr_rms_mm: float
     corners: np.ndarray
     label: str
+    world_corners: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
 
 
 @dataclass(frozen=True)
@@ -147,7 +150,7 @@ def _reprojection(fit: Fit, pls: list[Placement], cam: CameraModel) -> np.ndarra
     return np.concatenate(out)
 
 
-def _solve(method: str, pls: list[Placement], offset_mm: float) -> Fit:
+def _solve(method: str, pls: list[Placement], offset_mm: float, cam: CameraModel) -> Fit:
     Pc = np.vstack([p.P_cam for p in pls])
     Pw = np.vstack([p.P_world for p in pls])
     if method == "rigid":
@@ -158,14 +161,17 @@ def _solve(method: str, pls: list[Placement], offset_mm: float) -> Fit:
         return solve_virtual(Pc, Pw, nc, nw, offset_mm)
     if method == "plain_lstsq":
         return solve_plain(Pc, Pw)
+    if method == "corner_pnp":
+        return solve_corner_pnp(np.vstack([p.world_corners for p in pls]), np.vstack([p.corners for p in pls]),
+                                cam.K, cam.D, solve_rigid(Pc, Pw))
     raise ValueError(method)
 
 
 def solve_all(pls: list[Placement], cam: CameraModel, offset_mm: float) -> dict:
     """Every solver with residuals, reprojection and leave-one-placement-out figures."""
     out = {}
-    for method in ("rigid", "virtual_lstsq", "plain_lstsq"):
-        fit = _solve(method, pls, offset_mm)
+    for method in SOLVERS:
+        fit = _solve(method, pls, offset_mm, cam)
         allr, per = _residuals(fit, pls)
         rep = _reprojection(fit, pls, cam)
         per_marker = {f"{p.index}:{n}": float(r) for p, rr in zip(pls, per) for n, r in zip(p.names, rr)}
@@ -174,7 +180,7 @@ def solve_all(pls: list[Placement], cam: CameraModel, offset_mm: float) -> dict:
             loo, loo_px = [], []
             for k in range(len(pls)):
                 rest = [p for j, p in enumerate(pls) if j != k]
-                f2 = _solve(method, rest, offset_mm)
+                f2 = _solve(method, rest, offset_mm, cam)
                 r2, _ = _residuals(f2, [pls[k]])
                 loo.append(float(np.sqrt((r2**2).mean())))
                 loo_px.append(float(np.sqrt((_reprojection(f2, [pls[k]], cam) ** 2).mean())))
@@ -280,7 +286,8 @@ def calibrate_extrinsics(
         pls.append(Placement(
             k, (ip.frames[0], ip.frames[-1] + 1), mp.samples, c.R, c.t, c.rms_px, s_rot, s_t, ratio, c.flipped,
             tuple(board.marker_names[i] for i in corr.layout_index), Pc, Pw, c.R[:, 2].copy(), corr.R[:, 2].copy(),
-            corr.missing, len(corr.extra), corr.rms_mm, c_corners, labels[ip.frames[len(ip.frames) // 2]]))
+            corr.missing, len(corr.extra), corr.rms_mm, c_corners, labels[ip.frames[len(ip.frames) // 2]],
+            obj @ corr.R.T + corr.t))
         if ratio < 1.2:
             warns.append(f"placement {k + 1}: the two planar pose solutions fit the image almost equally well "
                          f"(ratio {ratio:.2f}); chosen by the MOCAP markers — tilt the board more")

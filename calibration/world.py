@@ -10,7 +10,12 @@ layout) and in the world frame (MOCAP), for one or several placements:
 * ``rigid`` — Kabsch / Umeyama without scale (det = +1) on the real markers;
 * ``plain_lstsq`` — the general least squares without virtual markers, reported to
   show why the thesis adds them: for one placement the markers are coplanar and the
-  matrix is rank-deficient (opencv #8614: a reflected / scaled "rotation").
+  matrix is rank-deficient (opencv #8614: a reflected / scaled "rotation");
+* ``corner_pnp`` — not in the thesis: the chessboard corners of every placement are put
+  into the world with the MOCAP-fitted board pose, and one (non-planar) PnP over all of
+  them gives T_camera_world, refined by Levenberg–Marquardt from the rigid solution. It
+  minimises the image error directly, so a board-tilt error at 3 m does not swing the
+  camera position around the board.
 
 All return ``T_world_camera`` (p_world = R p_cam + t, mm).
 """
@@ -72,3 +77,18 @@ def solve_plain(Pc: np.ndarray, Pw: np.ndarray, cond_limit: float = 1e6) -> Fit:
 def rotation_angle_deg(R: np.ndarray) -> float:
     """Angle of a rotation matrix, degrees."""
     return float(np.degrees(np.arccos(np.clip((np.trace(R) - 1) / 2, -1.0, 1.0))))
+
+
+def solve_corner_pnp(world_corners: np.ndarray, image_corners: np.ndarray, K: np.ndarray, D: np.ndarray,
+                     init: Fit) -> Fit:
+    """world_corners (N, 3) mm, image_corners (N, 2) px, K (3, 3), D (5,); init: a T_world_camera guess."""
+    import cv2
+
+    Rcw = init.R.T
+    tcw = -init.R.T @ init.t
+    rv, _ = cv2.Rodrigues(Rcw)
+    rv, tv = cv2.solvePnPRefineLM(np.asarray(world_corners, np.float64), np.asarray(image_corners, np.float64),
+                                  K, D, rv.copy(), tcw.reshape(3, 1).copy())
+    R, _ = cv2.Rodrigues(rv)
+    t = tv.ravel()
+    return Fit("corner_pnp", R.T, -R.T @ t)

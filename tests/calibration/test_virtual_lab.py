@@ -70,7 +70,7 @@ def test_camera_to_world_against_truth(lab, tmp_path, seed):
     truth = json.loads((tmp_path / "truth" / "calibration_truth.json").read_text())
     cal = load_calibration(out)
     d = yaml.safe_load(out.read_text())
-    for method in ("rigid", "virtual_lstsq"):
+    for method in ("rigid", "virtual_lstsq", "corner_pnp"):
         M = np.asarray(d["solvers"][method]["T_world_camera"]["matrix"])
         rot, trans, px = _errors(M[:3, :3], M[:3, 3], cal, truth)
         assert rot <= 0.1, (method, rot)
@@ -99,7 +99,7 @@ def test_single_placement_plain_least_squares_degenerates(lab, tmp_path):
     P = np.asarray(plain["T_world_camera"]["matrix"])
     _, trans_plain, _ = _errors(P[:3, :3], P[:3, 3], cal, truth)
     assert trans_plain > 100.0  # the min-norm solution is metres off
-    for method in ("rigid", "virtual_lstsq"):
+    for method in ("rigid", "virtual_lstsq", "corner_pnp"):
         M = np.asarray(d["solvers"][method]["T_world_camera"]["matrix"])
         rot, trans, px = _errors(M[:3, :3], M[:3, 3], cal, truth)
         assert not d["solvers"][method]["degenerate"]
