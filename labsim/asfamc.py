@@ -352,7 +352,23 @@ class AmcMotion:
         Rz = body.rot_z(np.array(-yaw0))
         Wn = np.einsum("ij,tnjk->tnik", Rz, Wn)
         root = root @ Rz.T
-        root[:, :2] -= root[:, :2].mean(axis=0)
+        # keep the pelvis path inside the capture volume seen by the Kinect: x within ±1.8 m,
+        # y from 0.9 m (0.35 m before the back wall) to -2.0 m (1 m before the Kinect); a path too
+        # long for that is turned (in 5° steps) until it fits, so a long walk goes diagonally
+        ext = np.array([3.6, 2.9])
+        for deg in range(0, 91, 5):
+            Rt = body.rot_z(np.array(math.radians(deg)))
+            xy = (root @ Rt.T)[:, :2]
+            if np.all(xy.max(axis=0) - xy.min(axis=0) <= ext) or deg == 90:
+                break
+        Wn = np.einsum("ij,tnjk->tnik", Rt, Wn)
+        root = root @ Rt.T
+        root[:, 0] -= 0.5 * (root[:, 0].max() + root[:, 0].min())
+        root[:, 1] -= 0.5 * (root[:, 1].max() + root[:, 1].min())
+        over = root[:, 1].max() - 0.9
+        if over > 0:
+            root[:, 1] -= over
+        self.turned_deg = deg
         self._W = Wn
         self._root = root
 
