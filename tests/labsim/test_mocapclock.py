@@ -51,3 +51,14 @@ def test_roundtrip_record():
 def test_bad_params(kw):
     with pytest.raises(LabsimError):
         MocapClock(**kw)
+
+
+def test_drift_recoverable_from_events():
+    """Oracle for postproc: a straight-line fit of receive time vs frame over 30 s recovers the drift."""
+    c = MocapClock(rate_hz=200.0, start_latency_ns=40_000_000, drift_ppm=-35.0, seed=4)
+    ev = [e for e in link_events(c, 10**12, 10**12, 10**12 + 30 * 10**9) if e.kind == "frame"]
+    f = np.array([e.mocap_frame for e in ev], float)
+    t = np.array([e.host_time_ns for e in ev], float)
+    slope = np.polyfit(f - f[0], t - t[0], 1)[0]
+    drift = (5e6 / slope - 1) * 1e6
+    assert abs(drift - (-35.0)) < 5.0
