@@ -8,10 +8,12 @@ constant over time at the right offset (its bias — marker radius, surface shap
 on δ); the cost of δ is the mean over Kinect frames and markers of ``min((r - centre_k)², c²)``
 (truncated so that occluded markers, whose pixel shows something in front, add a constant;
 markers whose residual is never stable — silhouette markers seeing the background — are left
-out). δ is searched on a uniform 1 ms grid over ±``search_s``, the minimum located by a
-least-squares parabola through the points within ±3 ms of the best. The uncertainty is the
-spread of that minimum over bootstrap resamples of the Kinect frames (the whole search redone),
-so a cost without a clear minimum (a static subject) shows as a large σ.
+out). δ is searched on a uniform 1 ms grid over ±``search_s``; the cost's slow trend over the
+range (a running median over 80 ms: the share of markers that happen to land on *some* surface
+drifts with δ) is removed and the sharpest dip located by a least-squares parabola through the
+points within ±6 ms of its lowest point. The uncertainty is the
+robust spread (1.4826 MAD) of that minimum over bootstrap resamples of the Kinect frames (the
+whole search redone), so a cost without a clear minimum (a static subject) shows as a large σ.
 
 Depth frames are streamed once (generators), never all held in memory.
 """
@@ -126,22 +128,41 @@ def _argmin_parabola(grid: np.ndarray, cost: np.ndarray, half_ns: float = 3e6) -
     return float(grid[j])
 
 
+def _best(grid: np.ndarray, cost: np.ndarray, detrend_pts: int) -> float:
+    """Offset of the sharpest dip: the minimum of ``cost`` minus its running median over
+    ``detrend_pts`` grid points (slow trends of the cost over ±0.2 s — the share of markers that
+    happen to land on some surface changes with δ — are not timing information)."""
+    from scipy.ndimage import median_filter
+
+    ok = np.isfinite(cost)
+    if ok.sum() < 5:
+        return float("nan")
+    c = np.where(ok, cost, np.nanmax(cost[ok]))
+    hp = c - median_filter(c, size=detrend_pts, mode="nearest")
+    hp[~ok] = np.nan
+    # the dip is ~10 ms wide (motion blur of a 30 Hz frame, marker speed): a ±6 ms parabola finds
+    # its centre where a narrow one would lock onto noise at its bottom
+    return _argmin_parabola(grid, hp, half_ns=6e6)
+
+
 def refine_offset(markers: np.ndarray, first_frame: int, clock: ClockFit, calib: Calibration, frames,
                   rng: np.random.Generator, search_s: float = 0.2, step_ms: float = 1.0, n_boot: int = 200,
-                  trunc_mm: float = 30.0) -> Refinement:  # type: ignore[no-untyped-def]
+                  trunc_mm: float = 15.0, detrend_ms: float = 80.0) -> Refinement:  # type: ignore[no-untyped-def]
     """Search the residual offset (see module docstring). ``markers`` must hold measured samples only.
 
     The grid is uniform (``step_ms`` over ±``search_s``) so that no offset is favoured; the
-    bootstrap redoes the whole search on resampled frames, so a cost without a clear minimum
+    minimum is taken after removing the cost's slow trend (running median over ``detrend_ms``);
+    the bootstrap redoes the whole search on resampled frames, so a cost without a clear dip
     (a static subject gives no timing signal) shows as a large ``sigma_ns``.
     """
     half = search_s * 1e3
     grid = np.arange(-half, half + 1e-9, step_ms) * 1e6
     S, N = frame_costs(residuals(markers, first_frame, clock, calib, frames, grid), trunc_mm)
+    pts = max(5, int(round(detrend_ms / step_ms)) | 1)
     tot_n = N.sum(axis=0)
     with np.errstate(invalid="ignore", divide="ignore"):
         cost = S.sum(axis=0) / tot_n
-    best = _argmin_parabola(grid, cost)
+    best = _best(grid, cost, pts)
     boots = []
     F = S.shape[0]
     if F >= 5 and np.isfinite(best):
@@ -149,10 +170,14 @@ def refine_offset(markers: np.ndarray, first_frame: int, clock: ClockFit, calib:
             idx = rng.integers(0, F, F)
             with np.errstate(invalid="ignore", divide="ignore"):
                 cb = S[idx].sum(axis=0) / N[idx].sum(axis=0)
-            boots.append(_argmin_parabola(grid, cb))
-    sigma = float(np.nanstd(boots)) if boots else float("nan")
+            boots.append(_best(grid, cb, pts))
+    b = np.asarray(boots, dtype=np.float64)
+    b = b[np.isfinite(b)]
+    # robust spread (1.4826 MAD about the estimate): a few resamples that jump to another dip do
+    # not hide a clear minimum, a flat cost still gives a large spread
+    sigma = float(1.4826 * np.median(np.abs(b - best))) if b.size else float("nan")
     j0 = int(np.argmin(np.abs(grid)))
-    at_edge = bool(np.isfinite(best) and abs(best) >= search_s * 1e9 - 2 * step_ms * 1e6)
+    at_edge = bool(np.isfinite(best) and abs(best) >= search_s * 1e9 - 0.5 * detrend_ms * 1e6)
     # δ* matches Kinect frame k with the MOCAP sample at host time stamp_k + δ*, so the clock's
     # host time of every MOCAP frame moves by -δ*
     return Refinement(-best, sigma, F, int(N[:, j0].sum()), float(cost[j0]) if F else float("nan"),
