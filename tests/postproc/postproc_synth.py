@@ -29,7 +29,8 @@ RADIUS = {"H": 95, "RS": 60, "LS": 60, "RE": 40, "LE": 40, "RW": 30, "LW": 30, "
 MARKER_R = 7.0
 
 
-def body_motion(n: int, rate_hz: float, rng: np.random.Generator, amp_mm: float = 250.0) -> tuple[np.ndarray, np.ndarray]:
+def body_motion(n: int, rate_hz: float, rng: np.random.Generator, amp_mm: float = 250.0,
+                sway: bool = True) -> tuple[np.ndarray, np.ndarray]:
     """Joint centres (n, 13, 3) mm (JOINTS without N) and the 26 thesis markers (n, 26, 3) mm.
 
     Each joint swings smoothly (sum of sinusoids, a few rad/s) around its rest place plus a
@@ -39,13 +40,13 @@ def body_motion(n: int, rate_hz: float, rng: np.random.Generator, amp_mm: float 
     t = np.arange(n) / rate_hz
     names = [j for j in JOINTS if j != "N"]
     J = np.zeros((n, len(names), 3))
-    sway = np.stack([80 * np.sin(0.7 * t + 0.3), 60 * np.sin(0.5 * t), 20 * np.sin(0.9 * t)], axis=1)
+    sw = np.stack([80 * np.sin(0.7 * t + 0.3), 60 * np.sin(0.5 * t), 20 * np.sin(0.9 * t)], axis=1) * float(sway)
     for i, j in enumerate(names):
         base = np.array(REST[j], dtype=float)
         limb = 1.0 if j[-1] in "EWKA" else 0.3
         f = rng.uniform(0.6, 2.0, size=3) * 2 * np.pi / 2.0
         ph = rng.uniform(0, 2 * np.pi, size=3)
-        J[:, i] = base + sway + limb * amp_mm * 0.5 * np.sin(f * t[:, None] + ph)
+        J[:, i] = base + sw + limb * amp_mm * 0.5 * np.sin(f * t[:, None] + ph)
     M = np.zeros((n, 26, 3))
     pairs = THESIS26.pairs()
     order = list(THESIS26.markers)
@@ -123,7 +124,7 @@ def write_calibration(path, R: np.ndarray, t: np.ndarray, board_id: str = "board
 def make_session(out_dir, rng: np.random.Generator, duration_s: float = 6.0, mocap_rate: float = 200.0,
                  kinect_fps: float = 30.0, min_latency_ms: float = 1.5, drift_ppm: float = 30.0,
                  mocap_start_s: float = 0.3, mocap_extra_s: float = 1.0, sync: bool = True,
-                 board_id: str = "board-A", ext: str = "c3d", step: int = 2) -> dict:  # type: ignore[no-untyped-def]
+                 board_id: str = "board-A", ext: str = "c3d", step: int = 2, static: bool = False) -> dict:  # type: ignore[no-untyped-def]
     """Write capture.mcap + mocap.<ext> + calibration.yaml into ``out_dir``; return the truth (dict).
 
     MOCAP frame n (first frame 1) is exposed at host time
@@ -140,7 +141,7 @@ def make_session(out_dir, rng: np.random.Generator, duration_s: float = 6.0, moc
 
     t0 = 1_000_000_000_000
     n_m = int((duration_s + mocap_extra_s) * mocap_rate)
-    J13, M = body_motion(n_m, mocap_rate, rng)
+    J13, M = body_motion(n_m, mocap_rate, rng, amp_mm=0.0 if static else 250.0, sway=not static)
     slope = 1.0 / (1.0 + drift_ppm * 1e-6)
     frames = np.arange(1, n_m + 1)
     host_true = t0 + mocap_start_s * 1e9 + (frames - 1) / mocap_rate * 1e9 * slope

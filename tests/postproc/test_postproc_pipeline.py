@@ -144,3 +144,14 @@ def test_calibration_from_another_day_warns(session: tuple[Path, dict], tmp_path
     code, _, err = run_cli(["postproc", str(d), "--calibration", str(d / "calibration.yaml"), "--no-refine"])
     assert code == 0, err
     assert "warning" in err and "2026-11-02" in err and "2026-12-12" in err
+
+
+def test_static_subject_refinement_not_applied(tmp_path: Path) -> None:
+    """No motion, no timing signal: the refinement must say so and leave the clock alone."""
+    d = tmp_path / "static"
+    make_session(d, np.random.default_rng(6), duration_s=2.0, static=True)
+    code, out, err = run_cli(["postproc", str(d), "--calibration", str(d / "calibration.yaml"), "--json"])
+    assert code == 0, err
+    rep = json.loads(out)
+    assert not rep["refinement"]["applied"] and rep["clock"]["final"]["refinement_ns"] == 0.0
+    assert "refinement" in err and "warning" in err
