@@ -9,11 +9,13 @@ except the thesis' ground-truth initialisation of the first frame (``--init trut
 Configurations (each switchable in ``kinlab track``):
 
   thesis   zero-order dynamics, no IK proposals, no re-initialisation, temporal gate only
-  +ik      thesis + IK proposals (30 % of each limb partition) + reach-gated identification
-  +vel     thesis + first-order (velocity) dynamics
+  +ik      thesis + IK proposals (15 % of each upper-arm/thigh partition while the detected
+           hand/foot is > 15 cm from the estimate) + reach-gated identification
+  +vel     thesis + first-order dynamics (25 % of the particles move by the damped velocity)
   +reinit  thesis + re-initialisation after 5 collapsed frames
-  all      every extension
-  auto     all, initialised from the detections (no ground truth at all)
+  ext      kinlab's default (`kinlab track` without flags): +ik and +reinit
+  all      every extension (ext + velocity, `kinlab track --velocity`)
+  auto     ext, initialised from the detections (no ground truth at all; `--init auto`)
 
     .venv/bin/python bench/track_sim.py DATASET [--configs thesis,all] [--frames N] [--json out.json]
 """
@@ -43,8 +45,9 @@ CONFIGS = {
     "+ik": (replace(BASE.thesis(), ik_share=BASE.ik_share), True, "truth"),
     "+vel": (replace(BASE.thesis(), velocity=True), False, "truth"),
     "+reinit": (replace(BASE.thesis(), reinit_after=BASE.reinit_after), False, "truth"),
+    "ext": (BASE, True, "truth"),  # kinlab's default: IK + reach gate + re-initialisation
     "all": (replace(BASE, velocity=True), True, "truth"),
-    "auto": (replace(BASE, velocity=True), True, "auto"),
+    "auto": (BASE, True, "auto"),
 }
 
 

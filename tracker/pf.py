@@ -89,7 +89,8 @@ class PFConfig:
         estimate's last velocity (damped by ``velocity_damp``) before the noise, the rest stays
         zero-order — a mixture that follows fast motions without shaking slow ones.
     ik_share : share of each limb partition's particles drawn around the limb IK solution for
-        a detected hand/foot (0 disables, §7.2).
+        a detected hand/foot (0 disables, §7.2) — only while the detection lies more than
+        ``ik_min_gap`` metres from the last estimate's hand/foot (the limb is lagging or lost).
     reinit_after : re-initialise after this many consecutive collapsed frames (0: never);
         a frame has collapsed when fewer than ``collapse_on_body`` of the estimate's torso
         samples fall on the body foreground.
@@ -109,6 +110,7 @@ class PFConfig:
     ik_share: float = 0.15
     ik_swivel_sigma: float = 0.3
     ik_sigma: float = 0.05
+    ik_min_gap: float = 0.15
     reinit_after: int = 5
     collapse_on_body: float = 0.5
 
@@ -242,9 +244,15 @@ class ParticleFilter:
 
     def _ik_proposals(self, X: np.ndarray, part: Partition, obs: cues.Observation) -> np.ndarray:
         """Replace a share of the particles by the limb IK solution for a detected end (§7.2)."""
-        det = obs.endpoints[_LIMB_END[part.limb]]
+        e = _LIMB_END[part.limb]
+        det = obs.endpoints[e]
         if not np.all(np.isfinite(det)):
             return X
+        if self.cfg.ik_min_gap > 0 and np.all(np.isfinite(self.estimate)):
+            pred = sk.forward_kinematics(self.estimate[None], self.dims)[0, sk.ENDPOINT_INDEX[e]].copy()
+            pred[2] -= self._sup[sk.ENDPOINT_INDEX[e]]
+            if np.linalg.norm(pred - det) <= self.cfg.ik_min_gap:
+                return X
         n = int(round(self.cfg.ik_share * len(X)))
         if n == 0:
             return X
