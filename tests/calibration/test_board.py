@@ -60,3 +60,28 @@ def test_board_printout_at_scale(tmp_path):
     assert img.shape[0] == pytest.approx((y1 - y0) / 25.4 * 50, abs=2)
     code, _, _ = run_cli(["calibrate", "board", p, "-o", tmp_path / "board.pdf"])
     assert code == 0 and (tmp_path / "board.pdf").read_bytes()[:4] == b"%PDF"
+
+
+def test_bad_calibration_file_for_check(tmp_path):
+    bad = tmp_path / "calibration.yaml"
+    cam = camera_info_dict(CameraModel(640, 480, 525.0, 525.0, 320.0, 240.0))
+    bad.write_text(yaml.safe_dump({**cam, "T_world_camera": {"matrix": [[2, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]}}))
+    (tmp_path / "trial").mkdir()
+    code, _, err = run_cli(["calibrate", "check", bad, tmp_path / "trial"])
+    assert code == 2 and "not a proper rotation" in err and str(bad) in err
+    bad.write_text(yaml.safe_dump(cam))
+    code, _, err = run_cli(["calibrate", "check", bad, tmp_path / "trial"])
+    assert code == 2 and "no T_world_camera" in err
+
+
+def test_calibration_record_round_trip(tmp_path):
+    from calibration.calibfile import calibration_from_dict
+
+    cam = CameraModel(640, 480, 525.0, 526.0, 320.0, 240.0, (0.1, -0.2, 0.0, 0.0, 0.0))
+    R = [[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]]
+    d = {**camera_info_dict(cam), "T_world_camera": {"matrix": [[*R[0], 10.0], [*R[1], -3000.0], [*R[2], 900.0], [0, 0, 0, 1]]},
+         "method": "rigid", "board_id": "b", "residuals": {"marker_rms_mm": 0.3}, "date": "d", "software_version": "v"}
+    a = calibration_from_dict(yaml.safe_load(yaml.safe_dump(d)), "x")
+    assert a.camera == cam and a.method == "rigid" and a.marker_rms_mm == 0.3
+    p = np.array([[100.0, 200.0, 2500.0]])
+    np.testing.assert_allclose(a.world_to_camera(a.camera_to_world(p)), p)
