@@ -1,8 +1,8 @@
 """``kinlab calibrate check``: the thesis' validation by eye on a trial — MOCAP markers projected into colour frames.
 
-The MOCAP sample shown with a colour frame is picked by elapsed time since the
-first colour frame plus ``mocap_offset_s`` (proper clock alignment is postproc's);
-for a check by eye a frame or two of offset is harmless.
+The MOCAP sample shown with colour frame i is the one at ``i / 30 s + mocap_offset_s``
+on the MOCAP clock (nominal Kinect rate; proper clock alignment is postproc's, which
+calibration may not import); for a check by eye a frame or two of offset is harmless.
 """
 
 from __future__ import annotations

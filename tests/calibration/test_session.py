@@ -37,11 +37,17 @@ def ext_session(tmp_path_factory):
     return d, w
 
 
-def test_extrinsics_from_session_writes_calibration_mcap(lab, ext_session):
+@pytest.fixture(scope="module")
+def calibrated(lab, ext_session):
     d, w = ext_session
     before = _digest(d / "capture.mcap")
     code, out, err = run_cli(["calibrate", "extrinsics", d, "--board", lab["board"], "--intrinsics", lab["intrinsics"],
                               "-o", d / "calibration.yaml"])
+    return d, w, before, code, err
+
+
+def test_extrinsics_from_session_writes_calibration_mcap(lab, calibrated):
+    d, w, before, code, err = calibrated
     assert code == 0, err
     assert _digest(d / "capture.mcap") == before  # raw capture never rewritten
     with SessionReader(d, name="calibration.mcap") as r:
@@ -80,10 +86,9 @@ def test_intrinsics_from_session(lab, tmp_path):
     assert any("frame " in v["label"] for v in a["views"])
 
 
-def test_check_on_trial(lab, ext_session, tmp_path):
-    d, w = ext_session
-    if not (d / "calibration.yaml").exists():
-        pytest.skip("needs test_extrinsics_from_session_writes_calibration_mcap first")
+def test_check_on_trial(calibrated, tmp_path):
+    d, w, _, code, err = calibrated
+    assert code == 0, err
     code, out, err = run_cli(["calibrate", "check", d / "calibration.yaml", d, "-o", tmp_path / "chk", "--frames", "3"])
     assert code == 0, err
     pngs = sorted((tmp_path / "chk").glob("check_*.png"))

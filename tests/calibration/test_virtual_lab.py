@@ -105,3 +105,28 @@ def test_single_placement_plain_least_squares_degenerates(lab, tmp_path):
         assert not d["solvers"][method]["degenerate"]
         assert trans < 5.0 and px < 1.5, (method, trans, px)  # one placement: weaker, but sane
     assert any("one placement only" in w for w in d["warnings"])
+
+
+def test_upside_down_placement_is_turned_by_the_markers(lab, tmp_path):
+    """The 8x6 board prints 180°-symmetric: for a board hung upside down the image's upright rule picks the
+    wrong corner order; the MOCAP markers (asymmetric marker) must choose the turned pose candidate."""
+    from scipy.spatial.transform import Rotation
+
+    from labsim.calibscene import _compose
+
+    base = CalibrationWorld("extrinsics", seed=7, placements=2)
+    T0 = _compose(base.T_world_camera, base.keys[0])
+    T1 = _compose(base.T_world_camera, base.keys[1])
+    c = np.array([3.5 * 80, 2.5 * 80, 0.0])  # pattern centre, board frame
+    Rz = Rotation.from_euler("z", 180, degrees=True).as_matrix()
+    R = np.asarray(T1.R) @ Rz  # turned about the board normal through the pattern centre
+    t = np.asarray(T1.R) @ c + np.asarray(T1.t) - R @ c
+    world = CalibrationWorld("extrinsics", seed=7, placement_poses=[T0, RigidTransform(R, t)], hold_s=0.4, move_s=0.4)
+    code, stdout, err, out = _run(lab, tmp_path, world)
+    assert code == 0, err
+    d = yaml.safe_load(out.read_text())
+    assert [p["corner_order_flipped"] for p in d["placements"]] == [False, True]
+    truth = json.loads((tmp_path / "truth" / "calibration_truth.json").read_text())
+    cal = load_calibration(out)
+    rot, trans, px = _errors(cal.R_world_camera, cal.t_world_camera_mm, cal, truth)
+    assert rot < 0.1 and trans < 3.0 and px < 1.0
