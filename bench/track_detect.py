@@ -10,7 +10,10 @@ false positive; a part not identified in a frame is a false negative. "identity"
 right side (right hand vs left hand); "class" accepts either hand / either foot. Frames
 where the part is outside the image still count as false negatives (as in the thesis).
 
-    .venv/bin/python bench/track_detect.py DATASET [--frames N]
+    .venv/bin/python bench/track_detect.py DATASET [--frames N] [--tracker]
+
+``--tracker``: identities come from the tracker instead (kinlab's default configuration,
+ground-truth initialisation; the temporal cue is then the tracked pose, as in §6.1.4).
 
 Target (issue 6): precision and recall ≥ 0.9 per class at ≤ 10 ms/frame (640×480).
 """
@@ -26,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "tracker"))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 import simlab  # noqa: E402
 
 from tracker import detect as dt  # noqa: E402
@@ -52,6 +56,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("dataset", type=Path)
     ap.add_argument("--frames", type=int, default=None)
+    ap.add_argument("--tracker", action="store_true")
     a = ap.parse_args()
     trials = sorted(p.parent.parent for p in a.dataset.glob("*/truth/truth.json"))
     from calibration.calibfile import load_calibration
@@ -78,9 +83,20 @@ def main() -> None:
         with SessionReader(d) as r:
             bg = dt.background_model(np.stack([f.image for f in r.iter_frames(topics.BG_DEPTH)]))
             prev = np.full((5, 3), np.nan)
-            for n, f in enumerate(r.iter_frames("depth")):
-                if a.frames is not None and n >= a.frames:
-                    break
+            frames = list(r.iter_frames("depth"))[: a.frames]
+        tracked = None
+        if a.tracker:
+            import track_sim
+
+            from tracker import runner
+
+            inp, _ = track_sim.load_trial(d, tmp)
+            res = runner.track(inp, frames, runner.TrackOptions())
+            tracked = dict(zip(res.frames.tolist(), res.endpoints))
+        for f in frames:
+            if tracked is not None:
+                E0 = tracked[int(f.sequence)]
+            else:
                 t0 = time.perf_counter()
                 det = dt.detect(f.image, K, bg, prev, layout, cfg, D)
                 t_det.append(time.perf_counter() - t0)
@@ -89,23 +105,24 @@ def main() -> None:
                     dt.m_maps(det.depth, K[0, 0], cfg)
                     t_m1.append(time.perf_counter() - t0)
                 prev = np.where(np.isfinite(det.endpoints), det.endpoints, prev)
-                T = truth.get(int(f.sequence))
-                if T is None:
+                E0 = det.endpoints
+            T = truth.get(int(f.sequence))
+            if T is None:
+                continue
+            n_frames += 1
+            E = E0.copy()
+            E[:, 2] += sup
+            for k in range(5):
+                if not np.all(np.isfinite(E[k])):
+                    fn[k] += 1
                     continue
-                n_frames += 1
-                E = det.endpoints.copy()
-                E[:, 2] += sup
-                for k in range(5):
-                    if not np.all(np.isfinite(E[k])):
-                        fn[k] += 1
-                        continue
-                    ok_id = np.linalg.norm(E[k] - T[k]) <= 0.20
-                    same = [i for c in CLASSES.values() if k in c for i in c]
-                    ok_cls = min(np.linalg.norm(E[k] - T[i]) for i in same) <= 0.20
-                    tp["identity"][k] += ok_id
-                    fp["identity"][k] += not ok_id
-                    tp["class"][k] += ok_cls
-                    fp["class"][k] += not ok_cls
+                ok_id = np.linalg.norm(E[k] - T[k]) <= 0.20
+                same = [i for c in CLASSES.values() if k in c for i in c]
+                ok_cls = min(np.linalg.norm(E[k] - T[i]) for i in same) <= 0.20
+                tp["identity"][k] += ok_id
+                fp["identity"][k] += not ok_id
+                tp["class"][k] += ok_cls
+                fp["class"][k] += not ok_cls
         print(f"  {d.name}: done", flush=True)
     print(f"\n{n_frames} frames scored (20 cm rule, §5.3.2)")
     print(f"{'class':<6} {'P(id)':>7} {'R(id)':>7} {'P(cls)':>7} {'R(cls)':>7}   thesis Table 5.1 P / R (TOF, ch. 5)")
@@ -117,8 +134,9 @@ def main() -> None:
             row += [TP / max(TP + FP, 1), TP / max(TP + FN, 1)]
         th = thesis.TABLE_5_1[c]
         print(f"{c:<6} {row[0]:7.3f} {row[1]:7.3f} {row[2]:7.3f} {row[3]:7.3f}   {th[0]:.2f} / {th[1]:.2f}")
-    print(f"\nms/frame at 640x480: detection (foreground, m1, Tier-1/2, identity) median {np.median(t_det) * 1000:.2f}, "
-          f"p90 {np.percentile(t_det, 90) * 1000:.2f}; m1 kernel alone median {np.median(t_m1) * 1000:.2f}")
+    if t_det:
+        print(f"\nms/frame at 640x480: detection (foreground, m1, Tier-1/2, identity) median {np.median(t_det) * 1000:.2f}, "
+              f"p90 {np.percentile(t_det, 90) * 1000:.2f}; m1 kernel alone median {np.median(t_m1) * 1000:.2f}")
     print(f"load now {os.getloadavg()[0]:.2f}")
 
 
