@@ -16,8 +16,9 @@ Three measurements, each in its own process (so peak RSS figures do not mix):
     .venv/bin/python bench/record.py --minutes 1 --burst-seconds 10 --thesis-seconds 20   # short
 
 ``--zstd-level N`` is an experiment only: it swaps the zstd level the mcap
-writer uses (default 3) for the burst runs, to show what a SessionWriter
-option would buy. It is printed with every figure it affects.
+writer uses (default 3) for the zstd burst and the 30 Hz run, to show what a
+SessionWriter option would buy; the shipped level 3 is then measured too (burst).
+It is printed with every figure it affects.
 """
 
 from __future__ import annotations
@@ -126,10 +127,11 @@ def _set_zstd_level(level: int | None) -> None:
     mcap.writer.zstandard = _Z
 
 
-def worker_realtime(minutes: float, out: Path) -> dict:
+def worker_realtime(minutes: float, out: Path, zstd_level: int | None = None) -> dict:
     from capture.devices import open_device
     from capture.recorder import Recorder, RecordOptions
 
+    _set_zstd_level(zstd_level)
     dev = open_device("pattern:fps=30")
     rec = Recorder(dev, out, options=RecordOptions(seconds=minutes * 60, status=False), device_spec="pattern:fps=30")
     sampler = _Sampler(1.0)
@@ -155,6 +157,7 @@ def worker_realtime(minutes: float, out: Path) -> dict:
         "peak_buffer_mb": res.peak_buffer_mb,
         "size_ratio": res.bytes_written / max(1, res.frames_written.get("depth", 0) * RAW_PAIR),
         "wall_s": res.wall_s,
+        "zstd_level": zstd_level or 3,
     }
 
 
@@ -243,7 +246,7 @@ def main() -> None:
         kind, *rest = a.worker
         out = Path(rest[-1])
         if kind == "realtime":
-            res = worker_realtime(float(rest[0]), out)
+            res = worker_realtime(float(rest[0]), out, None if rest[1] == "-" else int(rest[1]))
         elif kind == "burst":
             res = worker_burst(float(rest[0]), rest[1], out, None if rest[2] == "-" else int(rest[2]))
         else:
@@ -277,9 +280,11 @@ def main() -> None:
               f" {th['peak_rss_mb']:.0f} MB (+{th['mb_per_minute_of_trial']:.0f} MB per minute of trial), write-after"
               f" {th['write_after_s']:.1f} s", flush=True)
         if not a.skip_realtime:
-            rt = _run_worker(["realtime", str(a.minutes), str(tmp / "realtime.mcap")])
+            rt = _run_worker(["realtime", str(a.minutes), str(a.zstd_level) if a.zstd_level else "-",
+                              str(tmp / "realtime.mcap")])
             results["realtime"] = rt
-            print(f"[kinlab recorder, 30 Hz zstd, {a.minutes:g} min] pairs {rt['pairs']} of {rt['expected_pairs']}"
+            lvl = f"level {rt['zstd_level']}" + (" (experiment)" if a.zstd_level else "")
+            print(f"[kinlab recorder, 30 Hz zstd {lvl}, {a.minutes:g} min] pairs {rt['pairs']} of {rt['expected_pairs']}"
                   f" expected, dropped {rt['dropped']}, late {rt['late']}; size {rt['size_ratio']:.3f} of raw")
             print("   RSS MB at " + ", ".join(f"{k}: {v:.0f}" for k, v in rt["rss_mb_at"].items())
                   + " | peak until " + ", ".join(f"{k}: {v:.0f}" for k, v in rt["peak_rss_mb_until"].items())
