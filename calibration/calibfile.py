@@ -13,7 +13,8 @@ projection_matrix — ROS loaders ignore the other keys), plus::
     intrinsics: {rms_px, source}
     solvers: {rigid: {...}, virtual_lstsq: {..., virtual_offset_mm}, plain_lstsq: {..., degenerate}}
     placements: [{index, frames, mocap_samples, markers, missing, phantoms, pose_rms_px,
-                  pose_sigma_rot_deg, pose_sigma_t_mm, ippe_ratio, residual_rms_mm}]
+                  pose_sigma_rot_deg, pose_sigma_t_mm, ippe_ratio, residual_rms_mm,
+                  depth_plane_mm: {median, robust_sigma, pixels}  (sessions with depth only)}]
 
 :class:`Calibration` is the record other rooms use (``load_calibration``).
 """
@@ -75,7 +76,8 @@ def _f(v):
     return None if v is None else (float(v) if np.isfinite(v) else None)
 
 
-def calibration_dict(res, session: str, board_file: str, intrinsics_rms: float | None, intrinsics_source: str) -> dict:
+def calibration_dict(res, session: str, board_file: str, intrinsics_rms: float | None, intrinsics_source: str,
+                     depth: dict | None = None) -> dict:
     """Build the calibration.yaml mapping from an ExtrinsicsResult."""
     rep = res.solvers[res.method]
     fit = rep.fit
@@ -121,6 +123,10 @@ def calibration_dict(res, session: str, board_file: str, intrinsics_rms: float |
             "residual_rms_mm": rep.per_placement_rms_mm[p.index],
             "T_camera_board": _T(p.R_cb, p.t_cb)["matrix"],
         })
+        if depth and p.index in depth:
+            dd = depth[p.index]
+            d["placements"][-1]["depth_plane_mm"] = {"median": _f(dd["median_mm"]), "robust_sigma": _f(dd["robust_sigma_mm"]),
+                                                     "pixels": dd["pixels"]}
     return d
 
 

@@ -87,7 +87,13 @@ def run_extrinsics(session: Path, board_yaml: Path, out_yaml: Path, *, intrinsic
         src.count, "detecting", lambda adv: detect_all(src.open(), b, cam, progress=adv))
     res = calibrate_extrinsics(corners, labels, mo, b, cam, method=method, offset_mm=offset_mm, first_image=first)
     intr_d = yaml.safe_load(Path(intrinsics).read_text()) or {}
-    write_yaml(out_yaml, calibration_dict(res, str(session), str(board_yaml), intr_d.get("rms_px"), str(intrinsics)))
+    depth = {}
+    if src.kind == "session":
+        from calibration.depthcheck import session_depth_check
+
+        depth = session_depth_check(src, res)
+    write_yaml(out_yaml, calibration_dict(res, str(session), str(board_yaml), intr_d.get("rms_px"), str(intrinsics),
+                                          depth=depth))
     rdir = Path(report_dir) if report_dir else out_yaml.parent / "report"
     want = {p.frames[0] + (p.frames[1] - p.frames[0]) // 2: p.index for p in res.placements}
     images = {}
@@ -101,9 +107,9 @@ def run_extrinsics(session: Path, board_yaml: Path, out_yaml: Path, *, intrinsic
     finally:
         it.close()
     overlays = write_overlays(res, images, rdir)
-    jpath, mpath = write_reports(res, rdir, str(out_yaml))
+    jpath, mpath = write_reports(res, rdir, str(out_yaml), depth=depth)
     mcap = write_session_mcap(src, res) if src.kind == "session" else None
-    return res, {"calibration": out_yaml, "report_dir": rdir, "overlays": overlays, "report_json": jpath,
+    return res, {"depth_check": depth, "calibration": out_yaml, "report_dir": rdir, "overlays": overlays, "report_json": jpath,
                  "report_md": mpath, "mcap": mcap}
 
 

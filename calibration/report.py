@@ -96,7 +96,7 @@ def _fmt(v, nd=2):
     return f"{v:.{nd}f}" if np.isfinite(v) else "n/a"
 
 
-def markdown(res, calib_path: str) -> str:
+def markdown(res, calib_path: str, depth: dict | None = None) -> str:
     s = summary(res)
     lines = [f"# Camera-to-World calibration", "", f"- output: `{calib_path}`", f"- board: {res.board.board_id}",
              f"- placements: {len(res.placements)}, colour frames: {res.n_frames}", f"- method written: **{res.method}**",
@@ -109,15 +109,23 @@ def markdown(res, calib_path: str) -> str:
     for p in res.placements:
         lines.append(f"| {p.index + 1} | {len(p.names)} | {', '.join(p.missing) or '-'} | {p.phantoms} | {p.pose_rms_px:.3f} "
                      f"| {p.sigma_rot_deg:.3f} | {p.sigma_t_mm:.2f} | {p.ippe_ratio:.1f} |")
+    if depth:
+        lines += ["", "Depth check (registered depth vs the calibrated board plane):", "",
+                  "| placement | median mm | robust σ mm | pixels |", "|---|---|---|---|"]
+        for k, dd in sorted(depth.items()):
+            lines.append(f"| {k + 1} | {dd['median_mm']:+.1f} | {dd['robust_sigma_mm']:.1f} | {dd['pixels']} |")
     if res.warnings:
         lines += ["", "## Warnings", ""] + [f"- {w}" for w in res.warnings]
     return "\n".join(lines) + "\n"
 
 
-def write_reports(res, out_dir: Path, calib_path: str) -> tuple[Path, Path]:
+def write_reports(res, out_dir: Path, calib_path: str, depth: dict | None = None) -> tuple[Path, Path]:
     out_dir.mkdir(parents=True, exist_ok=True)
     j = out_dir / "calibration_report.json"
-    j.write_text(json.dumps(summary(res), indent=1))
+    s = summary(res)
+    if depth:
+        s["depth_check"] = {str(k + 1): v for k, v in depth.items()}
+    j.write_text(json.dumps(s, indent=1))
     m = out_dir / "calibration_report.md"
-    m.write_text(markdown(res, calib_path))
+    m.write_text(markdown(res, calib_path, depth))
     return j, m

@@ -61,6 +61,8 @@ def test_extrinsics_from_session_writes_calibration_mcap(lab, calibrated):
     t_mm = np.array([tr.transform.translation.x, tr.transform.translation.y, tr.transform.translation.z]) * 1000
     np.testing.assert_allclose(t_mm, cal["T_world_camera"]["translation_mm"], atol=1e-6)
     assert np.linalg.norm(t_mm - w.T_world_camera.t) < 2.0
+    for p in cal["placements"]:  # the session has no depth stream here: no depth check claimed
+        assert "depth_plane_mm" not in p
     # a second run refuses to overwrite calibration.mcap
     code, _, err = run_cli(["calibrate", "extrinsics", d, "--board", lab["board"], "--intrinsics", lab["intrinsics"],
                             "-o", d / "calibration2.yaml"])
