@@ -15,11 +15,14 @@ from labsim.calibscene import CalibrationWorld
 from tests.calibration.conftest import run_cli
 
 
-def _write_session(folder, frames):
+def _write_session(folder, frames, depth: bool = False):
     folder.mkdir(parents=True, exist_ok=True)
     with SessionWriter(folder / "capture.mcap") as w:
         for f in frames:
-            w.write_image(topics.COLOR, f.rgb, encoding="rgb8", stamp_ns=f.host_time_ns, log_time_ns=f.host_time_ns,
+            if depth:
+                w.write_image(topics.DEPTH, f.depth, encoding="16UC1", stamp_ns=f.host_time_ns,
+                              log_time_ns=f.host_time_ns, sequence=f.frame_index)
+            w.write_image(topics.COLOR, f.rgb, encoding="rgb8", stamp_ns=f.host_time_ns, log_time_ns=f.host_time_ns + 1000,
                           sequence=f.frame_index)
     return folder
 
@@ -32,7 +35,7 @@ def _digest(p):
 def ext_session(tmp_path_factory):
     d = tmp_path_factory.mktemp("sess") / "calib_2026-12-12"
     w = CalibrationWorld("extrinsics", seed=31, placements=3, hold_s=0.3, move_s=0.3)
-    _write_session(d, w.kinect_frames())
+    _write_session(d, w.kinect_frames(), depth=True)
     w.write_mocap(d / "mocap.trc")
     return d, w
 
@@ -61,8 +64,8 @@ def test_extrinsics_from_session_writes_calibration_mcap(lab, calibrated):
     t_mm = np.array([tr.transform.translation.x, tr.transform.translation.y, tr.transform.translation.z]) * 1000
     np.testing.assert_allclose(t_mm, cal["T_world_camera"]["translation_mm"], atol=1e-6)
     assert np.linalg.norm(t_mm - w.T_world_camera.t) < 2.0
-    for p in cal["placements"]:  # the session has no depth stream here: no depth check claimed
-        assert "depth_plane_mm" not in p
+    for p in cal["placements"]:  # registered depth (a clean plane render here) agrees with the calibrated plane
+        assert p["depth_plane_mm"]["pixels"] > 500 and abs(p["depth_plane_mm"]["median"]) < 2.0
     # a second run refuses to overwrite calibration.mcap
     code, _, err = run_cli(["calibrate", "extrinsics", d, "--board", lab["board"], "--intrinsics", lab["intrinsics"],
                             "-o", d / "calibration2.yaml"])
