@@ -22,9 +22,23 @@ def test_intrinsics_from_waved_board(lab):
     assert abs(K[0, 0] / o.fx - 1) < 0.002 and abs(K[1, 1] / o.fy - 1) < 0.002
     assert abs(K[0, 2] - o.cx) < 1.0 and abs(K[1, 2] - o.cy) < 1.0
     assert d["rms_px"] < 0.2
+    assert d["k3_estimated"] is False  # the true lens has k3 = 0: k3 stays fixed
     status = {v["status"] for v in d["views"]}
     assert "rejected" in status  # the waving frames are motion-blurred and must be rejected with a reason
     assert all(v["reason"] for v in d["views"] if v["status"] in ("rejected", "dropped"))
+
+
+def test_k3_freed_when_the_lens_has_it():
+    from calibration.board import board_from_dict
+    from calibration.intrinsics import calibrate_intrinsics
+    from labsim.optics import Optics
+
+    optics = Optics(dist=(0.10, -0.30, 0.0, 0.0, 1.5))
+    w = CalibrationWorld("intrinsics", seed=11, views=18, hold_frames=2, move_frames=3, optics=optics)
+    r = calibrate_intrinsics(((str(f.frame_index), f.rgb) for f in w.kinect_frames()),
+                             board_from_dict(w.board.to_dict(), "b"), sequence=True)
+    assert r.k3_free and abs(r.camera.dist[4] - 1.5) < 0.3
+    assert abs(r.camera.fx / optics.fx - 1) < 0.002
 
 
 def _run(lab, tmp_path, world: CalibrationWorld):
