@@ -20,7 +20,15 @@ if ! grep -rqs '^deb-src' /etc/apt/sources.list /etc/apt/sources.list.d/ && \
    ! grep -rqs 'Types:.*deb-src' /etc/apt/sources.list.d/ ; then
   codename=$(. /etc/os-release && echo "$VERSION_CODENAME")
   echo "build_freenect_driver: adding deb-src for $codename"
-  echo "deb-src http://deb.debian.org/debian $codename main" > /etc/apt/sources.list.d/kinlab-deb-src.list
+  key=/usr/share/keyrings/debian-archive-keyring.gpg
+  {
+    echo "Types: deb-src"
+    echo "URIs: http://deb.debian.org/debian"
+    echo "Suites: $codename"
+    echo "Components: main"
+    # same Signed-By as Debian's own debian.sources, or apt refuses the conflicting entries
+    [ -f "$key" ] && echo "Signed-By: $key"
+  } > /etc/apt/sources.list.d/kinlab-deb-src.sources
 fi
 apt-get update -qq
 # 2. build tools; OpenNI2 runtime + headers (the driver loads into it)
@@ -30,8 +38,15 @@ work=${KEEP_BUILD:-$(mktemp -d /tmp/kinlab-freenect.XXXXXX)}
 mkdir -p "$work"
 cd "$work"
 # 3. Debian's libfreenect source (unpacked, no build dependencies pulled)
-apt-get source -qq libfreenect
+# (a mirror without the .debian.tar.xz still serves the upstream tarball, hash-checked by apt:
+# the OpenNI2 driver needs none of Debian's patches)
+apt-get source -qq libfreenect || echo "build_freenect_driver: apt-get source incomplete; using the upstream tarball"
 src=$(find . -maxdepth 1 -type d -name 'libfreenect-*' | head -n 1)
+if [ -z "$src" ]; then
+  orig=$(find . -maxdepth 1 -name 'libfreenect_*.orig.tar.*' | head -n 1)
+  [ -n "$orig" ] && tar xf "$orig"
+  src=$(find . -maxdepth 1 -type d -name 'libfreenect*' | head -n 1)
+fi
 [ -n "$src" ] || { echo "build_freenect_driver: apt-get source libfreenect gave no source folder" >&2; exit 1; }
 # 4. only the OpenNI2 driver; g++ >= 12 needs -fpermissive for this source
 cmake -S "$src" -B build -DBUILD_OPENNI2_DRIVER=ON -DBUILD_EXAMPLES=OFF -DBUILD_FAKENECT=OFF \
