@@ -26,7 +26,15 @@ T_world_camera=DEFAULT_T_WORLD_CAMERA, **options)``
     per frame its placement, and what each MOCAP column really is.
 ``.write_board_yaml(path)``
     the board file ``kinlab calibrate`` reads.
-``.board_pose_camera(frame_index) -> RigidTransform`` (T_camera_board, mm), ``.n_frames``.
+``.board_pose_camera(frame_index) -> RigidTransform`` (T_camera_board, mm), ``.n_frames``,
+``.keys`` (T_camera_board of each key pose / placement), ``.render(i) -> (rgb, depth)``.
+
+Options (keyword): ``fps`` 30, ``mocap_rate_hz`` 200, ``views`` 24 / ``hold_frames`` 3 /
+``move_frames`` 4 / ``max_tilt_deg`` 40 (intrinsics), ``hold_s`` 0.5 / ``move_s`` 0.6
+(extrinsics), ``read_noise`` 2 grey levels, ``exposure_ms`` 20 (motion blur),
+``mocap_noise_mm`` 0.3, ``phantom`` True, ``missing_prob`` 0.35 (one marker missing at a
+placement, never the asymmetric one), ``missing_markers`` {placement: [names]} (overrides),
+``placement_poses`` [T_world_board, …] (overrides the random placements).
 
 The intrinsics run is "waved": the operator holds the board still for
 ``hold_frames`` at each of ``views`` key poses spread over the image (corners
