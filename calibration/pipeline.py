@@ -13,9 +13,8 @@ from __future__ import annotations
 from pathlib import Path
 
 from calibration.errors import InputError
-
-CALIB_INFO_TOPIC = "/calibration/color/camera_info"
-CALIB_TF_TOPIC = "/tf_static"
+from capture.topics import CALIB_COLOR_INFO as CALIB_INFO_TOPIC
+from capture.topics import TF_STATIC as CALIB_TF_TOPIC
 
 
 def _no_progress(total, label, fn):

@@ -15,6 +15,10 @@ DROPS = "/kinlab/drops"  # kinlab_msgs/msg/DropRecord
 EVENTS = "/kinlab/events"  # kinlab_msgs/msg/SessionEvent
 TF_STATIC = "/tf_static"  # tf2_msgs/msg/TFMessage
 
+# calibration.mcap (written by `kinlab calibrate extrinsics` beside the capture)
+CALIB_COLOR_INFO = "/calibration/color/camera_info"  # sensor_msgs/msg/CameraInfo, calibrated intrinsics
+# (T_world_camera goes to TF_STATIC: world -> kinect_color_optical_frame)
+
 # stream name -> image topic
 STREAM_TOPICS = {
     "depth": DEPTH,
