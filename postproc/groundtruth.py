@@ -37,7 +37,7 @@ class Options:
     calibration: Path | None = None
     markerset: Path | None = None
     refine: bool = True
-    refine_max_frames: int = 1500  #: the refinement uses every Kinect frame up to this many, else every n-th
+    refine_max_frames: int = 400  #: the refinement uses every Kinect frame up to this many, else every n-th
     refine_max_sigma_ms: float = 2.0  #: apply the refinement only when its bootstrap σ is below this
     search_s: float = 0.2
     force: bool = False
@@ -97,22 +97,37 @@ def _run(reader, sdir: Path, opt: Options) -> dict:  # type: ignore[no-untyped-d
     cap_path = reader.path
     mocap_path = Path(opt.mocap) if opt.mocap else find_mocap(sdir)
 
-    # 1. MOCAP file, marker set, cleaning
-    t = time.perf_counter()
-    raw = read_mocap(mocap_path)
-    ms_user = load_markerset(opt.markerset) if opt.markerset else None
-    from postproc.clean import is_unlabelled
+    # The capture is read in one pass (MOCAP sync events, depth stamps, depth frames for the
+    # refinement — the recorder interleaves them in the same chunks, so a second pass would
+    # decompress the whole file again), in a thread while the MOCAP file is read and cleaned
+    # (chunk decompression releases the GIL).
+    import threading
+    from concurrent.futures import ThreadPoolExecutor
 
-    ms = choose_markerset(tuple(n for n in raw.labels if not is_unlabelled(n)), str(mocap_path), ms_user)
-    cr = clean(raw, ms)
-    timings["read_clean_s"] = time.perf_counter() - t
+    stop = threading.Event()
+    t_scan = time.perf_counter()
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        scan = pool.submit(_scan_capture, reader, opt, str(cap_path), stop)
+        try:
+            # 1. MOCAP file, marker set, cleaning
+            t = time.perf_counter()
+            raw = read_mocap(mocap_path)
+            ms_user = load_markerset(opt.markerset) if opt.markerset else None
+            from postproc.clean import is_unlabelled
+
+            ms = choose_markerset(tuple(n for n in raw.labels if not is_unlabelled(n)), str(mocap_path), ms_user)
+            cr = clean(raw, ms)
+            timings["read_clean_s"] = time.perf_counter() - t
+        except BaseException:
+            stop.set()
+            raise
+        # 2. the capture pass
+        events, seen, kept = scan.result()
+    timings["scan_s"] = time.perf_counter() - t_scan
     d = cr.data
     T = d.n_frames
     measured = _status_measured(cr.status)
-
-    # 2. clock
     t = time.perf_counter()
-    events = reader.sync_events()
     env = fit_clock(events, d.rate_hz, d.first_frame, str(cap_path))
     ff = first_frame_fit(events, d.rate_hz, d.first_frame, str(cap_path))
     box = box_fit(events, d.rate_hz, d.first_frame, str(cap_path))
@@ -147,30 +162,25 @@ def _run(reader, sdir: Path, opt: Options) -> dict:  # type: ignore[no-untyped-d
         _warn(warnings, f"{opt.calibration}: calibration from {calib.date[:10]}, the session was recorded on "
                         f"{started}; recalibrate if the Kinect or MOCAP cameras moved")
 
-    # 4. one pass over the depth frames: their stamps, and the refinement on every n-th one
+    # 4. refinement on the kept depth frames
     t = time.perf_counter()
     joint_mk = [d.index(m) for m in ms.markers]
     M_meas = d.positions[:, joint_mk].copy()
     M_meas[~measured[:, joint_mk]] = np.nan
     ref = None
-    seen: list[tuple[int, int]] = []
+    if not seen:
+        raise PostprocError(f"{cap_path}: no depth frames (topic {topics.DEPTH}); nothing to align to")
+    k_index = np.array([s[0] for s in seen], dtype=np.int64)
+    k_stamp = np.array([s[1] for s in seen], dtype=np.int64)
     if opt.refine:
-        n_depth = reader.topics.get(topics.DEPTH).count if topics.DEPTH in reader.topics else 0
-        every = max(1, -(-n_depth // max(1, opt.refine_max_frames)))
-
-        def frames():
-            for f in reader.iter_frames(topics.DEPTH):
-                seen.append((f.sequence, f.stamp_ns))
-                if (len(seen) - 1) % every:
-                    continue
-                fi = fit.mocap_frame(np.array([f.stamp_ns]))[0] - d.first_frame
-                if 0 <= fi <= T - 1:
-                    yield f.stamp_ns, f.image
-
-        ref = refine_offset(M_meas, d.first_frame, fit, calib, _progress(frames(), n_depth // every, "refining clock", opt),
-                            np.random.default_rng(opt.seed), search_s=opt.search_s)
-        if not seen:
-            raise PostprocError(f"{cap_path}: no depth frames (topic {topics.DEPTH}); nothing to align to")
+        use = []
+        for st_ns, img in kept:
+            fi = fit.mocap_frame(np.array([st_ns]))[0] - d.first_frame
+            if 0 <= fi <= T - 1:
+                use.append((st_ns, img))
+        ref = refine_offset(M_meas, d.first_frame, fit, calib, _progress(iter(use), len(use), "refining clock", opt),
+                            np.random.default_rng(opt.seed), search_s=opt.search_s, subsample=SUBSAMPLE)
+        del use, kept
         if ref.n_frames == 0 or not np.isfinite(ref.offset_ns):
             _warn(warnings, f"{cap_path}: no depth frame overlaps the MOCAP recording with usable markers; "
                             "the clock is left unrefined")
@@ -185,14 +195,6 @@ def _run(reader, sdir: Path, opt: Options) -> dict:  # type: ignore[no-untyped-d
                             "not applied — the clock is the sync-event fit alone")
         else:
             fit = dataclasses.replace(fit, refinement_ns=float(ref.offset_ns), refinement_sigma_ns=float(ref.sigma_ns))
-        k_index = np.array([s[0] for s in seen], dtype=np.int64)
-        k_stamp = np.array([s[1] for s in seen], dtype=np.int64)
-    else:
-        stamps = reader.frame_stamps("depth")
-        if not stamps:
-            raise PostprocError(f"{cap_path}: no depth frame stamps (topic {topics.FRAME_STAMPS}); nothing to align to")
-        k_index = np.array([s.frame_index for s in stamps], dtype=np.int64)
-        k_stamp = np.array([s.stamp_ns for s in stamps], dtype=np.int64)
     timings["refine_s"] = time.perf_counter() - t
 
     # 5. coverage
@@ -283,6 +285,37 @@ def _run(reader, sdir: Path, opt: Options) -> dict:  # type: ignore[no-untyped-d
     return report
 
 
+SUBSAMPLE = 1  #: depth frames kept for the refinement at this subsampling (2 halves memory but costs accuracy)
+
+
+def _scan_capture(reader, opt: Options, where: str, stop=None):  # type: ignore[no-untyped-def]
+    """One pass over /mocap/sync and the depth topic.
+
+    Returns (sync events, [(device frame index, stamp_ns)] of every depth frame, [(stamp_ns,
+    depth (H, W) uint16)] of at most ``opt.refine_max_frames`` evenly spread depth frames).
+    """
+    from capture import msgs, topics
+    from capture.records import SyncEvent
+    from capture.session import image_array
+
+    info = reader.topics.get(topics.DEPTH)
+    n_depth = int(info.count) if info is not None and info.count else 0
+    every = max(1, -(-n_depth // max(1, opt.refine_max_frames))) if n_depth else 2
+    events, seen, kept = [], [], []
+    it = reader.iter_messages([topics.SYNC, topics.DEPTH])
+    for m in _progress(it, None, "reading capture", opt):
+        if stop is not None and stop.is_set():
+            break
+        if m.topic == topics.SYNC:
+            events.append(SyncEvent.from_msg(m.msg))
+            continue
+        stamp = msgs.time_ns(m.msg.header.stamp)
+        seen.append((int(m.sequence), stamp))
+        if opt.refine and (len(seen) - 1) % every == 0:
+            kept.append((stamp, np.ascontiguousarray(image_array(m.msg)[::SUBSAMPLE, ::SUBSAMPLE])))
+    return events, seen, kept
+
+
 def _json_default(o: object) -> object:
     if isinstance(o, (np.integer,)):
         return int(o)
@@ -308,7 +341,7 @@ class _FpsColumn:
         self.col = _C()
 
 
-def _progress(it, total: int, what: str, opt: Options):  # type: ignore[no-untyped-def]
+def _progress(it, total: int | None, what: str, opt: Options):  # type: ignore[no-untyped-def]
     """Yield from ``it`` with a rich progress bar on stderr (frames, fps, ETA)."""
     if not opt.progress:
         yield from it

@@ -42,10 +42,11 @@ class Refinement:
 
 
 def residuals(markers: np.ndarray, first_frame: int, clock: ClockFit, calib: Calibration,
-              frames, grid_ns: np.ndarray) -> np.ndarray:  # type: ignore[no-untyped-def]
+              frames, grid_ns: np.ndarray, subsample: int = 1) -> np.ndarray:  # type: ignore[no-untyped-def]
     """Depth residuals ``D(u, v) - z`` of every marker, frame and candidate offset.
 
-    markers : (T, K, 3) world mm, NaN where not measured; frames : iterable of (stamp_ns, depth (H, W) uint16 mm).
+    markers : (T, K, 3) world mm, NaN where not measured; frames : iterable of (stamp_ns, depth (H, W) uint16 mm),
+    the depth possibly subsampled (``depth_full[::subsample, ::subsample]``).
     Returns (F, G, K) float32 mm, NaN where the marker is missing, off-image or the pixel has no depth.
     """
     T, K, _ = markers.shape
@@ -63,8 +64,8 @@ def residuals(markers: np.ndarray, first_frame: int, clock: ClockFit, calib: Cal
             pc = calib.world_to_camera(p.reshape(-1, 3))
             uv = calib.project(pc)
             H, W = depth.shape
-            col = np.round(uv[:, 0])
-            row = np.round(uv[:, 1])
+            col = np.round(uv[:, 0] / subsample)
+            row = np.round(uv[:, 1] / subsample)
             inside = np.isfinite(col) & (col >= 0) & (col < W) & (row >= 0) & (row < H)
             d = np.zeros(col.size)
             d[inside] = depth[row[inside].astype(np.int64), col[inside].astype(np.int64)]
@@ -147,7 +148,7 @@ def _best(grid: np.ndarray, cost: np.ndarray, detrend_pts: int) -> float:
 
 def refine_offset(markers: np.ndarray, first_frame: int, clock: ClockFit, calib: Calibration, frames,
                   rng: np.random.Generator, search_s: float = 0.2, step_ms: float = 1.0, n_boot: int = 200,
-                  trunc_mm: float = 15.0, detrend_ms: float = 80.0) -> Refinement:  # type: ignore[no-untyped-def]
+                  trunc_mm: float = 15.0, detrend_ms: float = 80.0, subsample: int = 1) -> Refinement:  # type: ignore[no-untyped-def]
     """Search the residual offset (see module docstring). ``markers`` must hold measured samples only.
 
     The grid is uniform (``step_ms`` over ±``search_s``) so that no offset is favoured; the
@@ -157,7 +158,7 @@ def refine_offset(markers: np.ndarray, first_frame: int, clock: ClockFit, calib:
     """
     half = search_s * 1e3
     grid = np.arange(-half, half + 1e-9, step_ms) * 1e6
-    S, N = frame_costs(residuals(markers, first_frame, clock, calib, frames, grid), trunc_mm)
+    S, N = frame_costs(residuals(markers, first_frame, clock, calib, frames, grid, subsample), trunc_mm)
     pts = max(5, int(round(detrend_ms / step_ms)) | 1)
     tot_n = N.sum(axis=0)
     with np.errstate(invalid="ignore", divide="ignore"):
