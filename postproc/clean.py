@@ -185,8 +185,18 @@ def _distance_violations(P: np.ndarray, params: CleanParams) -> np.ndarray:
             continue
         tol = np.maximum(params.dist_tol_mm, params.dist_k * stats.spread[k, part])
         d = np.linalg.norm(P[:, [k]] - P[:, part], axis=2)  # (T, n)
+        dev = np.abs(d - stats.median[k, part])
+        # a partner counts only if the distance stays well within tolerance in 80 % of the frames
+        # (a joint that flexes now and then makes a distance constant "most of the time" only)
         with np.errstate(invalid="ignore"):
-            viol = np.abs(d - stats.median[k, part]) > tol
+            p90 = np.array([np.percentile(c[np.isfinite(c)], 80) if np.isfinite(c).sum() > 10 else np.inf
+                            for c in dev.T])
+        keep = p90 <= 0.5 * tol
+        if keep.sum() < 2:
+            continue
+        d, dev, tol = d[:, keep], dev[:, keep], tol[keep]
+        with np.errstate(invalid="ignore"):
+            viol = dev > tol
         present = np.isfinite(d)
         nv = viol.sum(axis=1)
         npres = present.sum(axis=1)
