@@ -39,6 +39,7 @@ class DetectConfig:
     t_end: float = 0.85  # m1 threshold of endpoint body parts (§6.1.2)
     t_limb: float = 0.5  # m1 threshold of limbs (§6.1.2)
     precision_m: float = 0.12  # clustering stops at this cluster distance (§6.1.3)
+    cluster_z_weight: float = 0.0  # depth's weight in the clustering distance
     min_points: int = 2  # Tier-2 points from fewer Tier-1 points are dropped
     bg_margin_mm: float = 100.0  # foreground: this much nearer than the background
     gate_mm: tuple[float, float] = (400.0, 4500.0)  # valid depth range
@@ -225,9 +226,11 @@ def tier2(m1: np.ndarray, depth_fg: np.ndarray, K: np.ndarray, cfg: DetectConfig
     v, u = gi * cfg.step, gj * cfg.step
     z = depth_fg[v, u].astype(float) / 1000.0
     P = backproject(u.astype(float), v.astype(float), z, K, dist)
-    # clustered on the lateral (x, y) metres: a foot pointing at the camera is one blob in the
-    # image although its toe and heel differ in depth by more than the precision
-    cl = cluster(P[:, :2], cfg.precision_m, cfg.min_points)
+    # clustered in metres with depth down-weighted: a foot pointing at the camera stays one
+    # blob although toe and heel differ in depth by more than the precision, while a hand held
+    # in front of its elbow (30 cm nearer) stays apart from it
+    Pc = P * np.array([1.0, 1.0, cfg.cluster_z_weight])
+    cl = cluster(Pc, cfg.precision_m, cfg.min_points)
     C = np.array([P[c].mean(axis=0) for c in cl]).reshape(-1, 3)
     # depth of a centre: the median of its members' depths (robust to a member on the edge)
     if len(cl):
