@@ -153,7 +153,10 @@ def repair_swaps(P: np.ndarray, pairs: list[tuple[int, int]], params: CleanParam
                 away_b = ~np.isfinite(pb[:, 0]) | ((kb - sa > jump) & (sa < params.swap_ratio * kb))
                 ev |= fa & ~fb & away_a & (sb < tol)
                 ev |= fb & ~fa & away_b & (sa < tol)
-        events = np.flatnonzero(ev).tolist()
+        raw_ev = np.flatnonzero(ev).tolist()
+        # an event right after another is the same exchange seen twice (after a hand-over the new
+        # marker's prediction still leans on its stale pre-gap samples): keep the first
+        events = [e for i, e in enumerate(raw_ev) if i == 0 or e - raw_ev[i - 1] > 1]
         for i in range(0, len(events), 2):
             s = events[i]
             e = events[i + 1] if i + 1 < len(events) else T
