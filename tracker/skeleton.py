@@ -115,6 +115,12 @@ DEFAULT_EXTRA = {"RW-RHd": 0.08, "LW-LHd": 0.08, "RA-RFt": 0.09, "LA-LFt": 0.09}
 DEFAULT_END_SUPPRESSION = {"RHd": 0.025, "LHd": 0.025, "RFt": 0.04, "LFt": 0.04, "P": 0.10}
 
 
+_DEFAULT_JOINT_SUPPRESSION_MM = {"H": 90.0, "N": 60.0, "RS": 50.0, "LS": 50.0, "RE": 35.0, "LE": 35.0, "RW": 25.0,
+                                 "LW": 25.0, "RH": 70.0, "LH": 70.0, "RK": 50.0, "LK": 50.0, "RA": 35.0, "LA": 35.0}
+_MIRROR = {a: b for pair in (("N-RS", "N-LS"), ("P-RH", "P-LH"), ("RS-RE", "LS-LE"), ("RE-RW", "LE-LW"),
+                              ("RH-RK", "LH-LK"), ("RK-RA", "LK-LA")) for a, b in (pair, pair[::-1])}
+
+
 class SubjectFileError(TrackerError):
     """A subject file is missing, unreadable or holds absurd values."""
 
@@ -126,13 +132,15 @@ class BodyDims:
     lengths : (18,) tuple in :data:`BONE_NAMES` order.
     suppression : (19,) tuple in :data:`POINTS` order: how far the visible surface lies in
         front of each model point along the camera ray (§6.3 "depth suppression").
-    subject : the subject's name; source : file it came from (or "").
+    subject : the subject's name; source : file it came from (or ""); notes : what was filled
+    in (a bone measured on one side only takes the other side's length, and says so).
     """
 
     lengths: tuple[float, ...]
     suppression: tuple[float, ...]
     subject: str = ""
     source: str = ""
+    notes: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         if len(self.lengths) != NB or len(self.suppression) != len(POINTS):
@@ -159,26 +167,38 @@ class BodyDims:
                 subject: str = "", source: str = "") -> "BodyDims":
         """From lengths in mm keyed like the subject file (``"P-RH"``, ``"RS-RE"`` …)."""
         lengths = []
+        notes = []
         for name in BONE_NAMES:
+            mirror = _MIRROR.get(name)
             if name in bones_mm and bones_mm[name] is not None:
                 lengths.append(float(bones_mm[name]) / 1000.0)
             elif name in DEFAULT_EXTRA:
                 lengths.append(DEFAULT_EXTRA[name])
-            elif name in ("N-RS", "N-LS") and ("N-RS" in bones_mm or "N-LS" in bones_mm):
-                other = "N-LS" if name == "N-RS" else "N-RS"
-                lengths.append(float(bones_mm[other]) / 1000.0)
+            elif mirror and bones_mm.get(mirror) is not None:
+                lengths.append(float(bones_mm[mirror]) / 1000.0)
+                notes.append(f"bone {name} not measured: length of {mirror} used (left/right symmetry)")
             else:
                 where = source or "subject file"
-                raise SubjectFileError(f"{where}: bone {name} has no length; re-run `kinlab postproc` "
-                                       "to write the subject file")
+                raise SubjectFileError(
+                    f"{where}: bone {name} has no length (post-processing could not measure it, its markers "
+                    f"were missing{'' if not mirror else f', and so was {mirror}'}); pass --subject with a "
+                    "subject file of this subject from a trial where they were seen")
         sup = []
         suppression_mm = suppression_mm or {}
         for p in POINTS:
             v = suppression_mm.get(p)
-            if v is None:
+            if v is None and p in EVAL_JOINTS:
+                other = ("L" + p[1:]) if p.startswith("R") else (("R" + p[1:]) if p.startswith("L") else None)
+                if other is not None and suppression_mm.get(other) is not None:
+                    v = suppression_mm[other]
+                    notes.append(f"depth suppression of {p} not measured: {other}'s used")
+                else:
+                    v = _DEFAULT_JOINT_SUPPRESSION_MM[p]
+                    notes.append(f"depth suppression of {p} not measured: default {v:.0f} mm used")
+            elif v is None:
                 v = DEFAULT_END_SUPPRESSION.get(p, 0.05) * 1000.0
             sup.append(float(v) / 1000.0)
-        return cls(tuple(lengths), tuple(sup), subject, source)
+        return cls(tuple(lengths), tuple(sup), subject, source, tuple(notes))
 
     @classmethod
     def from_yaml(cls, path: str | Path) -> "BodyDims":
@@ -229,9 +249,7 @@ def default_dims(height: float = 1.75) -> BodyDims:
           "RS-RE": 0.186 * h * 1000, "LS-LE": 0.186 * h * 1000, "RE-RW": 0.146 * h * 1000,
           "LE-LW": 0.146 * h * 1000, "RH-RK": 0.245 * h * 1000, "LH-LK": 0.245 * h * 1000,
           "RK-RA": 0.246 * h * 1000, "LK-LA": 0.246 * h * 1000}
-    sup = {"H": 90.0, "N": 60.0, "RS": 50.0, "LS": 50.0, "RE": 35.0, "LE": 35.0, "RW": 25.0, "LW": 25.0,
-           "RH": 70.0, "LH": 70.0, "RK": 50.0, "LK": 50.0, "RA": 35.0, "LA": 35.0}
-    return BodyDims.from_mm(mm, sup, subject="default")
+    return BodyDims.from_mm(mm, dict(_DEFAULT_JOINT_SUPPRESSION_MM), subject="default")
 
 
 def reflect(x: np.ndarray, limits: np.ndarray = LIMITS, idx: np.ndarray | slice = slice(None)) -> np.ndarray:

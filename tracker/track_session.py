@@ -104,7 +104,7 @@ def run(session: Path, calibration: Path | None = None, subject: Path | None = N
         "jae_std": dict(zip(sk.EVAL_JOINTS, s.jae_std)) if have_gt else None,
         "within_10cm": s.within_10cm if have_gt else None,
         "n_scored": s.n_scored, "n_gt_missing": s.n_gt_missing, "n_untracked": s.n_untracked,
-        "ae": list(s.ae), "ground_truth": bool(inp.gt), "tracking_file": str(session / outputs.TRACK_FILE),
+        "ae": list(s.ae), "ground_truth": bool(inp.gt), "subject_notes": list(inp.dims.notes), "tracking_file": str(session / outputs.TRACK_FILE),
     }
     outputs.write_metrics(rep / "metrics.json", doc)
     return doc
@@ -114,6 +114,8 @@ def summary(doc: dict) -> str:
     lines = [f"{doc['tracking_file']}: {doc['frames']} frames, {doc['fps']:.1f} frames/s wall, "
              f"{doc['fps_cpu']:.1f} frames per CPU second, one thread "
              f"(detection {doc['detect_ms']:.1f} ms, filter {doc['filter_ms']:.1f} ms per frame)"]
+    for n in doc.get("subject_notes", []):
+        lines.append(f"note: {n}")
     sc = doc["status_counts"]
     lines.append("frames: " + ", ".join(f"{k} {v}" for k, v in sc.items() if v))
     if doc["oae"] is None:

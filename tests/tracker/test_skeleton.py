@@ -110,3 +110,18 @@ def test_bone_samples_cover_each_bone():
     assert pts.shape == (1, s.bone.size, 3)
     np.testing.assert_allclose(pts[0, 0], P[0, sk.PT["RS"]])
     np.testing.assert_allclose(pts[0, -1], P[0, sk.PT["RW"]])
+
+
+def test_one_sided_bone_takes_the_other_side_and_says_so(tmp_path):
+    d = sk.default_dims().to_yaml_doc()
+    d["bones"]["LH-LK"]["length"] = None  # postproc could not measure the left thigh
+    d["depth_suppression"]["RE"]["value"] = None
+    p = tmp_path / "s.yaml"
+    p.write_text(yaml.safe_dump(d))
+    b = sk.BodyDims.from_yaml(p)
+    assert b.length["LH-LK"] == b.length["RH-RK"]
+    assert any("LH-LK" in n and "RH-RK" in n for n in b.notes) and any("RE" in n for n in b.notes)
+    d["bones"]["RH-RK"]["length"] = None  # both sides missing: stop, and say what to do
+    p.write_text(yaml.safe_dump(d))
+    with pytest.raises(sk.SubjectFileError, match=r"RH-RK has no length.*so was LH-LK.*--subject"):
+        sk.BodyDims.from_yaml(p)
