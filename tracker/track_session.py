@@ -63,7 +63,8 @@ def run(session: Path, calibration: Path | None = None, subject: Path | None = N
     results, scores = [], []
     total = inp.n_depth if max_frames is None else min(inp.n_depth, max_frames)
     for i in range(runs):
-        opts = runner.TrackOptions(pf=cfg, init=init, seed=seed + i, max_frames=max_frames)
+        opts = runner.TrackOptions(pf=cfg, init=init, seed=seed + i, max_frames=max_frames,
+                                   reach_gate=not (thesis or no_ik))
         ov = outputs.Overlay(rep / "overlay.mp4", inp.K, inp.dist) if (video and i == 0) else None
 
         def on_frame(f, det, P, st, ov=ov):
@@ -97,6 +98,7 @@ def run(session: Path, calibration: Path | None = None, subject: Path | None = N
         "no_body_frames": [int(k) for k in res.frames[res.status == 1]],
         "fps": res.fps, "fps_cpu": res.fps_cpu, "detect_ms": float(np.mean(res.detect_s) * 1000), "filter_ms": float(np.mean(res.filter_s) * 1000),
         "init": init, "seeds": [seed + i for i in range(runs)], "config": asdict(cfg),
+        "reach_gate": not (thesis or no_ik),
         "oae": s.oae if have_gt else None, "oae_std": s.oae_std if have_gt else None,
         "oae_runs": [float(v) for v in oaes] if have_gt else None,
         "oae_std_over_runs": float(np.std(oaes)) if (have_gt and runs > 1) else None,
