@@ -52,15 +52,19 @@ def groundtruth_errors(session: Path) -> dict[str, float]:
 
 
 def clock_errors(session: Path, quality_json: Path) -> dict[str, float]:
-    """Clock fit (postproc report) vs the true MOCAP clock."""
+    """MOCAP clock fits of postproc (report/quality.json) against the true MOCAP clock.
+
+    Offset errors compare the host time each method assigns to the first MOCAP
+    frame with its true exposure time (ms): the final base clock, the lower
+    envelope of the sync events, and the thesis' first-frame method.
+    """
     t = json.loads((Path(session) / "truth" / "truth.json").read_text())["mocap_clock"]
-    q = json.loads(Path(quality_json).read_text())
-    clk = q.get("clock", {})
-    out: dict[str, float] = {}
-    t_first = t["first_frame_host_ns"]
-    for key in ("first_frame_host_ns", "first_frame_host_ns_refined", "first_frame_host_ns_firstframe"):
+    clk = json.loads(Path(quality_json).read_text())["clock"]
+    true_first = t["first_frame_host_ns"]
+    out = {}
+    for key, name in (("first_frame_host_ns", "offset_error_ms"), ("first_frame_host_ns_envelope", "envelope_error_ms"),
+                      ("first_frame_host_ns_firstframe", "first_frame_method_error_ms")):
         if key in clk:
-            out[key.replace("first_frame_host_ns", "offset_error_ms") or "offset_error_ms"] = (clk[key] - t_first) / 1e6
-    if "drift_ppm" in clk:
-        out["drift_error_ppm"] = float(clk["drift_ppm"] - t["drift_ppm"])
+            out[name] = (clk[key] - true_first) / 1e6
+    out["drift_error_ppm"] = float(clk["drift_ppm"] - t["drift_ppm"])
     return out
