@@ -15,10 +15,9 @@ Three measurements, each in its own process (so peak RSS figures do not mix):
     .venv/bin/python bench/record.py --minutes 10          # the full run
     .venv/bin/python bench/record.py --minutes 1 --burst-seconds 10 --thesis-seconds 20   # short
 
-``--zstd-level N`` is an experiment only: it swaps the zstd level the mcap
-writer uses (default 3) for the zstd burst and the 30 Hz run, to show what a
-SessionWriter option would buy; the shipped level 3 is then measured too (burst).
-It is printed with every figure it affects.
+The burst is measured for ``zstd`` (as shipped: level 1), ``zstd:3`` (mcap's
+own default level, for comparison), ``lz4`` and ``none``; ``--compression``
+sets the codec of the 30 Hz run (default ``zstd``).
 """
 
 from __future__ import annotations
@@ -111,29 +110,13 @@ class _ThreadCPU:
         return self.cpu
 
 
-def _set_zstd_level(level: int | None) -> None:
-    if level is None:
-        return
-    import mcap.writer
-    import zstandard
-
-    comp = zstandard.ZstdCompressor(level=level)
-
-    class _Z:
-        @staticmethod
-        def compress(data):
-            return comp.compress(data)
-
-    mcap.writer.zstandard = _Z
-
-
-def worker_realtime(minutes: float, out: Path, zstd_level: int | None = None) -> dict:
+def worker_realtime(minutes: float, out: Path, compression: str = "zstd") -> dict:
     from capture.devices import open_device
     from capture.recorder import Recorder, RecordOptions
 
-    _set_zstd_level(zstd_level)
     dev = open_device("pattern:fps=30")
-    rec = Recorder(dev, out, options=RecordOptions(seconds=minutes * 60, status=False), device_spec="pattern:fps=30")
+    rec = Recorder(dev, out, options=RecordOptions(seconds=minutes * 60, status=False, compression=compression),
+                   device_spec="pattern:fps=30")
     sampler = _Sampler(1.0)
     tc = _ThreadCPU(rec)
     t0 = time.process_time()
@@ -157,15 +140,21 @@ def worker_realtime(minutes: float, out: Path, zstd_level: int | None = None) ->
         "peak_buffer_mb": res.peak_buffer_mb,
         "size_ratio": res.bytes_written / max(1, res.frames_written.get("depth", 0) * RAW_PAIR),
         "wall_s": res.wall_s,
-        "zstd_level": zstd_level or 3,
+        "compression": _label(compression),
     }
 
 
-def worker_burst(seconds: float, compression: str, out: Path, zstd_level: int | None) -> dict:
+def _label(compression: str) -> str:
+    from capture.session import parse_compression
+
+    codec, level = parse_compression(compression)
+    return codec if level is None else f"zstd level {level}" + (" (shipped)" if compression == "zstd" else "")
+
+
+def worker_burst(seconds: float, compression: str, out: Path) -> dict:
     from capture.devices import open_device
     from capture.recorder import Recorder, RecordOptions
 
-    _set_zstd_level(zstd_level if compression == "zstd" else None)
     dev = open_device("pattern:fps=0")
     rec = Recorder(dev, out, options=RecordOptions(seconds=seconds, status=False, compression=compression),
                    device_spec="pattern:fps=0")
@@ -177,8 +166,7 @@ def worker_burst(seconds: float, compression: str, out: Path, zstd_level: int | 
     n = res.frames_written.get("depth", 0)
     writer_ms = 1000 * cpu.get("writer", float("nan")) / max(1, n)
     return {
-        "compression": compression + (f" (level {zstd_level}, experiment)" if compression == "zstd" and zstd_level
-                                      else " (level 3)" if compression == "zstd" else ""),
+        "compression": _label(compression),
         "pairs": n,
         "pairs_per_s": n / res.duration_s,
         "x_real_time": n / res.duration_s / 30.0,
@@ -238,7 +226,7 @@ def main() -> None:
     ap.add_argument("--minutes", type=float, default=10.0)
     ap.add_argument("--burst-seconds", type=float, default=20.0)
     ap.add_argument("--thesis-seconds", type=float, default=60.0)
-    ap.add_argument("--zstd-level", type=int, default=None, help="experiment: zstd level for the burst runs")
+    ap.add_argument("--compression", default="zstd", help="codec of the 30 Hz run (zstd, zstd:N, lz4, none)")
     ap.add_argument("--skip-realtime", action="store_true")
     ap.add_argument("--worker", nargs="+", help=argparse.SUPPRESS)
     a = ap.parse_args()
@@ -246,9 +234,9 @@ def main() -> None:
         kind, *rest = a.worker
         out = Path(rest[-1])
         if kind == "realtime":
-            res = worker_realtime(float(rest[0]), out, None if rest[1] == "-" else int(rest[1]))
+            res = worker_realtime(float(rest[0]), out, rest[1])
         elif kind == "burst":
-            res = worker_burst(float(rest[0]), rest[1], out, None if rest[2] == "-" else int(rest[2]))
+            res = worker_burst(float(rest[0]), rest[1], out)
         else:
             res = worker_thesis(float(rest[0]), out)
         print(json.dumps(res))
@@ -259,32 +247,25 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="kinlab-bench-") as tmp:
         tmp = Path(tmp)
         results: dict = {}
-        for comp in ("zstd", "lz4", "none"):
-            r = _run_worker(["burst", str(a.burst_seconds), comp, str(a.zstd_level) if a.zstd_level else "-",
-                             str(tmp / f"burst_{comp}.mcap")])
-            (tmp / f"burst_{comp}.mcap").unlink()
-            results[f"burst_{comp}"] = r
+        for comp in ("zstd", "zstd:3", "lz4", "none"):
+            name = comp.replace(":", "")
+            r = _run_worker(["burst", str(a.burst_seconds), comp, str(tmp / f"burst_{name}.mcap")])
+            (tmp / f"burst_{name}.mcap").unlink()
+            results[f"burst_{name}"] = r
             print(f"[burst {a.burst_seconds:g} s unthrottled] {r['compression']:<26} {r['pairs_per_s']:6.1f} pairs/s"
                   f" = {r['x_real_time']:.2f}x real time, size {r['size_ratio']:.3f} of raw, dropped {r['dropped']},"
                   f" late (buffer full, grab waited) {r['late']}, peak RSS {r['peak_rss_mb']:.0f} MB;"
                   f" writer thread {r['writer_cpu_ms_per_pair']:.1f} CPU-ms per pair = {r['writer_bound_x_real_time']:.2f}x"
                   f" real time if it had a core to itself", flush=True)
-        if a.zstd_level:
-            r = _run_worker(["burst", str(a.burst_seconds), "zstd", "-", str(tmp / "burst_z3.mcap")])
-            results["burst_zstd_default"] = r
-            print(f"[burst] zstd (level 3, as shipped) {r['pairs_per_s']:6.1f} pairs/s = {r['x_real_time']:.2f}x,"
-                  f" size {r['size_ratio']:.3f}", flush=True)
         th = _run_worker(["thesis", str(a.thesis_seconds), str(tmp / "thesis.mcap")])
         results["thesis"] = th
         print(f"[thesis design] {a.thesis_seconds:g} s of 30 Hz frames in RAM then written: peak RSS"
               f" {th['peak_rss_mb']:.0f} MB (+{th['mb_per_minute_of_trial']:.0f} MB per minute of trial), write-after"
               f" {th['write_after_s']:.1f} s", flush=True)
         if not a.skip_realtime:
-            rt = _run_worker(["realtime", str(a.minutes), str(a.zstd_level) if a.zstd_level else "-",
-                              str(tmp / "realtime.mcap")])
+            rt = _run_worker(["realtime", str(a.minutes), a.compression, str(tmp / "realtime.mcap")])
             results["realtime"] = rt
-            lvl = f"level {rt['zstd_level']}" + (" (experiment)" if a.zstd_level else "")
-            print(f"[kinlab recorder, 30 Hz zstd {lvl}, {a.minutes:g} min] pairs {rt['pairs']} of {rt['expected_pairs']}"
+            print(f"[kinlab recorder, 30 Hz {rt['compression']}, {a.minutes:g} min] pairs {rt['pairs']} of {rt['expected_pairs']}"
                   f" expected, dropped {rt['dropped']}, late {rt['late']}; size {rt['size_ratio']:.3f} of raw")
             print("   RSS MB at " + ", ".join(f"{k}: {v:.0f}" for k, v in rt["rss_mb_at"].items())
                   + " | peak until " + ", ".join(f"{k}: {v:.0f}" for k, v in rt["peak_rss_mb_until"].items())

@@ -106,7 +106,7 @@ def register(app: typer.Typer) -> None:
         trial: str = typer.Option("", "--trial", help="Trial number."),
         operator: str = typer.Option("", "--operator", help="Who recorded."),
         buffer_mb: float = typer.Option(192.0, "--buffer-mb", help="Bounded frame buffer (MB); 192 ≈ 4 s of 640x480 depth+colour at 30 Hz."),
-        compression: str = typer.Option("zstd", "--compression", help="zstd | lz4 | none."),
+        compression: str = typer.Option("zstd", "--compression", help="zstd (level 1) | zstd:LEVEL | lz4 | none."),
         mocap: str = typer.Option("none", "--mocap", help="MOCAP link: none | serial:PORT."),
         background: float = typer.Option(0.0, "--background", help="Seconds of empty-scene background clip first."),
         policy: str = typer.Option("block", "--policy", help="Buffer full: block (count late) | drop-oldest."),

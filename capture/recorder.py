@@ -84,8 +84,12 @@ class RecordOptions:
             raise CaptureError(f"--buffer-mb {self.buffer_mb}: must be > 0")
         if self.policy not in ("block", "drop-oldest"):
             raise CaptureError(f"--policy {self.policy!r}: use block or drop-oldest")
-        if self.compression not in ("zstd", "lz4", "none"):
-            raise CaptureError(f"--compression {self.compression!r}: use zstd, lz4 or none")
+        from capture.session import parse_compression
+
+        try:
+            parse_compression(self.compression)
+        except CaptureError as exc:
+            raise CaptureError(f"--compression: {exc}") from None
 
 
 @dataclass(frozen=True)

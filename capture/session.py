@@ -133,13 +133,77 @@ def image_array(msg: Any) -> np.ndarray:
 # --------------------------------------------------------------------------- writer
 
 
-def _compression(name: str):
+DEFAULT_ZSTD_LEVEL = 1
+
+
+def parse_compression(spec: str) -> tuple[str, int | None]:
+    """``"zstd"`` / ``"zstd:N"`` / ``"lz4"`` / ``"none"`` -> (codec, zstd level or None).
+
+    zstd defaults to level 1: on a 640×480 depth + colour stream it compresses
+    about 2.5× faster than level 3 for 0.46 instead of 0.43 of the raw size
+    (bench/record.py), which is what lets one writer thread keep up with 30 Hz
+    on a loaded 2-core machine with room to spare.
+    """
+    codec, _, level = str(spec).partition(":")
+    if codec not in ("zstd", "lz4", "none") or (level and codec != "zstd"):
+        raise CaptureError(f"unknown compression {spec!r}; use zstd, zstd:LEVEL (1-19, or negative for faster),"
+                           " lz4 or none")
+    if codec != "zstd":
+        return codec, None
+    try:
+        lv = int(level) if level else DEFAULT_ZSTD_LEVEL
+    except ValueError:
+        raise CaptureError(f"compression {spec!r}: the zstd level must be an integer") from None
+    if not -7 <= lv <= 19 or lv == 0:
+        raise CaptureError(f"compression {spec!r}: zstd level must be within -7..-1 or 1..19")
+    return codec, lv
+
+
+class _LevelledZstd:
+    """Stands in for the ``zstandard`` module inside ``mcap.writer``.
+
+    mcap 1.6 compresses each chunk with ``zstandard.compress(data)`` — level 3,
+    with no setting. This proxy adds one: the level of the writer working in
+    the current thread (each SessionWriter sets it before it writes), with one
+    cached compressor per thread and level. Everything else is the real module.
+    """
+
+    def __init__(self, module) -> None:
+        import threading
+
+        self._module = module
+        self._tl = threading.local()
+
+    def set_level(self, level: int) -> None:
+        self._tl.level = level
+
+    def compress(self, data: bytes) -> bytes:
+        level = getattr(self._tl, "level", 3)
+        cache = self._tl.__dict__.setdefault("compressors", {})
+        c = cache.get(level)
+        if c is None:
+            c = cache[level] = self._module.ZstdCompressor(level=level)
+        return c.compress(data)
+
+    def __getattr__(self, name: str):
+        return getattr(self._module, name)
+
+
+def _zstd_proxy() -> _LevelledZstd:
+    import mcap.writer as mw
+
+    if not isinstance(mw.zstandard, _LevelledZstd):
+        mw.zstandard = _LevelledZstd(mw.zstandard)
+    return mw.zstandard
+
+
+def _compression(spec: str):
     from mcap.writer import CompressionType
 
-    table = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
-    if name not in table:
-        raise CaptureError(f"unknown compression {name!r}; use zstd, lz4 or none")
-    return table[name]
+    codec, level = parse_compression(spec)
+    if level is not None:
+        _zstd_proxy().set_level(level)
+    return {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}[codec]
 
 
 class SessionWriter:
@@ -148,7 +212,7 @@ class SessionWriter:
     Parameters
     ----------
     path : output file; must not exist (kinlab never overwrites a recording).
-    compression : ``"zstd"`` (default), ``"lz4"`` or ``"none"``.
+    compression : ``"zstd"`` (default, level 1), ``"zstd:N"`` (level N), ``"lz4"`` or ``"none"``.
     chunk_size : bytes of uncompressed messages per chunk.
     fsync : flush and ``fsync`` at every chunk boundary (crash safety).
     """
@@ -166,6 +230,7 @@ class SessionWriter:
 
         self.path = Path(path)
         comp = _compression(compression)
+        self._zstd_level = parse_compression(compression)[1]
         if chunk_size <= 0:
             raise CaptureError(f"chunk_size must be positive, got {chunk_size}")
         try:
@@ -187,6 +252,8 @@ class SessionWriter:
 
     # -- plumbing
     def _guard(self, fn):
+        if self._zstd_level is not None:
+            _zstd_proxy().set_level(self._zstd_level)
         try:
             return fn()
         except OSError as exc:
