@@ -286,3 +286,21 @@ def test_disk_full_is_a_clear_error_and_the_file_stays_readable(tmp_path):
     with SessionReader(tmp_path) as r:
         seqs = [m.sequence for m in r.iter_messages([topics.DEPTH])]
     assert r.recovered and len(seqs) > 5 and seqs == list(range(len(seqs)))
+
+
+def test_zstd_level_is_a_writer_setting(tmp_path, rng):
+    from capture.session import parse_compression
+
+    assert parse_compression("zstd") == ("zstd", 1) and parse_compression("zstd:5") == ("zstd", 5)
+    assert parse_compression("lz4") == ("lz4", None)
+    for bad in ("zstd:x", "zstd:0", "zstd:40", "lz4:3"):
+        with pytest.raises(CaptureError, match="compression"):
+            parse_compression(bad)
+    sizes = {}
+    for spec in ("zstd:1", "zstd:9"):
+        p = tmp_path / f"{spec.replace(':', '')}.mcap"
+        kept = _write_session(p, np.random.default_rng(4), n=3, compression=spec)
+        sizes[spec] = p.stat().st_size
+        with SessionReader(p) as r:  # both decode through the plain mcap reader path
+            assert all(np.array_equal(f.image, k[0]) for f, k in zip(r.iter_frames(topics.DEPTH), kept))
+    assert sizes["zstd:9"] < sizes["zstd:1"], "a higher level must actually be used"
