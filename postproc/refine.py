@@ -9,10 +9,12 @@ on δ); the cost of δ is the mean over Kinect frames and markers of ``min((r - 
 (truncated so that occluded markers, whose pixel shows something in front, add a constant;
 markers whose residual is never stable — silhouette markers seeing the background — are left
 out). δ is searched on a uniform 1 ms grid over ±``search_s``; the cost's slow trend over the
-range (a running median over 80 ms: the share of markers that happen to land on *some* surface
-drifts with δ) is removed and the sharpest dip located by a least-squares parabola through the
-points within ±6 ms of its lowest point. The uncertainty is the
-robust spread (1.4826 MAD) of that minimum over bootstrap resamples of the Kinect frames (the
+range (a running median over 160 ms: the share of markers that happen to land on *some* surface
+drifts with δ; 80 ms also flattened the broad, rounded dip of fast motions such as running in
+place) is removed and the sharpest dip located by a least-squares parabola through the
+points within ±6 ms of its lowest point. A pixel without depth is a state of its own
+(:data:`NO_DEPTH`), not a dropped sample. The uncertainty is the robust spread (1.4826 MAD) of
+that minimum over bootstrap resamples of *blocks* of consecutive Kinect frames (up to 1 s; the
 whole search redone), so a cost without a clear minimum (a static subject) shows as a large σ.
 
 Depth frames are streamed once (generators), never all held in memory.
@@ -26,6 +28,14 @@ import numpy as np
 
 from postproc.calib_io import Calibration
 from postproc.clock import ClockFit
+
+
+#: residual (mm) recorded for a marker whose pixel has no depth. "No depth" is a state of its own,
+#: far from every real residual: a marker on IR-dark hair or a grazing surface sits on a hole in
+#: every frame at the right δ (a timing signal as strong as a stable depth), for other markers
+#: it is a miss. Dropping these samples instead biases δ by up to 4 ms: the projector shadow
+#: lies on one side of the body only, and the hole-stable markers lose their signal.
+NO_DEPTH = 1.0e6
 
 
 @dataclass(frozen=True)
@@ -47,7 +57,8 @@ def residuals(markers: np.ndarray, first_frame: int, clock: ClockFit, calib: Cal
 
     markers : (T, K, 3) world mm, NaN where not measured; frames : iterable of (stamp_ns, depth (H, W) uint16 mm),
     the depth possibly subsampled (``depth_full[::subsample, ::subsample]``).
-    Returns (F, G, K) float32 mm, NaN where the marker is missing, off-image or the pixel has no depth.
+    Returns (F, G, K) float32 mm, NaN where the marker is missing or off-image, ``NO_DEPTH`` where
+    its pixel has no depth (see :data:`NO_DEPTH`).
     """
     T, K, _ = markers.shape
     G = grid_ns.size
@@ -69,7 +80,7 @@ def residuals(markers: np.ndarray, first_frame: int, clock: ClockFit, calib: Cal
             inside = np.isfinite(col) & (col >= 0) & (col < W) & (row >= 0) & (row < H)
             d = np.zeros(col.size)
             d[inside] = depth[row[inside].astype(np.int64), col[inside].astype(np.int64)]
-            rr = np.where(inside & (d > 0), d - pc[:, 2], np.nan)
+            rr = np.where(inside & (d > 0), d - pc[:, 2], np.where(inside, NO_DEPTH, np.nan))
             r[ok] = rr.reshape(int(ok.sum()), K)
         out.append(r)
     return np.array(out, dtype=np.float32).reshape(-1, G, K)
@@ -80,6 +91,7 @@ def frame_costs(r: np.ndarray, trunc_mm: float) -> tuple[np.ndarray, np.ndarray]
 
     A marker's residual is constant over time at the right offset (its depth bias — marker radius,
     surface shape — does not depend on time); a wrong offset adds ``v_z · δ`` and lateral slips.
+    A pixel without depth (``NO_DEPTH``) is one more state a marker can be stable in.
     r : (F, G, K). Returns (sum of min(dev², c²) (F, G), count (F, G)).
     """
     import warnings
@@ -146,29 +158,27 @@ def _best(grid: np.ndarray, cost: np.ndarray, detrend_pts: int) -> float:
     return _argmin_parabola(grid, hp, half_ns=6e6)
 
 
-def refine_offset(markers: np.ndarray, first_frame: int, clock: ClockFit, calib: Calibration, frames,
-                  rng: np.random.Generator, search_s: float = 0.2, step_ms: float = 1.0, n_boot: int = 200,
-                  trunc_mm: float = 15.0, detrend_ms: float = 80.0, subsample: int = 1) -> Refinement:  # type: ignore[no-untyped-def]
-    """Search the residual offset (see module docstring). ``markers`` must hold measured samples only.
+def estimate(S: np.ndarray, N: np.ndarray, grid: np.ndarray, rng: np.random.Generator, n_boot: int = 200,
+             detrend_ms: float = 160.0, step_ms: float = 1.0, block: int | None = None) -> tuple[np.ndarray, float, float]:
+    """Cost curve, best δ and its bootstrap σ from per-frame costs.
 
-    The grid is uniform (``step_ms`` over ±``search_s``) so that no offset is favoured; the
-    minimum is taken after removing the cost's slow trend (running median over ``detrend_ms``);
-    the bootstrap redoes the whole search on resampled frames, so a cost without a clear dip
-    (a static subject gives no timing signal) shows as a large ``sigma_ns``.
+    S, N : (F, G) per-frame cost sums and counts (:func:`frame_costs`), frames in time order;
+    grid : (G,) ns. The bootstrap resamples *blocks* of ``block`` consecutive frames (default
+    a tenth of the frames, 3 to 30 — 1 s at 30 Hz; circular): neighbouring frames see the same phase of the motion,
+    so single-frame resampling treats them as independent and understates σ.
+    Returns (cost (G,), best δ ns, σ ns).
     """
-    half = search_s * 1e3
-    grid = np.arange(-half, half + 1e-9, step_ms) * 1e6
-    S, N = frame_costs(residuals(markers, first_frame, clock, calib, frames, grid, subsample), trunc_mm)
     pts = max(5, int(round(detrend_ms / step_ms)) | 1)
-    tot_n = N.sum(axis=0)
     with np.errstate(invalid="ignore", divide="ignore"):
-        cost = S.sum(axis=0) / tot_n
+        cost = S.sum(axis=0) / N.sum(axis=0)
     best = _best(grid, cost, pts)
-    boots = []
     F = S.shape[0]
+    boots = []
     if F >= 5 and np.isfinite(best):
+        L = int(block) if block else max(3, min(30, F // 10))
+        nb = -(-F // L)
         for _ in range(n_boot):
-            idx = rng.integers(0, F, F)
+            idx = ((rng.integers(0, F, nb)[:, None] + np.arange(L)[None]) % F).ravel()[:F]
             with np.errstate(invalid="ignore", divide="ignore"):
                 cb = S[idx].sum(axis=0) / N[idx].sum(axis=0)
             boots.append(_best(grid, cb, pts))
@@ -177,6 +187,24 @@ def refine_offset(markers: np.ndarray, first_frame: int, clock: ClockFit, calib:
     # robust spread (1.4826 MAD about the estimate): a few resamples that jump to another dip do
     # not hide a clear minimum, a flat cost still gives a large spread
     sigma = float(1.4826 * np.median(np.abs(b - best))) if b.size else float("nan")
+    return cost, best, sigma
+
+
+def refine_offset(markers: np.ndarray, first_frame: int, clock: ClockFit, calib: Calibration, frames,
+                  rng: np.random.Generator, search_s: float = 0.2, step_ms: float = 1.0, n_boot: int = 200,
+                  trunc_mm: float = 15.0, detrend_ms: float = 160.0, subsample: int = 1) -> Refinement:  # type: ignore[no-untyped-def]
+    """Search the residual offset (see module docstring). ``markers`` must hold measured samples only.
+
+    The grid is uniform (``step_ms`` over ±``search_s``) so that no offset is favoured; the
+    minimum is taken after removing the cost's slow trend (running median over ``detrend_ms``);
+    the bootstrap redoes the whole search on resampled blocks of frames, so a cost without a clear dip
+    (a static subject gives no timing signal) shows as a large ``sigma_ns``.
+    """
+    half = search_s * 1e3
+    grid = np.arange(-half, half + 1e-9, step_ms) * 1e6
+    S, N = frame_costs(residuals(markers, first_frame, clock, calib, frames, grid, subsample), trunc_mm)
+    cost, best, sigma = estimate(S, N, grid, rng, n_boot=n_boot, detrend_ms=detrend_ms, step_ms=step_ms)
+    F = S.shape[0]
     j0 = int(np.argmin(np.abs(grid)))
     at_edge = bool(np.isfinite(best) and abs(best) >= search_s * 1e9 - 0.5 * detrend_ms * 1e6)
     # δ* matches Kinect frame k with the MOCAP sample at host time stamp_k + δ*, so the clock's

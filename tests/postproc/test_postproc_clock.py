@@ -141,3 +141,31 @@ def test_box_anchored_clock_removes_the_link_latency(rng: np.random.Generator) -
     assert abs((env.host_ns(frames) - true).mean() - 1.3e6) < 0.05e6
     # without box times there is no box fit
     assert box_fit([e for e in ev if e.box_time_us < 0 or e.kind == "trigger"], rate, 1) is None
+
+
+
+def test_refinement_uses_pixels_without_depth(rng: np.random.Generator) -> None:
+    """A marker on IR-dark hair sits on a pixel without depth in every frame at the right offset
+    and on varying depth elsewhere: that is timing signal. Before ``NO_DEPTH`` such samples were
+    dropped and this trial had no minimum. Kinect stamps lag the exposures by 15 ms here."""
+    from postproc.calib_io import Calibration
+    from postproc.refine import refine_offset
+
+    rate, lag_ns = 200.0, 15e6
+    t = np.arange(1000) / rate  # MOCAP frames 1.., clock offset 0
+    M = np.zeros((t.size, 1, 3))
+    M[:, 0, 0] = 1000.0 * np.sin(2 * np.pi * 0.5 * t)
+    M[:, 0, 2] = 2000.0
+    cal = Calibration(np.array([[200.0, 0, 200], [0, 200.0, 150], [0, 0, 1]]), np.zeros(5), 400, 300,
+                      np.eye(3), np.zeros(3))
+    clock = ClockFit("box-anchored", 0.0, 0.0, rate, 1, 1)
+    frames = []
+    for k in range(120):
+        te = 0.5 + k / 30.0
+        depth = rng.integers(2500, 3500, (300, 400)).astype(np.uint16)  # a background that changes every frame
+        u = cal.project(np.array([[1000.0 * np.sin(np.pi * te), 0.0, 2000.0]]))[0]
+        depth[int(round(u[1])), int(round(u[0]))] = 0
+        frames.append((int(te * 1e9 + lag_ns), depth))
+    ref = refine_offset(M, 1, clock, cal, iter(frames), rng, n_boot=40)
+    assert abs(ref.offset_ns - lag_ns) < 2e6, ref.offset_ns
+    assert ref.sigma_ns < 2e6 and not ref.at_edge

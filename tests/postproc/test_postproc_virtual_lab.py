@@ -1,7 +1,7 @@
 """postproc against the virtual lab's hidden truth (tests may read truth/; postproc never does).
 
-One short simulated trial (M16, running in place: the refinement needs motion) through the real
-recorder (``kinlab sim trial``), an ideal calibration
+Two short simulated trials (M16 running in place, 4 s; M02 walking, 6 s: the refinement needs
+motion) through the real recorder (``kinlab sim trial``), an ideal calibration
 built from truth.json (calibration error is the calibration room's test), ``kinlab postproc``.
 Thresholds are looser than the benchmark's (bench/postproc_virtual.py: several seeds, 12 s
 trials) because this trial is 4 s long.
@@ -90,6 +90,41 @@ def test_alignment_at_kinect_frames_and_joints(vtrial: tuple[Path, dict]) -> Non
     assert abs(align_ms) < 2.0, (align_ms, rep["refinement"])
     e = np.concatenate(errs)
     assert e.size > 500 and np.sqrt(np.mean(e ** 2)) < 2.0
+
+
+def _alignment_ms(d: Path, rep: dict) -> float:
+    """Mean over Kinect frames of (MOCAP time the ground truth used − MOCAP time at the true exposure), ms."""
+    mt = np.load(d / "truth" / "mocap_truth.npz")
+    kt = np.load(d / "truth" / "kinect_joints.npz")
+    frames, expo = mt["mocap_frame"].astype(float), mt["exposure_host_ns"].astype(float)
+    true_e = {int(f): float(e) for f, e in zip(kt["frame_index"], kt["exposure_host_ns"])}
+    align = []
+    with SessionReader(d, "groundtruth.mcap") as r:
+        for m in r.iter_messages(["/groundtruth/joints"]):
+            e = true_e[int(m.msg.kinect_frame)]
+            if expo[0] < e < expo[-1] and np.isfinite(m.msg.mocap_frame):
+                align.append((m.msg.mocap_frame - np.interp(e, expo, frames)) / rep["mocap"]["rate_hz"] * 1e3)
+    return float(np.mean(align))
+
+
+def test_refinement_walking_trial(tmp_path: Path) -> None:
+    """M02 (walking), 6 s: the refined alignment lands within 1.5 ms of the truth, and the reported
+    σ is not understated by much (|error| within 4σ + 0.3 ms). Before the no-depth state and the
+    block bootstrap this trial type was off by ±4 ms with σ ≈ 0.3 ms in 2 of 5 12-s seeds. (The same
+    seed cut to 5 s has too little walking: σ 3.3 ms, correctly not applied.)"""
+    d = tmp_path / "S1_M02_T1"
+    code, _, err = run_cli(["sim", "trial", str(d), "--motion", "M02", "--seed", "5", "--seconds", "6",
+                            "--background", "0.3", "--mocap-format", "trc"])
+    if code != 0:
+        pytest.fail(f"kinlab sim trial failed: {err[-2000:]}")
+    _ideal_calibration(d / "truth" / "truth.json", tmp_path / "calibration.yaml")
+    code, out, err = run_cli(["postproc", str(d), "--calibration", str(tmp_path / "calibration.yaml"), "--json"])
+    assert code == 0, err
+    rep = json.loads(out)
+    assert rep["refinement"]["applied"], rep["refinement"]
+    a = _alignment_ms(d, rep)
+    assert abs(a) < 1.5, (a, rep["refinement"])
+    assert abs(a) < 4 * rep["refinement"]["sigma_ms"] + 0.3, (a, rep["refinement"])
 
 
 def test_phantoms_removed_and_outputs(vtrial: tuple[Path, dict]) -> None:
