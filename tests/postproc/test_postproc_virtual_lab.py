@@ -1,6 +1,6 @@
 """postproc against the virtual lab's hidden truth (tests may read truth/; postproc never does).
 
-Two short simulated trials (M16 running in place, 4 s; M02 walking, 6 s: the refinement needs
+Two short simulated trials (M16 running in place, 4 s; M02 raising the arms, 6 s: the refinement needs
 motion) through the real recorder (``kinlab sim trial``), an ideal calibration
 built from truth.json (calibration error is the calibration room's test), ``kinlab postproc``.
 Thresholds are looser than the benchmark's (bench/postproc_virtual.py: several seeds, 12 s
@@ -107,11 +107,11 @@ def _alignment_ms(d: Path, rep: dict) -> float:
     return float(np.mean(align))
 
 
-def test_refinement_walking_trial(tmp_path: Path) -> None:
-    """M02 (walking), 6 s: the refined alignment lands within 1.5 ms of the truth, and the reported
+def test_refinement_arm_raising_trial(tmp_path: Path) -> None:
+    """M02 (raise arms sideways), 6 s: the refined alignment lands within 1.5 ms of the truth, and the reported
     σ is not understated by much (|error| within 4σ + 0.3 ms). Before the no-depth state and the
     block bootstrap this trial type was off by ±4 ms with σ ≈ 0.3 ms in 2 of 5 12-s seeds. (The same
-    seed cut to 5 s has too little walking: σ 3.3 ms, correctly not applied.)"""
+    seed cut to 5 s has too little motion: σ 3.3 ms, correctly not applied.)"""
     d = tmp_path / "S1_M02_T1"
     code, _, err = run_cli(["sim", "trial", str(d), "--motion", "M02", "--seed", "5", "--seconds", "6",
                             "--background", "0.3", "--mocap-format", "trc"])
