@@ -14,7 +14,7 @@ import numpy as np
 from calibration.calibfile import load_calibration
 from calibration.errors import InputError
 from calibration.inputs import open_frames
-from calibration.mocapfile import read_mocap
+from calibration.mocapfile import find_mocap, read_mocap
 
 
 def check_trial(calib_path: Path, trial: Path, mocap: Path | None, out: Path | None, n_frames: int = 6,
@@ -25,12 +25,7 @@ def check_trial(calib_path: Path, trial: Path, mocap: Path | None, out: Path | N
     src = open_frames([trial])
     base = src.session_dir or trial
     if mocap is None:
-        for name in ("mocap.trc", "mocap.c3d"):
-            if (base / name).is_file():
-                mocap = base / name
-                break
-        else:
-            raise InputError(f"no --mocap given and no mocap.trc / mocap.c3d in {base}")
+        mocap = find_mocap(base)
     mo = read_mocap(mocap)
     total = src.count or 0
     if total <= 0:

@@ -92,3 +92,11 @@ def read_mocap(path: str | Path) -> MocapRecording:
         rate = float(c["parameters"]["POINT"]["RATE"]["value"][0])
         return MocapRecording(names, np.transpose(pts, (2, 1, 0)) * scale, rate, str(p))
     return read_trc(p)
+
+
+def find_mocap(session_dir: Path) -> Path:
+    """The MOCAP export beside a session (``mocap.trc`` or ``mocap.c3d``); InputError if none."""
+    for name in ("mocap.trc", "mocap.c3d"):
+        if (Path(session_dir) / name).is_file():
+            return Path(session_dir) / name
+    raise InputError(f"no --mocap given and no mocap.trc / mocap.c3d in {session_dir}; pass the MOCAP export with --mocap")

@@ -53,7 +53,7 @@ def run_extrinsics(session: Path, board_yaml: Path, out_yaml: Path, *, intrinsic
     from calibration.camera import load_camera
     from calibration.extrinsics import METHODS, calibrate_extrinsics, detect_all
     from calibration.inputs import open_frames
-    from calibration.mocapfile import read_mocap
+    from calibration.mocapfile import find_mocap, read_mocap
     from calibration.report import write_overlays, write_reports
 
     session, out_yaml = Path(session), Path(out_yaml)
@@ -75,12 +75,7 @@ def run_extrinsics(session: Path, board_yaml: Path, out_yaml: Path, *, intrinsic
         intrinsics = cand
     cam = load_camera(intrinsics)
     if mocap is None:
-        for name in ("mocap.trc", "mocap.c3d"):
-            if (base / name).is_file():
-                mocap = base / name
-                break
-        else:
-            raise InputError(f"no --mocap given and no mocap.trc / mocap.c3d in {base}; pass the MOCAP export with --mocap")
+        mocap = find_mocap(base)
     mo = read_mocap(mocap)
     corners, labels, _, first = (progress or _no_progress)(
         src.count, "detecting", lambda adv: detect_all(src.open(), b, cam, progress=adv))
