@@ -272,12 +272,12 @@ class Recorder:
         dur_ns = None if o.seconds is None else int(o.seconds * 1e9)
         trial_t0: int | None = None
         last_frame_wall = time.monotonic()
-        if bg_ns > 0:
-            self.phase = "background"
-            self._event("info", "background_start", f"background clip of {o.background_s:g} s")
-        else:
-            self._begin_trial()
         try:
+            if bg_ns > 0:
+                self.phase = "background"
+                self._event("info", "background_start", f"background clip of {o.background_s:g} s")
+            else:
+                self._begin_trial()
             while not self.stop_event.is_set():
                 try:
                     frames = dev.read(0.1)
