@@ -61,23 +61,18 @@ from typing import Iterator
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
+from labsim import kinectrig
 from labsim.board import Board
 from labsim.errors import LabsimError
 from labsim.mocapsys import MocapNoiseModel, observe
 from labsim.optics import DEFAULT_T_WORLD_CAMERA, Optics, RigidTransform
 
 
-@dataclass(frozen=True)
-class KinectFrame:
-    """One rendered Kinect frame (see module docstring)."""
+@dataclass(frozen=True, eq=False)
+class KinectFrame(kinectrig.KinectFrame):
+    """One rendered Kinect frame of a calibration run: the rig's frame plus its board placement (-1 = none)."""
 
-    frame_index: int
-    device_timestamp_us: int
-    host_time_ns: int
-    depth: np.ndarray
-    rgb: np.ndarray
-    phase: str
-    placement: int
+    placement: int = -1
 
 
 def _frame(R: np.ndarray, t: np.ndarray) -> RigidTransform:
