@@ -98,22 +98,10 @@ def part_a(seed: int, motion: str, seconds: float, work: Path, calibration: Path
     out["refinement_sigma_ms"] = rep["refinement"]["sigma_ms"] if rep["refinement"] else None
     out["kinect_stamp_minus_exposure_ms"] = float(np.mean(stamps[ok] - kt["exposure_host_ns"][ok]) / 1e6)
     # joints
-    true_by = {int(f): j for f, j in zip(fi, kt["joints_camera_mm"])}
-    errs = []
-    n_meas = n_all = 0
-    with SessionReader(sess, "groundtruth.mcap") as rr:
-        for m in rr.iter_messages(["/groundtruth/joints"]):
-            g = m.msg
-            tj = true_by.get(int(g.kinect_frame))
-            if tj is None:
-                continue
-            est = np.stack([g.x, g.y, g.z], axis=-1) * 1000.0
-            sel = (np.asarray(g.flags) == 0) & np.isfinite(est).all(1) & np.isfinite(tj).all(1)
-            n_all += 14
-            n_meas += int(sel.sum())
-            if sel.any():
-                errs.append(np.linalg.norm(est[sel] - tj[sel], axis=1))
-    e = np.concatenate(errs) if errs else np.array([np.nan])
+    from kinlab.truth_eval import joint_errors
+
+    e, _frames, n_all = joint_errors(sess)
+    n_meas = int(np.isfinite(e).sum())
     out["joint_rms_mm"] = float(np.sqrt(np.mean(e ** 2)))
     out["joint_p99_mm"] = float(np.percentile(e, 99))
     out["joint_measured_frac"] = n_meas / max(n_all, 1)

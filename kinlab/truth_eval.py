@@ -28,14 +28,17 @@ def calibration_errors(calibration_yaml: Path, truth_json: Path) -> dict[str, fl
             "marker_rms_mm": float(cal.marker_rms_mm)}
 
 
-def groundtruth_errors(session: Path) -> dict[str, float]:
-    """RMS (mm) of postproc's joints at Kinect times against the true joints, where postproc says 'measured'."""
+def joint_errors(session: Path) -> tuple[np.ndarray, int, int]:
+    """Errors (mm) of postproc's joints at Kinect times against the true joints, where postproc says 'measured'.
+
+    Returns (errors (M,) mm, frames compared, joint samples compared (frames × 14)).
+    """
     from capture.session import SessionReader
 
     truth = np.load(Path(session) / "truth" / "kinect_joints.npz")
     true_by_frame = {int(f): j for f, j in zip(truth["frame_index"], truth["joints_camera_mm"])}
     err = []
-    n = 0
+    frames = samples = 0
     with SessionReader(session, "groundtruth.mcap") as r:
         for m in r.iter_messages(["/groundtruth/joints"]):
             g = m.msg
@@ -44,10 +47,16 @@ def groundtruth_errors(session: Path) -> dict[str, float]:
                 continue
             est = np.stack([g.x, g.y, g.z], axis=-1) * 1000.0
             ok = (np.asarray(g.flags) == 0) & np.isfinite(est).all(1) & np.isfinite(tj).all(1)
-            n += 1
+            frames += 1
+            samples += len(ok)
             if ok.any():
                 err.append(np.linalg.norm(est[ok] - tj[ok], axis=1))
-    e = np.concatenate(err) if err else np.array([np.nan])
+    return (np.concatenate(err) if err else np.array([np.nan])), frames, samples
+
+
+def groundtruth_errors(session: Path) -> dict[str, float]:
+    """RMS and max (mm) of :func:`joint_errors`."""
+    e, n, _ = joint_errors(session)
     return {"frames": n, "joint_rms_mm": float(np.sqrt(np.nanmean(e**2))), "joint_max_mm": float(np.nanmax(e))}
 
 
