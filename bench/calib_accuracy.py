@@ -46,7 +46,7 @@ def main() -> None:
     from calibration.board import board_from_dict
     from calibration.extrinsics import calibrate_extrinsics, detect_all
     from calibration.intrinsics import calibrate_intrinsics
-    from calibration.mocapfile import MocapRecording
+    from capture.mocapfile.markers import MarkerData
     from labsim.calibscene import CalibrationWorld
 
     t0 = time.time()
@@ -66,7 +66,7 @@ def main() -> None:
         for nz in noise_list:
             w = CalibrationWorld("extrinsics", seed=seed, placements=K, mocap_noise_mm=nz, hold_s=0.5, move_s=0.5)
             m = w._mocap  # the export as written to the TRC file (same arrays)
-            mo = MocapRecording(tuple(m["names"]), m["xyz"], w.mocap_rate_hz, "sim")
+            mo = MarkerData(m["xyz"], tuple(m["names"]), w.mocap_rate_hz, source="sim")
             res = calibrate_extrinsics(corners, labels, mo, board, cam, first_image=first)
             for method, rep in res.solvers.items():
                 rot, trans, px = _errors(rep.fit, cam, w)

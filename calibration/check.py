@@ -41,9 +41,9 @@ def check_trial(calib_path: Path, trial: Path, mocap: Path | None, out: Path | N
             continue
         t = i / 30.0 + mocap_offset_s
         j = int(round(t * mo.rate_hz))
-        if not 0 <= j < len(mo.xyz):
+        if not 0 <= j < len(mo.positions):
             continue
-        P = mo.xyz[j]
+        P = mo.positions[j]
         P = P[np.isfinite(P).all(axis=1)]
         uv = cal.camera.project(cal.world_to_camera(P))
         bgr = cv2.cvtColor(np.ascontiguousarray(img), cv2.COLOR_RGB2BGR)

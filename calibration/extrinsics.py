@@ -22,7 +22,7 @@ from calibration.camera import CameraModel
 from calibration.correspond import Correspondence, match_markers
 from calibration.detect import PatternGuard, detect, probe_pattern_size
 from calibration.errors import CorrespondenceError, DegenerateError, DetectionError
-from calibration.mocapfile import MocapRecording
+from capture.mocapfile.markers import MarkerData
 from calibration.pose import PoseCandidate, pose_candidates, pose_covariance
 from calibration.segments import ImagePlacement, image_placements, mocap_placements
 from calibration.world import Fit, rotation_angle_deg, solve_corner_pnp, solve_plain, solve_rigid, solve_virtual
@@ -221,7 +221,7 @@ def detect_all(frames, board: BoardSpec, cam: CameraModel | None, progress=None)
 def calibrate_extrinsics(
     corners: list,
     labels: list[str],
-    mocap: MocapRecording,
+    mocap: MarkerData,
     board: BoardSpec,
     cam: CameraModel,
     *,
@@ -257,7 +257,7 @@ def calibrate_extrinsics(
         raise DetectionError(
             f"the board is seen in {sum(c is not None for c in corners)} of {n} frames but never held still for "
             f"{min_frames} frames; hold the board still for about a second at each placement")
-    mpl = mocap_placements(mocap.xyz, mocap.names, mocap.rate_hz)
+    mpl = mocap_placements(mocap.positions, mocap.labels, mocap.rate_hz)
     if len(mpl) != len(ipl):
         raise CorrespondenceError(
             f"the colour frames show {len(ipl)} static board placement(s) but the MOCAP file {mocap.source} shows "

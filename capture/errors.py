@@ -7,3 +7,11 @@ The ``kinlab`` dispatcher prints it on one line and exits with status 2.
 
 class CaptureError(Exception):
     """Base class of all errors raised by ``capture``."""
+
+
+class MocapFileError(CaptureError):
+    """A MOCAP file (TRC, C3D) is malformed, truncated or of an unsupported kind."""
+
+
+class UnitsError(MocapFileError):
+    """A MOCAP file declares units kinlab does not know."""

@@ -5,16 +5,11 @@ The ``kinlab`` dispatcher prints it on one line and exits with status 2.
 """
 
 
+from capture.errors import MocapFileError, UnitsError  # noqa: F401  (raised by the shared readers)
+
+
 class PostprocError(Exception):
     """Base class of all errors raised by ``postproc``."""
-
-
-class MocapFileError(PostprocError):
-    """A MOCAP file (TRC, C3D) is malformed, truncated or of an unsupported kind."""
-
-
-class UnitsError(MocapFileError):
-    """A MOCAP file declares units kinlab does not know."""
 
 
 class MarkerSetError(PostprocError):

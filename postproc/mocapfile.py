@@ -1,43 +1,5 @@
-"""Read or write a MOCAP marker file by its extension (``.trc`` or ``.c3d``)."""
+"""Post-processing reads and writes MOCAP files through capture's readers (``capture.mocapfile``)."""
 
-from __future__ import annotations
+from capture.mocapfile import FORMATS, read_mocap, write_mocap
 
-from pathlib import Path
-
-from postproc.errors import MocapFileError
-from postproc.markers import MarkerData
-
-FORMATS = (".trc", ".c3d")
-
-
-def read_mocap(path: str | Path) -> MarkerData:
-    """Read ``path`` (TRC or C3D) into a :class:`MarkerData` in mm, NaN for missing samples."""
-    path = Path(path)
-    if not path.exists():
-        raise MocapFileError(f"{path}: no such MOCAP file")
-    ext = path.suffix.lower()
-    if ext == ".trc":
-        from postproc.trc import read_trc
-
-        return read_trc(path)
-    if ext == ".c3d":
-        from postproc.c3d import read_c3d
-
-        return read_c3d(path)
-    raise MocapFileError(f"{path}: unknown MOCAP file type '{ext}'; kinlab reads {', '.join(FORMATS)}")
-
-
-def write_mocap(data: MarkerData, path: str | Path) -> None:
-    """Write ``data`` to ``path``; the extension (``.trc``/``.c3d``) picks the format."""
-    path = Path(path)
-    ext = path.suffix.lower()
-    if ext == ".trc":
-        from postproc.trc import write_trc
-
-        write_trc(data, path)
-    elif ext == ".c3d":
-        from postproc.c3d import write_c3d
-
-        write_c3d(data, path)
-    else:
-        raise MocapFileError(f"{path}: cannot write '{ext}'; choose an output name ending in .trc or .c3d")
+__all__ = ["FORMATS", "read_mocap", "write_mocap"]

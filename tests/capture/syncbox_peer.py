@@ -21,6 +21,7 @@ class SyncBoxPeer:
         self.hello = hello
         self.received: list[str] = []
         self.sent_frames = 0
+        self.vanish_after_frames: int | None = None  #: pull the cable after sending this many frames
         self._t0 = time.monotonic()
         self._running = False
         self._alive = True
@@ -77,6 +78,9 @@ class SyncBoxPeer:
                 frame += 1
                 self.sent_frames += 1
                 next_t += 1.0 / self.rate_hz
+                if self.vanish_after_frames is not None and self.sent_frames >= self.vanish_after_frames:
+                    self.vanish()
+                    return
 
     def vanish(self) -> None:
         """Close the master end: the host's reads fail with EIO, as with a pulled cable."""

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import threading
 import time
 
 import pytest
@@ -115,7 +114,7 @@ def test_record_with_sync_box_logs_every_mocap_frame(tmp_path, peer, capsys):
 
 
 def test_port_vanishes_mid_trial_recording_continues(tmp_path, peer, capsys):
-    threading.Timer(0.9, peer.vanish).start()  # device open takes ~0.4 s, then 0.5 s of trial
+    peer.vanish_after_frames = 100  # the cable is pulled 0.5 s into the trial, however long the device took to open
     code, _, err = run_cli(["record", tmp_path / "s", "--device", "pattern", "--seconds", "1.5",
                             "--mocap", f"serial:{peer.port}", "--no-status"], capsys)
     assert code == 0, err

@@ -10,10 +10,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from postproc.c3d import preflight, read_points_raw
-from postproc.errors import MocapFileError, UnitsError
-from postproc.markers import MarkerData
-from postproc.mocapfile import read_mocap, write_mocap
+from capture.mocapfile.c3d import preflight, read_points_raw
+from capture.errors import MocapFileError, UnitsError
+from capture.mocapfile.markers import MarkerData
+from capture.mocapfile import read_mocap, write_mocap
 from postproc_helpers import run_cli
 
 # (file, frames, rate, markers, first frame, fraction of samples missing) — pinned from the files
@@ -201,8 +201,8 @@ def test_corrupted_c3d_never_crashes(shared_data: Path, tmp_path: Path) -> None:
     script = textwrap.dedent(f"""
         import numpy as np, sys
         from pathlib import Path
-        from postproc.mocapfile import read_mocap
-        from postproc.errors import PostprocError
+        from capture.mocapfile import read_mocap
+        from capture.errors import CaptureError
         rng = np.random.default_rng(7)
         raw = bytearray(Path({str(src)!r}).read_bytes())
         pblock = raw[0]
@@ -218,7 +218,7 @@ def test_corrupted_c3d_never_crashes(shared_data: Path, tmp_path: Path) -> None:
             try:
                 read_mocap(f)
                 ok += 1
-            except PostprocError as e:
+            except CaptureError as e:
                 assert str(f) in str(e), e
                 err += 1
         print("done", ok, err)

@@ -28,8 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
-from postproc.errors import MocapFileError, UnitsError
-from postproc.markers import MarkerData, infer_up_axis, unit_factor
+from capture.errors import MocapFileError, UnitsError
+from capture.mocapfile.markers import MarkerData, infer_up_axis, unit_factor
 
 _INTEL, _DEC, _MIPS = 84, 85, 86
 _NAME_CHARS = frozenset(b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789_ ")

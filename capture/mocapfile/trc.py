@@ -22,8 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
-from postproc.errors import MocapFileError, UnitsError
-from postproc.markers import MarkerData, infer_up_axis, unit_factor
+from capture.errors import MocapFileError, UnitsError
+from capture.mocapfile.markers import MarkerData, infer_up_axis, unit_factor
 
 _REQUIRED_KEYS = ("DataRate", "NumFrames", "NumMarkers", "Units")
 
