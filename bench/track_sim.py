@@ -8,12 +8,17 @@ except the thesis' ground-truth initialisation of the first frame (``--init trut
 
 Configurations (each switchable in ``kinlab track``):
 
-  thesis   zero-order dynamics, no IK proposals, no re-initialisation, temporal gate only
+  thesis   zero-order dynamics, no IK proposals, no re-initialisation, temporal gate only,
+           hand detections explain hands only
   +ik      thesis + IK proposals (15 % of each upper-arm/thigh partition while the detected
-           hand/foot is > 15 cm from the estimate) + reach-gated identification
+           hand/foot is > 15 cm from the estimate and not within 15 cm of its elbow/knee; half
+           of the swivels uniform) + reach-gated identification
+  +elbow   thesis + a hand detection may be explained by the elbow (explicit cue)
   +vel     thesis + first-order dynamics (25 % of the particles move by the damped velocity)
   +reinit  thesis + re-initialisation after 5 collapsed frames
-  ext      kinlab's default (`kinlab track` without flags): +ik and +reinit
+  ext      kinlab's default (`kinlab track` without flags): +ik, +elbow and +reinit
+  old      the default before 2026-12-12 (IK without the elbow gate, swivel near the current
+           elbow only, no elbow alternative; + reach gate + re-initialisation)
   all      every extension (ext + velocity, `kinlab track --velocity`)
   auto     ext, initialised from the detections (no ground truth at all; `--init auto`)
 
@@ -43,9 +48,11 @@ BASE = pfm.PFConfig()
 CONFIGS = {
     "thesis": (BASE.thesis(), False, "truth"),
     "+ik": (replace(BASE.thesis(), ik_share=BASE.ik_share), True, "truth"),
+    "+elbow": (replace(BASE.thesis(), elbow_alt=True), False, "truth"),
     "+vel": (replace(BASE.thesis(), velocity=True), False, "truth"),
     "+reinit": (replace(BASE.thesis(), reinit_after=BASE.reinit_after), False, "truth"),
-    "ext": (BASE, True, "truth"),  # kinlab's default: IK + reach gate + re-initialisation
+    "ext": (BASE, True, "truth"),  # kinlab's default: IK + reach gate + elbow alternative + re-initialisation
+    "old": (replace(BASE, ik_elbow_gate=0.0, ik_swivel_uniform=0.0, elbow_alt=False), True, "truth"),
     "all": (replace(BASE, velocity=True), True, "truth"),
     "auto": (BASE, True, "auto"),
 }
@@ -72,6 +79,15 @@ def load_trial(d: Path, tmp: Path) -> tuple[inputs.Inputs, dict]:
     return inp, {"subject": meta.get("subject", "?"), "motion": thesis.normalise_motion(meta.get("motion", "?"))}
 
 
+def _max_run(b: np.ndarray) -> int:
+    """Longest run of True in a (T,) bool array (a re-initialisation needs reinit_after)."""
+    best = cur = 0
+    for v in b:
+        cur = cur + 1 if v else 0
+        best = max(best, cur)
+    return best
+
+
 def frames(d: Path):
     from capture.session import SessionReader
 
@@ -86,8 +102,11 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=None)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", type=Path, default=None)
+    ap.add_argument("--subjects", default=None, help="only these subjects' trials (e.g. S1,S2), by folder name prefix")
     a = ap.parse_args()
     trials = sorted(p.parent.parent for p in a.dataset.glob("*/truth/truth.json"))
+    if a.subjects:
+        trials = [d for d in trials if d.name.split("_")[0] in a.subjects.split(",")]
     cfgs = a.configs.split(",")
     print(f"machine: {os.cpu_count()} cores, load {os.getloadavg()[0]:.2f} (shared); {len(trials)} trials; "
           f"particles {BASE.particles}")
@@ -96,22 +115,35 @@ def main() -> None:
         inp, facts = load_trial(d, Path("/tmp/kinlab_bench_track"))
         # cache the frames once (decoding is not the tracker's time)
         fr = list(frames(d))[: a.frames]
+        # benchmark only (truth): frames in which a true joint lies outside the part of the image with depth
+        gtj = runner.gt_array(inp, np.array([int(f.sequence) for f in fr]))
+        win = runner.view_window(inp.background)
+        gt_out = int(sum(runner.outside_image(g, inp.K, fr[0].image.shape, win).any() for g in gtj if np.all(np.isfinite(g))))
         for c in cfgs:
             cfg, reach, init = CONFIGS[c]
             opts = runner.TrackOptions(pf=cfg, init=init, seed=a.seed, reach_gate=reach)
             t = time.perf_counter()
             res = runner.track(inp, fr, opts)
             wall = time.perf_counter() - t
-            s = metrics.score(res.joints, runner.gt_array(inp, res.frames))
+            g = runner.gt_array(inp, res.frames)
+            s = metrics.score(res.joints, g)
+            inv = res.status == 0
+            s_in = metrics.score(res.joints[inv], g[inv]) if inv.any() else None
             rows.append({"trial": d.name, **facts, "config": c, "oae_cm": s.oae * 100, "oae_std_cm": s.oae_std * 100,
                          "within_10cm": s.within_10cm, "fps": res.fps, "wall_fps": len(fr) / wall,
                          "detect_ms": float(np.median(res.detect_s) * 1000), "filter_ms": float(np.median(res.filter_s) * 1000),
-                         "frames": len(fr), "untracked": int(np.sum(res.status != 0)),
+                         "frames": len(fr), "untracked": int(np.sum(~np.isin(res.status, (0, 4)))),
+                         "out_of_view_frames": int(np.sum(res.status == 4)),
+                         "gt_out_of_view_frames": gt_out,
+                         "oae_in_view_cm": (s_in.oae * 100 if s_in is not None else float("nan")),
+                         "collapsed_frames": int(res.collapsed.sum()), "max_collapsed_run": _max_run(res.collapsed),
                          "jae_cm": [v * 100 for v in s.jae]})
             r = rows[-1]
+            oov = (f"  out of view {r['out_of_view_frames']} frames (truth: {gt_out}), in view OAE {r['oae_in_view_cm']:.1f}"
+                   if r["out_of_view_frames"] or gt_out else "")
             print(f"{d.name:<14} {c:<8} OAE {r['oae_cm']:5.1f} cm  within10 {r['within_10cm'] * 100:4.0f}%  "
                   f"{r['fps']:5.1f} fps (detect {r['detect_ms']:.1f} ms, filter {r['filter_ms']:.1f} ms)  "
-                  f"thesis {thesis.TABLE_6_3.get(r['motion'], (float('nan'),) * 5)[thesis.SUBJECTS.index(r['subject'])] if r['subject'] in thesis.SUBJECTS else float('nan'):.1f}",
+                  f"thesis {thesis.TABLE_6_3.get(r['motion'], (float('nan'),) * 5)[thesis.SUBJECTS.index(r['subject'])] if r['subject'] in thesis.SUBJECTS else float('nan'):.1f}{oov}",
                   flush=True)
     print()
     print(f"{'motion':<7}" + "".join(f"{c:>9}" for c in cfgs) + f"{'thesis':>9}   (OAE cm; thesis = Table 6.3 same subject)")

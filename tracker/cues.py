@@ -86,11 +86,19 @@ def implicit_cue(pts: np.ndarray, samples: sk.BoneSamples, low: np.ndarray, obs:
     return _per_bone_mean(d, samples.bone)
 
 
-def explicit_cue(P: np.ndarray, which: tuple[int, ...], obs: Observation, suppression: np.ndarray) -> np.ndarray | None:
+def explicit_cue(P: np.ndarray, which: tuple[int, ...], obs: Observation, suppression: np.ndarray,
+                 alt: dict[int, int] | None = None, alt_m1_max: float = 0.85) -> np.ndarray | None:
     """Explicit distance cue (§6.3): Σ ‖predicted − detected‖ over the detected endpoints in ``which``.
 
     P : (N, 19, 3) model points. which : indices into ENDPOINTS. suppression : (19,) metres;
     the detector sees the surface, so the prediction is moved toward the camera by it.
+    alt : optional {endpoint index: model point index} (beyond the thesis): that endpoint's
+    detection may instead be this other model point — a hand detection may be the elbow,
+    which the detector takes for a hand when it sticks out (hands on hips, §6.5.2). A
+    particle may explain the detection so only where the detector could not have seen its
+    own endpoint: where the particle's endpoint projects, m1 is below ``alt_m1_max`` (the
+    Tier-1 endpoint threshold, §6.1.2 — e.g. a hand resting on the hip); its distance is
+    then the smaller of the two.
     Returns (N,) metres, or None when none of ``which`` was detected (the cue is then absent).
     """
     rows = [k for k in which if np.all(np.isfinite(obs.endpoints[k]))]
@@ -99,7 +107,21 @@ def explicit_cue(P: np.ndarray, which: tuple[int, ...], obs: Observation, suppre
     idx = sk.ENDPOINT_INDEX[rows]
     pred = P[:, idx].copy()
     pred[..., 2] -= suppression[idx][None, :]
-    return np.linalg.norm(pred - obs.endpoints[rows][None], axis=2).sum(axis=1)
+    d = np.linalg.norm(pred - obs.endpoints[rows][None], axis=2)
+    if alt:
+        for c, k in enumerate(rows):
+            if k not in alt:
+                continue
+            j = alt[k]
+            q = P[:, j].copy()
+            q[:, 2] -= suppression[j]
+            u, v, inside = _pixels(pred[:, c][:, None, :], obs)
+            gi = np.minimum(np.rint(v[:, 0] / obs.step).astype(np.int64), obs.m1.shape[0] - 1)
+            gj = np.minimum(np.rint(u[:, 0] / obs.step).astype(np.int64), obs.m1.shape[1] - 1)
+            hidden = ~inside[:, 0] | (obs.m1[gi, gj] < alt_m1_max)
+            da = np.linalg.norm(q - obs.endpoints[k][None], axis=1)
+            d[:, c] = np.where(hidden, np.minimum(d[:, c], da), d[:, c])
+    return d.sum(axis=1)
 
 
 def bone_cues(pts: np.ndarray, samples: sk.BoneSamples, low: np.ndarray, obs: Observation, cap: float = 0.3,

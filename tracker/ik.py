@@ -41,7 +41,7 @@ def euler_zyx(R: np.ndarray) -> np.ndarray:
 
 
 def limb_ik(X: np.ndarray, limb: str, target: np.ndarray, dims: sk.BodyDims, rng: np.random.Generator,
-            swivel_sigma: float = 0.3, n_swivel: int = 8) -> np.ndarray:
+            swivel_sigma: float = 0.3, n_swivel: int = 8, uniform_share: float = 0.0) -> np.ndarray:
     """States whose ``limb`` end point (wrist/ankle) reaches ``target`` (3,), one per particle.
 
     X : (N, 28); only the limb's 3 root angles and its bend angle change. Returns (N, 28).
@@ -49,7 +49,9 @@ def limb_ik(X: np.ndarray, limb: str, target: np.ndarray, dims: sk.BodyDims, rng
     swivel starts where the current limb frame bends the middle joint, plus Gaussian noise;
     ``n_swivel`` offsets around the circle are tried and, per particle, the first one (in
     order of distance from the start) whose angles lie within the limits is kept — else the
-    one that overshoots them least, reflected back.
+    one that overshoots them least, reflected back. A share ``uniform_share`` of the particles
+    draws its swivel uniformly around the circle instead (the current elbow/knee may be the
+    wrong one: it explores the other side).
     """
     a, m, e, i0, ib, sign, frame = LIMBS[limb]
     L1 = dims.lengths[_BONE[f"{a}-{m}"]]
@@ -75,6 +77,9 @@ def limb_ik(X: np.ndarray, limb: str, target: np.ndarray, dims: sk.BodyDims, rng
     e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
     e2 = np.cross(n, e1)
     phi0 = rng.normal(0.0, swivel_sigma, size=N) if swivel_sigma > 0 else np.zeros(N)
+    if uniform_share > 0:
+        u = rng.random(N) < uniform_share
+        phi0[u] = rng.uniform(-np.pi, np.pi, int(u.sum()))
     W = S + d[:, None] * n
     lim = sk.LIMITS[i0:i0 + 3]
     offsets = sorted(np.linspace(-np.pi, np.pi, n_swivel, endpoint=False), key=abs)

@@ -116,7 +116,7 @@ def plot_ae(s: Scores, path: str | Path, title: str = "", marks: np.ndarray | No
     ax.plot(np.arange(ae.size), ae, lw=1.2, color="#c44e52")
     if marks is not None and np.any(marks):
         ax.fill_between(np.arange(ae.size), 0, 1, where=marks, transform=ax.get_xaxis_transform(),
-                        color="0.85", label="no body / not tracked")
+                        color="0.85", label="no body / out of view / not tracked")
         ax.legend(loc="upper right")
     ax.set_xlabel("frame")
     ax.set_ylabel("AE [cm]")

@@ -60,6 +60,7 @@ PARTITIONS = (
     _p("r_calf", ("rknee_x",), ("RK-RA", "RA-RFt"), ("RFt",)),
     _p("l_calf", ("lknee_x",), ("LK-LA", "LA-LFt"), ("LFt",)),
 )
+_ELBOW_ALT = {_E["RHd"]: sk.PT["RE"], _E["LHd"]: sk.PT["LE"]}
 _LIMB_END = {"rarm": _E["RHd"], "larm": _E["LHd"], "rleg": _E["RFt"], "lleg": _E["LFt"]}
 
 
@@ -88,9 +89,18 @@ class PFConfig:
     velocity : first-order dynamics: a share ``velocity_share`` of the particles moves by the
         estimate's last velocity (damped by ``velocity_damp``) before the noise, the rest stays
         zero-order — a mixture that follows fast motions without shaking slow ones.
+    ik_swivel_sigma, ik_swivel_uniform : the IK swivel: Gaussian around the current elbow/knee,
+        for a share ``ik_swivel_uniform`` of the proposals uniform around the circle instead.
     ik_share : share of each limb partition's particles drawn around the limb IK solution for
         a detected hand/foot (0 disables, §7.2) — only while the detection lies more than
-        ``ik_min_gap`` metres from the last estimate's hand/foot (the limb is lagging or lost).
+        ``ik_min_gap`` metres from the last estimate's hand/foot (the limb is lagging or lost),
+        and not while it lies within ``ik_elbow_gate`` metres of the last estimate's elbow/knee
+        of that limb (0 disables the gate): a hand detected there is the elbow, which the
+        detector takes for a hand when it sticks out sideways (hands on hips, M7/M9/M17; the
+        thesis' failure case §6.5.2) — a hand centre lies a forearm (~30 cm) from its elbow.
+    elbow_alt : beyond the thesis, a hand detection may be explained by the elbow as well as
+        by the hand, for particles whose hand lies where m1 < ``elbow_alt_m1`` (the detector
+        could not have seen it as an endpoint there; :func:`cues.explicit_cue` ``alt``).
     reinit_after : re-initialise after this many consecutive collapsed frames (0: never);
         a frame has collapsed when fewer than ``collapse_on_body`` of the estimate's torso
         samples fall on the body foreground.
@@ -109,8 +119,12 @@ class PFConfig:
     velocity_share: float = 0.25
     ik_share: float = 0.15
     ik_swivel_sigma: float = 0.3
+    ik_swivel_uniform: float = 0.5
     ik_sigma: float = 0.05
     ik_min_gap: float = 0.15
+    ik_elbow_gate: float = 0.15
+    elbow_alt: bool = True
+    elbow_alt_m1: float = 0.85
     reinit_after: int = 5
     collapse_on_body: float = 0.5
 
@@ -127,7 +141,7 @@ class PFConfig:
 
     def thesis(self) -> "PFConfig":
         """The thesis configuration: zero-order dynamics, no IK proposals, no re-initialisation."""
-        return replace(self, velocity=False, ik_share=0.0, reinit_after=0)
+        return replace(self, velocity=False, ik_share=0.0, reinit_after=0, elbow_alt=False)
 
 
 @dataclass(frozen=True)
@@ -199,7 +213,8 @@ class ParticleFilter:
         if self.cfg.alpha_implicit > 0:
             terms.append((self.cfg.alpha_implicit, cues.rescale(di)))
         if self.cfg.alpha_explicit > 0 and endpoints:
-            d = cues.explicit_cue(P, endpoints, obs, self._sup)
+            d = cues.explicit_cue(P, endpoints, obs, self._sup, _ELBOW_ALT if self.cfg.elbow_alt else None,
+                                  self.cfg.elbow_alt_m1)
             if d is not None:
                 terms.append((self.cfg.alpha_explicit, cues.rescale(d)))
         return cues.log_weight(terms, self.cfg.A) if terms else np.zeros(len(X))
@@ -248,17 +263,23 @@ class ParticleFilter:
         det = obs.endpoints[e]
         if not np.all(np.isfinite(det)):
             return X
-        if self.cfg.ik_min_gap > 0 and np.all(np.isfinite(self.estimate)):
-            pred = sk.forward_kinematics(self.estimate[None], self.dims)[0, sk.ENDPOINT_INDEX[e]].copy()
-            pred[2] -= self._sup[sk.ENDPOINT_INDEX[e]]
-            if np.linalg.norm(pred - det) <= self.cfg.ik_min_gap:
+        if np.all(np.isfinite(self.estimate)):
+            Pe = sk.forward_kinematics(self.estimate[None], self.dims)[0]
+            j = sk.ENDPOINT_INDEX[e]
+            pred = Pe[j] - np.array([0.0, 0.0, self._sup[j]])
+            if self.cfg.ik_min_gap > 0 and np.linalg.norm(pred - det) <= self.cfg.ik_min_gap:
+                return X
+            m = sk.PT[ik.LIMBS[part.limb][1]]
+            mid = Pe[m] - np.array([0.0, 0.0, self._sup[m]])
+            if self.cfg.ik_elbow_gate > 0 and np.linalg.norm(mid - det) <= self.cfg.ik_elbow_gate:
                 return X
         n = int(round(self.cfg.ik_share * len(X)))
         if n == 0:
             return X
         pick = self.rng.choice(len(X), size=n, replace=False)
         target = ik.end_target(part.limb, det, X[pick], self.dims)
-        Y = ik.limb_ik(X[pick], part.limb, target, self.dims, self.rng, self.cfg.ik_swivel_sigma)
+        Y = ik.limb_ik(X[pick], part.limb, target, self.dims, self.rng, self.cfg.ik_swivel_sigma,
+                        uniform_share=self.cfg.ik_swivel_uniform)
         a = ik.LIMBS[part.limb]
         idx = np.r_[a[3]:a[3] + 3, a[4]]
         Y[:, idx] += self.rng.normal(0.0, self.cfg.ik_sigma, (n, idx.size))

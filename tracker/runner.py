@@ -4,7 +4,12 @@ Frame status (:data:`STATUS`): 0 tracked; 1 no body in the foreground (the perso
 image, or nothing is in front of the background — the tracker keeps its state and goes on;
 no estimate for that frame); 2 not initialised yet (auto-init waits for a frame where the head
 and three more endpoints are identified); 3 re-initialised from the detections after the
-likelihood collapsed.
+likelihood collapsed (a collapse is not counted while the body touches the image border);
+4 partly out of view — tracked, but the subject is leaving the image: the body foreground
+touches the edge of the image part with depth (:func:`view_window` of the background clip;
+at least :data:`BORDER_PX` pixels) or a joint of the estimate
+projects outside the image (those joints are flagged in ``out_of_view``; they are the
+filter's extrapolation, not seen).
 """
 
 from __future__ import annotations
@@ -21,8 +26,47 @@ from tracker import pf as pfm
 from tracker import skeleton as sk
 from tracker.inputs import Inputs
 
-STATUS = {0: "tracked", 1: "no body", 2: "not initialised", 3: "re-initialised"}
+STATUS = {0: "tracked", 1: "no body", 2: "not initialised", 3: "re-initialised", 4: "partly out of view"}
+BORDER_PX = 10
 _ROOTS = np.array([sk.PT[p] for p in ("N", "RS", "LS", "RH", "LH")])
+
+
+def view_window(depth: np.ndarray) -> tuple[int, int, int, int]:
+    """(row0, row1, col0, col1), inclusive: the bounding box of the valid (> 0) pixels of a raw
+    (H, W) depth image — the part of the image the depth camera sees (the Kinect's depth,
+    registered to the colour camera, has no data in bands along the image edges)."""
+    ok = np.asarray(depth) > 0
+    rows, cols = np.flatnonzero(ok.any(axis=1)), np.flatnonzero(ok.any(axis=0))
+    if rows.size == 0:
+        return 0, ok.shape[0] - 1, 0, ok.shape[1] - 1
+    return int(rows[0]), int(rows[-1]), int(cols[0]), int(cols[-1])
+
+
+def border_pixels(depth: np.ndarray, window: tuple[int, int, int, int] | None = None, band: int = 2) -> int:
+    """Body-foreground pixels (depth > 0) of an (H, W) image within ``band`` pixels of the
+    edges of ``window`` (:func:`view_window`; default the whole image)."""
+    d = np.asarray(depth) > 0
+    r0, r1, c0, c1 = window or (0, d.shape[0] - 1, 0, d.shape[1] - 1)
+    inner = np.zeros_like(d)
+    inner[r0 + band:r1 - band + 1, c0 + band:c1 - band + 1] = True
+    win = np.zeros_like(d)
+    win[r0:r1 + 1, c0:c1 + 1] = True
+    return int(np.count_nonzero(d & win & ~inner))
+
+
+def outside_image(P: np.ndarray, K: np.ndarray, shape: tuple[int, int],
+                  window: tuple[int, int, int, int] | None = None) -> np.ndarray:
+    """(J,) bool: points P (J, 3) (camera frame, m) behind the camera or projecting outside an
+    image of ``shape`` (H, W), or outside ``window`` (:func:`view_window`) within it. Pinhole
+    without distortion: the polynomial distortion folds far outside points back into the
+    image, the pinhole does not (a few pixels off at the border)."""
+    z = P[:, 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = K[0, 0] * P[:, 0] / z + K[0, 2]
+        v = K[1, 1] * P[:, 1] / z + K[1, 2]
+    H, W = shape
+    r0, r1, c0, c1 = window or (0, H - 1, 0, W - 1)
+    return ~((z > 0) & (u >= c0) & (u <= c1) & (v >= r0) & (v <= r1))
 
 
 def _reach(dims: sk.BodyDims) -> np.ndarray:
@@ -54,7 +98,9 @@ class TrackResult:
     frames, stamps : (T,) device frame index and capture time (ns). points : (T, 19, 3)
     model points (metres, NaN where not tracked). states : (T, 28). status : (T,) uint8.
     endpoints : (T, 5, 3) identified detections. candidates : list of (M_t, 3).
-    detect_s, filter_s : (T,) seconds spent per frame.
+    detect_s, filter_s : (T,) seconds spent per frame. out_of_view : (T, 14) bool, evaluation
+    joints of the estimate outside the image (status 4 frames). collapsed : (T,) bool, the
+    filter's collapse test (StepResult.collapsed) failed in that frame, counted or not.
     """
 
     frames: np.ndarray
@@ -68,6 +114,8 @@ class TrackResult:
     detect_s: np.ndarray = field(repr=False)
     filter_s: np.ndarray = field(repr=False)
     cpu_s: np.ndarray = field(repr=False, default_factory=lambda: np.zeros(0))
+    out_of_view: np.ndarray = field(repr=False, default_factory=lambda: np.zeros((0, len(sk.EVAL_JOINTS)), bool))
+    collapsed: np.ndarray = field(repr=False, default_factory=lambda: np.zeros(0, bool))
 
     @property
     def joints(self) -> np.ndarray:
@@ -96,13 +144,18 @@ def track(inp: Inputs, frames: Iterable, opts: TrackOptions,
     reach = _reach(inp.dims)
     out_f, out_s, pts, sts, status, eps, cands, cpx, tdet, tpf = [], [], [], [], [], [], [], [], [], []
     tcpu: list[float] = []
+    oov: list[np.ndarray] = []
+    coll: list[bool] = []
     prev_det = np.full((5, 3), np.nan)
+    window = None if inp.background is None else view_window(inp.background)
     nan_pts = np.full((len(sk.POINTS), 3), np.nan)
     for n, f in enumerate(frames):
         if opts.max_frames is not None and n >= opts.max_frames:
             break
         t0 = time.perf_counter()
         c0 = time.process_time()
+        if window is None:
+            window = view_window(f.image)
         roots = None
         if filt.initialised:
             Pe = sk.forward_kinematics(filt.estimate[None], inp.dims)[0]
@@ -115,6 +168,7 @@ def track(inp: Inputs, frames: Iterable, opts: TrackOptions,
                         reach if roots is not None else None)
         t1 = time.perf_counter()
         st, P, x = 0, nan_pts, np.full(sk.D, np.nan)
+        collapsed = False
         if det.empty:
             st = 1
         else:
@@ -135,11 +189,22 @@ def track(inp: Inputs, frames: Iterable, opts: TrackOptions,
                                        det.endpoints, inp.K, inp.dist)
                 r = filt.step(obs)
                 P, x = r.joints, r.state
+                collapsed = bool(r.collapsed)
+                at_border = border_pixels(det.depth, window) >= BORDER_PX
+                if at_border:  # a torso leaving the image is not a collapse of the filter
+                    filt.collapsed_run = 0
                 if opts.pf.reinit_after and filt.collapsed_run >= opts.pf.reinit_after:
                     x0 = initpose.from_detections(det, inp.dims, inp.K, inp.dist)
                     if x0 is not None:
                         filt.initialise(x0, spread=0.5)
                         st = 3
+        out = np.zeros(len(sk.EVAL_JOINTS), bool)
+        if st in (0, 3):
+            out = outside_image(P[sk.EVAL_INDEX], inp.K, det.depth.shape, window)
+            if st == 0 and (out.any() or at_border):
+                st = 4
+        oov.append(out)
+        coll.append(collapsed)
         t2 = time.perf_counter()
         tcpu.append(time.process_time() - c0)
         out_f.append(int(f.sequence))
@@ -157,7 +222,8 @@ def track(inp: Inputs, frames: Iterable, opts: TrackOptions,
     return TrackResult(np.array(out_f, np.int64), np.array(out_s, np.int64),
                        np.array(pts).reshape(-1, len(sk.POINTS), 3), np.array(sts).reshape(-1, sk.D),
                        np.array(status, np.uint8), np.array(eps).reshape(-1, 5, 3), cands, cpx,
-                       np.array(tdet), np.array(tpf), np.array(tcpu))
+                       np.array(tdet), np.array(tpf), np.array(tcpu),
+                       np.array(oov, bool).reshape(-1, len(sk.EVAL_JOINTS)), np.array(coll, bool))
 
 
 def gt_array(inp: Inputs, frames: np.ndarray) -> np.ndarray:

@@ -38,7 +38,7 @@ def _frames(session: Path, progress: bool, total: int, label: str):
 
 def run(session: Path, calibration: Path | None = None, subject: Path | None = None, particles=None, seed: int = 0,
         runs: int = 1, init: str = "truth", thesis: bool = False, no_ik: bool = False, velocity: bool = False,
-        no_reinit: bool = False, max_frames: int | None = None, video: bool = True, progress: bool = True,
+        no_reinit: bool = False, no_elbow: bool = False, max_frames: int | None = None, video: bool = True, progress: bool = True,
         force: bool = False) -> dict:
     """Track ``session``; returns the metrics document (also written to report/metrics.json)."""
     session = Path(session)
@@ -58,6 +58,8 @@ def run(session: Path, calibration: Path | None = None, subject: Path | None = N
         cfg = replace(cfg, velocity=True)
     if no_reinit:
         cfg = replace(cfg, reinit_after=0)
+    if no_elbow:
+        cfg = replace(cfg, elbow_alt=False)
     rep = session / "report"
     rep.mkdir(exist_ok=True)
     results, scores = [], []
@@ -92,10 +94,15 @@ def run(session: Path, calibration: Path | None = None, subject: Path | None = N
         metrics.plot_jae(s, rep / "jae.png", f"{session.name}: JAE with deviation (OAE {s.oae * 100:.1f} cm)")
         metrics.plot_ae(s, rep / "ae.png", f"{session.name}: AE over frames", marks=marks)
     oaes = np.array([x.oae for x in scores])
+    gt = runner.gt_array(inp, res.frames)
+    split = {name: metrics.score(res.joints[m], gt[m]) if np.any(m) else None
+             for name, m in (("in_view", res.status == 0), ("out_of_view", res.status == 4))}
     doc = {
         "session": str(session), "frames": int(len(res.frames)),
         "status_counts": {runner.STATUS[k]: int(np.sum(res.status == k)) for k in runner.STATUS},
         "no_body_frames": [int(k) for k in res.frames[res.status == 1]],
+        "out_of_view_frames": [int(k) for k in res.frames[res.status == 4]],
+        "n_joints_out_of_view": int(res.out_of_view.sum()),
         "fps": res.fps, "fps_cpu": res.fps_cpu, "detect_ms": float(np.mean(res.detect_s) * 1000), "filter_ms": float(np.mean(res.filter_s) * 1000),
         "init": init, "seeds": [seed + i for i in range(runs)], "config": asdict(cfg),
         "reach_gate": not (thesis or no_ik),
@@ -105,6 +112,8 @@ def run(session: Path, calibration: Path | None = None, subject: Path | None = N
         "jae": dict(zip(sk.EVAL_JOINTS, s.jae)) if have_gt else None,
         "jae_std": dict(zip(sk.EVAL_JOINTS, s.jae_std)) if have_gt else None,
         "within_10cm": s.within_10cm if have_gt else None,
+        "oae_in_view": split["in_view"].oae if (have_gt and split["in_view"] and split["in_view"].n_scored) else None,
+        "oae_out_of_view": split["out_of_view"].oae if (have_gt and split["out_of_view"] and split["out_of_view"].n_scored) else None,
         "n_scored": s.n_scored, "n_gt_missing": s.n_gt_missing, "n_untracked": s.n_untracked,
         "ae": list(s.ae), "ground_truth": bool(inp.gt), "subject_notes": list(inp.dims.notes), "tracking_file": str(session / outputs.TRACK_FILE),
     }
@@ -120,6 +129,12 @@ def summary(doc: dict) -> str:
         lines.append(f"note: {n}")
     sc = doc["status_counts"]
     lines.append("frames: " + ", ".join(f"{k} {v}" for k, v in sc.items() if v))
+    if doc.get("out_of_view_frames"):
+        lines.append(f"partly out of view: {len(doc['out_of_view_frames'])} frames (first {doc['out_of_view_frames'][0]}), "
+                     f"{doc['n_joints_out_of_view']} estimated joints outside the image"
+                     + ("" if doc.get("oae_out_of_view") is None else
+                        f"; OAE {doc['oae_out_of_view'] * 100:.1f} cm there, {doc['oae_in_view'] * 100:.1f} cm in view"
+                        if doc.get("oae_in_view") is not None else ""))
     if doc["oae"] is None:
         lines.append("no ground truth (groundtruth.mcap): not scored")
     else:
