@@ -39,7 +39,11 @@ def test_walk_moves_and_faces_camera(cmu):
     travel = np.linalg.norm(p.P[1, 0, :2] - p.P[0, 0, :2])
     assert 1.5 < travel < 6.0
     J = body.joints(s, p)
-    assert J[0, 2, 0] < J[0, 3, 0]  # right shoulder on -x: facing -y (the Kinect)
+    # facing -y (the Kinect) at the start, turned by the placement (a walk this long goes
+    # across the view, see test_cmu_walk_placed_where_the_kinect_sees_it)
+    fwd = np.cross(J[0, 3] - J[0, 2], [0.0, 0.0, 1.0])[:2]
+    ang = np.degrees(np.arctan2(fwd[0], -fwd[1]))
+    assert abs(ang - m.turned_deg) < 20
 
 
 def _copy(cmu, tmp_path):
@@ -108,3 +112,49 @@ def test_skeleton_without_needed_bones(cmu, tmp_path):
     asf.write_text(text)
     with pytest.raises(LabsimError, match="lacks bones needed for retargeting: rhumerus"):
         AmcMotion(asf, amc, get_subject("S1"))
+
+
+def _joints_in_view(m, s, n=120):
+    """Share of times (n over the clip) at which all 14 joints project inside the Kinect image
+    (default optics and camera pose) — an oracle independent of the placement's envelope."""
+    from labsim.optics import DEFAULT_T_WORLD_CAMERA, Optics
+
+    J = body.joints(s, m.pose(np.linspace(0.0, m.duration_s, n)))
+    R, t = np.asarray(DEFAULT_T_WORLD_CAMERA.R), np.asarray(DEFAULT_T_WORLD_CAMERA.t) / 1000.0
+    pc = (J - t) @ R
+    opt = Optics()
+    uv = opt.project(pc)
+    ok = (uv[..., 0] >= 0) & (uv[..., 0] < opt.width) & (uv[..., 1] >= 0) & (uv[..., 1] < opt.height) & (pc[..., 2] > 0.8)
+    return float(np.mean(ok.all(axis=1)))
+
+
+def test_cmu_in_place_motion_stays_facing_the_camera_in_view(cmu):
+    s = get_subject("S3")
+    m = AmcMotion(cmu / "14.asf", cmu / "14_24.amc", s)
+    assert m.turned_deg == 0 and m.in_view_share == 1.0
+    assert _joints_in_view(m, s) == 1.0
+
+
+def test_cmu_walk_placed_where_the_kinect_sees_it(cmu):
+    # 35_01 walks 3.2 m in 3 s: toward the camera it would leave the full-body view (the old
+    # placement: from 3.9 m to 1.2 m); placed as an operator would, it walks across the view
+    s = get_subject("S3")
+    m = AmcMotion(cmu / "35.asf", cmu / "35_01.amc", s)
+    assert 45 <= abs(m.turned_deg) <= 90
+    assert 0.6 < m.in_view_share < 1.0  # too long to fit entirely: said, not hidden
+    assert _joints_in_view(m, s) >= 0.6
+
+
+def test_place_in_view_short_and_long_paths():
+    from labsim.asfamc import _body_extent, place_in_view
+
+    s = get_subject("S2")
+    W = np.broadcast_to(np.eye(3), (2, len(body.NODES), 3, 3)).copy()
+    root = np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 1.0]])
+    env = _body_extent(s, W, root)
+    short = np.stack([np.zeros(50), np.linspace(0.3, -0.3, 50)], axis=1)
+    deg, shift, share = place_in_view(short, env)
+    assert deg == 0 and share == 1.0 and np.all(np.abs(shift) < 0.15)
+    toward = np.stack([np.zeros(50), np.linspace(1.5, -1.5, 50)], axis=1)  # 3 m toward the Kinect
+    deg, shift, share = place_in_view(toward, env)
+    assert abs(deg) >= 45 and share > 0.9
