@@ -1,18 +1,22 @@
 """Gap-fill benchmark on real MOCAP files: fill RMSE (mm) per method vs gap length.
 
-Gaps of 0.05–1 s are cut into measured samples (postproc.selftest), every method fills
-every gap. Two comparisons: (a) spline / rigid / pattern on the gaps all three could fill
-(rigid declines where its donors do not predict the marker across the gap, so this set
-shrinks for sparse marker sets); (b) the cleaning policy ("auto": spline <= 0.1 s, else rigid,
-else pattern) against the spline on every gap both filled. Target (issue 5): for gaps >= 0.2 s
-the rigid/pattern fill beats the cubic spline by >= 30 % RMSE.
+Gaps of 0.05–1 s are cut into measured samples (postproc.selftest), every method (spline, rigid,
+pattern, and the cleaning policy "auto") fills every gap; RMSE is compared on the **same** gaps for
+all methods (those every method accepted), and each method's accepted share is printed, with which
+rigid fills were used (rigid3+ = three or more rigid donors, rigid2+1 = two rigid donors + one looser
+marker fixing the rotation, rigid2 = two donors, no twist) and what the policy chose.
+Target (issue 5): for gaps >= 0.2 s the rigid/pattern fill beats the cubic spline by >= 30 % RMSE.
 
-    .venv/bin/python bench/gapfill.py [--seeds 3] [--gaps 40]
+    .venv/bin/python bench/gapfill.py [--seeds 3] [--seed0 0] [--gaps 40] [--csv gaps.csv] [--plot fig.png]
+
+Seeds seed0 .. seed0+seeds-1 (use e.g. --seed0 100 for held-out seeds).
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
+import dataclasses
 import os
 import time
 from pathlib import Path
@@ -20,57 +24,81 @@ from pathlib import Path
 import numpy as np
 
 from postproc.mocapfile import read_mocap
-from postproc.selftest import selftest
+from postproc.selftest import METHODS, GapResult, format_table, selftest_gaps, summarize
 
 FILES = ["c3d/motion_analysis_evart_gaps.c3d", "c3d/qualisys_200hz_fullbody.c3d", "trc/DM_ngait_og1_new.trc"]
+
+
+def _plot(results: dict[str, list], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axs = plt.subplots(1, len(results), figsize=(5 * len(results), 4), squeeze=False)
+    for ax, (rel, rows) in zip(axs[0], results.items()):
+        for m, st in zip(METHODS, ("o-", "s-", "^-", "x--")):
+            rs = [r for r in rows if r.method == m]
+            ax.plot([r.gap_s for r in rs], [r.rmse_mm for r in rs], st, label=f"{m}")
+        acc = {r.gap_s: r for r in rows if r.method == "rigid"}
+        for g, r in acc.items():
+            ax.annotate(f"{100 * r.coverage:.0f}%", (g, r.rmse_mm), textcoords="offset points", xytext=(0, -12),
+                        fontsize=7, ha="center", color="C1")
+        ax.set_yscale("log")
+        ax.set_xlabel("gap length (s)")
+        ax.set_ylabel("RMSE on the common gaps (mm)")
+        ax.set_title(Path(rel).name, fontsize=9)
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.suptitle("gap fill RMSE per method (same gaps for all; % = rigid accepted share)", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, default=3)
+    ap.add_argument("--seed0", type=int, default=0, help="first seed (held-out check: e.g. 100)")
     ap.add_argument("--gaps", type=int, default=40, help="gaps cut per gap length and seed")
     ap.add_argument("--data", type=Path, default=Path(__file__).resolve().parents[2] / "shared" / "data")
+    ap.add_argument("--csv", type=Path, default=None, help="write every cut gap (file, seed, method RMSEs, fills)")
+    ap.add_argument("--plot", type=Path, default=None, help="write RMSE vs gap length PNG")
     a = ap.parse_args()
-    print(f"machine: {os.cpu_count()} cores, load {os.getloadavg()[0]:.2f}")
+    print(f"machine: {os.cpu_count()} cores, load {' '.join(f'{x:.2f}' for x in os.getloadavg())} "
+          f"(1/5/15 min); seeds {a.seed0}..{a.seed0 + a.seeds - 1}, {a.gaps} gaps per length and seed")
+    allrows: dict[str, list] = {}
+    per_gap: list[tuple[str, int, GapResult]] = []
     for rel in FILES:
         d = read_mocap(a.data / rel)
         t0 = time.perf_counter()
-        acc: dict[tuple[float, str], list[np.ndarray]] = {}
-        pair: dict[float, list[np.ndarray]] = {}
-        n_common: dict[float, int] = {}
-        n_gaps: dict[float, int] = {}
-        cov: dict[tuple[float, str], list[float]] = {}
-        for seed in range(a.seeds):
-            for r in selftest(d, np.random.default_rng(seed), n_gaps=a.gaps):
-                g = r.gap_s
-                if r.method != "auto":
-                    acc.setdefault((g, r.method), []).append(np.array([r.rmse_mm ** 2 * r.n_common, r.n_common]))
-                else:
-                    w = r.coverage * r.n_gaps
-                    pair.setdefault(g, []).append(np.array([r.rmse_pair_mm ** 2 * w, r.spline_pair_mm ** 2 * w, w]))
-                if r.method == "spline":
-                    n_common[g] = n_common.get(g, 0) + r.n_common
-                    n_gaps[g] = n_gaps.get(g, 0) + r.n_gaps
-                cov.setdefault((g, r.method), []).append(r.coverage)
+        gaps: list[GapResult] = []
+        for seed in range(a.seed0, a.seed0 + a.seeds):
+            gs = selftest_gaps(d, np.random.default_rng(seed), n_gaps=a.gaps)
+            gaps += gs
+            per_gap += [(rel, seed, g) for g in gs]
         dt = time.perf_counter() - t0
-        print(f"\n{rel}: {d.n_frames} frames x {d.n_markers} markers @ {d.rate_hz:g} Hz ({dt:.1f} s for {a.seeds} seeds)")
-        print(f"{'gap s':>6} {'n':>4} {'spline':>8} {'rigid':>8} {'pattern':>8} {'gain%':>6} | {'n':>4} "
-              f"{'auto':>7} {'spline':>7} {'gain%':>6} | coverage s/r/p/auto")
-        for g in sorted(n_common):
-            rm = {}
-            for m in ("spline", "rigid", "pattern"):
-                s = np.nansum([x for x in acc[(g, m)] if x[1] > 0], axis=0) if any(x[1] > 0 for x in acc[(g, m)]) else None
-                rm[m] = float(np.sqrt(s[0] / s[1])) if s is not None and s[1] > 0 else float("nan")
-            best = min(rm["rigid"], rm["pattern"])
-            gain = 100 * (1 - best / rm["spline"]) if rm["spline"] == rm["spline"] else float("nan")
-            ps = np.nansum(pair.get(g, [np.zeros(3)]), axis=0)
-            au, sp = (float(np.sqrt(ps[0] / ps[2])), float(np.sqrt(ps[1] / ps[2]))) if ps[2] > 0 else (float("nan"),) * 2
-            gain_a = 100 * (1 - au / sp) if sp == sp else float("nan")
-            cv = "/".join(f"{np.mean(cov[(g, m)]):.2f}" for m in ("spline", "rigid", "pattern", "auto"))
-            flag = "" if g < 0.2 else ("  meets 30%" if gain >= 30 else "  BELOW 30%") + \
-                ("" if g < 0.2 else (" / auto meets" if gain_a >= 30 else " / auto BELOW"))
-            print(f"{g:6.2f} {n_common[g]:4d} {rm['spline']:8.2f} {rm['rigid']:8.2f} {rm['pattern']:8.2f} {gain:6.1f} | "
-                  f"{int(ps[2]):4d} {au:7.2f} {sp:7.2f} {gain_a:6.1f} | {cv}{flag}")
+        rows = summarize(gaps)
+        allrows[rel] = rows
+        print()
+        print(format_table(rows, f"{rel}: {d.n_frames} frames x {d.n_markers} markers @ {d.rate_hz:g} Hz "
+                                 f"({dt:.1f} s for {a.seeds} seeds)"))
+        short = []
+        for g in sorted({r.gap_s for r in rows if r.gap_s >= 0.2}):
+            best = max((r for r in rows if r.gap_s == g and r.method in ("rigid", "pattern")), key=lambda r: r.gain_pct)
+            short.append(f"{g:g}s {best.method} {best.gain_pct:.0f}%{'' if best.gain_pct >= 30 else ' BELOW'}")
+        print("  >= 0.2 s, best of rigid/pattern vs spline on the common gaps: " + ", ".join(short))
+    if a.csv:
+        with a.csv.open("w", newline="") as f:
+            w = csv.writer(f)
+            names = [fl.name for fl in dataclasses.fields(GapResult)]
+            w.writerow(["file", "seed"] + names)
+            for rel, seed, g in per_gap:
+                w.writerow([rel, seed] + [getattr(g, n) for n in names])
+        print(f"per-gap results: {a.csv}")
+    if a.plot:
+        _plot(allrows, a.plot)
+        print(f"figure: {a.plot}")
+
 
 if __name__ == "__main__":
     main()

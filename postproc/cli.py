@@ -105,7 +105,7 @@ def selftest_cmd(file: Path = typer.Argument(..., help="A .trc or .c3d file."),
     import numpy as np
 
     from postproc.mocapfile import read_mocap
-    from postproc.selftest import DEFAULT_GAPS_S, selftest
+    from postproc.selftest import DEFAULT_GAPS_S, format_table, selftest_gaps, summarize
 
     d = read_mocap(file)
     from rich.console import Console
@@ -113,20 +113,16 @@ def selftest_cmd(file: Path = typer.Argument(..., help="A .trc or .c3d file."),
 
     with Progress(console=Console(stderr=True), transient=True) as p:
         task = p.add_task("cutting and filling gaps", total=gaps * len(DEFAULT_GAPS_S))
-        rows = selftest(d, np.random.default_rng(seed), n_gaps=gaps, progress=lambda: p.advance(task))
+        per_gap = selftest_gaps(d, np.random.default_rng(seed), n_gaps=gaps, progress=lambda: p.advance(task))
+    rows = summarize(per_gap)
     if as_json:
         import dataclasses
 
-        _echo_json([dataclasses.asdict(r) for r in rows])
+        _echo_json({"rows": [dict(dataclasses.asdict(r), accepted_share=r.coverage) for r in rows],
+                    "gaps": [dataclasses.asdict(g) for g in per_gap]})
         return
-    from rich.table import Table
-
-    tab = Table("gap (s)", "gaps", "common", "method", "coverage", "RMSE mm (common)", "RMSE mm (own)",
-                title=f"{file}: gap-fill self-test")
-    for r in rows:
-        tab.add_row(f"{r.gap_s:.2f}", str(r.n_gaps), str(r.n_common), r.method, f"{r.coverage:.2f}",
-                    f"{r.rmse_mm:.2f}", f"{r.rmse_own_mm:.2f}")
-    Console().print(tab)
+    typer.echo(format_table(rows, f"{file}: gap-fill self-test ({d.n_frames} frames x {d.n_markers} markers "
+                                  f"@ {d.rate_hz:g} Hz, seed {seed}); RMSE mm on the gaps every method filled"))
 
 
 @mocap_app.command("best")

@@ -1,32 +1,42 @@
 """Gap filling of marker trajectories: cubic spline, rigid-body fill, pattern fill (thesis §6.4.3:
 "interpolating for the missing ones", done by hand in the vendor software there).
 
-Methods (each fills one gap [a, b) of one marker k from *measured* samples only — a
-filled sample is never a donor):
+Each method fills one gap [a, b) of one marker k from *measured* samples only — a filled
+sample is never a donor — and returns a :class:`GapFill` (estimate + what was used) or None.
 
 - ``spline``: cubic spline through up to ``context`` measured samples on each side
   (scipy ``CubicSpline``, natural ends); needs samples on both sides.
-- ``rigid``: markers on the same segment (donors, ≥ 3, present through the whole gap)
-  define the segment's motion; the marker's position in the segment frame at the frame
-  before the gap (and after it) is carried through the gap by the donors' best-fit
-  rotation + translation (Kabsch/SVD); the two one-sided estimates are blended linearly.
-- ``pattern``: one donor marker (the most constant distance); the marker follows the
-  donor's trajectory with an offset interpolated linearly between the gap edges.
+- ``rigid``: donors chosen by **measured local rigidity**, never by marker names. Candidates are the
+  markers present through the whole gap and at its edges, ranked by the spread of their distance to
+  k over k's measured frames in a window around the gap (``window_s`` or twice the gap each side;
+  :func:`postproc.segments.local_spread`). A donor is *firm* when that spread is within
+  ``donor_max_spread_mm``. Among the ``n_candidates`` best, every group of 2–4 with at least two firm
+  donors is scored on k's own measured frames (:func:`_score`): how well the gap's length is bridged
+  in the group's frame anywhere in the window, and how well the group carries k across the real gap
+  (from the frame before it to the frames after it, and back; RMS added in quadrature = ``cv_mm``).
+  The best group is used — so a group does not straddle a joint that moves. Groups of ≥ 3 are fitted by
+  weighted Kabsch/SVD (weight 1/(spread² + noise²): with two firm donors and a looser third marker, the
+  third only fixes the rotation about the firm pair's axis); a pair alone is fitted without twist about
+  its axis. k's position in the group's frame at the frame before the gap and at the frame after it is
+  interpolated linearly across the gap and carried by the group's motion. With fewer than two firm
+  donors present the rigid fill declines (None).
+- ``pattern``: one firm donor (the best by the same score); the marker follows it with an offset
+  interpolated linearly between the gap edges.
 
-:func:`fill_gaps` applies the policy: gaps up to ``spline_max_s`` by spline, longer ones up
-to ``max_gap_s`` by rigid, else pattern; gaps longer than ``max_gap_s`` stay NaN
+:func:`fill_gaps` applies the policy (:func:`fill_policy`); gaps longer than ``max_gap_s`` stay NaN
 (``Status.MISSING``/``REJECTED``), and no value is ever forward-filled.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from itertools import combinations
 
 import numpy as np
 from scipy.interpolate import CubicSpline
 
 from postproc.runs import runs
-from postproc.segments import DistanceStats, distance_stats, donors
+from postproc.segments import local_spread
 from postproc.status import Status
 
 
@@ -36,24 +46,66 @@ class FillParams:
 
     spline_max_s: float = 0.1
     max_gap_s: float = 1.0
+    #: measured samples each side the spline passes through
     context: int = 8
+    #: validation window each side of a gap (donor rigidity, pseudo-gaps): this or twice the gap, whichever is longer
+    window_s: float = 1.0
+    #: frames beyond each gap edge on which a donor group's cross-gap prediction is scored
+    cross_window_s: float = 0.1
+    #: spans (donor score) / pseudo-gaps (policy check) needed; the policy's pseudo-gaps are halved until there are
+    min_sites: int = 5
+    #: frames scored inside each pseudo-gap (evenly spaced)
+    n_offsets: int = 5
+    #: pseudo-gaps on which the policy compares the chosen donor fill with the spline
+    n_check: int = 8
+    #: most locally rigid donors among which groups are tried (groups of 2-4: C(n,2)+C(n,3)+C(n,4))
+    n_candidates: int = 6
+    #: a donor's distance to the marker must keep this local spread (mm, soft-tissue scale); a group needs
+    #: two such donors (pattern: one), further members only fix the rotation about their axis
     donor_max_spread_mm: float = 8.0
-    n_rigid_donors: int = 4
-    #: a rigid donor cluster must predict the marker across the gap (before -> after + after -> before)
-    #: within this sum, else rigid fill declines (2 x the donor tolerance)
-    rigid_max_cross_mm: float = 16.0
-    #: without a local check, spline rather than pattern up to this gap (bench/gapfill.py: on the three
-    #: real files the spline beats pattern fill up to ~0.3 s, pattern wins beyond)
+    #: marker noise floor in the donor weights 1 / (spread^2 + noise^2)
+    noise_mm: float = 1.0
+    #: a group whose donors span less than this (2nd singular value, mm) is collinear: rotation undetermined
+    min_extent_mm: float = 5.0
+    #: without room for a local check, spline rather than a donor fill up to this gap
     spline_medium_s: float = 0.3
 
 
+@dataclass(frozen=True)
+class GapFill:
+    """One filled gap.
+
+    est : (n, 3) float mm, the estimate on the gap's n frames.
+    method : 'spline' | 'rigid' | 'pattern'.
+    donors : marker indices used (rigid / pattern), most weight first.
+    n_rigid : donors within ``donor_max_spread_mm`` of rigid; the rest (lower weight) fix the rotation.
+    cv_mm : RMS error predicting the marker across the gap on the validation frames (NaN for spline).
+    """
+
+    est: np.ndarray
+    method: str
+    donors: tuple[int, ...] = ()
+    n_rigid: int = 0
+    cv_mm: float = float("nan")
+
+    @property
+    def kind(self) -> str:
+        """'spline', 'pattern', or 'rigid' + donor count ('rigid3+', 'rigid2+1', 'rigid2' ...)."""
+        if self.method != "rigid":
+            return self.method
+        extra = len(self.donors) - self.n_rigid
+        if self.n_rigid >= 3:
+            return "rigid3+"
+        return f"rigid{self.n_rigid}" + (f"+{extra}" if extra else "")
+
+
 def fill_spline(P: np.ndarray, k: int, a: int, b: int, context: int = 8) -> np.ndarray | None:
-    """Cubic-spline estimate of marker ``k`` on frames [a, b); P (T, K, 3) mm. None if not possible."""
+    """Cubic-spline estimate (n, 3) of marker ``k`` on frames [a, b); P (T, K, 3) mm. None if not possible."""
     T = P.shape[0]
     v = np.isfinite(P[:, k, 0])
     left = np.flatnonzero(v[max(0, a - 4 * context):a])[-context:] + max(0, a - 4 * context)
     right = np.flatnonzero(v[b:min(T, b + 4 * context)])[:context] + b
-    if left.size < 1 or right.size < 1 or left.size + right.size < 2:
+    if left.size < 1 or right.size < 1:
         return None
     t = np.concatenate([left, right]).astype(np.float64)
     y = P[t.astype(int), k]
@@ -63,14 +115,18 @@ def fill_spline(P: np.ndarray, k: int, a: int, b: int, context: int = 8) -> np.n
     return CubicSpline(t, y, axis=0, bc_type="natural")(tt)
 
 
-def _kabsch(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Best rotation R (N,3,3) and translation t (N,3) with dst ≈ R src + t.
+def _kabsch(src: np.ndarray, dst: np.ndarray, w: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Weighted best rotation R (N,3,3) and translation t (N,3) with dst ≈ R src + t.
 
-    src : (M, 3) donor positions at the reference frame; dst : (N, M, 3) at each gap frame.
+    src : (M, 3) donor positions at the reference frame; dst : (N, M, 3) at each target frame;
+    w : (M,) weights (None = equal).
     """
-    cs = src.mean(axis=0)
-    cd = dst.mean(axis=1)
-    H = np.einsum("mi,nmj->nij", src - cs, dst - cd[:, None, :])
+    M = src.shape[0]
+    w = np.ones(M) if w is None else np.asarray(w, dtype=np.float64)
+    w = w / w.sum()
+    cs = w @ src
+    cd = np.einsum("m,nmj->nj", w, dst)
+    H = np.einsum("m,mi,nmj->nij", w, src - cs, dst - cd[:, None, :])
     U, _, Vt = np.linalg.svd(H)
     d = np.sign(np.linalg.det(np.einsum("nij,njk->nik", U, Vt)))
     D = np.zeros_like(H)
@@ -80,6 +136,34 @@ def _kabsch(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     R = np.einsum("nji,njk,nlk->nil", Vt, D, U)  # V D U^T
     t = cd - np.einsum("nij,j->ni", R, cs)
     return R, t
+
+
+def _axis_fit(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two donors: the smallest rotation taking the donor axis at the reference (src (2, 3)) to the
+    axis at each target frame (dst (N, 2, 3)) — no twist about the axis — and the translation of
+    their mid-point. Returns R (N, 3, 3), t (N, 3)."""
+    u0 = src[1] - src[0]
+    u0 = u0 / np.linalg.norm(u0)
+    u = dst[:, 1] - dst[:, 0]
+    u = u / np.maximum(np.linalg.norm(u, axis=1, keepdims=True), 1e-9)
+    v = np.cross(u0, u)
+    c = u @ u0
+    Vx = np.zeros((u.shape[0], 3, 3))
+    Vx[:, 0, 1], Vx[:, 0, 2], Vx[:, 1, 2] = -v[:, 2], v[:, 1], -v[:, 0]
+    Vx[:, 1, 0], Vx[:, 2, 0], Vx[:, 2, 1] = v[:, 2], -v[:, 1], v[:, 0]
+    R = np.eye(3)[None] + Vx + np.einsum("nij,njk->nik", Vx, Vx) / np.maximum(1.0 + c, 1e-9)[:, None, None]
+    t = dst.mean(axis=1) - np.einsum("nij,j->ni", R, src.mean(axis=0))
+    return R, t
+
+
+def _predict(P: np.ndarray, k: int, ref: int, S: tuple[int, ...], w: np.ndarray, frames: np.ndarray) -> np.ndarray:
+    """Marker ``k`` at ``frames`` (F,) carried from frame ``ref`` by donors ``S`` -> (F, 3)."""
+    src = P[ref, list(S)]
+    dst = P[frames][:, list(S)]
+    if len(S) == 1:
+        return dst[:, 0] + (P[ref, k] - src[0])
+    R, t = _axis_fit(src, dst) if len(S) == 2 else _kabsch(src, dst, w)
+    return np.einsum("nij,j->ni", R, P[ref, k]) + t
 
 
 def _refs(v: np.ndarray, a: int, b: int) -> list[int]:
@@ -99,224 +183,313 @@ def _blend(ests: list[np.ndarray], refs: list[int], a: int, b: int) -> np.ndarra
     return ests[0] * (1 - w)[:, None] + ests[1] * w[:, None]
 
 
-def _rigid_sets(spread: np.ndarray, cand: list[int], n: int, tol: float, max_sets: int = 6) -> list[list[int]]:
-    """Candidate donor sets: greedy clusters of mutually near-rigid markers, one per leading donor."""
-    sets: list[list[int]] = []
-    for first in cand[:max_sets]:
-        s = [first]
-        for j in cand:
-            if j not in s and all(spread[j, i] <= tol for i in s):
-                s.append(j)
-            if len(s) == n:
-                break
-        if len(s) >= 3 and sorted(s) not in [sorted(x) for x in sets]:
-            sets.append(s)
-    return sets
+@dataclass(frozen=True)
+class _Context:
+    """What every donor fill of one gap shares: the validation window and the ranked donors."""
+
+    a: int                 # first frame of the gap
+    refs: list[int]        # measured frames of k next to the gap (a - 1 and/or b)
+    win: np.ndarray        # (W,) frames of the validation window around the gap
+    cand: list[int]        # donors present through the gap and at the refs, most locally rigid first
+    spread: dict[int, float]  # local distance spread (mm) to k over the window's measured frames
+    n: int                 # gap length (frames)
+    m: int                 # length of the policy's pseudo-gaps (the gap's, shorter without room)
+    starts: np.ndarray     # (S,) pseudo-gap starts: window indices s with k measured on s .. s + m + 1
+    offs: np.ndarray       # (O,) offsets 1..m of the scored frames inside each pseudo-gap
+    rate_hz: float
 
 
-def _rigid_predict(P: np.ndarray, k: int, ref: int, donors_: list[int], frames: np.ndarray) -> np.ndarray | None:
-    s = P[ref, donors_]
-    sv = np.linalg.svd(s - s.mean(axis=0), compute_uv=False)
-    if sv[1] < 5.0:  # donors (nearly) collinear: rotation about their line undetermined
-        return None
-    R, t = _kabsch(s, P[frames][:, donors_])
-    return np.einsum("nij,j->ni", R, P[ref, k]) + t
-
-
-def fill_rigid(P: np.ndarray, k: int, a: int, b: int, cand: list[int], n_donors: int = 4,
-               spread: np.ndarray | None = None, tol: float = 8.0, local_spline: bool = False,
-               context: int = 8, max_cross_err_mm: float = np.inf) -> np.ndarray | None:
-    """Rigid-body estimate of marker ``k`` on [a, b) from donor markers ``cand`` (best first).
-
-    Donor sets are clusters of mutually near-rigid markers (pairwise ``spread`` <= ``tol`` mm);
-    with samples on both sides of the gap, the set that best predicts the marker *across*
-    the gap (reference before -> frame after, and back) is used.
-    """
+def _context(P: np.ndarray, k: int, a: int, b: int, cand: list[int] | None, rate_hz: float,
+             params: FillParams) -> _Context | None:
+    T, K, _ = P.shape
     v = np.isfinite(P[:, :, 0])
     refs = _refs(v[:, k], a, b)
     if not refs:
         return None
-    ok = [j for j in cand if v[a:b, j].all() and all(v[r, j] for r in refs)]
-    if len(ok) < 3:
-        return None
-    sets = _rigid_sets(spread, ok, n_donors, tol) if spread is not None else [ok[:n_donors]]
-    best, best_err = None, np.inf
-    for ds in sets:
-        if len(refs) == 2:
-            p1 = _rigid_predict(P, k, refs[0], ds, np.array([refs[1]]))
-            p0 = _rigid_predict(P, k, refs[1], ds, np.array([refs[0]]))
-            if p1 is None or p0 is None:
-                continue
-            err = float(np.linalg.norm(p1[0] - P[refs[1], k]) + np.linalg.norm(p0[0] - P[refs[0], k]))
-        else:
-            err = 0.0
-        if err < best_err:
-            best, best_err = ds, err
-        if len(refs) == 1:
+    n = b - a
+    W = max(int(round(params.window_s * rate_hz)), 2 * n)
+    win = np.arange(max(0, a - W), min(T, b + W))
+    kv = v[win, k]
+    pool = [j for j in (range(K) if cand is None else cand) if j != k]
+    pool = [j for j in pool if v[a:b, j].all() and all(v[r, j] for r in refs)]
+    s = local_spread(P, k, np.array(pool, dtype=int), win[kv], min_frames=min(3, int(kv.sum())))
+    order = np.argsort(s, kind="stable")
+    ranked = [pool[i] for i in order if np.isfinite(s[i])]
+    # the policy's pseudo-gaps [s + 1, s + m] inside the marker's measured samples of the window
+    bad = np.concatenate([[0], np.cumsum(~kv)])
+    m, starts = n, np.zeros(0, dtype=int)
+    while m >= 1:
+        st = np.arange(0, win.size - m - 1)
+        st = st[bad[st + m + 2] - bad[st] == 0]
+        if st.size >= params.min_sites:
+            starts = st
             break
-    if best is None or best_err > max_cross_err_mm:
-        return None
-    frames = np.arange(a, b)
-    if local_spline and len(refs) == 2:
-        est = _rigid_local_spline(P, k, a, b, best, refs[0], context)
-        if est is not None:
-            return est
-    ests = [_rigid_predict(P, k, r, best, frames) for r in refs]
-    if any(e is None for e in ests):
-        return None
-    return _blend(ests, refs, a, b)  # type: ignore[arg-type]
+        m = m // 2
+    m = max(m, 1)
+    offs = np.unique(np.round(np.linspace(1, m, min(m, params.n_offsets))).astype(int))
+    return _Context(a, refs, win, ranked, {pool[i]: float(s[i]) for i in order}, n, m, starts, offs, rate_hz)
 
 
-def _rigid_local_spline(P: np.ndarray, k: int, a: int, b: int, ds: list[int], ref: int, context: int) -> np.ndarray | None:
-    """Marker ``k`` in the donors' frame, spline-interpolated across the gap, carried by the donors.
-
-    The marker's coordinates relative to the segment (donor cluster ``ds``) are measured on up to
-    ``context`` frames each side of the gap (where marker and donors are present), a cubic spline
-    through them bridges the gap (soft-tissue drift), and the donors' motion maps it back.
-    Off by default: on the real files of bench/gapfill.py it was worse than the linear blend for
-    gaps >= 0.3 s (the spline of the local coordinates overshoots).
-    """
-    T = P.shape[0]
-    v = np.isfinite(P[:, :, 0])
-    ok = v[:, k] & v[:, ds].all(axis=1)
-    left = np.flatnonzero(ok[max(0, a - 4 * context):a])[-context:] + max(0, a - 4 * context)
-    right = np.flatnonzero(ok[b:min(T, b + 4 * context)])[:context] + b
-    if left.size < 2 or right.size < 2:
-        return None
-    ctx = np.concatenate([left, right])
-    src = P[ref, ds]
-    sv = np.linalg.svd(src - src.mean(axis=0), compute_uv=False)
-    if sv[1] < 5.0:
-        return None
-    Rc, tc = _kabsch(src, P[ctx][:, ds])
-    loc = np.einsum("nji,nj->ni", Rc, P[ctx, k] - tc)  # R^T (m - t)
-    lg = CubicSpline(ctx.astype(float), loc, axis=0, bc_type="natural")(np.arange(a, b, dtype=float))
-    Rg, tg = _kabsch(src, P[a:b][:, ds])
-    return np.einsum("nij,nj->ni", Rg, lg) + tg
-
-
-def fill_pattern(P: np.ndarray, k: int, a: int, b: int, cand: list[int], max_tries: int = 6) -> np.ndarray | None:
-    """Pattern estimate of marker ``k`` on [a, b): follows one donor with a linearly varying offset.
-
-    Among the first ``max_tries`` donors present throughout the gap, the one whose offset to the
-    marker changes least across the gap is used.
-    """
-    v = np.isfinite(P[:, :, 0])
-    refs = _refs(v[:, k], a, b)
-    if not refs:
-        return None
-    ok = [j for j in cand if v[a:b, j].all() and all(v[r, j] for r in refs)][:max_tries]
-    if not ok:
-        return None
-    if len(refs) == 2:
-        change = [np.linalg.norm((P[refs[1], k] - P[refs[1], j]) - (P[refs[0], k] - P[refs[0], j])) for j in ok]
-        j = ok[int(np.argmin(change))]
+def _fit(P: np.ndarray, ref: int, S: tuple[int, ...], w: np.ndarray, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Motion of donor group ``S`` from its configuration at ``ref`` to each of ``frames`` (F,):
+    R (F, 3, 3), t (F, 3); NaN where a donor is missing."""
+    F = frames.size
+    R = np.full((F, 3, 3), np.nan)
+    t = np.full((F, 3), np.nan)
+    ok = np.isfinite(P[frames][:, list(S), 0]).all(axis=1)
+    if not ok.any():
+        return R, t
+    src = P[ref, list(S)]
+    dst = P[frames[ok]][:, list(S)]
+    if len(S) == 1:
+        R[ok] = np.eye(3)
+        t[ok] = dst[:, 0] - src[0]
     else:
-        j = ok[0]
-    ests = [P[a:b, j] + (P[r, k] - P[r, j]) for r in refs]
-    return _blend(ests, refs, a, b)
+        R[ok], t[ok] = _axis_fit(src, dst) if len(S) == 2 else _kabsch(src, dst, w)
+    return R, t
+
+
+def _local(P: np.ndarray, k: int, R: np.ndarray, t: np.ndarray, frames: np.ndarray) -> np.ndarray:
+    """Marker ``k`` in the donor group's frame, R^T (p - t): (F, 3)."""
+    return np.einsum("nji,nj->ni", R, P[frames, k] - t)
+
+
+def _span_errors(loc: np.ndarray, n: int) -> np.ndarray:
+    """Squared error (mm²) of bridging a gap of ``n`` frames in the local coordinates ``loc`` (W, 3):
+    for every frame triple (s, s + h, s + n + 1) of the window, h = (n + 1) // 2, the distance of
+    loc(s + h) from the straight line between loc(s) and loc(s + n + 1) — what the fill's linear blend
+    gets wrong at mid-gap. (W - n - 1,) with NaN where the marker or a donor is missing."""
+    W = loc.shape[0]
+    if W < n + 2:
+        return np.zeros(0)
+    h = (n + 1) // 2
+    s = np.arange(W - n - 1)
+    lam = h / (n + 1.0)
+    e = loc[s + h] - (loc[s] + lam * (loc[s + n + 1] - loc[s]))
+    return np.sum(e ** 2, axis=1)
+
+
+def _site_errors(loc: np.ndarray, ctx: _Context) -> np.ndarray:
+    """(S, O) squared error (mm²) of interpolating ``loc`` (W, 3) linearly across the policy's
+    pseudo-gaps, at each scored offset; NaN where a donor is missing there."""
+    if ctx.starts.size == 0:
+        return np.zeros((0, ctx.offs.size))
+    s, m, o = ctx.starts, ctx.m, ctx.offs
+    L0, L1 = loc[s], loc[s + m + 1]
+    Lf = loc[s[:, None] + o[None, :]]
+    lam = (o / (m + 1.0))[None, :, None]
+    e = Lf - (L0[:, None] + lam * (L1 - L0)[:, None])
+    return np.sum(e ** 2, axis=2)
+
+
+def _rms(sq: np.ndarray) -> float:
+    ok = np.isfinite(sq)
+    return float(np.sqrt(np.mean(sq[ok]))) if ok.any() else float("inf")
+
+
+def _cross_errors(loc: np.ndarray, ctx: _Context, w: int) -> np.ndarray:
+    """Squared error (mm²) of carrying the marker across the real gap: from the frame before it to the
+    ``w`` frames after it and back (one-sided gaps: from the edge frame to the ``w`` frames beyond it,
+    away from the gap), in the local coordinates ``loc`` (W, 3) of the window. NaN where missing."""
+    W = loc.shape[0]
+    idx = [int(np.searchsorted(ctx.win, r)) for r in ctx.refs]
+    if len(idx) == 2:
+        i0, i1 = idx
+        aft = np.arange(i1, min(W, i1 + w))
+        bef = np.arange(max(0, i0 - w + 1), i0 + 1)
+        return np.concatenate([np.sum((loc[aft] - loc[i0]) ** 2, axis=1), np.sum((loc[bef] - loc[i1]) ** 2, axis=1)])
+    i0 = idx[0]
+    side = np.arange(max(0, i0 - w), i0) if ctx.refs[0] < ctx.a else np.arange(i0 + 1, min(W, i0 + 1 + w))
+    return np.sum((loc[side] - loc[i0]) ** 2, axis=1)
+
+
+def _score(loc: np.ndarray, ctx: _Context, params: FillParams) -> float:
+    """How well a donor group carries the marker across the gap, from its local coordinates ``loc``
+    (W, 3) over the window: RMS of (a) bridging every span of the gap's length in the window
+    (:func:`_span_errors`, when there are ``min_sites`` such spans) and (b) the cross-gap prediction
+    (:func:`_cross_errors`), added in quadrature (mm)."""
+    cw = max(3, int(round(params.cross_window_s * ctx.rate_hz)))
+    c = _rms(_cross_errors(loc, ctx, cw))
+    se = _span_errors(loc, ctx.n)
+    a = _rms(se) if np.isfinite(se).sum() >= params.min_sites else 0.0
+    return float(np.hypot(a, c))
+
+
+def _donor_fill(P: np.ndarray, k: int, a: int, b: int, ctx: _Context, sizes: tuple[int, ...],
+                params: FillParams, method: str) -> tuple[GapFill, np.ndarray] | None:
+    """Best donor group of the given sizes by pseudo-gap error, and its fill; also returns the
+    group's per-pseudo-gap errors (for the policy's comparison with the spline)."""
+    top = ctx.cand[:params.n_candidates]
+    ref = ctx.refs[0]
+    best = None
+    firm = {j for j in top if ctx.spread[j] <= params.donor_max_spread_mm}
+    for n in sizes:
+        for S in combinations(top, n):
+            if sum(j in firm for j in S) < min(n, 2):  # >= 2 rigid donors (1 for pattern); the rest fix the roll
+                continue
+            if n >= 2:
+                src = P[ref, list(S)]
+                sv = np.linalg.svd(src - src.mean(axis=0), compute_uv=False)
+                if (n == 2 and sv[0] < params.min_extent_mm) or (n >= 3 and sv[1] < params.min_extent_mm):
+                    continue
+            w = np.array([1.0 / (ctx.spread[j] ** 2 + params.noise_mm ** 2) for j in S])
+            R, t = _fit(P, ref, S, w, ctx.win)
+            loc = _local(P, k, R, t, ctx.win)
+            e = _score(loc, ctx, params)
+            if not np.isfinite(e):
+                continue
+            if best is None or e < best[0]:
+                best = (e, S, w, loc)
+    if best is None:
+        return None
+    e, S, w, loc_win = best
+    order = np.argsort(-w, kind="stable")
+    S, w = tuple(S[i] for i in order), w[order]
+    refs = np.array(ctx.refs)
+    Rr, tr = _fit(P, ref, S, w, refs)
+    locs = _local(P, k, Rr, tr, refs)
+    frames = np.arange(a, b)
+    Rg, tg = _fit(P, ref, S, w, frames)
+    if len(refs) == 2:
+        lam = ((frames - refs[0]) / float(refs[1] - refs[0]))[:, None]
+        loc = locs[0] * (1 - lam) + locs[1] * lam
+    else:
+        loc = np.broadcast_to(locs[0], (frames.size, 3))
+    est = np.einsum("nij,nj->ni", Rg, loc) + tg
+    n_rigid = sum(ctx.spread[j] <= params.donor_max_spread_mm for j in S)
+    return GapFill(est, method, tuple(int(j) for j in S), n_rigid, e), _site_errors(loc_win, ctx)
+
+
+def fill_rigid(P: np.ndarray, k: int, a: int, b: int, cand: list[int] | None = None,
+               params: FillParams = FillParams(), rate_hz: float = 100.0) -> GapFill | None:
+    """Rigid-body fill of marker ``k`` on [a, b) (see module docstring); P (T, K, 3) mm.
+
+    ``cand`` restricts the donors (None: every other marker). None when fewer than 2 donors are
+    present through the gap or no group can be validated.
+    """
+    ctx = _context(P, k, a, b, cand, rate_hz, params)
+    if ctx is None or len(ctx.cand) < 2:
+        return None
+    r = _donor_fill(P, k, a, b, ctx, (2, 3, 4), params, "rigid")
+    return None if r is None else r[0]
+
+
+def fill_pattern(P: np.ndarray, k: int, a: int, b: int, cand: list[int] | None = None,
+                 params: FillParams = FillParams(), rate_hz: float = 100.0) -> GapFill | None:
+    """Pattern fill of marker ``k`` on [a, b): follows the one donor whose offset to the marker is best
+    interpolated linearly on the pseudo-gaps, with the offset interpolated between the gap edges."""
+    ctx = _context(P, k, a, b, cand, rate_hz, params)
+    if ctx is None or not ctx.cand:
+        return None
+    r = _donor_fill(P, k, a, b, ctx, (1,), params, "pattern")
+    return None if r is None else r[0]
 
 
 METHODS = {"spline": Status.SPLINE, "rigid": Status.RIGID, "pattern": Status.PATTERN}
 
 
-def fill_one(P: np.ndarray, k: int, a: int, b: int, method: str, stats: DistanceStats | None,
-             params: FillParams = FillParams(), rate_hz: float = 100.0) -> np.ndarray | None:
+def _spline(P: np.ndarray, k: int, a: int, b: int, params: FillParams) -> GapFill | None:
+    if a == 0 or b >= P.shape[0]:
+        return None
+    est = fill_spline(P, k, a, b, params.context)
+    return None if est is None else GapFill(est, "spline")
+
+
+def _spline_site_errors(P: np.ndarray, k: int, ctx: _Context, sites: np.ndarray, params: FillParams) -> np.ndarray:
+    """(len(sites),) squared error (mm²) of the spline at the scored offsets of the pseudo-gaps ``sites``
+    (indices into ctx.starts), averaged over the offsets."""
+    Pk = P[:, k:k + 1].copy()
+    out = np.full(sites.size, np.nan)
+    for i, si in enumerate(sites):
+        a0 = int(ctx.win[ctx.starts[si]]) + 1
+        b0 = a0 + ctx.m
+        truth = Pk[a0:b0, 0].copy()
+        Pk[a0:b0, 0] = np.nan
+        g = _spline(Pk, 0, a0, b0, params)
+        Pk[a0:b0, 0] = truth
+        if g is not None:
+            out[i] = np.mean(np.sum((g.est[ctx.offs - 1] - truth[ctx.offs - 1]) ** 2, axis=1))
+    return out
+
+
+def fill_all(P: np.ndarray, k: int, a: int, b: int, rate_hz: float,
+             params: FillParams = FillParams()) -> dict[str, GapFill | None]:
+    """Every method on gap [a, b) of marker ``k``: {'spline', 'rigid', 'pattern', 'auto'} -> fill or None.
+
+    'auto' is the cleaning policy (:func:`fill_policy`), sharing the donor search with the others.
+    """
+    out: dict[str, GapFill | None] = {"spline": _spline(P, k, a, b, params), "rigid": None, "pattern": None}
+    ctx = _context(P, k, a, b, None, rate_hz, params)
+    errs: dict[str, np.ndarray] = {}
+    if ctx is not None:
+        for m, sizes, need in (("rigid", (2, 3, 4), 2), ("pattern", (1,), 1)):
+            if len(ctx.cand) >= need:
+                r = _donor_fill(P, k, a, b, ctx, sizes, params, m)
+                if r is not None:
+                    out[m], errs[m] = r
+    out["auto"] = _choose(P, k, a, b, out, errs, ctx, rate_hz, params)
+    return out
+
+
+def _choose(P: np.ndarray, k: int, a: int, b: int, fills: dict[str, GapFill | None], errs: dict[str, np.ndarray],
+            ctx: _Context | None, rate_hz: float, params: FillParams) -> GapFill | None:
+    n = b - a
+    if n > int(round(params.max_gap_s * rate_hz)):
+        return None
+    spl = fills["spline"]
+    donor = [g for g in (fills["rigid"], fills["pattern"]) if g is not None]
+    if n <= int(round(params.spline_max_s * rate_hz)) or not donor:
+        return spl if spl is not None else (min(donor, key=lambda g: g.cv_mm) if donor else None)
+    d = min(donor, key=lambda g: g.cv_mm)
+    if spl is None:
+        return d
+    if ctx is not None and ctx.starts.size:
+        sites = np.unique(np.round(np.linspace(0, ctx.starts.size - 1, min(params.n_check, ctx.starts.size))).astype(int))
+        es = _spline_site_errors(P, k, ctx, sites, params)
+        ed = errs[d.method][sites]
+        ok = np.isfinite(es)[:, None] & np.isfinite(ed)
+        if ok.any(axis=1).sum() >= min(params.min_sites, sites.size):
+            return d if _rms(np.where(ok, ed, np.nan)) <= _rms(np.where(ok, es[:, None], np.nan)) else spl
+    return spl if n <= int(round(params.spline_medium_s * rate_hz)) else d
+
+
+def fill_one(P: np.ndarray, k: int, a: int, b: int, method: str, params: FillParams = FillParams(),
+             rate_hz: float = 100.0) -> GapFill | None:
     """Fill gap [a, b) of marker ``k`` by ``method`` ('spline' | 'rigid' | 'pattern' | 'auto' = the
-    cleaning policy, which needs ``rate_hz``); None if impossible."""
+    cleaning policy); None if impossible."""
     if method == "spline":
-        if a == 0 or b >= P.shape[0]:
-            return None
-        return fill_spline(P, k, a, b, params.context)
-    if stats is None:
-        stats = distance_stats(P)
-    cand = donors(stats, k, params.donor_max_spread_mm)
+        return _spline(P, k, a, b, params)
     if method == "rigid":
-        return fill_rigid(P, k, a, b, cand, params.n_rigid_donors, stats.spread, params.donor_max_spread_mm,
-                          max_cross_err_mm=params.rigid_max_cross_mm)
-    if method == "auto":
-        return fill_policy(P, k, a, b, cand, stats, rate_hz, params)[0]
+        return fill_rigid(P, k, a, b, None, params, rate_hz)
     if method == "pattern":
-        return fill_pattern(P, k, a, b, cand)
+        return fill_pattern(P, k, a, b, None, params, rate_hz)
+    if method == "auto":
+        return fill_policy(P, k, a, b, rate_hz, params)
     raise ValueError(f"unknown fill method {method!r}")
 
 
-def _try(P: np.ndarray, k: int, a: int, b: int, m: str, cand: list[int], stats: DistanceStats,
-         params: FillParams) -> np.ndarray | None:
-    T = P.shape[0]
-    if m == "spline":
-        return fill_spline(P, k, a, b, params.context) if 0 < a and b < T else None
-    if m == "rigid":
-        return fill_rigid(P, k, a, b, cand, params.n_rigid_donors, stats.spread,
-                          params.donor_max_spread_mm, max_cross_err_mm=params.rigid_max_cross_mm)
-    return fill_pattern(P, k, a, b, cand)
+def fill_policy(P: np.ndarray, k: int, a: int, b: int, rate_hz: float,
+                params: FillParams = FillParams()) -> GapFill | None:
+    """The policy of :func:`fill_gaps` for one gap [a, b) of marker ``k``; None = not filled.
 
-
-def _local_check(P: np.ndarray, k: int, a: int, b: int, methods: list[str], cand: list[int],
-                 stats: DistanceStats, params: FillParams) -> dict[str, float]:
-    """RMSE of each method on pseudo-gaps of the same length cut into the measured samples next
-    to the real gap (before and after, where there is room); {} when there is no room."""
-    T = P.shape[0]
-    n = b - a
-    c = params.context
-    v = np.isfinite(P[:, k, 0])
-    sites = []
-    if a - n - 2 * c >= 0 and v[a - n - 2 * c:a].all():
-        sites.append(a - n - c)
-    if b + n + 2 * c <= T and v[b:b + n + 2 * c].all():
-        sites.append(b + c)
-    if not sites:
-        return {}
-    err: dict[str, list[float]] = {m: [] for m in methods}
-    for s0 in sites:
-        Q = P.copy()
-        truth = P[s0:s0 + n, k].copy()
-        Q[s0:s0 + n, k] = np.nan
-        for m in methods:
-            e = _try(Q, k, s0, s0 + n, m, cand, stats, params)
-            if e is not None:
-                err[m].append(float(np.mean(np.sum((e - truth) ** 2, axis=1))))
-    return {m: float(np.sqrt(np.mean(x))) for m, x in err.items() if len(x) == len(sites)}
-
-
-def fill_policy(P: np.ndarray, k: int, a: int, b: int, cand: list[int], stats: DistanceStats, rate_hz: float,
-                params: FillParams = FillParams()) -> tuple[np.ndarray | None, str]:
-    """The policy of :func:`fill_gaps` for one gap [a, b) of marker ``k``: (estimate or None, method).
-
-    Gaps up to ``spline_max_s``: spline (else rigid, else pattern). Longer gaps up to
-    ``max_gap_s``: rigid when a donor cluster predicts the marker across the gap; otherwise
-    pattern or spline, whichever has the smaller error on pseudo-gaps of the same length cut
-    into the marker's own measured samples beside the gap (local cross-validation), and without
-    room for that: spline up to ``spline_medium_s``, pattern beyond. Longer gaps: not filled.
+    Gaps up to ``spline_max_s``: spline (else the donor fill). Longer gaps up to ``max_gap_s``:
+    of rigid and pattern the one with the smaller donor score (``GapFill.cv_mm``); then that or the
+    spline, whichever has the smaller error on up to ``n_check`` pseudo-gaps cut into the marker's
+    own measured samples of the window (the gap's length, halved until there is room); without
+    any room: the spline up to ``spline_medium_s``, the donor fill beyond. Longer gaps: None.
     """
     n = b - a
     if n > int(round(params.max_gap_s * rate_hz)):
-        return None, ""
+        return None
     if n <= int(round(params.spline_max_s * rate_hz)):
-        for m in ("spline", "rigid", "pattern"):
-            est = _try(P, k, a, b, m, cand, stats, params)
-            if est is not None:
-                return est, m
-        return None, ""
-    est = _try(P, k, a, b, "rigid", cand, stats, params)
-    if est is not None:  # validated across the gap (rigid_max_cross_mm)
-        return est, "rigid"
-    ests = {m: _try(P, k, a, b, m, cand, stats, params) for m in ("pattern", "spline")}
-    avail = [m for m, e in ests.items() if e is not None]
-    if not avail:
-        return None, ""
-    if len(avail) == 2:
-        check = _local_check(P, k, a, b, avail, cand, stats, params)
-        if len(check) == 2:
-            m = min(check, key=check.get)  # type: ignore[arg-type]
-            return ests[m], m
-        m = "spline" if n <= int(round(params.spline_medium_s * rate_hz)) else "pattern"
-        return ests[m], m
-    return ests[avail[0]], avail[0]
+        spl = _spline(P, k, a, b, params)
+        if spl is not None:
+            return spl
+    return fill_all(P, k, a, b, rate_hz, params)["auto"]
 
 
-def fill_gaps(P: np.ndarray, status: np.ndarray, rate_hz: float, params: FillParams = FillParams(),
-              stats: DistanceStats | None = None) -> tuple[np.ndarray, np.ndarray]:
+def fill_gaps(P: np.ndarray, status: np.ndarray, rate_hz: float,
+              params: FillParams = FillParams()) -> tuple[np.ndarray, np.ndarray]:
     """Fill every gap of every marker by the policy (:func:`fill_policy`); return (positions, status).
 
     P : (T, K, 3) mm, NaN where missing or rejected (only finite samples are used as sources).
@@ -327,16 +500,14 @@ def fill_gaps(P: np.ndarray, status: np.ndarray, rate_hz: float, params: FillPar
     out = P.copy()
     st = np.array(status, dtype=np.uint8, copy=True)
     T, K, _ = P.shape
-    if stats is None:
-        stats = distance_stats(P)
     v = np.isfinite(P[:, :, 0])
+    max_n = int(round(params.max_gap_s * rate_hz))
     for k in range(K):
         if not v[:, k].any():
             continue
-        cand = donors(stats, k, params.donor_max_spread_mm)
         for a, b in runs(~v[:, k]):
-            est, m = fill_policy(P, k, a, b, cand, stats, rate_hz, params)
-            if est is not None:
-                out[a:b, k] = est
-                st[a:b, k] = METHODS[m]
+            g = fill_policy(P, k, a, b, rate_hz, params) if b - a <= max_n else None
+            if g is not None:
+                out[a:b, k] = g.est
+                st[a:b, k] = METHODS[g.method]
     return out, st

@@ -1,11 +1,15 @@
-"""Which markers move together: near-constant mutual distances, learned from the data.
+"""Which markers move together: near-constant mutual distances, measured from the data.
 
 Markers on one rigid segment keep their mutual distance; skin and marker wobble
-make it *nearly* constant (a few mm). :func:`distance_stats` measures every pair
-over the frames where both are present; :func:`donors` ranks, for one marker, the
-other markers by how constant their distance to it is — the candidates for
-rigid-body and pattern gap filling and for the distance-constraint checks of
-cleaning.
+make it *nearly* constant (a few mm). Two views, both from the data alone (never from
+marker names):
+
+- :func:`distance_stats` / :func:`donors`: every pair over the whole trial (median and
+  robust spread) — the distance-constraint checks of cleaning use these.
+- :func:`local_spread`: the spread of the distance between one marker and its
+  candidates over the measured frames *around one gap* — gap filling chooses its donors by
+  this, so a donor group is rigid where the gap is (a marker near a joint keeps a nearly
+  constant distance to both segments over a whole trial, but not while the joint moves).
 """
 
 from __future__ import annotations
@@ -57,7 +61,7 @@ def distance_stats(positions: np.ndarray, max_frames: int = 2000) -> DistanceSta
 
 
 def donors(stats: DistanceStats, k: int, max_spread_mm: float = 8.0, min_count: int = 10) -> list[int]:
-    """Markers whose distance to marker ``k`` is nearly constant, most constant first.
+    """Markers whose distance to marker ``k`` is nearly constant over the trial, most constant first.
 
     Returns indices j != k with spread(k, j) <= ``max_spread_mm`` and at least ``min_count``
     frames together.
@@ -67,3 +71,31 @@ def donors(stats: DistanceStats, k: int, max_spread_mm: float = 8.0, min_count: 
     ok = np.isfinite(s) & (s <= max_spread_mm) & (stats.count[k] >= min_count)
     idx = np.flatnonzero(ok)
     return [int(i) for i in idx[np.argsort(s[idx])]]
+
+
+def local_spread(positions: np.ndarray, k: int, cand: np.ndarray, frames: np.ndarray,
+                 min_frames: int = 3) -> np.ndarray:
+    """Spread (mm) of the distance marker ``k`` – marker ``cand[i]`` over ``frames``: the 10–90 %
+    inter-quantile range / 2.563 (the standard deviation for normal scatter; a few mislabelled samples
+    do not inflate it, but a joint that moves in more than a tenth of the frames does — a median-based
+    spread would hide motion in up to half of them).
+
+    positions : (T, K, 3) mm with NaN; cand : (C,) int marker indices; frames : (F,) int frame
+    indices (e.g. the measured frames just before and just after a gap of ``k``).
+    Returns (C,) float: the spread over the frames where both are present; +inf where fewer than
+    ``min_frames`` such frames exist.
+    """
+    P = np.asarray(positions, dtype=np.float64)
+    cand = np.asarray(cand, dtype=int)
+    frames = np.asarray(frames, dtype=int)
+    if cand.size == 0 or frames.size == 0:
+        return np.full(cand.size, np.inf)
+    d = np.linalg.norm(P[frames][:, cand] - P[frames, k][:, None, :], axis=2)  # (F, C)
+    ok = np.isfinite(d)
+    n = ok.sum(axis=0)
+    out = np.full(cand.size, np.inf)
+    has = n >= max(min_frames, 1)
+    if has.any():
+        q10, q90 = np.nanpercentile(d[:, has], [10, 90], axis=0)
+        out[has] = (q90 - q10) / 2.5631  # = the standard deviation for normal scatter
+    return out

@@ -8,11 +8,10 @@ import numpy as np
 import pytest
 
 from postproc.clean import clean, is_unlabelled
-from postproc.gapfill import FillParams, fill_gaps, fill_one, fill_pattern, fill_rigid, fill_spline
+from postproc.gapfill import FillParams, fill_gaps, fill_pattern, fill_rigid, fill_spline
 from postproc.markers import MarkerData
 from postproc.markerset import THESIS26
 from postproc.mocapfile import read_mocap
-from postproc.segments import distance_stats
 from postproc.status import Status
 from postproc_helpers import run_cli
 from postproc_synth import body_motion, rot
@@ -34,9 +33,8 @@ def test_rigid_fill_exact_on_rigid_body(rng: np.random.Generator) -> None:
     truth = P[100:160, 0].copy()
     Q = P.copy()
     Q[100:160, 0] = np.nan
-    st = distance_stats(Q)
-    est = fill_rigid(Q, 0, 100, 160, [1, 2, 3, 4], 4, st.spread, 8.0)
-    assert est is not None and np.abs(est - truth).max() < 1e-6
+    g = fill_rigid(Q, 0, 100, 160, [1, 2, 3, 4], FillParams(), 100.0)
+    assert g is not None and np.abs(g.est - truth).max() < 1e-6
 
 
 def test_spline_exact_on_cubic_and_pattern_on_translation() -> None:
@@ -50,7 +48,7 @@ def test_spline_exact_on_cubic_and_pattern_on_translation() -> None:
     est = fill_spline(Q, 0, 40, 50, context=8)
     # natural end conditions bend the ends a little; inside a gap the fit is near-exact
     assert np.abs(est - P[40:50, 0]).max() < 0.5
-    est = fill_pattern(Q, 0, 40, 50, [1])
+    est = fill_pattern(Q, 0, 40, 50, [1], FillParams(), 100.0).est
     assert np.abs(est - P[40:50, 0]).max() < 1e-9
 
 
