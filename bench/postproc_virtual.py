@@ -14,6 +14,7 @@ Part B — cleaning under heavy faults: TrialWorld with high phantom / swap / fl
 repaired, marker error after cleaning vs the true markers.
 
     .venv/bin/python bench/postproc_virtual.py [--seeds 0 1 2] [--seconds 12] [--motion M02]
+    .venv/bin/python bench/postproc_virtual.py --seeds 10 11 12 13 14 --seconds 8 --motions M02 M04 M14 M16   # Part A only
 """
 
 from __future__ import annotations
@@ -94,8 +95,18 @@ def part_a(seed: int, motion: str, seconds: float, work: Path, calibration: Path
     rate = rep["mocap"]["rate_hz"]
     out["align_err_ms_unrefined"] = float(np.mean(unref.mocap_frame(stamps[ok]) - true_frame) / rate * 1e3)
     out["align_err_ms_refined"] = float(np.mean(final.mocap_frame(stamps[ok]) - true_frame) / rate * 1e3)
-    out["refinement_ms"] = rep["refinement"]["offset_ms"] if rep["refinement"] else None
-    out["refinement_sigma_ms"] = rep["refinement"]["sigma_ms"] if rep["refinement"] else None
+    ffit = ClockFit.from_dict({**rep["clock"]["first_frame"], "refinement_ns": 0.0})
+    out["align_err_ms_first_frame"] = float(np.mean(ffit.mocap_frame(stamps[ok]) - true_frame) / rate * 1e3)
+    ref = rep["refinement"]
+    out["refinement_ms"] = ref["offset_ms"] if ref else None
+    out["refinement_sigma_ms"] = ref["sigma_ms"] if ref else None
+    out["refinement_applied"] = bool(ref and ref["applied"])
+    # what the refinement would have left had it been applied (the truth's refinement is the unrefined error)
+    out["refinement_err_ms"] = (out["align_err_ms_unrefined"] - ref["offset_ms"]) if ref else None
+    for k in ("sigma_boot_ms", "halves_ms", "depth_only_ms"):
+        if ref and k in ref:
+            out[f"refinement_{k}"] = ref[k]
+    out["warnings"] = [w for w in rep.get("warnings", []) if "refinement" in w]
     out["kinect_stamp_minus_exposure_ms"] = float(np.mean(stamps[ok] - kt["exposure_host_ns"][ok]) / 1e6)
     # joints
     from kinlab.truth_eval import joint_errors
@@ -166,11 +177,31 @@ def part_b(seed: int, motion: str, seconds: float) -> dict:
             "clean_s": round(dt, 2)}
 
 
+def table(rows: list[dict]) -> None:
+    """Per seed: clock errors by method (MOCAP frames vs true exposure), alignment at the Kinect frames
+    before / after the refinement and by the first-frame method alone, the refinement ± σ and whether applied."""
+    print(f"{'motion':6s} {'seed':>4s} | {'clock err ms: ff':>16s} {'envelope':>8s} {'box':>7s} | "
+          f"{'align ms: ff':>12s} {'unrefined':>9s} | {'refinement err ± σ (ms)':>24s} {'applied':>7s} "
+          f"{'final':>7s} | joints mm")
+    for r in rows:
+        def f(k: str, w: int = 7) -> str:
+            return f"{r[k]:+{w}.3f}" if r.get(k) is not None else " " * (w - 1) + "-"
+        re_ = r.get("refinement_err_ms")
+        sig = r.get("refinement_sigma_ms")
+        rs = f"{re_:+7.3f} ± {sig:6.3f}" if re_ is not None else "-"
+        z = f" ({abs(re_) / sig:4.1f}σ)" if re_ is not None and sig and np.isfinite(sig) and sig > 0 else ""
+        print(f"{r['motion']:6s} {r['seed']:4d} | {f('offset_err_ms_first_frame', 16)} {f('offset_err_ms_envelope', 8)} "
+              f"{f('offset_err_ms_box')} | {f('align_err_ms_first_frame', 12)} {f('align_err_ms_unrefined', 9)} | "
+              f"{rs + z:>24s} {'yes' if r['refinement_applied'] else 'NO':>7s} {f('align_err_ms_refined')} | "
+              f"{r['joint_rms_mm']:.2f}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     ap.add_argument("--seconds", type=float, default=12.0)
     ap.add_argument("--motion", default="M02")
+    ap.add_argument("--motions", nargs="+", default=None, help="several motions (Part A only; overrides --motion)")
     ap.add_argument("--calibration", type=Path, default=None)
     ap.add_argument("--skip-a", action="store_true")
     a = ap.parse_args()
@@ -180,11 +211,24 @@ def main() -> None:
         if not a.skip_a:
             print("\nPart A: whole pipeline on `kinlab sim trial` (ideal calibration from truth)" if a.calibration is None
                   else f"\nPart A: whole pipeline, calibration {a.calibration}")
-            rows = [part_a(s, a.motion, a.seconds, work, a.calibration) for s in a.seeds]
-            for r in rows:
-                print(json.dumps(r))
+            rows = []
+            for m in (a.motions or [a.motion]):
+                for s in a.seeds:
+                    rows.append(part_a(s, m, a.seconds, work, a.calibration))
+                    print(json.dumps(rows[-1]), flush=True)
             keys = [k for k in rows[0] if k.startswith(("offset_err", "drift_err", "align_err", "joint_rms"))]
             print("summary (max |value| over seeds):", {k: round(max(abs(r[k]) for r in rows if k in r), 4) for k in keys})
+            print("\nclock offset error = host time of MOCAP frames minus their true exposure (mean); align = MOCAP time "
+                  "used at each Kinect frame minus the MOCAP time at its true exposure (mean, ms); refinement err = "
+                  "what the refinement leaves of the unrefined alignment error, applied or not")
+            table(rows)
+            ap_ = [r for r in rows if r["refinement_applied"]]
+            print(f"applied {len(ap_)}/{len(rows)}; max |final align| applied "
+                  f"{max((abs(r['align_err_ms_refined']) for r in ap_), default=float('nan')):.3f} ms; "
+                  f"max |err|/σ applied {max((abs(r['refinement_err_ms']) / r['refinement_sigma_ms'] for r in ap_), default=float('nan')):.2f}; "
+                  f"load {os.getloadavg()[0]:.2f}")
+        if a.motions:
+            return
         print("\nPart B: cleaning under heavy faults (phantoms 2/s, swaps 20/min, flickers 0.3/s per marker)")
         rows = [part_b(s, a.motion, a.seconds) for s in a.seeds]
         for r in rows:
