@@ -87,6 +87,11 @@ def main() -> None:
             best = max((r for r in rows if r.gap_s == g and r.method in ("rigid", "pattern")), key=lambda r: r.gain_pct)
             short.append(f"{g:g}s {best.method} {best.gain_pct:.0f}%{'' if best.gain_pct >= 30 else ' BELOW'}")
         print("  >= 0.2 s, best of rigid/pattern vs spline on the common gaps: " + ", ".join(short))
+        allg = []
+        for g in sorted({r.gap_s for r in rows if r.gap_s >= 0.2}):
+            rs = {r.method: r for r in rows if r.gap_s == g}
+            allg.append(f"{g:g}s {100 * (1 - rs['auto'].rmse_own_mm / rs['spline'].rmse_own_mm):.0f}%")
+        print("  >= 0.2 s, auto (the cleaning policy) vs spline on every cut gap (both fill all): " + ", ".join(allg))
     if a.csv:
         with a.csv.open("w", newline="") as f:
             w = csv.writer(f)

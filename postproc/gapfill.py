@@ -29,7 +29,7 @@ sample is never a donor — and returns a :class:`GapFill` (estimate + what was 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from itertools import combinations
 
 import numpy as np
@@ -317,8 +317,8 @@ def _score(loc: np.ndarray, ctx: _Context, params: FillParams) -> float:
 
 def _donor_fill(P: np.ndarray, k: int, a: int, b: int, ctx: _Context, sizes: tuple[int, ...],
                 params: FillParams, method: str) -> tuple[GapFill, np.ndarray] | None:
-    """Best donor group of the given sizes by pseudo-gap error, and its fill; also returns the
-    group's per-pseudo-gap errors (for the policy's comparison with the spline)."""
+    """Best donor group of the given sizes by :func:`_score`, and its fill; also returns the marker's
+    coordinates (W, 3) in that group's frame over the window (for the policy's comparison with the spline)."""
     top = ctx.cand[:params.n_candidates]
     ref = ctx.refs[0]
     best = None
@@ -357,7 +357,7 @@ def _donor_fill(P: np.ndarray, k: int, a: int, b: int, ctx: _Context, sizes: tup
         loc = np.broadcast_to(locs[0], (frames.size, 3))
     est = np.einsum("nij,nj->ni", Rg, loc) + tg
     n_rigid = sum(ctx.spread[j] <= params.donor_max_spread_mm for j in S)
-    return GapFill(est, method, tuple(int(j) for j in S), n_rigid, e), _site_errors(loc_win, ctx)
+    return GapFill(est, method, tuple(int(j) for j in S), n_rigid, e), loc_win
 
 
 def fill_rigid(P: np.ndarray, k: int, a: int, b: int, cand: list[int] | None = None,
@@ -420,7 +420,7 @@ def fill_all(P: np.ndarray, k: int, a: int, b: int, rate_hz: float,
     """
     out: dict[str, GapFill | None] = {"spline": _spline(P, k, a, b, params), "rigid": None, "pattern": None}
     ctx = _context(P, k, a, b, None, rate_hz, params)
-    errs: dict[str, np.ndarray] = {}
+    errs: dict[str, np.ndarray] = {}  # method -> marker in its donor frame over the window (W, 3)
     if ctx is not None:
         for m, sizes, need in (("rigid", (2, 3, 4), 2), ("pattern", (1,), 1)):
             if len(ctx.cand) >= need:
@@ -444,13 +444,41 @@ def _choose(P: np.ndarray, k: int, a: int, b: int, fills: dict[str, GapFill | No
     if spl is None:
         return d
     if ctx is not None and ctx.starts.size:
-        sites = np.unique(np.round(np.linspace(0, ctx.starts.size - 1, min(params.n_check, ctx.starts.size))).astype(int))
-        es = _spline_site_errors(P, k, ctx, sites, params)
-        ed = errs[d.method][sites]
-        ok = np.isfinite(es)[:, None] & np.isfinite(ed)
-        if ok.any(axis=1).sum() >= min(params.min_sites, sites.size):
-            return d if _rms(np.where(ok, ed, np.nan)) <= _rms(np.where(ok, es[:, None], np.nan)) else spl
+        loc = errs[d.method]
+        e_don, e_spl = _check(P, k, ctx, loc, params)
+        if ctx.m < n and ctx.m >= 2:
+            # pseudo-gaps shorter than the gap: extrapolate each method's error to the gap's length with its
+            # own growth from m/2 to m (the spline's error grows faster with the length than a donor's)
+            m2 = ctx.m // 2
+            c2 = replace(ctx, m=m2, offs=np.unique(np.round(np.linspace(1, m2, min(m2, params.n_offsets))).astype(int)))
+            e_don2, e_spl2 = _check(P, k, c2, loc, params)
+            e_don, e_spl = (_grow(x, x2, n / ctx.m) for x, x2 in ((e_don, e_don2), (e_spl, e_spl2)))
+        if np.isfinite(e_spl):
+            return d if (e_don if np.isfinite(e_don) else d.cv_mm) <= e_spl else spl
     return spl if n <= int(round(params.spline_medium_s * rate_hz)) else d
+
+
+def _grow(e: float, e_half: float, ratio: float) -> float:
+    """Error ``e`` at a pseudo-gap length m, extrapolated to ``ratio`` * m by its growth from m/2 (exponent 0–3)."""
+    if not (np.isfinite(e) and np.isfinite(e_half)) or e <= 0 or e_half <= 0:
+        return e
+    return e * ratio ** float(np.clip(np.log2(e / e_half), 0.0, 3.0))
+
+
+def _check(P: np.ndarray, k: int, ctx: _Context, loc: np.ndarray, params: FillParams) -> tuple[float, float]:
+    """(donor, spline) RMS error (mm) on up to ``n_check`` of the policy's pseudo-gaps, chosen where the
+    donors are present; donor NaN where they never are, spline NaN without ``min_sites`` fills."""
+    ed = _site_errors(loc, ctx)
+    good = np.flatnonzero(np.isfinite(ed).all(axis=1)) if ed.size else np.zeros(0, dtype=int)
+    pool = good if good.size else np.arange(ctx.starts.size)
+    sites = pool[np.unique(np.round(np.linspace(0, pool.size - 1, min(params.n_check, pool.size))).astype(int))]
+    es = _spline_site_errors(P, k, ctx, sites, params)
+    ok = np.isfinite(es)
+    if ok.sum() < min(params.min_sites, sites.size):
+        return float("nan"), float("nan")
+    e_spl = float(np.sqrt(np.mean(es[ok])))
+    e_don = float(np.sqrt(np.mean(ed[sites][ok]))) if good.size else float("nan")
+    return e_don, e_spl
 
 
 def fill_one(P: np.ndarray, k: int, a: int, b: int, method: str, params: FillParams = FillParams(),
@@ -475,8 +503,11 @@ def fill_policy(P: np.ndarray, k: int, a: int, b: int, rate_hz: float,
     Gaps up to ``spline_max_s``: spline (else the donor fill). Longer gaps up to ``max_gap_s``:
     of rigid and pattern the one with the smaller donor score (``GapFill.cv_mm``); then that or the
     spline, whichever has the smaller error on up to ``n_check`` pseudo-gaps cut into the marker's
-    own measured samples of the window (the gap's length, halved until there is room); without
-    any room: the spline up to ``spline_medium_s``, the donor fill beyond. Longer gaps: None.
+    own measured samples of the window where the donors are present (where they never are, the
+    donor's score stands for its error). Pseudo-gaps are of the gap's length, or halved until there
+    is room; then each method's error is extrapolated to the gap's length by its own growth from
+    half that length (:func:`_grow`). Without any room: the spline up to ``spline_medium_s``, the
+    donor fill beyond. Longer gaps: None.
     """
     n = b - a
     if n > int(round(params.max_gap_s * rate_hz)):
