@@ -13,13 +13,14 @@ Configurations (each switchable in ``kinlab track``):
   +ik      thesis + IK proposals (15 % of each upper-arm/thigh partition while the detected
            hand/foot is > 15 cm from the estimate and not within 15 cm of its elbow/knee; half
            of the swivels uniform) + reach-gated identification
-  +elbow   thesis + a hand detection may be explained by the elbow (explicit cue)
+  +elbow   thesis + a hand detection may be explained by the elbow (explicit cue; opt-in)
   +vel     thesis + first-order dynamics (25 % of the particles move by the damped velocity)
   +reinit  thesis + re-initialisation after 5 collapsed frames
-  ext      kinlab's default (`kinlab track` without flags): +ik, +elbow and +reinit
+  ext      kinlab's default (`kinlab track` without flags): +ik and +reinit
+  +ik+elbow  ext + the elbow alternative (`kinlab track --elbow`)
   old      the default before 2026-12-12 (IK without the elbow gate, swivel near the current
            elbow only, no elbow alternative; + reach gate + re-initialisation)
-  all      every extension (ext + velocity, `kinlab track --velocity`)
+  all      every extension (ext + elbow + velocity, `kinlab track --elbow --velocity`)
   auto     ext, initialised from the detections (no ground truth at all; `--init auto`)
 
     .venv/bin/python bench/track_sim.py DATASET [--configs thesis,all] [--frames N] [--json out.json]
@@ -51,9 +52,10 @@ CONFIGS = {
     "+elbow": (replace(BASE.thesis(), elbow_alt=True), False, "truth"),
     "+vel": (replace(BASE.thesis(), velocity=True), False, "truth"),
     "+reinit": (replace(BASE.thesis(), reinit_after=BASE.reinit_after), False, "truth"),
-    "ext": (BASE, True, "truth"),  # kinlab's default: IK + reach gate + elbow alternative + re-initialisation
+    "ext": (BASE, True, "truth"),  # kinlab's default: IK + reach gate + re-initialisation
+    "+ik+elbow": (replace(BASE, elbow_alt=True), True, "truth"),
     "old": (replace(BASE, ik_elbow_gate=0.0, ik_swivel_uniform=0.0, elbow_alt=False), True, "truth"),
-    "all": (replace(BASE, velocity=True), True, "truth"),
+    "all": (replace(BASE, velocity=True, elbow_alt=True), True, "truth"),
     "auto": (BASE, True, "auto"),
 }
 

@@ -65,7 +65,7 @@ def main() -> None:
 
 def compare(rows: list[dict], markdown: bool = False) -> None:
     """Configurations side by side (see the module docstring)."""
-    order = ["thesis", "+ik", "+elbow", "+vel", "+reinit", "ext", "old", "all", "auto"]
+    order = ["thesis", "+ik", "+elbow", "+vel", "+reinit", "ext", "+ik+elbow", "old", "all", "auto"]
     configs = sorted({r["config"] for r in rows}, key=lambda c: (order.index(c) if c in order else 99, c))
     cell = {(r["config"], r["motion"], r["subject"]): r for r in rows}
     motions = [m for m in thesis.MOTIONS if any(k[1] == m for k in cell)]

@@ -33,11 +33,11 @@ def track_cmd(session: Path = typer.Argument(..., help="Session folder (capture.
               seed: int = typer.Option(0, "--seed", help="Seed of the filter's random numbers."),
               runs: int = typer.Option(1, "--runs", help="Repeat with seeds SEED..SEED+RUNS-1; metrics report the spread."),
               init: str = typer.Option("truth", "--init", help="truth (thesis: first frame's ground truth) or auto (from detections)."),
-              thesis: bool = typer.Option(False, "--thesis", help="The thesis configuration: zero-order dynamics, no IK, no re-initialisation, temporal identification only, hand detections are hands."),
+              thesis: bool = typer.Option(False, "--thesis", help="The thesis configuration: zero-order dynamics, no IK, no re-initialisation, temporal identification only."),
               no_ik: bool = typer.Option(False, "--no-ik", help="No IK proposals (and no reach-gated identification)."),
               velocity: bool = typer.Option(False, "--velocity", help="First-order (velocity) dynamics."),
               no_reinit: bool = typer.Option(False, "--no-reinit", help="Never re-initialise after a collapse."),
-              no_elbow: bool = typer.Option(False, "--no-elbow", help="A hand detection is a hand only (the thesis' explicit cue; default: it may be the elbow)."),
+              elbow: bool = typer.Option(False, "--elbow", help="A hand detection may be the elbow (explicit cue; default: a hand only, as in the thesis)."),
               max_frames: Optional[int] = typer.Option(None, "--max-frames", help="Track only the first N depth frames."),
               video: bool = typer.Option(True, "--video/--no-video", help="Write report/overlay.mp4."),
               force: bool = typer.Option(False, "--force", help="Replace an existing tracking.mcap."),
@@ -47,7 +47,7 @@ def track_cmd(session: Path = typer.Argument(..., help="Session folder (capture.
 
     doc = track_session.run(session, calibration=calibration, subject=subject, particles=_particles(particles),
                             seed=seed, runs=runs, init=init, thesis=thesis, no_ik=no_ik, velocity=velocity,
-                            no_reinit=no_reinit, no_elbow=no_elbow, max_frames=max_frames, video=video, progress=not as_json,
+                            no_reinit=no_reinit, elbow=elbow, max_frames=max_frames, video=video, progress=not as_json,
                             force=force)
     if as_json:
         import json

@@ -98,7 +98,8 @@ class PFConfig:
         of that limb (0 disables the gate): a hand detected there is the elbow, which the
         detector takes for a hand when it sticks out sideways (hands on hips, M7/M9/M17; the
         thesis' failure case §6.5.2) — a hand centre lies a forearm (~30 cm) from its elbow.
-    elbow_alt : beyond the thesis, a hand detection may be explained by the elbow as well as
+    elbow_alt : beyond the thesis (opt-in: it loses on M5 and M16, see docs/tracker.md), a
+        hand detection may be explained by the elbow as well as
         by the hand, for particles whose hand lies where m1 < ``elbow_alt_m1`` (the detector
         could not have seen it as an endpoint there; :func:`cues.explicit_cue` ``alt``).
     reinit_after : re-initialise after this many consecutive collapsed frames (0: never);
@@ -123,7 +124,7 @@ class PFConfig:
     ik_sigma: float = 0.05
     ik_min_gap: float = 0.15
     ik_elbow_gate: float = 0.15
-    elbow_alt: bool = True
+    elbow_alt: bool = False
     elbow_alt_m1: float = 0.85
     reinit_after: int = 5
     collapse_on_body: float = 0.5

@@ -38,7 +38,7 @@ def _frames(session: Path, progress: bool, total: int, label: str):
 
 def run(session: Path, calibration: Path | None = None, subject: Path | None = None, particles=None, seed: int = 0,
         runs: int = 1, init: str = "truth", thesis: bool = False, no_ik: bool = False, velocity: bool = False,
-        no_reinit: bool = False, no_elbow: bool = False, max_frames: int | None = None, video: bool = True, progress: bool = True,
+        no_reinit: bool = False, elbow: bool = False, max_frames: int | None = None, video: bool = True, progress: bool = True,
         force: bool = False) -> dict:
     """Track ``session``; returns the metrics document (also written to report/metrics.json)."""
     session = Path(session)
@@ -58,8 +58,8 @@ def run(session: Path, calibration: Path | None = None, subject: Path | None = N
         cfg = replace(cfg, velocity=True)
     if no_reinit:
         cfg = replace(cfg, reinit_after=0)
-    if no_elbow:
-        cfg = replace(cfg, elbow_alt=False)
+    if elbow:
+        cfg = replace(cfg, elbow_alt=True)
     rep = session / "report"
     rep.mkdir(exist_ok=True)
     results, scores = [], []

@@ -1,0 +1,27 @@
+"""`kinlab track --elbow`: the elbow alternative is opt-in and reaches the filter's configuration."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).parent))
+import sessions  # noqa: E402
+
+from kinlab.__main__ import main  # noqa: E402
+
+
+def test_elbow_flag_and_default(tmp_path, capsys):
+    s = sessions.make(tmp_path / "S1_M07_T1", T=4)
+    main(["track", str(s), "--particles", "60", "--no-video", "--json"])
+    doc = json.loads((s / "report/metrics.json").read_text())
+    assert doc["config"]["elbow_alt"] is False and doc["config"]["ik_share"] > 0  # the default: IK, no elbow
+    assert doc["out_of_view_frames"] == [] and doc["status_counts"]["partly out of view"] == 0
+    main(["track", str(s), "--particles", "60", "--no-video", "--json", "--elbow", "--force"])
+    doc = json.loads((s / "report/metrics.json").read_text())
+    assert doc["config"]["elbow_alt"] is True
+    main(["track", str(s), "--particles", "60", "--no-video", "--json", "--thesis", "--force"])
+    doc = json.loads((s / "report/metrics.json").read_text())
+    assert doc["config"]["elbow_alt"] is False and doc["config"]["ik_share"] == 0 and doc["reach_gate"] is False
+    capsys.readouterr()
