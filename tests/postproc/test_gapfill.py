@@ -199,3 +199,10 @@ def test_policy_max_gap_no_forward_fill_and_status(rng: np.random.Generator) -> 
     assert np.array_equal(np.isfinite(Q), np.isfinite(Q) & np.isfinite(out))  # measured samples kept ...
     m = np.isfinite(Q)
     assert np.array_equal(out[m], Q[m])                                         # ... unchanged
+
+
+def test_policy_error_growth_extrapolation() -> None:
+    assert np.isclose(G._grow(4.0, 2.0, 2.0), 8.0)          # error doubled from m/2 to m: linear growth
+    assert np.isclose(G._grow(8.0, 1.0, 2.0), 8.0 * 2 ** 3)  # growth exponent clipped at 3
+    assert G._grow(2.0, 4.0, 2.0) == 2.0                     # a falling error is not extrapolated down
+    assert np.isnan(G._grow(float("nan"), 1.0, 2.0))
