@@ -13,8 +13,9 @@ sample is never a donor — and returns a :class:`GapFill` (estimate + what was 
   ``donor_max_spread_mm``. Among the ``n_candidates`` best, every group of 2–4 with at least two firm
   donors is scored on k's own measured frames (:func:`_score`): how well the gap's length is bridged
   in the group's frame anywhere in the window, and how well the group carries k across the real gap
-  (from the frame before it to the frames after it, and back; RMS added in quadrature = ``cv_mm``).
-  The best group is used — so a group does not straddle a joint that moves. Groups of ≥ 3 are fitted by
+  (from the frame before it to the frames after it, and back), plus the group's own departure from a
+  rigid motion *during* the gap, where the donors are visible (:func:`_gap_residual`); added in
+  quadrature = ``cv_mm``. The best group is used — so a group does not straddle a joint that moves. Groups of ≥ 3 are fitted by
   weighted Kabsch/SVD (weight 1/(spread² + noise²): with two firm donors and a looser third marker, the
   third only fixes the rotation about the firm pair's axis); a pair alone is fitted without twist about
   its axis. k's position in the group's frame at the frame before the gap and at the frame after it is
@@ -67,6 +68,8 @@ class FillParams:
     noise_mm: float = 1.0
     #: a group whose donors span less than this (2nd singular value, mm) is collinear: rotation undetermined
     min_extent_mm: float = 5.0
+    #: add the donor group's own departure from rigid motion during the gap to its score
+    gap_rigidity: bool = True
     #: without room for a local check, spline rather than a donor fill up to this gap
     spline_medium_s: float = 0.3
 
@@ -315,6 +318,19 @@ def _score(loc: np.ndarray, ctx: _Context, params: FillParams) -> float:
     return float(np.hypot(a, c))
 
 
+def _gap_residual(P: np.ndarray, ref: int, S: tuple[int, ...], w: np.ndarray, R: np.ndarray, t: np.ndarray,
+                  ctx: _Context) -> float:
+    """How far the donor group itself departs from a rigid motion *during* the gap (mm): the weighted RMS
+    distance of each donor from where the group's fitted motion puts it, over the gap's frames."""
+    i0 = int(np.searchsorted(ctx.win, ctx.a))
+    sl = slice(i0, i0 + ctx.n)
+    src = P[ref, list(S)]
+    pred = np.einsum("nij,mj->nmi", R[sl], src) + t[sl][:, None, :]
+    r2 = np.sum((pred - P[ctx.win[sl]][:, list(S)]) ** 2, axis=2)
+    wn = w / w.sum()
+    return float(np.sqrt(np.mean(r2 @ wn)))
+
+
 def _donor_fill(P: np.ndarray, k: int, a: int, b: int, ctx: _Context, sizes: tuple[int, ...],
                 params: FillParams, method: str) -> tuple[GapFill, np.ndarray] | None:
     """Best donor group of the given sizes by :func:`_score`, and its fill; also returns the marker's
@@ -336,6 +352,8 @@ def _donor_fill(P: np.ndarray, k: int, a: int, b: int, ctx: _Context, sizes: tup
             R, t = _fit(P, ref, S, w, ctx.win)
             loc = _local(P, k, R, t, ctx.win)
             e = _score(loc, ctx, params)
+            if params.gap_rigidity and n >= 2:
+                e = float(np.hypot(e, _gap_residual(P, ref, S, w, R, t, ctx)))
             if not np.isfinite(e):
                 continue
             if best is None or e < best[0]:

@@ -206,3 +206,19 @@ def test_policy_error_growth_extrapolation() -> None:
     assert np.isclose(G._grow(8.0, 1.0, 2.0), 8.0 * 2 ** 3)  # growth exponent clipped at 3
     assert G._grow(2.0, 4.0, 2.0) == 2.0                     # a falling error is not extrapolated down
     assert np.isnan(G._grow(float("nan"), 1.0, 2.0))
+
+
+def test_gap_residual_zero_for_a_rigid_group_and_large_across_the_knee() -> None:
+    """The donors are visible during the gap: a group that does not move rigidly *then* is penalised."""
+    P, names = _hinge()
+    a, b = 150, 200
+    Q = P.copy()
+    Q[a:b, names.index("K")] = np.nan
+    ctx = G._context(Q, names.index("K"), a, b, None, RATE, FillParams())
+    w = np.ones(3)
+    res = {}
+    for grp in (("T1", "T2", "T3"), ("T3", "S1", "S3")):
+        S = tuple(names.index(n) for n in grp)
+        R, t = G._fit(Q, ctx.refs[0], S, w, ctx.win)
+        res[grp] = G._gap_residual(Q, ctx.refs[0], S, w, R, t, ctx)
+    assert res[("T1", "T2", "T3")] < 1e-9 and res[("T3", "S1", "S3")] > 3.0  # mm, while the knee flexes
