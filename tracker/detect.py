@@ -9,7 +9,11 @@ Pipeline of one frame (:func:`detect`):
    at each pixel's depth, a sharp depth *increase* counts (§6.1.1), grid every ``step`` pixels;
 3. Tier-1 points: grid pixels with m1 ≥ 0.85 (endpoint body parts); limbs are 0.5 ≤ m1 < 0.85;
 4. Tier-2 points: bottom-up agglomerative clustering (average linkage) of the Tier-1 points'
-   3D positions, merging stops at the precision (§6.1.3); cluster centres in 3D from depth;
+   3D positions, merging stops at the precision (§6.1.3); cluster centres in 3D from depth
+   (the 0.1 quantile of the members' depths: the extremity nearest the camera); beyond the
+   thesis, a terminal-point test drops Tier-2 points that are no endpoint body part: an elbow
+   or knee (two branches of the body leave it) or a point pressed against the torso (its one
+   branch is wider than a limb) — the thesis' failure case of elbows taken for hands (§6.5.2);
 5. identification (§6.1.4) into head, right/left hand, right/left foot
    (:data:`tracker.skeleton.ENDPOINTS` order): temporal association with the previous
    frame's positions (Hungarian assignment with a gate), and the initial-pose heuristic when
@@ -40,6 +44,12 @@ class DetectConfig:
     t_limb: float = 0.5  # m1 threshold of limbs (§6.1.2)
     precision_m: float = 0.12  # clustering stops at this cluster distance (§6.1.3)
     cluster_z_weight: float = 0.0  # depth's weight in the clustering distance
+    depth_quantile: float = 0.1  # a Tier-2 point's depth: this quantile of its members' depths (tier2)
+    branch_radius_mm: float = 160.0  # terminal-point test of Tier-2 points at this radius (0: off; tier2)
+    branch_step_mm: float = 30.0  # neighbouring pixels further apart in depth are not connected
+    branch_min_exit_mm: float = 40.0  # a branch leaves through a rim at least this long (pixels × mm/px)
+    branch_link_px: int = 3  # exit pixels this close belong to one branch
+    branch_max_width_mm: float = 300.0  # an endpoint's one branch is a limb or the neck, narrower than the torso
     min_points: int = 2  # Tier-2 points from fewer Tier-1 points are dropped
     bg_margin_mm: float = 100.0  # foreground: this much nearer than the background
     gate_mm: tuple[float, float] = (400.0, 4500.0)  # valid depth range
@@ -216,6 +226,16 @@ def tier2(m1: np.ndarray, depth_fg: np.ndarray, K: np.ndarray, cfg: DetectConfig
     """Tier-1 points (m1 ≥ t_end; with ``runs``, one opening only) clustered into Tier-2 points.
 
     m1, runs : (Hg, Wg) grid maps. Returns ((M, 3) metres, (M, 2) pixels).
+
+    A Tier-2 point's depth is the ``depth_quantile`` of its members' depths (default: near the
+    nearest): the endpoint is the extremity of its limb, and when the limb points at the camera
+    (a punch, a forearm held forward) the cluster spans hand, forearm and elbow in the image
+    while the hand is the nearest surface; the median would put it at the elbow's depth.
+    With ``branch_radius_mm`` > 0, Tier-2 points from which more than one body branch leaves
+    (:func:`tracker.kernels.branch_counts`: an elbow or knee, the middle of a limb), or whose one
+    branch is wider than ``branch_max_width_mm`` (a limb or the neck leaves a hand, foot or head;
+    an elbow pressed against the torso opens onto the torso) are dropped — an endpoint body part
+    is a terminal point (the failure of §6.5.2: elbows taken for hands).
     """
     t1 = m1 >= cfg.t_end
     if runs is not None and cfg.single_opening:
@@ -231,15 +251,22 @@ def tier2(m1: np.ndarray, depth_fg: np.ndarray, K: np.ndarray, cfg: DetectConfig
     # in front of its elbow (30 cm nearer) stays apart from it
     Pc = P * np.array([1.0, 1.0, cfg.cluster_z_weight])
     cl = cluster(Pc, cfg.precision_m, cfg.min_points)
-    C = np.array([P[c].mean(axis=0) for c in cl]).reshape(-1, 3)
-    # depth of a centre: the median of its members' depths (robust to a member on the edge)
-    if len(cl):
-        C[:, 2] = [np.median(z[c]) for c in cl]
-        px = np.array([[u[c].mean(), v[c].mean()] for c in cl])
-        C = backproject(px[:, 0], px[:, 1], C[:, 2], K, dist)
-    else:
-        px = np.zeros((0, 2))
-    return C, px
+    if not cl:
+        return np.zeros((0, 3)), np.zeros((0, 2))
+    px = np.array([[u[c].mean(), v[c].mean()] for c in cl])
+    zc = np.array([np.quantile(z[c], cfg.depth_quantile) for c in cl])
+    if cfg.branch_radius_mm > 0:
+        from tracker.kernels import branch_counts
+
+        # reference pixel of each cluster: its member nearest to the centre (on the body)
+        ref = np.array([c[np.argmin((u[c] - p[0]) ** 2 + (v[c] - p[1]) ** 2)] for c, p in zip(cl, px)])
+        nb, widest = branch_counts(np.ascontiguousarray(depth_fg, dtype=np.uint16), float(K[0, 0]),
+                                   u[ref].astype(np.int64), v[ref].astype(np.int64), float(cfg.branch_radius_mm),
+                                   float(cfg.branch_step_mm), float(cfg.branch_min_exit_mm), int(cfg.branch_link_px))
+        keep = (nb <= 1) & (widest <= cfg.branch_max_width_mm)
+        px, zc = px[keep], zc[keep]
+    C = backproject(px[:, 0], px[:, 1], zc, K, dist)
+    return C.reshape(-1, 3), px.reshape(-1, 2)
 
 
 @functools.lru_cache(maxsize=16)

@@ -82,6 +82,159 @@ def m_maps(depth: np.ndarray, fx: float, step: int, n_dir: int, range_mm: float,
     return m1, m2, m3, runs
 
 
+@numba.njit(cache=True, fastmath=False)
+def lsc_rings(depth: np.ndarray, fx: float, u: np.ndarray, v: np.ndarray, n_dir: int, range_mm: float,
+              jump_mm: float) -> np.ndarray:
+    """LSC features of reference points (§5.2.1): distance to the nearest edge along each direction.
+
+    depth : (H, W) uint16 foreground depth, mm, 0 outside. u, v : (M,) int pixel coordinates of
+    the reference points (Tier-2 points, §5.2.2 "the LSC feature is calculated at a finer level,
+    with more radially sampled directions and a larger search range"). Along each of ``n_dir``
+    directions (same order and stepping as :func:`m_maps`) the ray walks 1 px at a time up to
+    ``range_mm`` converted to pixels at the reference depth; an edge is a sharp depth *increase*
+    (> ``jump_mm``, §6.1.1) against the reference depth or leaving the foreground / image.
+    Returns (M, n_dir) float32 distances in mm at the reference depth (``t·z/fx``), ``range_mm``
+    where no edge was met, −1 rows for references off the foreground.
+    """
+    H, W = depth.shape
+    M = u.shape[0]
+    out = np.full((M, n_dir), -1.0, np.float32)
+    cs = np.empty(n_dir)
+    sn = np.empty(n_dir)
+    for k in range(n_dir):
+        a = 2.0 * np.pi * k / n_dir
+        cs[k] = np.cos(a)
+        sn[k] = -np.sin(a)
+    for m in range(M):
+        x0 = u[m]
+        y0 = v[m]
+        if x0 < 0 or y0 < 0 or x0 >= W or y0 >= H:
+            continue
+        z = float(depth[y0, x0])
+        if z <= 0.0:
+            continue
+        nr = int(range_mm * fx / z)
+        for k in range(n_dir):
+            hit = nr + 1
+            for t in range(1, nr + 1):
+                xi = int(x0 + cs[k] * t + 0.5)
+                yi = int(y0 + sn[k] * t + 0.5)
+                if xi < 0 or yi < 0 or xi >= W or yi >= H:
+                    hit = t
+                    break
+                d = float(depth[yi, xi])
+                if d <= 0.0 or d - z > jump_mm:
+                    hit = t
+                    break
+            out[m, k] = range_mm if hit > nr else hit * z / fx
+    return out
+
+
+@numba.njit(cache=True)
+def branch_counts(depth: np.ndarray, fx: float, u: np.ndarray, v: np.ndarray, radius_mm: float, step_mm: float,
+                  min_exit_mm: float, link: int) -> tuple[np.ndarray, np.ndarray]:
+    """How many body branches leave each reference point at ``radius_mm`` (an endpoint has one).
+
+    depth : (H, W) uint16 foreground depth, mm, 0 outside. u, v : (M,) int reference pixels.
+    For each reference p: flood fill (8-connected) from p over the body surface inside the
+    region within ``radius_mm`` of p laterally (pixel offsets converted to mm at p's depth,
+    ``Δu·z/fx``) and at most ``radius_mm`` deeper than p (nearer is not limited: an endpoint may
+    point at the camera, its limb leaves it sideways or away), stepping only between neighbours
+    whose depths differ by
+    ≤ ``step_mm`` (a surface, not an occlusion edge: a fist held in front of the chest is not
+    connected to the chest). The exits are the reached pixels with a connected neighbour
+    outside the region; their groups (pixels up to ``link`` px apart joined: the depth noise frays
+    the ball's rim) of at least ``min_exit_mm`` worth of pixels (a limb's width, not a
+    toe tip poking out) are the branches through
+    which the body leaves the region: 1 at a hand, head or foot (its forearm, neck, shin), 2 at an
+    elbow or a knee (upper arm and forearm) or in the middle of a limb, 0 for an isolated blob.
+    Returns ((M,) int32 branch counts, −1 for a reference off the foreground;
+    (M,) float32 length of the widest branch's rim, mm (pixels × mm per pixel): one limb's
+    width at a hand or foot, much more where the reference touches the torso).
+    """
+    H, W = depth.shape
+    M = u.shape[0]
+    counts = np.full(M, -1, np.int32)
+    widest = np.zeros(M, np.float32)
+    for m in range(M):
+        x0 = u[m]
+        y0 = v[m]
+        if x0 < 0 or y0 < 0 or x0 >= W or y0 >= H or depth[y0, x0] == 0:
+            continue
+        z0 = float(depth[y0, x0])
+        mmpp = z0 / fx  # mm per pixel at the reference depth
+        ri = int(radius_mm / mmpp) + 2
+        side = 2 * ri + 1
+        # 0 unseen, 1 reached (inside the ball), 2 exit (reached, with a connected neighbour outside)
+        state = np.zeros((side, side), np.uint8)
+        qx = np.empty(side * side, np.int32)
+        qy = np.empty(side * side, np.int32)
+        qx[0] = x0
+        qy[0] = y0
+        state[ri, ri] = 1
+        head = 0
+        tail = 1
+        r2 = radius_mm * radius_mm
+        while head < tail:
+            x = qx[head]
+            y = qy[head]
+            head += 1
+            dz = float(depth[y, x])
+            for oy in range(-1, 2):
+                for ox in range(-1, 2):
+                    if ox == 0 and oy == 0:
+                        continue
+                    xn = x + ox
+                    yn = y + oy
+                    if xn < 0 or yn < 0 or xn >= W or yn >= H:
+                        continue
+                    dn = float(depth[yn, xn])
+                    if dn <= 0.0 or abs(dn - dz) > step_mm:
+                        continue
+                    lx = xn - x0
+                    ly = yn - y0
+                    ex = lx * mmpp
+                    ey = ly * mmpp
+                    if ex * ex + ey * ey > r2 or dn - z0 > radius_mm or lx < -ri or ly < -ri or lx > ri or ly > ri:
+                        state[y - y0 + ri, x - x0 + ri] = 2
+                        continue
+                    if state[ly + ri, lx + ri] == 0:
+                        state[ly + ri, lx + ri] = 1
+                        qx[tail] = xn
+                        qy[tail] = yn
+                        tail += 1
+        # groups of exit pixels (8-connected)
+        n = 0
+        for sy in range(side):
+            for sx in range(side):
+                if state[sy, sx] != 2:
+                    continue
+                state[sy, sx] = 3
+                qx[0] = sx
+                qy[0] = sy
+                head = 0
+                tail = 1
+                while head < tail:
+                    x = qx[head]
+                    y = qy[head]
+                    head += 1
+                    for oy in range(-link, link + 1):
+                        for ox in range(-link, link + 1):
+                            xn = x + ox
+                            yn = y + oy
+                            if 0 <= xn < side and 0 <= yn < side and state[yn, xn] == 2:
+                                state[yn, xn] = 3
+                                qx[tail] = xn
+                                qy[tail] = yn
+                                tail += 1
+                if tail * mmpp >= min_exit_mm:
+                    n += 1
+                    if tail * mmpp > widest[m]:
+                        widest[m] = tail * mmpp
+        counts[m] = n
+    return counts, widest
+
+
 @numba.njit(cache=True)
 def forward_kinematics(X: np.ndarray, lengths: np.ndarray, gather: np.ndarray, parent: np.ndarray,
                        child: np.ndarray, key: np.ndarray, u: np.ndarray, n_points: int) -> np.ndarray:
