@@ -38,7 +38,11 @@ class Options:
     markerset: Path | None = None
     refine: bool = True
     refine_max_frames: int = 400  #: the refinement uses every Kinect frame up to this many, else every n-th
-    refine_max_sigma_ms: float = 2.0  #: apply the refinement only when its bootstrap σ is below this
+    #: apply the refinement only when its σ is below this: the unrefined alignment is off by the Kinect
+    #: stamps' USB latency (≈ 10–20 ms), so an estimate whose 2σ stays below 10 ms is still far better
+    #: than none; above ``refine_warn_sigma_ms`` it is applied with a warning giving its uncertainty
+    refine_max_sigma_ms: float = 5.0
+    refine_warn_sigma_ms: float = 2.0
     search_s: float = 0.2
     force: bool = False
     seed: int = 0
@@ -190,11 +194,15 @@ def _run(reader, sdir: Path, opt: Options) -> dict:  # type: ignore[no-untyped-d
         elif ref.n_samples < 100:
             _warn(warnings, f"{cap_path}: only {ref.n_samples} marker samples with depth; refinement not applied")
         elif not (ref.sigma_ns <= opt.refine_max_sigma_ms * 1e6):
-            _warn(warnings, f"{cap_path}: depth-consistency refinement is not determined (bootstrap σ "
-                            f"{ref.sigma_ns / 1e6:.1f} ms > {opt.refine_max_sigma_ms:g} ms; the subject hardly moves?); "
-                            "not applied — the clock is the sync-event fit alone")
+            _warn(warnings, f"{cap_path}: depth-consistency refinement is not determined ({_sigma_parts(ref)} "
+                            f"> {opt.refine_max_sigma_ms:g} ms: the subject hardly moves, or the two halves of the "
+                            "trial disagree); not applied — the clock is the sync-event fit alone, which leaves the "
+                            "Kinect stamps' USB latency (typically 10–20 ms) in the alignment")
         else:
             fit = dataclasses.replace(fit, refinement_ns=float(ref.offset_ns), refinement_sigma_ns=float(ref.sigma_ns))
+            if ref.sigma_ns > opt.refine_warn_sigma_ms * 1e6:
+                _warn(warnings, f"{cap_path}: depth-consistency refinement {ref.offset_ns / 1e6:+.1f} ms applied, but "
+                                f"uncertain ({_sigma_parts(ref)}); the alignment is good to about ±{ref.sigma_ns / 1e6:.0f} ms")
     timings["refine_s"] = time.perf_counter() - t
 
     # 5. coverage
@@ -271,7 +279,9 @@ def _run(reader, sdir: Path, opt: Options) -> dict:  # type: ignore[no-untyped-d
         "refinement": None if ref is None else {
             "offset_ms": ref.offset_ns / 1e6, "sigma_ms": ref.sigma_ns / 1e6, "frames": ref.n_frames,
             "samples": ref.n_samples, "cost_at_zero_mm2": ref.cost_at_zero, "cost_at_best_mm2": ref.cost_at_best,
-            "at_edge": ref.at_edge, "applied": fit.refinement_ns != 0.0},
+            "at_edge": ref.at_edge, "applied": fit.refinement_ns != 0.0,
+            "sigma_boot_ms": ref.sigma_boot_ns / 1e6, "halves_ms": [h / 1e6 for h in ref.halves_offset_ns],
+            "depth_only_ms": ref.depth_only_offset_ns / 1e6, "markers": ref.n_markers},
         "kinect": {"frames": int(k_index.size), "outside_mocap": int((~inside).sum()),
                    "joint_flags": {"measured": int((jf == 0).sum()), "spans_filled_gap": int((jf == 1).sum()),
                                    "missing": int((jf == FLAG_MISSING).sum())}},
@@ -283,6 +293,13 @@ def _run(reader, sdir: Path, opt: Options) -> dict:  # type: ignore[no-untyped-d
     report["timings"] = {k: round(v, 3) for k, v in timings.items()}
     (rep_dir / "quality.json").write_text(json.dumps(report, indent=2, default=_json_default))
     return report
+
+
+def _sigma_parts(ref) -> str:  # type: ignore[no-untyped-def]
+    """The refinement's σ and what it is made of, for a warning."""
+    h = ", ".join(f"{x / 1e6:+.1f}" for x in ref.halves_offset_ns)
+    return (f"σ {ref.sigma_ns / 1e6:.1f} ms: bootstrap {ref.sigma_boot_ns / 1e6:.1f} ms, halves {h} ms, "
+            f"depth-only {ref.depth_only_offset_ns / 1e6:+.1f} ms")
 
 
 SUBSAMPLE = 1  #: depth frames kept for the refinement at this subsampling (2 halves memory but costs accuracy)

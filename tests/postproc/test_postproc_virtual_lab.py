@@ -110,8 +110,8 @@ def _alignment_ms(d: Path, rep: dict) -> float:
 def test_refinement_arm_raising_trial(tmp_path: Path) -> None:
     """M02 (raise arms sideways), 6 s: the refined alignment lands within 1.5 ms of the truth, and the reported
     σ is not understated by much (|error| within 4σ + 0.3 ms). Before the no-depth state and the
-    block bootstrap this trial type was off by ±4 ms with σ ≈ 0.3 ms in 2 of 5 12-s seeds. (The same
-    seed cut to 5 s has too little motion: σ 3.3 ms, correctly not applied.)"""
+    block bootstrap this trial type was off by ±4 ms with σ ≈ 0.3 ms in 2 of 5 12-s seeds. A second run
+    that calls every applied refinement uncertain must say so, with σ's parts."""
     d = tmp_path / "S1_M02_T1"
     code, _, err = run_cli(["sim", "trial", str(d), "--motion", "M02", "--seed", "5", "--seconds", "6",
                             "--background", "0.3", "--mocap-format", "trc"])
@@ -125,6 +125,18 @@ def test_refinement_arm_raising_trial(tmp_path: Path) -> None:
     a = _alignment_ms(d, rep)
     assert abs(a) < 1.5, (a, rep["refinement"])
     assert abs(a) < 4 * rep["refinement"]["sigma_ms"] + 0.3, (a, rep["refinement"])
+    ref = rep["refinement"]
+    assert len(ref["halves_ms"]) == 2 and np.isfinite(ref["depth_only_ms"]) and ref["markers"] > 10, ref
+    assert ref["sigma_ms"] >= ref["sigma_boot_ms"], ref  # σ includes the bootstrap part
+    assert not any("uncertain" in w for w in rep["warnings"]) or ref["sigma_ms"] > 2.0
+
+    from postproc.groundtruth import Options, run
+
+    rep2 = run(d, Options(calibration=tmp_path / "calibration.yaml", force=True, progress=False,
+                          refine_warn_sigma_ms=0.0))
+    assert rep2["refinement"]["applied"]
+    w = [x for x in rep2["warnings"] if "uncertain" in x]
+    assert len(w) == 1 and "bootstrap" in w[0] and "halves" in w[0] and "capture.mcap" in w[0], rep2["warnings"]
 
 
 def test_phantoms_removed_and_outputs(vtrial: tuple[Path, dict]) -> None:

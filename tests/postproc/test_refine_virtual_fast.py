@@ -47,7 +47,7 @@ def test_fast_motion_refinement_is_not_confidently_wrong(tmp_path: Path) -> None
     assert abs(left) <= 2.0 * ref["sigma_ms"] + 0.3, (left, ref)  # σ covers the error, applied or not
     final = ClockFit.from_dict(rep["clock"]["final"])
     if ref["applied"]:
-        assert ref["sigma_ms"] <= 2.0
+        assert ref["sigma_ms"] <= 5.0
         assert abs(float(np.mean(final.mocap_frame(stamps[ok]) - true_frame)) / rep["mocap"]["rate_hz"] * 1e3) < 3.0
     else:
         assert rep["clock"]["final"]["refinement_ns"] == 0.0
