@@ -10,17 +10,18 @@ Configurations (each switchable in ``kinlab track``):
 
   thesis   zero-order dynamics, no IK proposals, no re-initialisation, temporal gate only,
            hand detections explain hands only
-  +ik      thesis + IK proposals (15 % of each upper-arm/thigh partition while the detected
+  +ik      thesis + IK proposals (`kinlab track --thesis --ik`) (15 % of each upper-arm/thigh partition while the detected
            hand/foot is > 15 cm from the estimate and not within 15 cm of its elbow/knee; half
            of the swivels uniform) + reach-gated identification
   +elbow   thesis + a hand detection may be explained by the elbow (explicit cue; opt-in)
   +vel     thesis + first-order dynamics (25 % of the particles move by the damped velocity)
   +reinit  thesis + re-initialisation after 5 collapsed frames
-  ext      kinlab's default (`kinlab track` without flags): +ik and +reinit
-  +ik+elbow  ext + the elbow alternative (`kinlab track --elbow`)
+  ext      kinlab's default (`kinlab track` without flags): thesis + re-initialisation (the
+           extensions do not beat the thesis configuration on every motion; docs/tracker.md)
+  +ik+elbow  +ik + the elbow alternative (`kinlab track --thesis --ik --elbow`)
   old      the default before 2026-12-12 (IK without the elbow gate, swivel near the current
-           elbow only, no elbow alternative; + reach gate + re-initialisation)
-  all      every extension (ext + elbow + velocity, `kinlab track --elbow --velocity`)
+           elbow only; + reach gate + re-initialisation)
+  all      every extension (`kinlab track --ik --elbow --velocity`)
   auto     ext, initialised from the detections (no ground truth at all; `--init auto`)
 
     .venv/bin/python bench/track_sim.py DATASET [--configs thesis,all] [--frames N] [--json out.json]
@@ -48,15 +49,15 @@ from tracker import skeleton as sk  # noqa: E402
 BASE = pfm.PFConfig()
 CONFIGS = {
     "thesis": (BASE.thesis(), False, "truth"),
-    "+ik": (replace(BASE.thesis(), ik_share=BASE.ik_share), True, "truth"),
+    "+ik": (replace(BASE.thesis(), ik_share=pfm.IK_SHARE), True, "truth"),
     "+elbow": (replace(BASE.thesis(), elbow_alt=True), False, "truth"),
     "+vel": (replace(BASE.thesis(), velocity=True), False, "truth"),
     "+reinit": (replace(BASE.thesis(), reinit_after=BASE.reinit_after), False, "truth"),
-    "ext": (BASE, True, "truth"),  # kinlab's default: IK + reach gate + re-initialisation
-    "+ik+elbow": (replace(BASE, elbow_alt=True), True, "truth"),
-    "old": (replace(BASE, ik_elbow_gate=0.0, ik_swivel_uniform=0.0, elbow_alt=False), True, "truth"),
-    "all": (replace(BASE, velocity=True, elbow_alt=True), True, "truth"),
-    "auto": (BASE, True, "auto"),
+    "ext": (BASE, False, "truth"),  # kinlab's default: the thesis configuration + re-initialisation
+    "+ik+elbow": (replace(BASE.thesis(), ik_share=pfm.IK_SHARE, elbow_alt=True), True, "truth"),
+    "old": (replace(BASE, ik_share=pfm.IK_SHARE, ik_elbow_gate=0.0, ik_swivel_uniform=0.0), True, "truth"),
+    "all": (replace(BASE, ik_share=pfm.IK_SHARE, velocity=True, elbow_alt=True), True, "truth"),
+    "auto": (BASE, False, "auto"),
 }
 
 

@@ -33,8 +33,8 @@ def track_cmd(session: Path = typer.Argument(..., help="Session folder (capture.
               seed: int = typer.Option(0, "--seed", help="Seed of the filter's random numbers."),
               runs: int = typer.Option(1, "--runs", help="Repeat with seeds SEED..SEED+RUNS-1; metrics report the spread."),
               init: str = typer.Option("truth", "--init", help="truth (thesis: first frame's ground truth) or auto (from detections)."),
-              thesis: bool = typer.Option(False, "--thesis", help="The thesis configuration: zero-order dynamics, no IK, no re-initialisation, temporal identification only."),
-              no_ik: bool = typer.Option(False, "--no-ik", help="No IK proposals (and no reach-gated identification)."),
+              thesis: bool = typer.Option(False, "--thesis", help="The thesis configuration: the default without re-initialisation."),
+              ik: bool = typer.Option(False, "--ik", help="IK proposals from detected hands/feet + reach-gated identification (beyond the thesis; helps fast motions, off by default)."),
               velocity: bool = typer.Option(False, "--velocity", help="First-order (velocity) dynamics."),
               no_reinit: bool = typer.Option(False, "--no-reinit", help="Never re-initialise after a collapse."),
               elbow: bool = typer.Option(False, "--elbow", help="A hand detection may be the elbow (explicit cue; default: a hand only, as in the thesis)."),
@@ -46,7 +46,7 @@ def track_cmd(session: Path = typer.Argument(..., help="Session folder (capture.
     from tracker import track_session
 
     doc = track_session.run(session, calibration=calibration, subject=subject, particles=_particles(particles),
-                            seed=seed, runs=runs, init=init, thesis=thesis, no_ik=no_ik, velocity=velocity,
+                            seed=seed, runs=runs, init=init, thesis=thesis, ik=ik, velocity=velocity,
                             no_reinit=no_reinit, elbow=elbow, max_frames=max_frames, video=video, progress=not as_json,
                             force=force)
     if as_json:

@@ -64,6 +64,12 @@ _ELBOW_ALT = {_E["RHd"]: sk.PT["RE"], _E["LHd"]: sk.PT["LE"]}
 _LIMB_END = {"rarm": _E["RHd"], "larm": _E["LHd"], "rleg": _E["RFt"], "lleg": _E["LFt"]}
 
 
+#: share of an upper-arm/thigh partition's particles replaced by IK proposals when IK is on
+#: (``kinlab track --ik``); off by default: over 22 motions x 5 subjects it wins on M14 (jump,
+#: -2 cm) but loses on M5 (S1-S2, where it was tuned) and M7/M8/M16 (S3-S5), docs/tracker.md
+IK_SHARE = 0.15
+
+
 def default_sigma() -> np.ndarray:
     """Zero-order dynamics: standard deviation per DOF (28,) — metres, radians per frame."""
     s = np.zeros(sk.D)
@@ -92,7 +98,7 @@ class PFConfig:
     ik_swivel_sigma, ik_swivel_uniform : the IK swivel: Gaussian around the current elbow/knee,
         for a share ``ik_swivel_uniform`` of the proposals uniform around the circle instead.
     ik_share : share of each limb partition's particles drawn around the limb IK solution for
-        a detected hand/foot (0 disables, §7.2) — only while the detection lies more than
+        a detected hand/foot (0, the default, disables; :data:`IK_SHARE` with ``--ik``; §7.2) — only while the detection lies more than
         ``ik_min_gap`` metres from the last estimate's hand/foot (the limb is lagging or lost),
         and not while it lies within ``ik_elbow_gate`` metres of the last estimate's elbow/knee
         of that limb (0 disables the gate): a hand detected there is the elbow, which the
@@ -118,7 +124,7 @@ class PFConfig:
     velocity: bool = False
     velocity_damp: float = 0.5
     velocity_share: float = 0.25
-    ik_share: float = 0.15
+    ik_share: float = 0.0
     ik_swivel_sigma: float = 0.3
     ik_swivel_uniform: float = 0.5
     ik_sigma: float = 0.05

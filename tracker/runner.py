@@ -88,7 +88,7 @@ class TrackOptions:
     init: str = "truth"
     seed: int = 0
     max_frames: int | None = None
-    reach_gate: bool = True  # beyond §6.1.4: left-over candidates within reach of a chain root
+    reach_gate: bool = False  # beyond §6.1.4 (with --ik): left-over candidates within reach of a chain root
 
 
 @dataclass(frozen=True)

@@ -37,7 +37,7 @@ def _frames(session: Path, progress: bool, total: int, label: str):
 
 
 def run(session: Path, calibration: Path | None = None, subject: Path | None = None, particles=None, seed: int = 0,
-        runs: int = 1, init: str = "truth", thesis: bool = False, no_ik: bool = False, velocity: bool = False,
+        runs: int = 1, init: str = "truth", thesis: bool = False, ik: bool = False, velocity: bool = False,
         no_reinit: bool = False, elbow: bool = False, max_frames: int | None = None, video: bool = True, progress: bool = True,
         force: bool = False) -> dict:
     """Track ``session``; returns the metrics document (also written to report/metrics.json)."""
@@ -52,8 +52,8 @@ def run(session: Path, calibration: Path | None = None, subject: Path | None = N
     cfg = pfm.PFConfig() if particles is None else pfm.PFConfig(particles=tuple(particles))
     if thesis:
         cfg = cfg.thesis()
-    if no_ik:
-        cfg = replace(cfg, ik_share=0.0)
+    if ik:
+        cfg = replace(cfg, ik_share=pfm.IK_SHARE)
     if velocity:
         cfg = replace(cfg, velocity=True)
     if no_reinit:
@@ -66,7 +66,7 @@ def run(session: Path, calibration: Path | None = None, subject: Path | None = N
     total = inp.n_depth if max_frames is None else min(inp.n_depth, max_frames)
     for i in range(runs):
         opts = runner.TrackOptions(pf=cfg, init=init, seed=seed + i, max_frames=max_frames,
-                                   reach_gate=not (thesis or no_ik))
+                                   reach_gate=ik)
         ov = outputs.Overlay(rep / "overlay.mp4", inp.K, inp.dist) if (video and i == 0) else None
 
         def on_frame(f, det, P, st, ov=ov):
@@ -105,7 +105,7 @@ def run(session: Path, calibration: Path | None = None, subject: Path | None = N
         "n_joints_out_of_view": int(res.out_of_view.sum()),
         "fps": res.fps, "fps_cpu": res.fps_cpu, "detect_ms": float(np.mean(res.detect_s) * 1000), "filter_ms": float(np.mean(res.filter_s) * 1000),
         "init": init, "seeds": [seed + i for i in range(runs)], "config": asdict(cfg),
-        "reach_gate": not (thesis or no_ik),
+        "reach_gate": ik,
         "oae": s.oae if have_gt else None, "oae_std": s.oae_std if have_gt else None,
         "oae_runs": [float(v) for v in oaes] if have_gt else None,
         "oae_std_over_runs": float(np.std(oaes)) if (have_gt and runs > 1) else None,

@@ -31,7 +31,9 @@ def _ok(argv, capsys):
 @pytest.fixture(scope="module")
 def tracked(tmp_path_factory):
     s = sessions.make(tmp_path_factory.mktemp("ok") / "S1_M01_T1", T=12, empty_frames=(6,), gt_nan=((3, 4), (4, 4)))
-    main(["track", str(s), "--particles", "120", "--runs", "2", "--json"])
+    # the synthetic arms rise 0.2 rad per frame, too fast for the zero-order dynamics alone
+    # (the default, thesis configuration: 8-11 cm); the IK proposals follow them (~5 cm)
+    main(["track", str(s), "--particles", "120", "--runs", "2", "--json", "--ik"])
     return s
 
 

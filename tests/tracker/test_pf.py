@@ -100,7 +100,7 @@ def _track(trial, cfg, seed):
 
 @pytest.mark.parametrize("variant", ["thesis", "extended"])
 def test_tracks_a_synthetic_trial(trial, variant):
-    cfg = pf.PFConfig().thesis() if variant == "thesis" else pf.PFConfig(velocity=True)
+    cfg = pf.PFConfig().thesis() if variant == "thesis" else pf.PFConfig(velocity=True, ik_share=pf.IK_SHARE, elbow_alt=True)
     err = _track(trial, cfg, seed=3)
     Xt, Pt, _ = trial
     still = np.linalg.norm(Pt[:1, sk.EVAL_INDEX] - Pt[:, sk.EVAL_INDEX], axis=2)  # holding the first pose
