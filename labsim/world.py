@@ -48,6 +48,9 @@ from labsim.motions import ScriptedMotion
 from labsim.optics import DEFAULT_T_WORLD_CAMERA, Optics, RigidTransform
 from labsim.subject import Subject, get_subject, load_subject_yaml
 
+#: 2026-03-02 09:00:00 UTC: the virtual host clock starts 1 h to 30 days after this (seed-determined)
+VIRTUAL_EPOCH_S = 1_772_442_000
+
 __all__ = ["TrialWorld", "KinectFrame", "resolve_subject", "make_motion"]
 
 
@@ -117,9 +120,10 @@ class TrialWorld:
         self.kinect_clock = KinectClock.random(rc, fps=self.kinect_model.fps)
         self.mocap_clock = mocapclock.MocapClock.random(rc, rate_hz=self.mocap_rate_hz)
         self.fps = self.kinect_clock.fps
-        # virtual host clock: an arbitrary but seed-determined epoch
-        # (monotonic-clock-like magnitude, so that float64 ns arithmetic stays exact to < 0.1 ns)
-        self.host_start_ns = int(rc.integers(3_600, 30 * 86_400)) * 10**9 + int(rc.integers(0, 10**9))
+        # virtual host clock: a seed-determined wall-clock date in March 2026 (UNIX epoch ns, the
+        # magnitude of the real recorder's time.time_ns() stamps, so the stages meet the float64
+        # rounding of real sessions: ~0.25 µs at 1.8e18 ns)
+        self.host_start_ns = (VIRTUAL_EPOCH_S + int(rc.integers(3_600, 30 * 86_400))) * 10**9 + int(rc.integers(0, 10**9))
         self.n_background = int(round(background_seconds * self.fps))
         self.n_trial = int(math.ceil(self.duration_s * self.fps))
         self.n_frames = self.n_background + self.n_trial
