@@ -23,6 +23,8 @@ Configurations (each switchable in ``kinlab track``):
            elbow only; + reach gate + re-initialisation)
   all      every extension (`kinlab track --ik --elbow --velocity`)
   auto     ext, initialised from the detections (no ground truth at all; `--init auto`)
+  thesis-det0  thesis with session 1's detector (Tier-2 depth = members' median, no terminal-point
+           test): what the detector's two extensions bring (`--set`-style, bench only)
 
     .venv/bin/python bench/track_sim.py DATASET [--configs thesis,all] [--frames N] [--json out.json]
 """
@@ -45,6 +47,7 @@ import simlab  # noqa: E402
 from tracker import inputs, metrics, runner, thesis  # noqa: E402
 from tracker import pf as pfm  # noqa: E402
 from tracker import skeleton as sk  # noqa: E402
+from tracker.detect import DetectConfig  # noqa: E402
 
 BASE = pfm.PFConfig()
 CONFIGS = {
@@ -58,6 +61,9 @@ CONFIGS = {
     "old": (replace(BASE, ik_share=pfm.IK_SHARE, ik_elbow_gate=0.0, ik_swivel_uniform=0.0), True, "truth"),
     "all": (replace(BASE, ik_share=pfm.IK_SHARE, velocity=True, elbow_alt=True), True, "truth"),
     "auto": (BASE, False, "auto"),
+    # the thesis filter with session 1's detector: Tier-2 depth = members' median, no terminal-point
+    # test — the column that shows what the detector's extensions (docs/tracker.md, Detection) bring
+    "thesis-det0": (BASE.thesis(), False, "truth", DetectConfig(depth_quantile=0.5, branch_radius_mm=0.0)),
 }
 
 
@@ -123,8 +129,8 @@ def main() -> None:
         win = runner.view_window(inp.background)
         gt_out = int(sum(runner.outside_image(g, inp.K, fr[0].image.shape, win).any() for g in gtj if np.all(np.isfinite(g))))
         for c in cfgs:
-            cfg, reach, init = CONFIGS[c]
-            opts = runner.TrackOptions(pf=cfg, init=init, seed=a.seed, reach_gate=reach)
+            cfg, reach, init, *det = CONFIGS[c]
+            opts = runner.TrackOptions(pf=cfg, init=init, seed=a.seed, reach_gate=reach, **({"detect": det[0]} if det else {}))
             t = time.perf_counter()
             res = runner.track(inp, fr, opts)
             wall = time.perf_counter() - t
