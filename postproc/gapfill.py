@@ -23,6 +23,11 @@ sample is never a donor — and returns a :class:`GapFill` (estimate + what was 
   donors present the rigid fill declines (None).
 - ``pattern``: one firm donor (the best by the same score); the marker follows it with an offset
   interpolated linearly between the gap edges.
+- ``pca``: low-rank reconstruction from the marker intercorrelations (Federolf 2013; Gløersen & Federolf
+  2016), for markers without a rigid partner: in the same window, from the markers present through the
+  gap, per-frame mean removed, distance-weighted PCA of the complete frames, the marker regressed on the
+  leading components' scores (:func:`pca_reconstruct`); the reconstruction's offset to the measured
+  marker at the gap edges is interpolated across the gap.
 
 :func:`fill_gaps` applies the policy (:func:`fill_policy`); gaps longer than ``max_gap_s`` stay NaN
 (``Status.MISSING``/``REJECTED``), and no value is ever forward-filled.
@@ -35,6 +40,24 @@ from itertools import combinations
 
 import numpy as np
 from scipy.interpolate import CubicSpline
+
+from contextlib import nullcontext
+
+try:  # small (D, D) problems: one BLAS thread avoids thread start-up costs that dwarf them on a shared machine
+    from threadpoolctl import ThreadpoolController
+except ImportError:  # pragma: no cover - threadpoolctl missing: same results, only slower under load
+    ThreadpoolController = None
+
+_POOLS: list = []
+
+
+def _one_blas_thread():  # type: ignore[no-untyped-def]
+    """Context limiting BLAS to one thread (the controller's library scan is done once)."""
+    if ThreadpoolController is None:
+        return nullcontext()
+    if not _POOLS:
+        _POOLS.append(ThreadpoolController())
+    return _POOLS[0].limit(limits=1, user_api="blas")
 
 from postproc.runs import runs
 from postproc.segments import local_spread
@@ -72,6 +95,18 @@ class FillParams:
     gap_rigidity: bool = True
     #: without room for a local check, spline rather than a donor fill up to this gap
     spline_medium_s: float = 0.3
+    #: offer the PCA fill to the policy as a candidate. Off: on the three real files it made the policy
+    #: worse at some lengths (a few catastrophic pca picks the practice gaps did not foresee; docs/postproc.md)
+    pca_in_policy: bool = False
+    #: PCA fill: leading components kept, the fewest explaining this share of the window's (weighted) variance
+    pca_var: float = 0.9999
+    #: PCA fill: markers join the reconstruction (most present first) while the window's complete frames stay at
+    #: least this share of the marker's measured frames there
+    pca_min_present: float = 0.5
+    #: PCA fill: marker weights exp(-d / (this * median d)), d = distance to the gapped marker (inf: equal weights)
+    pca_weight_scale: float = 1.0
+    #: PCA fill: complete frames of the window needed
+    pca_min_frames: int = 30
 
 
 @dataclass(frozen=True)
@@ -79,8 +114,8 @@ class GapFill:
     """One filled gap.
 
     est : (n, 3) float mm, the estimate on the gap's n frames.
-    method : 'spline' | 'rigid' | 'pattern'.
-    donors : marker indices used (rigid / pattern), most weight first.
+    method : 'spline' | 'rigid' | 'pattern' | 'pca'.
+    donors : marker indices used (rigid / pattern, most weight first; pca: the observed markers of the reconstruction).
     n_rigid : donors within ``donor_max_spread_mm`` of rigid; the rest (lower weight) fix the rotation.
     cv_mm : RMS error predicting the marker across the gap on the validation frames (NaN for spline).
     """
@@ -403,7 +438,128 @@ def fill_pattern(P: np.ndarray, k: int, a: int, b: int, cand: list[int] | None =
     return None if r is None else r[0]
 
 
-METHODS = {"spline": Status.SPLINE, "rigid": Status.RIGID, "pattern": Status.PATTERN}
+def pca_basis(X: np.ndarray, w: np.ndarray, var: float, max_rank: int) -> tuple[np.ndarray, np.ndarray]:
+    """Principal components of the weighted rows ``(X - mean) * w``.
+
+    X : (F, D) complete training rows; w : (D,) column weights; keeps the fewest components explaining
+    ``var`` of the weighted variance, at most ``max_rank``. Returns mean (D,) and components Vt (r, D).
+    """
+    mu = X.mean(axis=0)
+    Xc = (X - mu) * w
+    e, V = np.linalg.eigh(Xc.T @ Xc)         # the (D, D) scatter matrix: cheaper than an SVD of the rows
+    e, Vt = np.clip(e[::-1], 0.0, None), V[:, ::-1].T
+    tot = e.sum()
+    r = int(np.searchsorted(np.cumsum(e) / tot, var) + 1) if tot > 0 else 1
+    return mu, Vt[:max(1, min(r, max_rank, Vt.shape[0]))]
+
+
+def pca_reconstruct(O: np.ndarray, Y: np.ndarray, train: np.ndarray, w: np.ndarray, var: float,
+                    max_rank: int) -> np.ndarray:
+    """Low-rank reconstruction of Y from O (Federolf 2013; weights as Gløersen & Federolf 2016).
+
+    O : (W, Do) observed coordinates per frame (NaN rows = incomplete); Y : (W, Dy) the gapped marker's
+    coordinates (NaN where missing); train : (W,) bool, frames with O and Y complete that fit the model;
+    w : (Do,) column weights. PCA of the weighted training rows of O (:func:`pca_basis`); Y regressed by
+    least squares on the leading components' scores (with an intercept) over the training frames; then
+    every frame with O complete gets Y from its scores. Returns (W, Dy), NaN where O is incomplete.
+    """
+    ok = np.isfinite(O).all(axis=1)
+    mu, Vt = pca_basis(O[train], w, var, max_rank)
+    Z = np.ones((O.shape[0], Vt.shape[0] + 1))
+    Z[ok, 1:] = ((O[ok] - mu) * w) @ Vt.T
+    beta, *_ = np.linalg.lstsq(Z[train], Y[train], rcond=None)   # (r + 1, Dy)
+    out = np.full((O.shape[0], Y.shape[1]), np.nan)
+    out[ok] = Z[ok] @ beta
+    return out
+
+
+def _pca_window(P: np.ndarray, k: int, ctx: _Context, params: FillParams,
+                hide: np.ndarray | None = None) -> tuple[list[int], np.ndarray] | None:
+    """Low-rank reconstruction of marker ``k`` over the window ``ctx.win`` from the markers present through
+    the gap: (used markers, estimate (W, 3) mm, NaN where a used marker is missing) or None.
+
+    Markers join, most present first, while the window's complete frames (``k`` and every marker so far
+    measured) stay at least ``pca_min_present`` of ``k``'s measured frames there and ``pca_min_frames``.
+    Per frame the mean of the used markers is subtracted from all (global translation out, as in
+    Federolf 2013); each marker's columns are weighted by exp(-d / (``pca_weight_scale`` · median d)),
+    d its median distance to ``k`` (nearby markers shape the components, Gløersen & Federolf 2016);
+    :func:`pca_reconstruct`; translation
+    added back. ``hide`` (W,) bool: window frames where ``k`` is treated as missing (practice gaps).
+    """
+    win = ctx.win
+    Pw = P[win[0]:win[-1] + 1]                               # (W, K, 3) view: the window is contiguous
+    vw = np.isfinite(Pw[:, ctx.cand, 0])                     # (W, C)
+    kf = np.isfinite(Pw[:, k, 0])
+    kv = kf if hide is None else kf & ~hide
+    if len(ctx.cand) < 2 or kv.sum() < params.pca_min_frames:
+        return None
+    pres = vw[kv].mean(axis=0)
+    used: list[int] = []
+    rows = kv.copy()
+    need = max(params.pca_min_frames, params.pca_min_present * kv.sum())
+    for i in np.argsort(-pres, kind="stable"):
+        r2 = rows & vw[:, i]
+        if r2.sum() >= need:
+            used.append(ctx.cand[i])
+            rows = r2
+    if len(used) < 2:
+        return None
+    Q = Pw[:, used]                                          # (W, M, 3)
+    c = Q.mean(axis=1)                                       # (W, 3) per-frame mean of the used markers
+    O = (Q - c[:, None]).reshape(win.size, -1)               # (W, 3M)
+    Y = Pw[:, k] - c                                         # (W, 3)
+    d = np.median(np.linalg.norm(Q[rows] - Pw[rows, k][:, None], axis=2), axis=0)  # (M,)
+    w = np.repeat(np.exp(-d / max(params.pca_weight_scale * float(np.median(d)), 1e-9)), 3)
+    max_rank = max(1, min(O.shape[1], int(rows.sum()) // 4))
+    with _one_blas_thread():
+        est = pca_reconstruct(O, Y, rows, w, params.pca_var, max_rank) + c
+    return used, est
+
+
+def _pca_fill(P: np.ndarray, k: int, a: int, b: int, ctx: _Context,
+              params: FillParams) -> tuple[GapFill, np.ndarray] | None:
+    """PCA fill of gap [a, b): the reconstruction, plus the offset to the measured marker at the gap edges
+    interpolated linearly across the gap (so the fill meets the measured ends). Also returns the residual
+    (W, 3) measured - reconstruction over the window, the quantity whose linear bridging the fill relies on
+    (scored like a donor group's local coordinates)."""
+    r = _pca_window(P, k, ctx, params)
+    if r is None:
+        return None
+    used, est = r
+    res = P[ctx.win, k] - est
+    i = np.searchsorted(ctx.win, np.array(ctx.refs))
+    off = res[i]
+    ia = int(np.searchsorted(ctx.win, a))
+    g = est[ia:ia + (b - a)]
+    if not (np.isfinite(off).all() and np.isfinite(g).all()):
+        return None
+    frames = np.arange(a, b)
+    if len(ctx.refs) == 2:
+        lam = ((frames - ctx.refs[0]) / float(ctx.refs[1] - ctx.refs[0]))[:, None]
+        o = off[0] * (1 - lam) + off[1] * lam
+    else:
+        o = off[0]
+    # the score needs the used markers beyond the gap too; where they are not, it is inf (never preferred
+    # by the score, still compared with the spline on practice gaps)
+    e = _score(res, ctx, params)
+    return GapFill(g + o, "pca", tuple(int(j) for j in used), 0, e), res
+
+
+def fill_pca(P: np.ndarray, k: int, a: int, b: int, params: FillParams = FillParams(),
+             rate_hz: float = 100.0) -> GapFill | None:
+    """Low-rank (PCA) reconstruction fill of marker ``k`` on [a, b) from the other markers present through
+    the gap (:func:`_pca_window`, :func:`_pca_fill`); P (T, K, 3) mm. None without enough complete frames."""
+    ctx = _context(P, k, a, b, None, rate_hz, params)
+    if ctx is None:
+        return None
+    r = _pca_fill(P, k, a, b, ctx, params)
+    return None if r is None else r[0]
+
+
+#: per-sample provenance code of each method; 'pca' gets its own code once :class:`Status` has PCA
+#: (postproc/status.py, not owned here) — until then it is recorded as RIGID (a fill from other markers)
+METHODS = {"spline": Status.SPLINE, "rigid": Status.RIGID, "pattern": Status.PATTERN,
+           "pca": getattr(Status, "PCA", Status.RIGID)}
 
 
 def _spline(P: np.ndarray, k: int, a: int, b: int, params: FillParams) -> GapFill | None:
@@ -431,20 +587,25 @@ def _spline_site_errors(P: np.ndarray, k: int, ctx: _Context, sites: np.ndarray,
 
 
 def fill_all(P: np.ndarray, k: int, a: int, b: int, rate_hz: float,
-             params: FillParams = FillParams()) -> dict[str, GapFill | None]:
-    """Every method on gap [a, b) of marker ``k``: {'spline', 'rigid', 'pattern', 'auto'} -> fill or None.
+             params: FillParams = FillParams(), all_methods: bool = True) -> dict[str, GapFill | None]:
+    """Every method on gap [a, b) of marker ``k``: {'spline', 'rigid', 'pattern', 'pca', 'auto'} -> fill or None.
 
     'auto' is the cleaning policy (:func:`fill_policy`), sharing the donor search with the others.
+    ``all_methods`` False: pca only when the policy uses it (``pca_in_policy``), else None.
     """
-    out: dict[str, GapFill | None] = {"spline": _spline(P, k, a, b, params), "rigid": None, "pattern": None}
+    out: dict[str, GapFill | None] = {"spline": _spline(P, k, a, b, params), "rigid": None, "pattern": None,
+                                      "pca": None}
     ctx = _context(P, k, a, b, None, rate_hz, params)
-    errs: dict[str, np.ndarray] = {}  # method -> marker in its donor frame over the window (W, 3)
+    errs: dict[str, np.ndarray] = {}  # method -> marker in its donor frame / PCA residual over the window (W, 3)
     if ctx is not None:
         for m, sizes, need in (("rigid", (2, 3, 4), 2), ("pattern", (1,), 1)):
             if len(ctx.cand) >= need:
                 r = _donor_fill(P, k, a, b, ctx, sizes, params, m)
                 if r is not None:
                     out[m], errs[m] = r
+        r = _pca_fill(P, k, a, b, ctx, params) if (all_methods or params.pca_in_policy) else None
+        if r is not None:
+            out["pca"], errs["pca"] = r
     out["auto"] = _choose(P, k, a, b, out, errs, ctx, rate_hz, params)
     return out
 
@@ -455,25 +616,62 @@ def _choose(P: np.ndarray, k: int, a: int, b: int, fills: dict[str, GapFill | No
     if n > int(round(params.max_gap_s * rate_hz)):
         return None
     spl = fills["spline"]
-    donor = [g for g in (fills["rigid"], fills["pattern"]) if g is not None]
-    if n <= int(round(params.spline_max_s * rate_hz)) or not donor:
-        return spl if spl is not None else (min(donor, key=lambda g: g.cv_mm) if donor else None)
-    d = min(donor, key=lambda g: g.cv_mm)
+    rp = [g for g in (fills["rigid"], fills["pattern"]) if g is not None]
+    cands = [min(rp, key=lambda g: g.cv_mm)] if rp else []
+    # pca competes only on practice gaps of the gap's own length (no extrapolated error growth for it)
+    if params.pca_in_policy and fills["pca"] is not None and ctx is not None and ctx.starts.size and ctx.m == n:
+        cands.append(fills["pca"])
+    if n <= int(round(params.spline_max_s * rate_hz)) or not cands:
+        return spl if spl is not None else (min(cands, key=lambda g: g.cv_mm) if cands else None)
     if spl is None:
-        return d
+        return min(cands, key=lambda g: g.cv_mm)
     if ctx is not None and ctx.starts.size:
-        loc = errs[d.method]
-        e_don, e_spl = _check(P, k, ctx, loc, params)
-        if ctx.m < n and ctx.m >= 2:
-            # pseudo-gaps shorter than the gap: extrapolate each method's error to the gap's length with its
-            # own growth from m/2 to m (the spline's error grows faster with the length than a donor's)
-            m2 = ctx.m // 2
-            c2 = replace(ctx, m=m2, offs=np.unique(np.round(np.linspace(1, m2, min(m2, params.n_offsets))).astype(int)))
-            e_don2, e_spl2 = _check(P, k, c2, loc, params)
-            e_don, e_spl = (_grow(x, x2, n / ctx.m) for x, x2 in ((e_don, e_don2), (e_spl, e_spl2)))
-        if np.isfinite(e_spl):
-            return d if (e_don if np.isfinite(e_don) else d.cv_mm) <= e_spl else spl
-    return spl if n <= int(round(params.spline_medium_s * rate_hz)) else d
+        best, best_ratio = None, np.inf
+        for d in cands:
+            e_don, e_spl = _check_grown(P, k, ctx, errs[d.method], params, d.method == "pca", n)
+            if not np.isfinite(e_spl) or e_spl <= 0 or (d.method == "pca" and not np.isfinite(e_don)):
+                continue  # pca without an out-of-sample error (too few frames left to refit) is no candidate
+            ratio = (e_don if np.isfinite(e_don) else d.cv_mm) / e_spl
+            if ratio < best_ratio:
+                best, best_ratio = d, ratio
+        if best is not None:
+            return best if best_ratio <= 1.0 else spl
+    return spl if n <= int(round(params.spline_medium_s * rate_hz)) else min(cands, key=lambda g: g.cv_mm)
+
+
+def _check_grown(P: np.ndarray, k: int, ctx: _Context, loc: np.ndarray, params: FillParams, pca: bool,
+                 n: int) -> tuple[float, float]:
+    """:func:`_check` on the policy's pseudo-gaps; where they are shorter than the gap (``n`` frames), each
+    method's error extrapolated to the gap's length with its own growth from m/2 to m (the spline's error
+    grows faster with the length than a donor's)."""
+    e_don, e_spl = _check(P, k, ctx, loc, params, pca)
+    if ctx.m < n and ctx.m >= 2:
+        m2 = ctx.m // 2
+        c2 = replace(ctx, m=m2, offs=np.unique(np.round(np.linspace(1, m2, min(m2, params.n_offsets))).astype(int)))
+        e_don2, e_spl2 = _check(P, k, c2, loc, params, pca)
+        e_don, e_spl = (_grow(x, x2, n / ctx.m) for x, x2 in ((e_don, e_don2), (e_spl, e_spl2)))
+    return e_don, e_spl
+
+
+def _pca_site_errors(P: np.ndarray, k: int, ctx: _Context, sites: np.ndarray, params: FillParams) -> np.ndarray:
+    """(len(sites), O) squared error (mm²) of the PCA fill at the scored offsets of the pseudo-gaps ``sites``
+    (indices into ctx.starts), each with the model refitted without the marker's samples inside that
+    pseudo-gap (out of sample); NaN where it declines."""
+    out = np.full((sites.size, ctx.offs.size), np.nan)
+    truth = P[ctx.win, k]
+    lam = (ctx.offs / (ctx.m + 1.0))[:, None]
+    for i, si in enumerate(sites):
+        s0 = int(ctx.starts[si])
+        hide = np.zeros(ctx.win.size, dtype=bool)
+        hide[s0 + 1:s0 + ctx.m + 1] = True
+        r = _pca_window(P, k, ctx, params, hide)
+        if r is None:
+            continue
+        est = r[1]
+        res = truth - est
+        f = est[s0 + ctx.offs] + res[s0] * (1 - lam) + res[s0 + ctx.m + 1] * lam
+        out[i] = np.sum((f - truth[s0 + ctx.offs]) ** 2, axis=1)
+    return out
 
 
 def _grow(e: float, e_half: float, ratio: float) -> float:
@@ -483,25 +681,33 @@ def _grow(e: float, e_half: float, ratio: float) -> float:
     return e * ratio ** float(np.clip(np.log2(e / e_half), 0.0, 3.0))
 
 
-def _check(P: np.ndarray, k: int, ctx: _Context, loc: np.ndarray, params: FillParams) -> tuple[float, float]:
+def _check(P: np.ndarray, k: int, ctx: _Context, loc: np.ndarray, params: FillParams,
+           pca: bool = False) -> tuple[float, float]:
     """(donor, spline) RMS error (mm) on up to ``n_check`` of the policy's pseudo-gaps, chosen where the
-    donors are present; donor NaN where they never are, spline NaN without ``min_sites`` fills."""
+    donors are present; donor NaN where they never are, spline NaN without ``min_sites`` fills.
+    ``pca``: ``loc`` is the PCA residual over the window (it picks the sites), the errors are those of
+    :func:`_pca_site_errors` (refitted without each pseudo-gap's samples: out of sample)."""
     ed = _site_errors(loc, ctx)
     good = np.flatnonzero(np.isfinite(ed).all(axis=1)) if ed.size else np.zeros(0, dtype=int)
     pool = good if good.size else np.arange(ctx.starts.size)
     sites = pool[np.unique(np.round(np.linspace(0, pool.size - 1, min(params.n_check, pool.size))).astype(int))]
+    if pca and good.size:
+        ed = np.full_like(ed, np.nan)
+        ed[sites] = _pca_site_errors(P, k, ctx, sites, params)
     es = _spline_site_errors(P, k, ctx, sites, params)
     ok = np.isfinite(es)
     if ok.sum() < min(params.min_sites, sites.size):
         return float("nan"), float("nan")
     e_spl = float(np.sqrt(np.mean(es[ok])))
-    e_don = float(np.sqrt(np.mean(ed[sites][ok]))) if good.size else float("nan")
+    de = ed[sites][ok]
+    fin = np.isfinite(de).all(axis=1)
+    e_don = float(np.sqrt(np.mean(de[fin]))) if good.size and fin.any() else float("nan")
     return e_don, e_spl
 
 
 def fill_one(P: np.ndarray, k: int, a: int, b: int, method: str, params: FillParams = FillParams(),
              rate_hz: float = 100.0) -> GapFill | None:
-    """Fill gap [a, b) of marker ``k`` by ``method`` ('spline' | 'rigid' | 'pattern' | 'auto' = the
+    """Fill gap [a, b) of marker ``k`` by ``method`` ('spline' | 'rigid' | 'pattern' | 'pca' | 'auto' = the
     cleaning policy); None if impossible."""
     if method == "spline":
         return _spline(P, k, a, b, params)
@@ -509,6 +715,8 @@ def fill_one(P: np.ndarray, k: int, a: int, b: int, method: str, params: FillPar
         return fill_rigid(P, k, a, b, None, params, rate_hz)
     if method == "pattern":
         return fill_pattern(P, k, a, b, None, params, rate_hz)
+    if method == "pca":
+        return fill_pca(P, k, a, b, params, rate_hz)
     if method == "auto":
         return fill_policy(P, k, a, b, rate_hz, params)
     raise ValueError(f"unknown fill method {method!r}")
@@ -519,13 +727,16 @@ def fill_policy(P: np.ndarray, k: int, a: int, b: int, rate_hz: float,
     """The policy of :func:`fill_gaps` for one gap [a, b) of marker ``k``; None = not filled.
 
     Gaps up to ``spline_max_s``: spline (else the donor fill). Longer gaps up to ``max_gap_s``:
-    of rigid and pattern the one with the smaller donor score (``GapFill.cv_mm``); then that or the
-    spline, whichever has the smaller error on up to ``n_check`` pseudo-gaps cut into the marker's
-    own measured samples of the window where the donors are present (where they never are, the
-    donor's score stands for its error). Pseudo-gaps are of the gap's length, or halved until there
-    is room; then each method's error is extrapolated to the gap's length by its own growth from
-    half that length (:func:`_grow`). Without any room: the spline up to ``spline_medium_s``, the
-    donor fill beyond. Longer gaps: None.
+    of rigid and pattern the one with the smaller donor score (``GapFill.cv_mm``); that one (and the
+    pca fill, with ``pca_in_policy``) is compared with the spline on up to ``n_check`` pseudo-gaps cut
+    into the marker's own measured samples of the window where the donors are present (where they
+    never are, the donor's score stands for its error; the pca model is refitted without each
+    pseudo-gap's samples, and pca is a candidate only where the pseudo-gaps have the gap's own length
+    and it could be refitted on them); the candidate with the smallest error ratio to the spline is
+    used if that ratio is ≤ 1, else the spline. Pseudo-gaps are of the gap's length, or halved until
+    there is room; then each method's error is extrapolated to the gap's length by its own growth
+    from half that length (:func:`_grow`). Without any room: the spline up to ``spline_medium_s``,
+    the best-scored candidate beyond. Longer gaps: None.
     """
     n = b - a
     if n > int(round(params.max_gap_s * rate_hz)):
@@ -534,7 +745,7 @@ def fill_policy(P: np.ndarray, k: int, a: int, b: int, rate_hz: float,
         spl = _spline(P, k, a, b, params)
         if spl is not None:
             return spl
-    return fill_all(P, k, a, b, rate_hz, params)["auto"]
+    return fill_all(P, k, a, b, rate_hz, params, all_methods=False)["auto"]
 
 
 def fill_gaps(P: np.ndarray, status: np.ndarray, rate_hz: float,
@@ -543,7 +754,7 @@ def fill_gaps(P: np.ndarray, status: np.ndarray, rate_hz: float,
 
     P : (T, K, 3) mm, NaN where missing or rejected (only finite samples are used as sources).
     status : (T, K) uint8 :class:`Status` codes (MEASURED / SWAPPED for present samples).
-    Returns new arrays; filled samples get SPLINE / RIGID / PATTERN, others keep their code.
+    Returns new arrays; filled samples get SPLINE / RIGID / PATTERN (pca: :data:`METHODS`), others keep their code.
     """
     P = np.asarray(P, dtype=np.float64)
     out = P.copy()

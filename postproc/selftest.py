@@ -25,7 +25,7 @@ from postproc.gapfill import FillParams, fill_all
 from postproc.markers import MarkerData
 
 DEFAULT_GAPS_S = (0.05, 0.1, 0.2, 0.3, 0.5, 0.75, 1.0)
-METHODS = ("spline", "rigid", "pattern", "auto")  # auto = the cleaning policy
+METHODS = ("spline", "rigid", "pattern", "pca", "auto")  # auto = the cleaning policy
 
 
 @dataclass(frozen=True)
@@ -43,6 +43,7 @@ class GapResult:
     rmse_auto: float
     kind_rigid: str
     kind_auto: str
+    rmse_pca: float = float("nan")
 
     def rmse(self, method: str) -> float:
         return float(getattr(self, f"rmse_{method}"))
@@ -144,7 +145,7 @@ def selftest_gaps(d: MarkerData, rng: np.random.Generator, gaps_s: tuple[float, 
                 rm[m] = float("nan") if f is None else float(np.sqrt(np.mean(np.sum((f.est - truth) ** 2, axis=1))))
                 kinds[m] = "" if f is None else f.kind
             out.append(GapResult(g, n, d.labels[k], a, rm["spline"], rm["rigid"], rm["pattern"], rm["auto"],
-                                 kinds["rigid"], kinds["auto"]))
+                                 kinds["rigid"], kinds["auto"], rm["pca"]))
             if progress is not None:
                 progress()
     return out
@@ -169,13 +170,13 @@ def format_table(rows: list[SelftestRow], title: str = "") -> str:
         by.setdefault(r.gap_s, {})[r.method] = r
     lines = [title] if title else []
     hdr = (f"{'gap s':>5} {'fr':>3} {'cut':>4} {'comm':>4} | " + " ".join(f"{m:>14}" for m in METHODS) +
-           " | gain% vs spline r/p/a | rigid fills; auto chose")
+           " | gain% vs spline r/p/pca/a | rigid fills; auto chose")
     lines += [hdr, f"{'':>5} {'':>3} {'':>4} {'':>4} | " + " ".join(f"{'RMSE  accept':>14}" for _ in METHODS) + " |"]
     for g in sorted(by):
         m = by[g]
         s = m["spline"]
         cells = " ".join(f"{m[x].rmse_mm:7.2f} {100 * m[x].coverage:5.0f}%" for x in METHODS)
-        gains = "/".join(f"{m[x].gain_pct:.0f}" for x in ("rigid", "pattern", "auto"))
-        lines.append(f"{g:5.2f} {s.gap_frames:3d} {s.n_gaps:4d} {s.n_common:4d} | {cells} | {gains:>21} | "
+        gains = "/".join(f"{m[x].gain_pct:.0f}" for x in ("rigid", "pattern", "pca", "auto"))
+        lines.append(f"{g:5.2f} {s.gap_frames:3d} {s.n_gaps:4d} {s.n_common:4d} | {cells} | {gains:>25} | "
                      f"{m['rigid'].kinds}; {m['auto'].kinds}")
     return "\n".join(lines)

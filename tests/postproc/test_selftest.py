@@ -18,16 +18,16 @@ NAN = float("nan")
 
 
 def test_records_round_trip() -> None:
-    g = GapResult(0.2, 40, "K", 17, 3.0, 1.0, NAN, 1.0, "rigid3+", "rigid3+")
+    g = GapResult(0.2, 40, "K", 17, 3.0, 1.0, NAN, 1.0, "rigid3+", "rigid3+", 2.0)
     assert GapResult(**dataclasses.asdict(g)).__repr__() == g.__repr__()
     r = SelftestRow(0.2, 40, "rigid", 10, 8, 7, 1.5, 3.0, 50.0, 1.6, "rigid3+ 8")
     assert SelftestRow(**dataclasses.asdict(r)) == r and r.coverage == 0.8
 
 
 def test_summarize_compares_on_the_common_gaps_and_counts_acceptance() -> None:
-    gaps = [GapResult(0.5, 50, "A", 0, 4.0, 1.0, 2.0, 1.0, "rigid3+", "rigid3+"),
-            GapResult(0.5, 50, "B", 0, 3.0, 2.0, 6.0, 2.0, "rigid2+1", "rigid2+1"),
-            GapResult(0.5, 50, "C", 0, 5.0, NAN, 9.0, 5.0, "", "spline")]  # rigid declined: not in the common set
+    gaps = [GapResult(0.5, 50, "A", 0, 4.0, 1.0, 2.0, 1.0, "rigid3+", "rigid3+", 3.0),
+            GapResult(0.5, 50, "B", 0, 3.0, 2.0, 6.0, 2.0, "rigid2+1", "rigid2+1", 1.0),
+            GapResult(0.5, 50, "C", 0, 5.0, NAN, 9.0, 5.0, "", "spline", 4.0)]  # rigid declined: not in the common set
     rows = {r.method: r for r in summarize(gaps)}
     assert all(r.n_common == 2 and r.n_gaps == 3 for r in rows.values())
     assert rows["rigid"].n_accepted == 2 and rows["spline"].n_accepted == 3
@@ -35,6 +35,7 @@ def test_summarize_compares_on_the_common_gaps_and_counts_acceptance() -> None:
     assert np.isclose(rows["rigid"].rmse_mm, np.sqrt((1 + 4) / 2))
     assert np.isclose(rows["rigid"].gain_pct, 100 * (1 - np.sqrt(2.5) / np.sqrt(12.5)))
     assert np.isclose(rows["pattern"].rmse_own_mm, np.sqrt((4 + 36 + 81) / 3))
+    assert np.isclose(rows["pca"].rmse_mm, np.sqrt((9 + 1) / 2)) and np.isclose(rows["pca"].rmse_own_mm, np.sqrt(26 / 3))
     assert rows["rigid"].kinds == "rigid3+ 1 rigid2+1 1" or rows["rigid"].kinds == "rigid2+1 1 rigid3+ 1"
     assert "spline 1" in rows["auto"].kinds
 
