@@ -95,8 +95,9 @@ class FillParams:
     gap_rigidity: bool = True
     #: without room for a local check, spline rather than a donor fill up to this gap
     spline_medium_s: float = 0.3
-    #: offer the PCA fill to the policy as a candidate. Off: on the three real files it made the policy
-    #: worse at some lengths (a few catastrophic pca picks the practice gaps did not foresee; docs/postproc.md)
+    #: offer the PCA fill to the policy as a candidate. Off: on the three real files it made the policy worse
+    #: at some lengths (catastrophic picks the practice gaps did not foresee); with the leverage guard that
+    #: stops those it is hardly ever picked (docs/postproc.md, Measured)
     pca_in_policy: bool = False
     #: PCA fill: leading components kept, the fewest explaining this share of the window's (weighted) variance
     pca_var: float = 0.9999
@@ -454,14 +455,16 @@ def pca_basis(X: np.ndarray, w: np.ndarray, var: float, max_rank: int) -> tuple[
 
 
 def pca_reconstruct(O: np.ndarray, Y: np.ndarray, train: np.ndarray, w: np.ndarray, var: float,
-                    max_rank: int) -> np.ndarray:
+                    max_rank: int, leverage: bool = False):  # type: ignore[no-untyped-def]
     """Low-rank reconstruction of Y from O (Federolf 2013; weights as Gløersen & Federolf 2016).
 
     O : (W, Do) observed coordinates per frame (NaN rows = incomplete); Y : (W, Dy) the gapped marker's
     coordinates (NaN where missing); train : (W,) bool, frames with O and Y complete that fit the model;
     w : (Do,) column weights. PCA of the weighted training rows of O (:func:`pca_basis`); Y regressed by
     least squares on the leading components' scores (with an intercept) over the training frames; then
-    every frame with O complete gets Y from its scores. Returns (W, Dy), NaN where O is incomplete.
+    every frame with O complete gets Y from its scores. Returns (W, Dy), NaN where O is incomplete;
+    ``leverage``: also (W,) the squared score distance sum_q (z_q / sd_q)^2 from the training mean (NaN
+    where O is incomplete) — how far a frame's pose lies from those the model was fitted on.
     """
     ok = np.isfinite(O).all(axis=1)
     mu, Vt = pca_basis(O[train], w, var, max_rank)
@@ -470,13 +473,19 @@ def pca_reconstruct(O: np.ndarray, Y: np.ndarray, train: np.ndarray, w: np.ndarr
     beta, *_ = np.linalg.lstsq(Z[train], Y[train], rcond=None)   # (r + 1, Dy)
     out = np.full((O.shape[0], Y.shape[1]), np.nan)
     out[ok] = Z[ok] @ beta
-    return out
+    if not leverage:
+        return out
+    sd = np.maximum(Z[train, 1:].std(axis=0), 1e-12)
+    lev = np.full(O.shape[0], np.nan)
+    lev[ok] = np.sum((Z[ok, 1:] / sd) ** 2, axis=1)
+    return out, lev
 
 
 def _pca_window(P: np.ndarray, k: int, ctx: _Context, params: FillParams,
-                hide: np.ndarray | None = None) -> tuple[list[int], np.ndarray] | None:
+                hide: np.ndarray | None = None) -> tuple[list[int], np.ndarray, np.ndarray, np.ndarray] | None:
     """Low-rank reconstruction of marker ``k`` over the window ``ctx.win`` from the markers present through
-    the gap: (used markers, estimate (W, 3) mm, NaN where a used marker is missing) or None.
+    the gap: (used markers, estimate (W, 3) mm, NaN where a used marker is missing, leverage (W,) of
+    :func:`pca_reconstruct`, training frames (W,) bool) or None.
 
     Markers join, most present first, while the window's complete frames (``k`` and every marker so far
     measured) stay at least ``pca_min_present`` of ``k``'s measured frames there and ``pca_min_frames``.
@@ -512,8 +521,8 @@ def _pca_window(P: np.ndarray, k: int, ctx: _Context, params: FillParams,
     w = np.repeat(np.exp(-d / max(params.pca_weight_scale * float(np.median(d)), 1e-9)), 3)
     max_rank = max(1, min(O.shape[1], int(rows.sum()) // 4))
     with _one_blas_thread():
-        est = pca_reconstruct(O, Y, rows, w, params.pca_var, max_rank) + c
-    return used, est
+        est, lev = pca_reconstruct(O, Y, rows, w, params.pca_var, max_rank, leverage=True)
+    return used, est + c, lev, rows
 
 
 def _pca_fill(P: np.ndarray, k: int, a: int, b: int, ctx: _Context,
@@ -525,7 +534,7 @@ def _pca_fill(P: np.ndarray, k: int, a: int, b: int, ctx: _Context,
     r = _pca_window(P, k, ctx, params)
     if r is None:
         return None
-    used, est = r
+    used, est, lev, train = r
     res = P[ctx.win, k] - est
     i = np.searchsorted(ctx.win, np.array(ctx.refs))
     off = res[i]
@@ -542,7 +551,9 @@ def _pca_fill(P: np.ndarray, k: int, a: int, b: int, ctx: _Context,
     # the score needs the used markers beyond the gap too; where they are not, it is inf (never preferred
     # by the score, still compared with the spline on practice gaps)
     e = _score(res, ctx, params)
-    return GapFill(g + o, "pca", tuple(int(j) for j in used), 0, e), res
+    # the gap's poses beyond all those the model was fitted on (> 1: extrapolation)
+    ext = float(np.nanmax(lev[ia:ia + (b - a)]) / max(float(np.nanmax(lev[train])), 1e-12))
+    return GapFill(g + o, "pca", tuple(int(j) for j in used), 0, e), res, ext
 
 
 def fill_pca(P: np.ndarray, k: int, a: int, b: int, params: FillParams = FillParams(),
@@ -605,7 +616,8 @@ def fill_all(P: np.ndarray, k: int, a: int, b: int, rate_hz: float,
                     out[m], errs[m] = r
         r = _pca_fill(P, k, a, b, ctx, params) if (all_methods or params.pca_in_policy) else None
         if r is not None:
-            out["pca"], errs["pca"] = r
+            out["pca"], errs["pca"], ext = r
+            errs["pca_ext"] = np.array(ext)
     out["auto"] = _choose(P, k, a, b, out, errs, ctx, rate_hz, params)
     return out
 
@@ -619,7 +631,9 @@ def _choose(P: np.ndarray, k: int, a: int, b: int, fills: dict[str, GapFill | No
     rp = [g for g in (fills["rigid"], fills["pattern"]) if g is not None]
     cands = [min(rp, key=lambda g: g.cv_mm)] if rp else []
     # pca competes only on practice gaps of the gap's own length (no extrapolated error growth for it)
-    if params.pca_in_policy and fills["pca"] is not None and ctx is not None and ctx.starts.size and ctx.m == n:
+    # ... and where the gap's poses lie within those the model was fitted on (no extrapolation)
+    if (params.pca_in_policy and fills["pca"] is not None and ctx is not None and ctx.starts.size
+            and ctx.m == n and float(errs["pca_ext"]) <= 1.0):
         cands.append(fills["pca"])
     if n <= int(round(params.spline_max_s * rate_hz)) or not cands:
         return spl if spl is not None else (min(cands, key=lambda g: g.cv_mm) if cands else None)
@@ -731,8 +745,8 @@ def fill_policy(P: np.ndarray, k: int, a: int, b: int, rate_hz: float,
     pca fill, with ``pca_in_policy``) is compared with the spline on up to ``n_check`` pseudo-gaps cut
     into the marker's own measured samples of the window where the donors are present (where they
     never are, the donor's score stands for its error; the pca model is refitted without each
-    pseudo-gap's samples, and pca is a candidate only where the pseudo-gaps have the gap's own length
-    and it could be refitted on them); the candidate with the smallest error ratio to the spline is
+    pseudo-gap's samples, and pca is a candidate only where the pseudo-gaps have the gap's own length,
+    it could be refitted on them, and the gap's score leverage stays within the fitted frames'); the candidate with the smallest error ratio to the spline is
     used if that ratio is ≤ 1, else the spline. Pseudo-gaps are of the gap's length, or halved until
     there is room; then each method's error is extrapolated to the gap's length by its own growth
     from half that length (:func:`_grow`). Without any room: the spline up to ``spline_medium_s``,

@@ -12,9 +12,10 @@ from test_gapfill import RATE, _hinge
 
 
 def _chain(rng: np.random.Generator, T: int = 400) -> tuple[np.ndarray, list[str]]:
-    """The hinge of test_gapfill (thigh T1-T3, K; shank S3, S4 only) plus 0.3 mm noise: S3's only
-    shank partner is S4, so it has one rigid partner at most and rigid needs two."""
-    P, names = _hinge(T)
+    """The hinge of test_gapfill at three times its speed (thigh T1-T3, K; shank S3, S4 only) plus 0.3 mm
+    noise: S3's only shank partner is S4, so it has one rigid partner at most and rigid needs two."""
+    P, names = _hinge(3 * T)
+    P = P[::3]  # three times faster: the window around a gap holds the poses of the gap
     keep = [names.index(n) for n in ("T1", "T2", "T3", "K", "S3", "S4")]
     P = P[:, keep] + rng.normal(0.0, 0.3, (T, len(keep), 3))
     return P, [names[j] for j in keep]
@@ -27,7 +28,7 @@ def _rmse(est: np.ndarray, truth: np.ndarray) -> float:
 def test_chain_pca_recovers_a_marker_without_rigid_partner_far_better_than_spline(rng: np.random.Generator) -> None:
     P, names = _chain(rng)
     k = names.index("S3")
-    for a, n in ((150, 60), (60, 50)):
+    for a, n in ((280, 50), (60, 50)):
         Q = P.copy()
         Q[a:a + n, k] = np.nan
         truth = P[a:a + n, k]
@@ -42,7 +43,12 @@ def test_chain_pca_recovers_a_marker_without_rigid_partner_far_better_than_splin
         # meets the measured ends: the first / last filled sample is next to the measured neighbours
         assert np.linalg.norm(g.est[0] - Q[a - 1, k]) < np.linalg.norm(truth[0] - P[a - 1, k]) + 5.0
         assert np.linalg.norm(g.est[-1] - Q[a + n, k]) < np.linalg.norm(truth[-1] - P[a + n, k]) + 5.0
-        assert f["auto"] is not None and f["auto"].method == "pca"
+        # the policy takes pca only where the gap's poses lie within those the window's model was fitted on
+        ctx = G._context(Q, k, a, a + n, None, RATE, FillParams())
+        ext = G._pca_fill(Q, k, a, a + n, ctx, FillParams())[2]
+        assert (ext <= 1.0) == (a == 280)
+        assert (f["auto"].method == "pca") == (ext <= 1.0), (a, f["auto"].method, ext)
+        assert fill_all(Q, k, a, a + n, RATE)["auto"].method != "pca"  # off by default
         assert np.array_equal(fill_one(Q, k, a, a + n, "pca", FillParams(), RATE).est, g.est)
 
 
@@ -95,12 +101,14 @@ def test_pca_window_matches_a_slow_loop_oracle(rng: np.random.Generator) -> None
     Q[100:119, names.index("S3")] = np.nan
     for p in (FillParams(), FillParams(pca_var=0.99), FillParams(pca_weight_scale=np.inf)):
         ctx = G._context(Q, k, a, b, None, RATE, p)
-        used, est = G._pca_window(Q, k, ctx, p)
+        used, est, lev, train = G._pca_window(Q, k, ctx, p)
         slow = _slow_window(Q, k, ctx.win, ctx.cand, p)
         assert np.array_equal(np.isfinite(est[:, 0]), np.isfinite(slow[:, 0]))
         ok = np.isfinite(est[:, 0])
         assert np.allclose(est[ok], slow[ok], atol=1e-6)
         assert names.index("S4") not in used and names.index("T1") in used
+        # leverage: mean over the training frames = number of components (unit-variance scores)
+        assert 1.0 <= np.mean(lev[train]) <= 3 * len(used)
 
 
 def test_pca_declines_without_complete_frames_and_keeps_policy_limits(rng: np.random.Generator) -> None:
@@ -122,14 +130,14 @@ def test_fill_gaps_records_the_pca_provenance_code(rng: np.random.Generator) -> 
     P, names = _chain(rng)
     k = names.index("S3")
     Q = P.copy()
-    Q[150:210, k] = np.nan
+    Q[280:330, k] = np.nan
     st0 = np.where(np.isfinite(Q[:, :, 0]), Status.MEASURED, Status.MISSING).astype(np.uint8)
     on = FillParams(pca_in_policy=True)
     out, st = fill_gaps(Q, st0, RATE, on)
-    assert (st[150:210, k] == METHODS["pca"]).all()
-    assert np.allclose(out[150:210, k], fill_all(Q, k, 150, 210, RATE, on)["pca"].est)
+    assert (st[280:330, k] == METHODS["pca"]).all()
+    assert np.allclose(out[280:330, k], fill_all(Q, k, 280, 330, RATE, on)["pca"].est)
     # by default the policy does not consider pca: the same gap is filled by pattern or spline
     out0, st0b = fill_gaps(Q, st0, RATE)
-    assert G.fill_policy(Q, k, 150, 210, RATE).method in ("pattern", "spline")
-    assert not np.allclose(out0[150:210, k], out[150:210, k])
+    assert G.fill_policy(Q, k, 280, 330, RATE).method in ("pattern", "spline")
+    assert not np.allclose(out0[280:330, k], out[280:330, k])
     assert (st[:, [j for j in range(len(names)) if j != k]] == Status.MEASURED).all()
