@@ -747,8 +747,8 @@ def fill_policy(P: np.ndarray, k: int, a: int, b: int, rate_hz: float,
     never are, the donor's score stands for its error; the pca model is refitted without each
     pseudo-gap's samples, and pca is a candidate only where the pseudo-gaps have the gap's own length,
     it could be refitted on them, and the gap's score leverage stays within the fitted frames); the
-    candidate with the smallest error ratio to the spline is used if that ratio is ≤ 1, else the spline. Pseudo-gaps are of the gap's length, or halved until
-    there is room; then each method's error is extrapolated to the gap's length by its own growth
+    candidate with the smallest error ratio to the spline is used if that ratio is ≤ 1, else the spline.
+    Pseudo-gaps are of the gap's length, or halved until there is room; then each method's error is extrapolated to the gap's length by its own growth
     from half that length (:func:`_grow`). Without any room: the spline up to ``spline_medium_s``,
     the best-scored candidate beyond. Longer gaps: None.
     """
