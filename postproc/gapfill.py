@@ -740,17 +740,17 @@ def fill_policy(P: np.ndarray, k: int, a: int, b: int, rate_hz: float,
                 params: FillParams = FillParams()) -> GapFill | None:
     """The policy of :func:`fill_gaps` for one gap [a, b) of marker ``k``; None = not filled.
 
-    Gaps up to ``spline_max_s``: spline (else the donor fill). Longer gaps up to ``max_gap_s``:
-    of rigid and pattern the one with the smaller donor score (``GapFill.cv_mm``); that one (and the
-    pca fill, with ``pca_in_policy``) is compared with the spline on up to ``n_check`` pseudo-gaps cut
-    into the marker's own measured samples of the window where the donors are present (where they
-    never are, the donor's score stands for its error; the pca model is refitted without each
-    pseudo-gap's samples, and pca is a candidate only where the pseudo-gaps have the gap's own length,
-    it could be refitted on them, and the gap's score leverage stays within the fitted frames); the
-    candidate with the smallest error ratio to the spline is used if that ratio is ≤ 1, else the spline.
-    Pseudo-gaps are of the gap's length, or halved until there is room; then each method's error is extrapolated to the gap's length by its own growth
-    from half that length (:func:`_grow`). Without any room: the spline up to ``spline_medium_s``,
-    the best-scored candidate beyond. Longer gaps: None.
+    Gaps up to ``spline_max_s``: spline (else the donor fill). Longer gaps up to ``max_gap_s``: of rigid
+    and pattern the one with the smaller donor score (``GapFill.cv_mm``); that one (and the pca fill,
+    with ``pca_in_policy``) is compared with the spline on up to ``n_check`` pseudo-gaps cut into the
+    marker's own measured samples of the window where the donors are present (where they never are, the
+    donor's score stands for its error; the pca model is refitted without each pseudo-gap's samples, and
+    pca is a candidate only where the pseudo-gaps have the gap's own length, it could be refitted on
+    them, and the gap's score leverage stays within the fitted frames); the candidate with the smallest
+    error ratio to the spline is used if that ratio is ≤ 1, else the spline. Pseudo-gaps are of the
+    gap's length, or halved until there is room; then each method's error is extrapolated to the gap's
+    length by its own growth from half that length (:func:`_grow`). Without any room: the spline up to
+    ``spline_medium_s``, the best-scored candidate beyond. Longer gaps: None.
     """
     n = b - a
     if n > int(round(params.max_gap_s * rate_hz)):
