@@ -570,7 +570,7 @@ def fill_pca(P: np.ndarray, k: int, a: int, b: int, params: FillParams = FillPar
 #: per-sample provenance code of each method; 'pca' gets its own code once :class:`Status` has PCA
 #: (postproc/status.py, not owned here) — until then it is recorded as RIGID (a fill from other markers)
 METHODS = {"spline": Status.SPLINE, "rigid": Status.RIGID, "pattern": Status.PATTERN,
-           "pca": getattr(Status, "PCA", Status.RIGID)}
+           "pca": Status.PCA}
 
 
 def _spline(P: np.ndarray, k: int, a: int, b: int, params: FillParams) -> GapFill | None:

@@ -80,18 +80,18 @@ def plot_availability(status: np.ndarray, labels: tuple[str, ...], rate_hz: floa
 
     colors = {Status.MISSING: "#d62728", Status.MEASURED: "#2ca02c", Status.SPLINE: "#1f77b4",
               Status.RIGID: "#9467bd", Status.PATTERN: "#17becf", Status.REJECTED: "#000000",
-              Status.SWAPPED: "#ff7f0e"}
-    cmap = ListedColormap([colors[Status(i)] for i in range(7)])
+              Status.SWAPPED: "#ff7f0e", Status.PCA: "#bcbd22"}
+    cmap = ListedColormap([colors[s] for s in Status])
     T, K = status.shape
     fig, ax = plt.subplots(figsize=(12, max(3.0, 0.18 * K + 1.5)), dpi=100)
-    ax.imshow(status.T, aspect="auto", interpolation="nearest", cmap=cmap, vmin=-0.5, vmax=6.5,
+    ax.imshow(status.T, aspect="auto", interpolation="nearest", cmap=cmap, vmin=-0.5, vmax=len(Status) - 0.5,
               extent=(0, T / rate_hz, K - 0.5, -0.5))
     ax.set_yticks(range(K))
     ax.set_yticklabels(labels, fontsize=7)
     ax.set_xlabel("time (s, MOCAP clock)")
     ax.set_title(title)
     ax.legend(handles=[Patch(color=colors[s], label=s.name.lower()) for s in Status],
-              loc="upper center", bbox_to_anchor=(0.5, -0.08 if K > 20 else -0.2), ncol=7, fontsize=8)
+              loc="upper center", bbox_to_anchor=(0.5, -0.08 if K > 20 else -0.2), ncol=len(Status), fontsize=8)
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)

@@ -15,8 +15,9 @@ class Status(IntEnum):
     PATTERN = 4   #: filled: pattern fill from one donor marker
     REJECTED = 5  #: measured but rejected (phantom, spike, distance violation) and left NaN
     SWAPPED = 6   #: measured, relabelled (label-swap repair)
+    PCA = 7       #: filled: low-rank (PCA) reconstruction from the other markers (opt-in in the policy)
 
 
 MEASURED_LIKE = (Status.MEASURED, Status.SWAPPED)
-FILLED = (Status.SPLINE, Status.RIGID, Status.PATTERN)
+FILLED = (Status.SPLINE, Status.RIGID, Status.PATTERN, Status.PCA)
 NAMES = {s.value: s.name.lower() for s in Status}

@@ -7,4 +7,4 @@ string[] names              # K marker labels
 float64[] x                 # K values, metres
 float64[] y
 float64[] z
-uint8[] status              # K codes: 0 missing 1 measured 2 spline 3 rigid 4 pattern 5 rejected 6 swapped
+uint8[] status              # K codes: 0 missing 1 measured 2 spline 3 rigid 4 pattern 5 rejected 6 swapped 7 pca
