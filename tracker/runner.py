@@ -168,7 +168,7 @@ def track(inp: Inputs, frames: Iterable, opts: TrackOptions,
                         reach if roots is not None else None)
         t1 = time.perf_counter()
         st, P, x = 0, nan_pts, np.full(sk.D, np.nan)
-        collapsed = False
+        collapsed = at_border = False
         if det.empty:
             st = 1
         else:
