@@ -35,13 +35,16 @@ sample is never a donor — and returns a :class:`GapFill` (estimate + what was 
 
 from __future__ import annotations
 
+from contextlib import nullcontext
 from dataclasses import dataclass, replace
 from itertools import combinations
 
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from contextlib import nullcontext
+from postproc.runs import runs
+from postproc.segments import local_spread
+from postproc.status import Status
 
 try:  # small (D, D) problems: one BLAS thread avoids thread start-up costs that dwarf them on a shared machine
     from threadpoolctl import ThreadpoolController
@@ -58,10 +61,6 @@ def _one_blas_thread():  # type: ignore[no-untyped-def]
     if not _POOLS:
         _POOLS.append(ThreadpoolController())
     return _POOLS[0].limit(limits=1, user_api="blas")
-
-from postproc.runs import runs
-from postproc.segments import local_spread
-from postproc.status import Status
 
 
 @dataclass(frozen=True)
@@ -177,10 +176,16 @@ def _kabsch(src: np.ndarray, dst: np.ndarray, w: np.ndarray | None = None) -> tu
     return R, t
 
 
+#: a donor pair's axis turned further than this (cosine) from the reference has no well-defined
+#: smallest rotation (its rotation axis is lost near 180°): :func:`_axis_fit` declines such frames
+AXIS_MIN_COS = -0.99
+
+
 def _axis_fit(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Two donors: the smallest rotation taking the donor axis at the reference (src (2, 3)) to the
     axis at each target frame (dst (N, 2, 3)) — no twist about the axis — and the translation of
-    their mid-point. Returns R (N, 3, 3), t (N, 3)."""
+    their mid-point. Returns R (N, 3, 3), t (N, 3); NaN (declined, as for a missing donor) in the
+    frames where the axis is turned nearly 180° (cosine < :data:`AXIS_MIN_COS`)."""
     u0 = src[1] - src[0]
     u0 = u0 / np.linalg.norm(u0)
     u = dst[:, 1] - dst[:, 0]
@@ -192,17 +197,9 @@ def _axis_fit(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     Vx[:, 1, 0], Vx[:, 2, 0], Vx[:, 2, 1] = v[:, 2], -v[:, 1], v[:, 0]
     R = np.eye(3)[None] + Vx + np.einsum("nij,njk->nik", Vx, Vx) / np.maximum(1.0 + c, 1e-9)[:, None, None]
     t = dst.mean(axis=1) - np.einsum("nij,j->ni", R, src.mean(axis=0))
+    flip = c < AXIS_MIN_COS
+    R[flip], t[flip] = np.nan, np.nan
     return R, t
-
-
-def _predict(P: np.ndarray, k: int, ref: int, S: tuple[int, ...], w: np.ndarray, frames: np.ndarray) -> np.ndarray:
-    """Marker ``k`` at ``frames`` (F,) carried from frame ``ref`` by donors ``S`` -> (F, 3)."""
-    src = P[ref, list(S)]
-    dst = P[frames][:, list(S)]
-    if len(S) == 1:
-        return dst[:, 0] + (P[ref, k] - src[0])
-    R, t = _axis_fit(src, dst) if len(S) == 2 else _kabsch(src, dst, w)
-    return np.einsum("nij,j->ni", R, P[ref, k]) + t
 
 
 def _refs(v: np.ndarray, a: int, b: int) -> list[int]:
@@ -213,13 +210,6 @@ def _refs(v: np.ndarray, a: int, b: int) -> list[int]:
     if b < T and v[b]:
         out.append(b)
     return out
-
-
-def _blend(ests: list[np.ndarray], refs: list[int], a: int, b: int) -> np.ndarray:
-    if len(ests) == 1:
-        return ests[0]
-    w = (np.arange(a, b) - refs[0]) / float(refs[1] - refs[0])
-    return ests[0] * (1 - w)[:, None] + ests[1] * w[:, None]
 
 
 @dataclass(frozen=True)
@@ -386,6 +376,8 @@ def _donor_fill(P: np.ndarray, k: int, a: int, b: int, ctx: _Context, sizes: tup
                     continue
             w = np.array([1.0 / (ctx.spread[j] ** 2 + params.noise_mm ** 2) for j in S])
             R, t = _fit(P, ref, S, w, ctx.win)
+            if not np.isfinite(R[np.searchsorted(ctx.win, np.r_[ctx.refs, ctx.a:ctx.a + ctx.n]), 0, 0]).all():
+                continue  # the group's fit declined at a gap edge or in the gap (a pair turned ~180°)
             loc = _local(P, k, R, t, ctx.win)
             e = _score(loc, ctx, params)
             if params.gap_rigidity and n >= 2:
@@ -526,11 +518,12 @@ def _pca_window(P: np.ndarray, k: int, ctx: _Context, params: FillParams,
 
 
 def _pca_fill(P: np.ndarray, k: int, a: int, b: int, ctx: _Context,
-              params: FillParams) -> tuple[GapFill, np.ndarray] | None:
+              params: FillParams) -> tuple[GapFill, np.ndarray, float] | None:
     """PCA fill of gap [a, b): the reconstruction, plus the offset to the measured marker at the gap edges
     interpolated linearly across the gap (so the fill meets the measured ends). Also returns the residual
     (W, 3) measured - reconstruction over the window, the quantity whose linear bridging the fill relies on
-    (scored like a donor group's local coordinates)."""
+    (scored like a donor group's local coordinates), and the gap's extrapolation ratio (largest leverage
+    in the gap over the largest among the training frames; > 1: poses beyond those fitted)."""
     r = _pca_window(P, k, ctx, params)
     if r is None:
         return None
@@ -567,8 +560,7 @@ def fill_pca(P: np.ndarray, k: int, a: int, b: int, params: FillParams = FillPar
     return None if r is None else r[0]
 
 
-#: per-sample provenance code of each method; 'pca' gets its own code once :class:`Status` has PCA
-#: (postproc/status.py, not owned here) — until then it is recorded as RIGID (a fill from other markers)
+#: per-sample provenance code of each method
 METHODS = {"spline": Status.SPLINE, "rigid": Status.RIGID, "pattern": Status.PATTERN,
            "pca": Status.PCA}
 

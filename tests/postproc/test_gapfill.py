@@ -144,6 +144,38 @@ def test_weighted_kabsch_equals_horn_and_pair_fit_equals_rotvec(rng: np.random.G
         assert np.allclose(t2[i], dst[i, :2].mean(axis=0) - Rs @ src[:2].mean(axis=0), atol=1e-7)
 
 
+def test_pair_fit_declines_an_axis_turned_about_180_degrees() -> None:
+    # the smallest rotation onto an axis turned ~180° has no defined rotation axis: declined (NaN)
+    src = np.array([[0.0, 0, 0], [100.0, 0, 0]])
+    ang = np.deg2rad([90.0, 170.0, 175.0, 180.0])  # cos: 0, -0.985, -0.996, -1
+    dst = np.stack([src @ rot("z", a).T + [10.0, 20, 30] for a in ang])
+    R, t = G._axis_fit(src, dst)
+    for i in (0, 1):
+        assert np.allclose(R[i], rot("z", ang[i]), atol=1e-9) and np.allclose(t[i], [10.0, 20, 30], atol=1e-7)
+    assert np.isnan(R[2:]).all() and np.isnan(t[2:]).all()
+
+
+def test_rigid_fill_of_a_pair_turning_180_degrees_in_the_gap_declines() -> None:
+    # two donors and the marker, one rigid body turning about z during the gap [140, 160) by amax:
+    # 150° is filled exactly by the pair; 180° leaves the pair's fit undefined at the gap's far edge,
+    # so the rigid fill declines (None) and the policy falls back, never a non-rotation
+    T, a, b = 300, 140, 160
+    local = np.array([[0.0, 0, 0], [100.0, 0, 0], [40.0, 60, 10]])
+    f = np.arange(T)
+    for amax, declines in ((150.0, False), (180.0, True)):
+        th = np.deg2rad(amax) * np.clip((f - a + 1) / (b - a + 1), 0, 1)
+        P = np.stack([local @ rot("z", x).T + [500.0, 300, 900] for x in th])
+        Q = P.copy()
+        Q[a:b, 2] = np.nan
+        g = fill_rigid(Q, 2, a, b, None, FillParams(), RATE)
+        if declines:
+            assert g is None
+            out = fill_all(Q, 2, a, b, RATE)
+            assert out["rigid"] is None and np.isfinite(out["auto"].est).all()
+        else:
+            assert g is not None and g.donors in ((0, 1), (1, 0)) and np.abs(g.est - P[a:b, 2]).max() < 1e-6
+
+
 def test_span_errors_and_local_spread_equal_loops(rng: np.random.Generator) -> None:
     loc = rng.normal(0, 5, size=(60, 3))
     loc[[7, 30], 1] = np.nan
