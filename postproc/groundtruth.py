@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import os
 import sys
 import time
@@ -185,24 +186,11 @@ def _run(reader, sdir: Path, opt: Options) -> dict:  # type: ignore[no-untyped-d
         ref = refine_offset(M_meas, d.first_frame, fit, calib, _progress(iter(use), len(use), "refining clock", opt),
                             np.random.default_rng(opt.seed), search_s=opt.search_s, subsample=SUBSAMPLE)
         del use, kept
-        if ref.n_frames == 0 or not np.isfinite(ref.offset_ns):
-            _warn(warnings, f"{cap_path}: no depth frame overlaps the MOCAP recording with usable markers; "
-                            "the clock is left unrefined")
-        elif ref.at_edge:
-            _warn(warnings, f"{cap_path}: depth-consistency refinement found no minimum inside ±{opt.search_s:g} s "
-                            f"(best {ref.offset_ns / 1e6:.1f} ms); the clock is left unrefined")
-        elif ref.n_samples < 100:
-            _warn(warnings, f"{cap_path}: only {ref.n_samples} marker samples with depth; refinement not applied")
-        elif not (ref.sigma_ns <= opt.refine_max_sigma_ms * 1e6):
-            _warn(warnings, f"{cap_path}: depth-consistency refinement is not determined ({_sigma_parts(ref)} "
-                            f"> {opt.refine_max_sigma_ms:g} ms: the subject hardly moves, or the two halves of the "
-                            "trial disagree); not applied — the clock is the sync-event fit alone, which leaves the "
-                            "Kinect stamps' USB latency (typically 10–20 ms) in the alignment")
-        else:
+        apply, notes = refinement_verdict(ref, opt, str(cap_path))
+        for m in notes:
+            _warn(warnings, m)
+        if apply:
             fit = dataclasses.replace(fit, refinement_ns=float(ref.offset_ns), refinement_sigma_ns=float(ref.sigma_ns))
-            if ref.sigma_ns > opt.refine_warn_sigma_ms * 1e6:
-                _warn(warnings, f"{cap_path}: depth-consistency refinement {ref.offset_ns / 1e6:+.1f} ms applied, but "
-                                f"uncertain ({_sigma_parts(ref)}); the alignment is good to about ±{ref.sigma_ns / 1e6:.0f} ms")
     timings["refine_s"] = time.perf_counter() - t
 
     # 5. coverage
@@ -291,8 +279,66 @@ def _run(reader, sdir: Path, opt: Options) -> dict:  # type: ignore[no-untyped-d
     timings["report_s"] = time.perf_counter() - t
     timings["total_s"] = time.perf_counter() - t_start
     report["timings"] = {k: round(v, 3) for k, v in timings.items()}
-    (rep_dir / "quality.json").write_text(json.dumps(report, indent=2, default=_json_default))
+    # strict JSON: a non-finite number (an undetermined σ, a check without a V) is written as null
+    (rep_dir / "quality.json").write_text(json.dumps(json_safe(report), indent=2, allow_nan=False,
+                                                     default=_json_default))
     return report
+
+
+_UNREFINED = ("the clock is the sync-event fit alone, which leaves the Kinect stamps' USB latency (typically "
+              "10–20 ms) in the alignment")
+
+
+def refinement_verdict(ref, opt: Options, where: str) -> tuple[bool, list[str]]:  # type: ignore[no-untyped-def]
+    """Whether the refinement ``ref`` (:class:`postproc.refine.Refinement`) is applied under ``opt``'s gate
+    (σ ≤ ``refine_max_sigma_ms``, a warning above ``refine_warn_sigma_ms``), and the warnings to give
+    (each naming ``where``, the capture file)."""
+    from postproc.refine import MIN_HALF_FRAMES
+
+    if ref.n_frames == 0 or not np.isfinite(ref.offset_ns):
+        return False, [f"{where}: no depth frame overlaps the MOCAP recording with usable markers; "
+                       "the clock is left unrefined"]
+    if ref.n_frames < 2 * MIN_HALF_FRAMES:
+        return False, [f"{where}: only {ref.n_frames} Kinect frames overlap the MOCAP recording (the depth-consistency "
+                       f"refinement needs ≥ 2×{MIN_HALF_FRAMES} = {2 * MIN_HALF_FRAMES} to check the two halves of the "
+                       f"trial against each other); not applied — {_UNREFINED}; record a longer trial, or make sure the "
+                       "MOCAP recording covers the Kinect trial"]
+    if ref.at_edge:
+        return False, [f"{where}: depth-consistency refinement found no minimum inside ±{opt.search_s:g} s "
+                       f"(best {ref.offset_ns / 1e6:.1f} ms); the clock is left unrefined"]
+    if ref.n_samples < 100:
+        return False, [f"{where}: only {ref.n_samples} marker samples with depth; refinement not applied"]
+    if not (ref.sigma_ns <= opt.refine_max_sigma_ms * 1e6):
+        return False, [f"{where}: depth-consistency refinement is not determined ({_sigma_parts(ref)} "
+                       f"> {opt.refine_max_sigma_ms:g} ms: the subject hardly moves, or the two halves of the "
+                       f"trial disagree); not applied — {_UNREFINED}"]
+    out = []
+    if ref.sigma_ns > opt.refine_warn_sigma_ms * 1e6:
+        out.append(f"{where}: depth-consistency refinement {ref.offset_ns / 1e6:+.1f} ms applied, but "
+                   f"uncertain ({_sigma_parts(ref)}); the alignment is good to about ±{ref.sigma_ns / 1e6:.0f} ms")
+    if not np.isfinite(ref.depth_only_offset_ns):
+        out.append(f"{where}: depth-consistency refinement {ref.offset_ns / 1e6:+.1f} ms applied, but the depth-only "
+                   "check (the search on depth values alone, holes left out) found no minimum; σ lacks that check")
+    return True, out
+
+
+def json_safe(o: object) -> object:
+    """``o`` with every non-finite float (NaN, ±inf: an undetermined σ, a check without a V) replaced by None,
+    numpy scalars and arrays by plain Python values, tuples by lists — strict JSON (``allow_nan=False``)."""
+    if isinstance(o, dict):
+        return {k: json_safe(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [json_safe(v) for v in o]
+    if isinstance(o, np.ndarray):
+        return json_safe(o.tolist())
+    if isinstance(o, (bool, np.bool_)):
+        return bool(o)
+    if isinstance(o, np.integer):
+        return int(o)
+    if isinstance(o, (float, np.floating)):
+        f = float(o)
+        return f if math.isfinite(f) else None
+    return o
 
 
 def _sigma_parts(ref) -> str:  # type: ignore[no-untyped-def]

@@ -12,7 +12,7 @@ Cost (:func:`pair_costs`): for every frame and marker, the mean over the other f
 centre flips between the surface and the hole state as δ changes and put spurious, narrow dips
 into the cost that every bootstrap resample shared: confident, wrong minima on fast motions).
 Markers never stable at any δ (silhouette markers seeing the background) are left out.
-δ is searched on a uniform 1 ms grid over ±``search_s``. The cost is a V (the share of samples
+δ is searched on a uniform grid of :data:`GRID_STEP_MS` (1 ms) over ±``search_s``. The cost is a V (the share of samples
 that leave their surface grows with ``|v·δ|`` on both sides); its tip is the centre of a symmetric
 V fitted over ±``V_HALF_MS`` (:func:`v_tips`) — the flanks fix it far better than the rounded,
 quantised bottom (Kinect depth steps are ~18 mm at 2.5 m).
@@ -48,6 +48,10 @@ NO_DEPTH = 1.0e6
 
 #: half-width (ms) of the window over which the cost's V is fitted (:func:`v_tips`)
 V_HALF_MS = 30.0
+#: step (ms) of the offset grid. Fixed: :func:`v_tips` counts grid points (its 9-point smoothing is 9 ms,
+#: the 4 points blanked at each end 4 ms, a fit window must hold 80 % of ``2·V_HALF_MS + 1`` points), so
+#: another step would change what those mean; :func:`refine_from_residuals` refuses any other grid
+GRID_STEP_MS = 1.0
 #: fewest Kinect frames in each half of the trial for the halves check
 MIN_HALF_FRAMES = 10
 #: model error (ms) added to σ in quadrature: on 16 development trials in the virtual lab (M02, M04,
@@ -185,7 +189,9 @@ def v_tips(grid: np.ndarray, cost: np.ndarray, half_ms: float = V_HALF_MS, searc
     A marker that is off by δ lands ``v·|δ|`` away on either side, so the share of samples that leave
     their surface grows with |δ| on both sides: the cost is a V whose flanks fix its centre far better than
     its rounded, noisy bottom (a parabola through the bottom was off by 2–4 ms on fast motions).
-    grid : (G,) ns, uniform; cost : (B, G) or (G,). Returns (B,) ns (NaN where no V is found).
+    grid : (G,) ns, uniform with step :data:`GRID_STEP_MS` (the smoothing width and the fit window's
+    point count assume it; ``step_ms`` is the step of the candidate centres, not of the grid);
+    cost : (B, G) or (G,). Returns (B,) ns (NaN where no V is found).
     """
     y = np.atleast_2d(np.asarray(cost, dtype=np.float64))
     B, G = y.shape
@@ -244,7 +250,8 @@ def estimate(S: np.ndarray, N: np.ndarray, grid: np.ndarray, rng: np.random.Gene
     grid : (G,) ns. The bootstrap resamples *blocks* of ``block`` consecutive frames (default
     a tenth of the frames, 3 to 30 — 1 s at 30 Hz; circular): neighbouring frames see the same phase of
     the motion, so single-frame resampling treats them as independent and understates σ.
-    Returns (cost (G,), best δ ns, σ ns = 1.4826 MAD of the resampled tips about the estimate).
+    Returns (cost (G,), best δ ns, σ ns = 1.4826 MAD of the resampled tips about the estimate; NaN
+    when there is no bootstrap: n_boot = 0, F < 5 or no V — :func:`refine_from_residuals` then makes σ inf).
     """
     with np.errstate(invalid="ignore", divide="ignore"):
         cost = S.sum(axis=0) / N.sum(axis=0)
@@ -267,21 +274,43 @@ def estimate(S: np.ndarray, N: np.ndarray, grid: np.ndarray, rng: np.random.Gene
     return cost, best, sigma
 
 
+def offset_grid(search_s: float = 0.2) -> np.ndarray:
+    """(G,) ns: the uniform offset grid, :data:`GRID_STEP_MS` over ±``search_s``."""
+    half = search_s * 1e3
+    return np.arange(-half, half + 1e-9, GRID_STEP_MS) * 1e6
+
+
 def refine_offset(markers: np.ndarray, first_frame: int, clock: ClockFit, calib: Calibration, frames,
-                  rng: np.random.Generator, search_s: float = 0.2, step_ms: float = 1.0, n_boot: int = 200,
+                  rng: np.random.Generator, search_s: float = 0.2, n_boot: int = 200,
                   trunc_mm: float = 15.0, subsample: int = 1) -> Refinement:  # type: ignore[no-untyped-def]
     """Search the residual offset (see module docstring). ``markers`` must hold measured samples only.
 
-    The grid is uniform (``step_ms`` over ±``search_s``) so that no offset is favoured. σ combines the
+    :func:`residuals` on :func:`offset_grid` then :func:`refine_from_residuals`.
+    """
+    grid = offset_grid(search_s)
+    r = residuals(markers, first_frame, clock, calib, frames, grid, subsample)
+    return refine_from_residuals(r, grid, rng, search_s=search_s, n_boot=n_boot, trunc_mm=trunc_mm)
+
+
+def refine_from_residuals(r: np.ndarray, grid: np.ndarray, rng: np.random.Generator, search_s: float = 0.2,
+                          n_boot: int = 200, trunc_mm: float = 15.0) -> Refinement:
+    """The offset, its σ and checks from a residual cube r (F, G, K) mm (:func:`residuals`) on grid (G,) ns
+    (:func:`offset_grid` of ``search_s``; another step raises ValueError).
+
+    The grid is uniform so that no offset is favoured. σ combines the
     block bootstrap with the disagreement of the two halves of the trial, each searched on its own
     (:func:`pair_costs` recomputed within the half), with that of the depth-only search, and with
     :data:`MODEL_SIGMA_MS` (module docstring). The bootstrap
     keeps every frame's pairing with the whole trial, so a bias that the whole trial shares stays hidden
     from it; two disjoint halves see different stretches of the motion. A half without a V makes σ infinite.
     """
-    half = search_s * 1e3
-    grid = np.arange(-half, half + 1e-9, step_ms) * 1e6
-    r = residuals(markers, first_frame, clock, calib, frames, grid, subsample)
+    grid = np.asarray(grid, dtype=np.float64)
+    if grid.size < 2 or not np.allclose(np.diff(grid), GRID_STEP_MS * 1e6, rtol=0, atol=1.0):
+        raise ValueError(f"refine_from_residuals: the offset grid must be uniform with step {GRID_STEP_MS:g} ms "
+                         "(v_tips counts grid points); use offset_grid()")
+    r = np.asarray(r)
+    if r.ndim != 3 or r.shape[1] != grid.size:
+        raise ValueError(f"refine_from_residuals: residuals of shape {r.shape} do not match a grid of {grid.size} offsets")
     F = r.shape[0]
     S, N, use = pair_costs(r, trunc_mm)
     cost, best, sigma_boot = estimate(S, N, grid, rng, n_boot=n_boot)
@@ -302,11 +331,12 @@ def refine_offset(markers: np.ndarray, first_frame: int, clock: ClockFit, calib:
         Sd, Nd, _ = pair_costs(rd, trunc_mm)
         with np.errstate(invalid="ignore", divide="ignore"):
             depth_only = float(v_tips(grid, Sd.sum(axis=0) / Nd.sum(axis=0))[0])
-    if np.isfinite(halves[0]) and np.isfinite(halves[1]):
-        cue = 0.5 * (best - depth_only) if np.isfinite(depth_only) else 0.0  # no V from depth alone: no check
+    if np.isfinite(halves[0]) and np.isfinite(halves[1]) and np.isfinite(sigma_boot):
+        # no V from depth alone: no check (the caller warns: depth_only_offset_ns is NaN)
+        cue = 0.5 * (best - depth_only) if np.isfinite(depth_only) else 0.0
         sigma = float(np.sqrt(sigma_boot ** 2 + (0.5 * (halves[0] - halves[1])) ** 2 + cue ** 2
                               + (MODEL_SIGMA_MS * 1e6) ** 2))
-    else:
+    else:  # too few frames for the halves, a half without a V, or no bootstrap: undetermined
         sigma = float("inf")
     at_edge = False
     if not np.isfinite(best) and F and np.isfinite(cost).any():

@@ -12,9 +12,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from postproc.calib_io import Calibration
-from postproc.clock import ClockFit
-from postproc.refine import NO_DEPTH, _pair_cost_columns, pair_costs, refine_offset, v_tips
+from postproc.refine import (MIN_HALF_FRAMES, NO_DEPTH, _pair_cost_columns, offset_grid, refine_from_residuals,
+                             v_tips)
 
 
 def _slow_pair(X: np.ndarray, c: float) -> np.ndarray:
@@ -76,21 +75,17 @@ def _cube(rng: np.random.Generator, F: int, true_ms: np.ndarray, hole_markers: i
     return r, g * 1e6
 
 
-def _refine_cube(r: np.ndarray, grid: np.ndarray, rng: np.random.Generator, monkeypatch: pytest.MonkeyPatch):
-    """refine_offset on a given residual cube: only the projection step (``residuals``, tested through the
-    real calibration in test_postproc_clock.py and the virtual-lab tests) is replaced."""
-    import postproc.refine as pr
-
-    monkeypatch.setattr(pr, "residuals", lambda *a, **k: r)
-    clock = ClockFit("box-anchored", 0.0, 0.0, 200.0, 1, 1)
-    cal = Calibration(np.eye(3), np.zeros(5), 10, 10, np.eye(3), np.zeros(3))
-    return pr.refine_offset(np.zeros((10, 1, 3)), 1, clock, cal, iter(()), rng, n_boot=60)
+def _refine_cube(r: np.ndarray, grid: np.ndarray, rng: np.random.Generator):
+    """The estimator on a given residual cube (refine_offset = ``residuals`` — tested through the real
+    calibration in test_postproc_clock.py and the virtual-lab tests — then this)."""
+    np.testing.assert_array_equal(grid, offset_grid(0.2))  # the cubes are built on refine_offset's own grid
+    return refine_from_residuals(r, grid, rng, search_s=0.2, n_boot=60)
 
 
-def test_consistent_cube_is_found_with_small_sigma(rng: np.random.Generator, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_consistent_cube_is_found_with_small_sigma(rng: np.random.Generator) -> None:
     F = 120
     r, grid = _cube(rng, F, np.full(F, -13.0), 4, 8)
-    ref = _refine_cube(r, grid, rng, monkeypatch)
+    ref = _refine_cube(r, grid, rng)
     assert abs(ref.offset_ns / 1e6 - 13.0) < 0.5, ref.offset_ns  # offset = minus the best δ
     assert ref.sigma_boot_ns < 0.5e6 and not ref.at_edge
     from postproc.refine import MODEL_SIGMA_MS
@@ -99,25 +94,25 @@ def test_consistent_cube_is_found_with_small_sigma(rng: np.random.Generator, mon
     assert ref.n_markers == 12
 
 
-def test_halves_that_disagree_give_a_large_sigma(rng: np.random.Generator, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_halves_that_disagree_give_a_large_sigma(rng: np.random.Generator) -> None:
     """The first half of the trial says +4 ms, the second −4 ms: whatever the search returns, σ must
     cover it (it is far from both halves' own offsets)."""
     F = 120
     true = np.where(np.arange(F) < F // 2, -4.0, 4.0)
     r, grid = _cube(rng, F, true, 4, 8)
-    ref = _refine_cube(r, grid, rng, monkeypatch)
+    ref = _refine_cube(r, grid, rng)
     h = np.array(ref.halves_offset_ns) / 1e6
     assert abs(h[0] - 4.0) < 1.0 and abs(h[1] + 4.0) < 1.0, h
     assert ref.sigma_ns > 3.5e6, ref.sigma_ns  # ≥ half the disagreement
 
 
-def test_biased_hole_cue_gives_a_large_sigma(rng: np.random.Generator, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_biased_hole_cue_gives_a_large_sigma(rng: np.random.Generator) -> None:
     """The markers on holes say δ = −20 ms, those on depth −12 ms (as a projector shadow on one side of a
     limb can bias the hole state): the search alone lands between them with a small bootstrap σ; the
     depth-only check must make σ cover the error (and keep it from being applied)."""
     F = 120
     r, grid = _cube(rng, F, np.full(F, -12.0), 8, 6, hole_true_ms=-20.0)
-    ref = _refine_cube(r, grid, rng, monkeypatch)
+    ref = _refine_cube(r, grid, rng)
     err = ref.offset_ns / 1e6 - 12.0
     assert abs(ref.depth_only_offset_ns / 1e6 - 12.0) < 1.0
     assert abs(err) > 1.5  # the biased cue pulls the joint search: the case the check is for
@@ -126,7 +121,29 @@ def test_biased_hole_cue_gives_a_large_sigma(rng: np.random.Generator, monkeypat
     assert abs(err) * 1e6 <= 2.2 * ref.sigma_ns and ref.sigma_ns > 2e6, (err, ref.sigma_ns)
 
 
-def test_too_few_frames_are_undetermined(rng: np.random.Generator, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_too_few_frames_are_undetermined(rng: np.random.Generator) -> None:
     r, grid = _cube(rng, 12, np.full(12, -5.0), 2, 3)
-    ref = _refine_cube(r, grid, rng, monkeypatch)
-    assert not np.isfinite(ref.sigma_ns)  # no halves to compare: never applied (σ ≤ 2 ms is the rule)
+    ref = _refine_cube(r, grid, rng)
+    assert 12 < 2 * MIN_HALF_FRAMES
+    # no halves to compare: σ = inf, never applied (the gate is σ ≤ 5 ms, with a warning above 2 ms:
+    # postproc.groundtruth.Options refine_max_sigma_ms / refine_warn_sigma_ms)
+    assert ref.sigma_ns == np.inf and ref.n_frames == 12
+
+
+def test_no_bootstrap_gives_an_infinite_sigma(rng: np.random.Generator) -> None:
+    """Without a bootstrap (n_boot = 0) σ_boot is NaN and σ lacks its main part: undetermined (inf), not NaN."""
+    F = 60
+    r, grid = _cube(rng, F, np.full(F, -13.0), 4, 8)
+    ref = refine_from_residuals(r, grid, rng, n_boot=0)
+    assert np.isnan(ref.sigma_boot_ns) and ref.sigma_ns == np.inf
+    assert abs(ref.offset_ns / 1e6 - 13.0) < 0.5  # the estimate itself is still made
+
+
+def test_refine_from_residuals_refuses_another_grid(rng: np.random.Generator) -> None:
+    """v_tips counts grid points (9-point smoothing, window point counts): only the 1 ms grid is valid."""
+    r, _ = _cube(rng, 30, np.full(30, -5.0), 2, 3)
+    g2 = np.arange(-200.0, 200.0 + 1e-9, 2.0) * 1e6
+    with pytest.raises(ValueError, match="step 1 ms"):
+        refine_from_residuals(r[:, ::2], g2, rng)
+    with pytest.raises(ValueError, match="do not match"):
+        refine_from_residuals(r[:, :-1], offset_grid(0.2), rng)
