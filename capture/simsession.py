@@ -75,6 +75,10 @@ def simulate_trial(out_dir: str | Path, *, subject: str = "S1", motion: str = "M
     world = make_trial_world(subject=subject, motion=motion, trial=trial, seed=seed, seconds=seconds,
                              background=background_s + (2 / 30.0 if background_s > 0 else 0.0),
                              **(world_options or {}))
+    warn = getattr(world.motion, "view_warning", None)
+    msg = warn() if warn is not None else None
+    if msg:
+        print(f"kinlab: warning: {msg}", file=sys.stderr)
     dev = SimDevice(world, label=f"sim:subject={world.subject.name},motion={world.motion_name},trial={trial},seed={seed}")
     link = SimMocapLink(world, dev)
     session = {"subject": world.subject.name, "motion": world.motion_name, "trial": trial, "operator": operator}

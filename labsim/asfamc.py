@@ -384,7 +384,7 @@ def place_in_view(path_xy: np.ndarray, extent: np.ndarray, optics=None, T_world_
     """Turn and shift a pelvis path so that the Kinect sees the whole body all along it.
 
     path_xy : (T, 2) pelvis path (m), facing the camera at the start. extent : (S, 3) body
-    envelope from :func:`_body_extent`. Turns of 0°, ±5°, … ±180° are tried in that order (the least
+    envelope from :func:`_body_extent`. Turns of 0°, ±5°, … ±90° are tried in that order (the least
     turn first; a long walk toward the camera goes diagonally or across the view); for each,
     the shifts that keep every path point on the view map (:func:`_view_map`) are found by a
     binary erosion of the map with the rasterised path; the first turn with any is kept, and
@@ -430,6 +430,16 @@ def place_in_view(path_xy: np.ndarray, extent: np.ndarray, optics=None, T_world_
             best = (float(share), deg, np.array([xs[ix], ys[iy]]) - c)
     share, deg, shift = best
     return deg, shift, share
+
+
+def view_share_warning(motion: str, share: float, turned_deg: float) -> str | None:
+    """Warning text for a CMU path only part of which keeps the whole body in view (share < 1), else None."""
+    if not share < 1.0:
+        return None
+    pct = min(99, int(round(100.0 * share)))
+    return (f"CMU path {motion}: only {pct} % of the path keeps the whole body in the Kinect's view; the best "
+            f"placement found (turned {turned_deg:g}°) leaves body parts outside the image or the depth range for "
+            f"the rest (a path longer than the view: choose a shorter motion for full-body frames)")
 
 
 class AmcMotion:
@@ -490,6 +500,11 @@ class AmcMotion:
         self.in_view_share = share
         self._W = Wn
         self._root = root
+
+    def view_warning(self) -> str | None:
+        """What to tell the user when the path does not fit the Kinect's full-body view
+        (``in_view_share`` < 1), else None."""
+        return view_share_warning(self.title.removeprefix("CMU "), self.in_view_share, self.turned_deg)
 
     def pose(self, t_s: np.ndarray) -> body.Pose:
         """World pose at times t (s) (nearest-lower frame blended linearly in position;

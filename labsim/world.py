@@ -284,6 +284,9 @@ class TrialWorld:
                                  "host_start_ns": self.host_start_ns, "motion_t0_host_ns": int(round(self.t0_motion_ns))},
                 "chair": self.scene.chair, "kinect_model": {k: getattr(self.kinect_model, k) for k in self.kinect_model.__dataclass_fields__},
                 "mocap_cameras_m": self.mocap_cameras.tolist()}
+        if hasattr(self.motion, "in_view_share"):  # a CMU path placed in the Kinect's view (labsim.asfamc)
+            meta["motion_placement"] = {"turned_deg": float(self.motion.turned_deg),
+                                        "in_view_share": float(self.motion.in_view_share)}
         if self.trigger_ns is not None:
             d = self._mocap_data()
             np.savez_compressed(out / "mocap_truth.npz", mocap_frame=d["frames"], exposure_host_ns=np.round(d["t_ns"]).astype(np.int64),

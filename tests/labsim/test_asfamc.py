@@ -158,3 +158,35 @@ def test_place_in_view_short_and_long_paths():
     toward = np.stack([np.zeros(50), np.linspace(1.5, -1.5, 50)], axis=1)  # 3 m toward the Kinect
     deg, shift, share = place_in_view(toward, env)
     assert abs(deg) >= 45 and share > 0.9
+
+
+def _sim_trial(out, asf, amc):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    repo = Path(__file__).resolve().parents[2]
+    return subprocess.run([sys.executable, "-m", "kinlab", "sim", "trial", str(out), "--subject", "S3", "--motion",
+                           f"amc:{asf}:{amc}", "--seconds", "0.3", "--background", "0"],
+                          capture_output=True, text=True, cwd=repo, timeout=600)
+
+
+def test_sim_trial_warns_when_the_cmu_path_leaves_the_view_and_records_the_share(cmu, tmp_path):
+    import json
+    import re
+
+    m = AmcMotion(cmu / "35.asf", cmu / "35_01.amc", get_subject("S3"))  # the placement's own share (independent run)
+    r = _sim_trial(tmp_path / "walk", cmu / "35.asf", cmu / "35_01.amc")
+    assert r.returncode == 0, r.stderr
+    assert "Traceback" not in r.stderr
+    w = re.search(r"kinlab: warning: CMU path 35_01: only (\d+) % of the path keeps the whole body in the Kinect's view;",
+                  r.stderr)
+    assert w is not None, r.stderr
+    assert int(w.group(1)) == round(100 * m.in_view_share) < 100
+    place = json.loads((tmp_path / "walk" / "truth" / "truth.json").read_text())["motion_placement"]
+    assert place["in_view_share"] == pytest.approx(m.in_view_share) and place["turned_deg"] == m.turned_deg
+    # a path that fits: no warning, share 1 recorded
+    r = _sim_trial(tmp_path / "still", cmu / "14.asf", cmu / "14_24.amc")
+    assert r.returncode == 0, r.stderr
+    assert "warning" not in r.stderr
+    assert json.loads((tmp_path / "still" / "truth" / "truth.json").read_text())["motion_placement"]["in_view_share"] == 1.0
