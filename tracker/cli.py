@@ -33,7 +33,7 @@ def track_cmd(session: Path = typer.Argument(..., help="Session folder (capture.
               seed: int = typer.Option(0, "--seed", help="Seed of the filter's random numbers."),
               runs: int = typer.Option(1, "--runs", help="Repeat with seeds SEED..SEED+RUNS-1; metrics report the spread."),
               init: str = typer.Option("truth", "--init", help="truth (thesis: first frame's ground truth) or auto (from detections)."),
-              thesis: bool = typer.Option(False, "--thesis", help="The thesis configuration: the default without re-initialisation."),
+              thesis: bool = typer.Option(False, "--thesis", help="The thesis' filter configuration (zero-order dynamics, no IK, no re-initialisation); the detector keeps kinlab's Tier-2 depth quantile and terminal-point test (docs/tracker.md, Detection)."),
               ik: bool = typer.Option(False, "--ik", help="IK proposals from detected hands/feet + reach-gated identification (beyond the thesis; helps fast motions, off by default)."),
               velocity: bool = typer.Option(False, "--velocity", help="First-order (velocity) dynamics."),
               no_reinit: bool = typer.Option(False, "--no-reinit", help="Never re-initialise after a collapse."),
