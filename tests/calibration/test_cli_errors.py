@@ -158,3 +158,19 @@ def test_missing_intrinsics_and_options(lab, ext, tmp_path):
     _check(code, err, "no --intrinsics given", "kinlab calibrate intrinsics")
     code, _, err = _extr(lab, ext / "frames", tmp_path / "x.trc", tmp_path / "c.yaml", "--method", "magic")
     _check(code, err, "--method must be one of rigid, virtual_lstsq")
+
+
+def test_truncated_trc_and_unknown_mocap_format(lab, ext, tmp_path):
+    # through the shared MOCAP reader: a TRC cut off inside its data rows, and a file of no MOCAP format
+    w = CalibrationWorld("extrinsics", seed=SEED, placements=2, hold_s=0.3, move_s=0.3)
+    w.write_mocap(tmp_path / "m.trc")
+    lines = (tmp_path / "m.trc").read_text().splitlines(keepends=True)
+    bad = tmp_path / "bad.trc"
+    bad.write_text("".join(lines[:12]) + lines[12][: len(lines[12]) // 2])  # header, a few rows, half a row
+    code, _, err = _extr(lab, ext / "frames", bad, tmp_path / "c.yaml")
+    _check(code, err, str(bad), "truncated")
+    csv = tmp_path / "x.csv"
+    csv.write_text("frame,x,y,z\n1,0,0,0\n")
+    code, _, err = _extr(lab, ext / "frames", csv, tmp_path / "c.yaml")
+    _check(code, err, str(csv), "unknown MOCAP file type")
+    assert not (tmp_path / "c.yaml").exists()
