@@ -157,12 +157,12 @@ def postproc_cmd(session: Path = typer.Argument(..., help="Session folder (with 
                  as_json: bool = typer.Option(False, "--json", help="Print the report as JSON.")) -> None:
     """Build groundtruth.mcap (cleaned markers, joints in the camera frame at Kinect times), subject.yaml,
     report/quality.json and report/marker_availability.png."""
-    from postproc.groundtruth import Options, run
+    from postproc.groundtruth import Options, json_safe, run
 
     rep = run(session, Options(mocap=mocap, calibration=calibration, markerset=markerset, refine=not no_refine,
                                force=force, progress=not as_json))
     if as_json:
-        typer.echo(json.dumps(rep, indent=2, default=str))
+        typer.echo(json.dumps(json_safe(rep), indent=2, allow_nan=False, default=str))
         return
     c = rep["clock"]["final"]
     ref = rep["refinement"]

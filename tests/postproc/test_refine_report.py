@@ -93,3 +93,8 @@ def test_short_trial_via_cli(tmp_path: Path) -> None:
     assert ref["frames"] < 2 * MIN_HALF_FRAMES and not ref["applied"], ref
     assert ref["sigma_ms"] is None and ref["halves_ms"] == [None, None], ref
     assert any(f"only {ref['frames']} Kinect frames" in w for w in q["warnings"]), q["warnings"]
+    # the --json report on stdout is strict JSON as well
+    code, out, err = run_cli(["postproc", str(d), "--calibration", str(tmp_path / "calibration.yaml"), "--json", "--force"])
+    assert code == 0, err
+    rep = _strict_loads(out)
+    assert rep["refinement"]["sigma_ms"] is None and not rep["refinement"]["applied"], rep["refinement"]
