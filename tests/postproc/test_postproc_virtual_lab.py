@@ -92,6 +92,17 @@ def test_alignment_at_kinect_frames_and_joints(vtrial: tuple[Path, dict]) -> Non
     assert e.size > 500 and np.sqrt(np.mean(e ** 2)) < 2.0
 
 
+def virtual_trial(tmp_path: Path, motion: str, seed: int, seconds: float) -> tuple[Path, Path]:
+    """``kinlab sim trial`` (0.3 s background, TRC) + an ideal calibration from its truth: (session, calibration.yaml)."""
+    d = tmp_path / f"S1_{motion}_T1"
+    code, _, err = run_cli(["sim", "trial", str(d), "--motion", motion, "--seed", str(seed), "--seconds", str(seconds),
+                            "--background", "0.3", "--mocap-format", "trc"])
+    if code != 0:
+        pytest.fail(f"kinlab sim trial failed: {err[-2000:]}")
+    _ideal_calibration(d / "truth" / "truth.json", tmp_path / "calibration.yaml")
+    return d, tmp_path / "calibration.yaml"
+
+
 def _alignment_ms(d: Path, rep: dict) -> float:
     """Mean over Kinect frames of (MOCAP time the ground truth used − MOCAP time at the true exposure), ms."""
     mt = np.load(d / "truth" / "mocap_truth.npz")
@@ -112,12 +123,7 @@ def test_refinement_arm_raising_trial(tmp_path: Path) -> None:
     σ is not understated by much (|error| within 4σ + 0.3 ms). Before the no-depth state and the
     block bootstrap this trial type was off by ±4 ms with σ ≈ 0.3 ms in 2 of 5 12-s seeds. A second run
     that calls every applied refinement uncertain must say so, with σ's parts."""
-    d = tmp_path / "S1_M02_T1"
-    code, _, err = run_cli(["sim", "trial", str(d), "--motion", "M02", "--seed", "5", "--seconds", "6",
-                            "--background", "0.3", "--mocap-format", "trc"])
-    if code != 0:
-        pytest.fail(f"kinlab sim trial failed: {err[-2000:]}")
-    _ideal_calibration(d / "truth" / "truth.json", tmp_path / "calibration.yaml")
+    d, _ = virtual_trial(tmp_path, "M02", 5, 6)
     code, out, err = run_cli(["postproc", str(d), "--calibration", str(tmp_path / "calibration.yaml"), "--json"])
     assert code == 0, err
     rep = json.loads(out)

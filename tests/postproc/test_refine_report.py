@@ -12,12 +12,11 @@ import math
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 from postproc.groundtruth import Options, json_safe, refinement_verdict
 from postproc.refine import MIN_HALF_FRAMES, refine_from_residuals
 from postproc_helpers import run_cli
-from test_postproc_virtual_lab import _ideal_calibration
+from test_postproc_virtual_lab import virtual_trial
 from test_refine_estimator import _cube
 
 
@@ -78,12 +77,7 @@ def test_json_safe_makes_strict_json() -> None:
 def test_short_trial_via_cli(tmp_path: Path) -> None:
     """A 0.5 s virtual trial (≈ 13 Kinect frames inside the MOCAP recording): the refinement is undetermined,
     the warning names the frame count, and report/quality.json is strict JSON with null for the σ parts."""
-    d = tmp_path / "S1_M16_T1"
-    code, _, err = run_cli(["sim", "trial", str(d), "--motion", "M16", "--seed", "3", "--seconds", "0.5",
-                            "--background", "0.3", "--mocap-format", "trc"])
-    if code != 0:
-        pytest.fail(f"kinlab sim trial failed: {err[-2000:]}")
-    _ideal_calibration(d / "truth" / "truth.json", tmp_path / "calibration.yaml")
+    d, _ = virtual_trial(tmp_path, "M16", 3, 0.5)
     code, out, err = run_cli(["postproc", str(d), "--calibration", str(tmp_path / "calibration.yaml")])
     assert code == 0, err
     assert "Kinect frames overlap the MOCAP recording (the depth-consistency refinement needs" in err, err

@@ -17,15 +17,11 @@ import numpy as np
 from capture.session import SessionReader
 from postproc.clock import ClockFit
 from postproc_helpers import run_cli
-from test_postproc_virtual_lab import _ideal_calibration
+from test_postproc_virtual_lab import virtual_trial
 
 
 def test_fast_motion_refinement_is_not_confidently_wrong(tmp_path: Path) -> None:
-    d = tmp_path / "S1_M04_T1"
-    code, _, err = run_cli(["sim", "trial", str(d), "--motion", "M04", "--seed", "21", "--seconds", "6",
-                            "--background", "0.3", "--mocap-format", "trc"])
-    assert code == 0, err[-2000:]
-    _ideal_calibration(d / "truth" / "truth.json", tmp_path / "calibration.yaml")
+    d, _ = virtual_trial(tmp_path, "M04", 21, 6)
     code, out, err = run_cli(["postproc", str(d), "--calibration", str(tmp_path / "calibration.yaml"), "--json"])
     assert code == 0, err
     rep = json.loads(out)
