@@ -20,8 +20,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-MEASURED = ("P-RH", "P-N", "N-H", "N-RS", "RS-RE", "RE-RW", "RH-RK", "RK-RA",
-            "LS-LE", "LE-LW", "LH-LK", "LK-LA")
+MEASURED = ("P-RH", "P-N", "N-H", "N-RS", "RS-RE", "RE-RW", "RH-RK", "RK-RA", "LS-LE", "LE-LW", "LH-LK", "LK-LA")
 
 
 def main(argv=None) -> int:
@@ -33,7 +32,6 @@ def main(argv=None) -> int:
 
     from tracker import bodyfit, bodymodel
     from tracker import inputs as tin
-    from tracker import skeleton as sk
 
     want = set(filter(None, args.sessions.split(",")))
     sessions = sorted(p for p in args.root.iterdir() if (p / "capture.mcap").is_file() and (not want or p.name in want))
@@ -50,8 +48,12 @@ def main(argv=None) -> int:
             t1 = time.time()
             dims = bodyfit.dims_from_session(s, K, D, sub)
             fitted.setdefault(sub, []).append(dims.length)
-            print(f"{s.name}: " + " ".join(f"{b} {dims.length[b] * 1000:.0f}" for b in MEASURED)
-                  + f"  ({time.time() - t1:.1f} s)", flush=True)
+            print(
+                f"{s.name}: "
+                + " ".join(f"{b} {dims.length[b] * 1000:.0f}" for b in MEASURED)
+                + f"  ({time.time() - t1:.1f} s)",
+                flush=True,
+            )
     print()
     for sub in sorted(fitted):
         R = bodymodel.bone_lengths_from_reference(np.concatenate(ref[sub])) if sub in ref else {}

@@ -20,8 +20,8 @@ import numpy as np
 
 
 def _errors(fit, cam, world):
-    from labsim.calibscene import _compose
     from calibration.world import rotation_angle_deg
+    from labsim.calibscene import _compose
 
     T = world.T_world_camera
     rot = rotation_angle_deg(fit.R @ np.asarray(T.R).T)
@@ -55,13 +55,17 @@ def main() -> None:
     ri = calibrate_intrinsics(((str(f.frame_index), f.rgb) for f in wi.kinect_frames()), board, sequence=True)
     cam = ri.camera
     o = wi.optics
-    print(f"intrinsics from {ri.n_used} views: RMS {ri.rms_px:.3f} px, fx {100 * (cam.fx / o.fx - 1):+.3f} %, "
-          f"fy {100 * (cam.fy / o.fy - 1):+.3f} %, cx {cam.cx - o.cx:+.2f} px, cy {cam.cy - o.cy:+.2f} px")
+    print(
+        f"intrinsics from {ri.n_used} views: RMS {ri.rms_px:.3f} px, fx {100 * (cam.fx / o.fx - 1):+.3f} %, "
+        f"fy {100 * (cam.fy / o.fy - 1):+.3f} %, cx {cam.cx - o.cx:+.2f} px, cy {cam.cy - o.cy:+.2f} px"
+    )
 
     rows = {}  # (sweep, value, method) -> list of (rot, trans, px, loo)
 
     def run(K, seed, noise_list, sweep):
-        w0 = CalibrationWorld("extrinsics", seed=seed, placements=K, mocap_noise_mm=noise_list[0], hold_s=0.5, move_s=0.5)
+        w0 = CalibrationWorld(
+            "extrinsics", seed=seed, placements=K, mocap_noise_mm=noise_list[0], hold_s=0.5, move_s=0.5
+        )
         corners, labels, _, first = detect_all(((str(f.frame_index), f.rgb) for f in w0.kinect_frames()), board, cam)
         for nz in noise_list:
             w = CalibrationWorld("extrinsics", seed=seed, placements=K, mocap_noise_mm=nz, hold_s=0.5, move_s=0.5)
@@ -89,14 +93,18 @@ def main() -> None:
                 continue
             a = np.median(np.asarray(vals), axis=0)
             mx = np.max(np.asarray(vals), axis=0)
-            print(f"| {v:g} | {m} | {a[0]:.4f} (max {mx[0]:.4f}) | {a[1]:.2f} (max {mx[1]:.2f}) | {a[2]:.3f} | "
-                  f"{'n/a' if np.isnan(a[3]) else f'{a[3]:.2f}'} |")
+            print(
+                f"| {v:g} | {m} | {a[0]:.4f} (max {mx[0]:.4f}) | {a[1]:.2f} (max {mx[1]:.2f}) | {a[2]:.3f} | "
+                f"{'n/a' if np.isnan(a[3]) else f'{a[3]:.2f}'} |"
+            )
 
     table("placements", f"vs number of placements (MOCAP noise 0.3 mm, medians of {args.seeds} seeds)", "placements")
     table("noise", f"vs MOCAP noise σ ({args.noise_placements} placements, medians of {args.seeds} seeds)", "noise mm")
     load = os.getloadavg()
-    print(f"\nmachine: {platform.machine()}, {os.cpu_count()} cores, load {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}; "
-          f"wall {time.time() - t0:.0f} s")
+    print(
+        f"\nmachine: {platform.machine()}, {os.cpu_count()} cores, load {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}; "
+        f"wall {time.time() - t0:.0f} s"
+    )
 
 
 if __name__ == "__main__":

@@ -32,9 +32,24 @@ def one_run(tmp: Path, seconds: float, rng: np.random.Generator) -> dict:
 
     out = tmp / "s"
     env = dict(os.environ, PYTHONPATH=str(REPO))
-    p = subprocess.Popen([sys.executable, "-m", "kinlab", "record", str(out), "--device", "pattern", "--seconds",
-                          str(seconds + 5), "--no-status"], cwd=REPO, env=env, stdout=subprocess.DEVNULL,
-                         stderr=subprocess.PIPE)
+    p = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "kinlab",
+            "record",
+            str(out),
+            "--device",
+            "pattern",
+            "--seconds",
+            str(seconds + 5),
+            "--no-status",
+        ],
+        cwd=REPO,
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+    )
     f = out / "capture.mcap"
     while not f.exists():
         time.sleep(0.01)
@@ -55,9 +70,17 @@ def one_run(tmp: Path, seconds: float, rng: np.random.Generator) -> dict:
     recovered_older = int(np.sum(idx < older))
     contiguous = bool(np.array_equal(idx, np.arange(idx.size)))
     last_age = (kill_ns - max(s.host_receive_ns for s in st)) / 1e9
-    return {"kill_after_s": delay, "file_mb": size / 1e6, "unreadable_tail_bytes": rep.bytes_unreadable,
-            "depth_frames_recovered": int(idx.size), "depth_images": n_img, "older_than_1s": older,
-            "recovered_of_older": recovered_older, "contiguous": contiguous, "newest_recovered_age_s": last_age}
+    return {
+        "kill_after_s": delay,
+        "file_mb": size / 1e6,
+        "unreadable_tail_bytes": rep.bytes_unreadable,
+        "depth_frames_recovered": int(idx.size),
+        "depth_images": n_img,
+        "older_than_1s": older,
+        "recovered_of_older": recovered_older,
+        "contiguous": contiguous,
+        "newest_recovered_age_s": last_age,
+    }
 
 
 def main() -> None:
@@ -74,11 +97,14 @@ def main() -> None:
             r = one_run(Path(tmp), a.seconds, rng)
         good = r["recovered_of_older"] == r["older_than_1s"] and r["contiguous"]
         ok &= good
-        print(f"run {i + 1}: SIGKILL after {r['kill_after_s']:.1f} s ({r['file_mb']:.0f} MB):"
-              f" recovered {r['depth_frames_recovered']} depth frames (contiguous {r['contiguous']});"
-              f" of the {r['older_than_1s']} frames older than 1 s before the kill: {r['recovered_of_older']}"
-              f" recovered; newest recovered frame {r['newest_recovered_age_s']:.2f} s before the kill;"
-              f" unreadable tail {r['unreadable_tail_bytes']} bytes -> {'OK' if good else 'LOSS'}", flush=True)
+        print(
+            f"run {i + 1}: SIGKILL after {r['kill_after_s']:.1f} s ({r['file_mb']:.0f} MB):"
+            f" recovered {r['depth_frames_recovered']} depth frames (contiguous {r['contiguous']});"
+            f" of the {r['older_than_1s']} frames older than 1 s before the kill: {r['recovered_of_older']}"
+            f" recovered; newest recovered frame {r['newest_recovered_age_s']:.2f} s before the kill;"
+            f" unreadable tail {r['unreadable_tail_bytes']} bytes -> {'OK' if good else 'LOSS'}",
+            flush=True,
+        )
     print(f"all runs: {'every frame older than 1 s recovered' if ok else 'FRAMES LOST'}; load {os.getloadavg()[0]:.2f}")
 
 

@@ -59,8 +59,23 @@ def make(root: Path, n: int, seconds: float) -> list[str]:
                 break
             name = f"{s}_M{m:02d}_T1"
             if not (root / name / "capture.mcap").exists():
-                code, _, err = run_cli(["sim", "trial", str(root / name), "--subject", s, "--motion", f"M{m}",
-                                        "--seconds", str(seconds), "--background", "0.5", "--seed", "0"])
+                code, _, err = run_cli(
+                    [
+                        "sim",
+                        "trial",
+                        str(root / name),
+                        "--subject",
+                        s,
+                        "--motion",
+                        f"M{m}",
+                        "--seconds",
+                        str(seconds),
+                        "--background",
+                        "0.5",
+                        "--seed",
+                        "0",
+                    ]
+                )
                 assert code == 0, err[-2000:]
             names.append(name)
             k += 1
@@ -84,8 +99,10 @@ def main() -> None:
     a.data.mkdir(parents=True, exist_ok=True)
     t = time.perf_counter()
     names = make(a.data, a.sessions, a.seconds)
-    print(f"machine: {platform.node()}, {os.cpu_count()} cores (shared); dataset {a.data}: {len(names)} sessions of "
-          f"{a.seconds:g} s (made/checked in {time.perf_counter() - t:.0f} s)")
+    print(
+        f"machine: {platform.node()}, {os.cpu_count()} cores (shared); dataset {a.data}: {len(names)} sessions of "
+        f"{a.seconds:g} s (made/checked in {time.perf_counter() - t:.0f} s)"
+    )
     res = {}
     for cfg in a.configs.split(","):
         _clean(a.data)
@@ -96,8 +113,15 @@ def main() -> None:
             stage_s = 0.0
             for name in names:
                 for st in stg.STAGES:
-                    task = stg.StageTask(str(a.data.resolve()), name, st, "calibration/calibration.yaml",
-                                         sc.sessions[name]["stages"][st]["inputs"], False, stg.version())
+                    task = stg.StageTask(
+                        str(a.data.resolve()),
+                        name,
+                        st,
+                        "calibration/calibration.yaml",
+                        sc.sessions[name]["stages"][st]["inputs"],
+                        False,
+                        stg.version(),
+                    )
                     r = stg.run_stage(task)
                     assert r.status == "done", r.message
                     stage_s += r.stage_s
@@ -111,31 +135,45 @@ def main() -> None:
             bad = [f for f in s["failed"] if f["kind"] != "input"]
             assert not bad, bad
             if s["failed"]:  # the stage rejected its input (e.g. a 1 s trial where a bone was never seen)
-                print(f"{cfg}: {len(s['failed'])} stage(s) rejected their input (same in every configuration): "
-                      + "; ".join(f"{f['session']} {f['stage']}" for f in s["failed"]))
+                print(
+                    f"{cfg}: {len(s['failed'])} stage(s) rejected their input (same in every configuration): "
+                    + "; ".join(f"{f['session']} {f['stage']}" for f in s["failed"])
+                )
             inner = sum(x["wall_s"] - x["stage_s"] for x in s["tasks"])
-            res[cfg] = {"wall": wall, "stage_s": sum(x["stage_s"] for x in s["tasks"]), "start": s["cluster_start_s"],
-                        "inner": inner}
+            res[cfg] = {
+                "wall": wall,
+                "stage_s": sum(x["stage_s"] for x in s["tasks"]),
+                "start": s["cluster_start_s"],
+                "inner": inner,
+            }
         r = res[cfg]
-        print(f"{cfg:7s} wall {r['wall']:7.1f} s  (cluster start {r['start']:4.1f} s, sum of stage times "
-              f"{r['stage_s']:7.1f} s, in-worker bookkeeping {r['inner']:.2f} s)  load before {l0}, after {_load()}")
+        print(
+            f"{cfg:7s} wall {r['wall']:7.1f} s  (cluster start {r['start']:4.1f} s, sum of stage times "
+            f"{r['stage_s']:7.1f} s, in-worker bookkeeping {r['inner']:.2f} s)  load before {l0}, after {_load()}"
+        )
     n = len(names)
     if "dask-1" in res and "dask-2" in res:
-        print(f"speed-up 1 -> 2 workers: {res['dask-1']['wall'] / res['dask-2']['wall']:.2f}x (wall); "
-              f"excluding cluster start {(res['dask-1']['wall'] - res['dask-1']['start']) / (res['dask-2']['wall'] - res['dask-2']['start']):.2f}x; target >= 1.8x")
+        print(
+            f"speed-up 1 -> 2 workers: {res['dask-1']['wall'] / res['dask-2']['wall']:.2f}x (wall); "
+            f"excluding cluster start {(res['dask-1']['wall'] - res['dask-1']['start']) / (res['dask-2']['wall'] - res['dask-2']['start']):.2f}x; target >= 1.8x"
+        )
     if "dask-1" in res:
         r = res["dask-1"]
         over = (r["wall"] - r["start"] - r["stage_s"]) / n
-        print(f"engine overhead per session (1 worker: wall - cluster start - time inside the stage functions): "
-              f"{over:.2f} s against {r['stage_s'] / n:.2f} s of stage work per session ({100 * over / (r['stage_s'] / n):.1f} %; "
-              f"target < 2 %); cluster start {r['start']:.1f} s once per run")
+        print(
+            f"engine overhead per session (1 worker: wall - cluster start - time inside the stage functions): "
+            f"{over:.2f} s against {r['stage_s'] / n:.2f} s of stage work per session ({100 * over / (r['stage_s'] / n):.1f} %; "
+            f"target < 2 %); cluster start {r['start']:.1f} s once per run"
+        )
     if "seq" in res and "dask-1" in res:
         work = res["seq"]["wall"] / n
         over = (res["dask-1"]["wall"] - res["dask-1"]["start"] - res["seq"]["wall"]) / n
-        print(f"engine overhead per session: {over:+.2f} s against {work:.2f} s of work per session "
-              f"({100 * over / work:+.1f} %; target < 2 %); in-worker bookkeeping "
-              f"{1000 * res['dask-1']['inner'] / (2 * n):.0f} ms per stage; cluster start {res['dask-1']['start']:.1f} s "
-              f"once per run")
+        print(
+            f"engine overhead per session: {over:+.2f} s against {work:.2f} s of work per session "
+            f"({100 * over / work:+.1f} %; target < 2 %); in-worker bookkeeping "
+            f"{1000 * res['dask-1']['inner'] / (2 * n):.0f} ms per stage; cluster start {res['dask-1']['start']:.1f} s "
+            f"once per run"
+        )
 
 
 if __name__ == "__main__":

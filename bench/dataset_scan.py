@@ -30,8 +30,9 @@ def main() -> None:
     ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--keep", type=Path, default=None, help="build the folders here and keep them")
     a = ap.parse_args()
-    from dataset.catalog import scan
     from dataset_helpers import calibration_yaml, tiny_session
+
+    from dataset.catalog import scan
 
     root = a.keep or Path(tempfile.mkdtemp(prefix="kinlab_scan_")) / "ds"
     try:
@@ -66,12 +67,16 @@ def main() -> None:
         t = time.perf_counter()
         r1 = scan(root, progress=False)
         t_touch = time.perf_counter() - t
-        print(f"machine: {platform.node()} {os.cpu_count()} cores; load {os.getloadavg()[0]:.2f} "
-              f"{os.getloadavg()[1]:.2f} {os.getloadavg()[2]:.2f}")
-        print(f"{len(r0.sessions)} session folders (made in {t_make:.1f} s); first scan {t_first:.2f} s "
-              f"({r0.hashed_bytes / 1e6:.1f} MB hashed); incremental (nothing changed) median {statistics.median(inc):.3f} s "
-              f"of {a.runs} ({', '.join(f'{x:.3f}' for x in inc)}; CPU user+sys median {statistics.median(cpu):.3f} s); after touching 10 captures {t_touch:.3f} s "
-              f"({r1.hashed_bytes / 1e6:.2f} MB re-hashed); target < 5 s incremental")
+        print(
+            f"machine: {platform.node()} {os.cpu_count()} cores; load {os.getloadavg()[0]:.2f} "
+            f"{os.getloadavg()[1]:.2f} {os.getloadavg()[2]:.2f}"
+        )
+        print(
+            f"{len(r0.sessions)} session folders (made in {t_make:.1f} s); first scan {t_first:.2f} s "
+            f"({r0.hashed_bytes / 1e6:.1f} MB hashed); incremental (nothing changed) median {statistics.median(inc):.3f} s "
+            f"of {a.runs} ({', '.join(f'{x:.3f}' for x in inc)}; CPU user+sys median {statistics.median(cpu):.3f} s); after touching 10 captures {t_touch:.3f} s "
+            f"({r1.hashed_bytes / 1e6:.2f} MB re-hashed); target < 5 s incremental"
+        )
     finally:
         if a.keep is None:
             shutil.rmtree(root.parent, ignore_errors=True)

@@ -32,10 +32,10 @@ import subprocess
 import sys
 import time
 from collections import Counter
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
@@ -84,8 +84,10 @@ def mutate(data: bytes, rng: np.random.Generator, kind: str = "binary") -> tuple
             return int(rng.integers(0, min(n, 4096)))
         return int(rng.integers(max(0, n - 8192), n))
 
-    op = rng.choice(["truncate", "flip", "flips", "zero", "insert", "overwrite", "delete"],
-                    p=[0.15, 0.2, 0.15, 0.15, 0.1, 0.15, 0.1])
+    op = rng.choice(
+        ["truncate", "flip", "flips", "zero", "insert", "overwrite", "delete"],
+        p=[0.15, 0.2, 0.15, 0.15, 0.1, 0.15, 0.1],
+    )
     b = bytearray(data)
     if op == "truncate":
         cut = int(rng.integers(0, n)) if rng.random() < 0.5 else pos()
@@ -102,7 +104,7 @@ def mutate(data: bytes, rng: np.random.Generator, kind: str = "binary") -> tuple
         return bytes(b), f"flip bytes at {ps}"
     if op == "zero":
         p, k = pos(), int(rng.choice([1, 4, 8, 64, 512, 4096, 65536]))
-        b[p: p + k] = bytes(len(b[p: p + k]))
+        b[p : p + k] = bytes(len(b[p : p + k]))
         return bytes(b), f"zero {k} bytes at {p}"
     if op == "insert":
         p, k = pos(), int(rng.integers(1, 17))
@@ -110,11 +112,11 @@ def mutate(data: bytes, rng: np.random.Generator, kind: str = "binary") -> tuple
         return bytes(b), f"insert {k} bytes at {p}"
     if op == "delete":
         p, k = pos(), int(rng.integers(1, 65))
-        del b[p: p + k]
+        del b[p : p + k]
         return bytes(b), f"delete {k} bytes at {p}"
     p, k = pos(), int(rng.integers(1, 9))  # overwrite with extreme integers
     val = rng.choice([b"\xff" * 8, b"\x7f" + b"\xff" * 7, b"\x00" * 7 + b"\x80", bytes(8)])
-    b[p: p + k] = val[:k]
+    b[p : p + k] = val[:k]
     return bytes(b), f"overwrite {k} bytes at {p} with {val[:k].hex()}"
 
 
@@ -139,8 +141,15 @@ def run_case(t: Target, seed_file: Path, case_dir: Path, rng: np.random.Generato
     env.pop("KINLAB_DEBUG", None)
     t0 = time.perf_counter()
     try:
-        cp = subprocess.run([str(KINLAB), *argv], cwd=case_dir, env=env, capture_output=True, text=True,
-                            errors="replace", timeout=t.timeout_s)
+        cp = subprocess.run(
+            [str(KINLAB), *argv],
+            cwd=case_dir,
+            env=env,
+            capture_output=True,
+            text=True,
+            errors="replace",
+            timeout=t.timeout_s,
+        )
         rc, err = cp.returncode, cp.stderr
         hung = False
     except subprocess.TimeoutExpired as exc:
@@ -164,12 +173,29 @@ def run_case(t: Target, seed_file: Path, case_dir: Path, rng: np.random.Generato
         bad = t.check(cp, f) if t.check is not None else None
         outcome = "wrong" if bad else "ok"
         note = bad or ""
-    return {"target": t.name, "seed": seed_file.name, "mutation": what, "outcome": outcome, "rc": rc,
-            "modified": modified, "note": note, "wall_s": round(wall, 2), "argv": argv}
+    return {
+        "target": t.name,
+        "seed": seed_file.name,
+        "mutation": what,
+        "outcome": outcome,
+        "rc": rc,
+        "modified": modified,
+        "note": note,
+        "wall_s": round(wall, 2),
+        "argv": argv,
+    }
 
 
-def fuzz(targets: list[Target], n: int, seed: int, jobs: int, work: Path, keep: bool = False,
-         log: Path | None = None, progress: bool = True) -> dict[str, dict]:
+def fuzz(
+    targets: list[Target],
+    n: int,
+    seed: int,
+    jobs: int,
+    work: Path,
+    keep: bool = False,
+    log: Path | None = None,
+    progress: bool = True,
+) -> dict[str, dict]:
     """Run ``n`` cases per target; returns {target: {outcome counts, inputs, modified, examples}}."""
     results: dict[str, dict] = {}
     for ti, t in enumerate(targets):
@@ -205,26 +231,40 @@ def fuzz(targets: list[Target], n: int, seed: int, jobs: int, work: Path, keep: 
                         fh.write(json.dumps(rec) + "\n")
                 if progress and (k % 25 == 0 or k == n):
                     el = time.perf_counter() - t0
-                    print(f"  {t.name}: {k}/{n} ({el:.0f} s, ETA {el / k * (n - k):.0f} s) "
-                          + " ".join(f"{o} {counts[o]}" for o in OUTCOMES if counts[o]), file=sys.stderr)
-        results[t.name] = {"inputs": n, **{o: counts[o] for o in OUTCOMES}, "modified": n_mod,
-                           "wall_s": round(time.perf_counter() - t0, 1), "examples": examples}
+                    print(
+                        f"  {t.name}: {k}/{n} ({el:.0f} s, ETA {el / k * (n - k):.0f} s) "
+                        + " ".join(f"{o} {counts[o]}" for o in OUTCOMES if counts[o]),
+                        file=sys.stderr,
+                    )
+        results[t.name] = {
+            "inputs": n,
+            **{o: counts[o] for o in OUTCOMES},
+            "modified": n_mod,
+            "wall_s": round(time.perf_counter() - t0, 1),
+            "examples": examples,
+        }
     return results
 
 
 def machine() -> str:
     load = os.getloadavg()
-    return (f"{platform.node()} {platform.machine()}, {os.cpu_count()} cores, load "
-            f"{load[0]:.2f} {load[1]:.2f} {load[2]:.2f}, Python {platform.python_version()}")
+    return (
+        f"{platform.node()} {platform.machine()}, {os.cpu_count()} cores, load "
+        f"{load[0]:.2f} {load[1]:.2f} {load[2]:.2f}, Python {platform.python_version()}"
+    )
 
 
 def format_table(res: dict[str, dict]) -> str:
-    head = f"{'target':<22}{'inputs':>7}{'ok':>6}{'clean':>7}{'wrong':>7}{'unhandled':>10}{'hang':>6}{'native':>8}" \
-           f"{'modified':>9}{'wall s':>8}"
+    head = (
+        f"{'target':<22}{'inputs':>7}{'ok':>6}{'clean':>7}{'wrong':>7}{'unhandled':>10}{'hang':>6}{'native':>8}"
+        f"{'modified':>9}{'wall s':>8}"
+    )
     lines = [head]
     for name, r in res.items():
-        lines.append(f"{name:<22}{r['inputs']:>7}{r['ok']:>6}{r['clean']:>7}{r['wrong']:>7}{r['unhandled']:>10}"
-                     f"{r['hang']:>6}{r['native']:>8}{r['modified']:>9}{r['wall_s']:>8}")
+        lines.append(
+            f"{name:<22}{r['inputs']:>7}{r['ok']:>6}{r['clean']:>7}{r['wrong']:>7}{r['unhandled']:>10}"
+            f"{r['hang']:>6}{r['native']:>8}{r['modified']:>9}{r['wall_s']:>8}"
+        )
     return "\n".join(lines)
 
 
@@ -251,11 +291,19 @@ def _ideal_calibration(truth_json: Path, out: Path) -> None:
 
     t = json.loads(truth_json.read_text())
     i = t["intrinsics"]
-    out.write_text(yaml.safe_dump({
-        "camera_info": {"image_width": i["width"], "image_height": i["height"],
-                        "camera_matrix": {"data": [i["fx"], 0, i["cx"], 0, i["fy"], i["cy"], 0, 0, 1]},
-                        "distortion_coefficients": {"data": i["dist_k1_k2_p1_p2_k3"]}},
-        "T_world_camera": {"matrix": np.array(t["T_world_camera_mm"]).tolist()}}))
+    out.write_text(
+        yaml.safe_dump(
+            {
+                "camera_info": {
+                    "image_width": i["width"],
+                    "image_height": i["height"],
+                    "camera_matrix": {"data": [i["fx"], 0, i["cx"], 0, i["fy"], i["cy"], 0, 0, 1]},
+                    "distortion_coefficients": {"data": i["dist_k1_k2_p1_p2_k3"]},
+                },
+                "T_world_camera": {"matrix": np.array(t["T_world_camera_mm"]).tolist()},
+            }
+        )
+    )
 
 
 def _rechunk(src: Path, dst: Path, chunk_size: int, compression: str) -> None:
@@ -270,8 +318,10 @@ def _rechunk(src: Path, dst: Path, chunk_size: int, compression: str) -> None:
         w = Writer(out, chunk_size=chunk_size, compression=comp)
         w.start(profile="ros2", library="kinlab fuzz seed")
         smap = {sid: w.register_schema(sc.name, sc.encoding, sc.data) for sid, sc in s.schemas.items()}
-        cmap = {cid: w.register_channel(ch.topic, ch.message_encoding, smap.get(ch.schema_id, 0), dict(ch.metadata))
-                for cid, ch in s.channels.items()}
+        cmap = {
+            cid: w.register_channel(ch.topic, ch.message_encoding, smap.get(ch.schema_id, 0), dict(ch.metadata))
+            for cid, ch in s.channels.items()
+        }
         for m in r.iter_metadata():
             w.add_metadata(m.name, dict(m.metadata))
         for _sc, ch, m in r.iter_messages(log_time_order=False):
@@ -419,14 +469,16 @@ def _track_check(cp: subprocess.CompletedProcess, f: Path) -> str | None:
         return _quiet_loss(cp, seed["count"].get("/kinect/depth/image_raw", 0), doc["frames"], "track")
     ref = json.loads((_work_root(f) / "seeds" / "sim" / "S1_M02_T1" / "report" / "metrics.json").read_text())
     if doc["n_gt_missing"] > ref["n_gt_missing"] and "WARNING" not in cp.stderr:
-        return (f"scored against less ground truth ({doc['n_gt_missing']} joint samples missing, "
-                f"{ref['n_gt_missing']} with the intact file) without a warning")
+        return (
+            f"scored against less ground truth ({doc['n_gt_missing']} joint samples missing, "
+            f"{ref['n_gt_missing']} with the intact file) without a warning"
+        )
     return None
 
 
 def _evaluate_check(cp: subprocess.CompletedProcess, f: Path) -> str | None:
     try:
-        t = json.loads(cp.stdout)
+        json.loads(cp.stdout)
     except ValueError:
         return "evaluate --json printed no JSON"
     facts = _facts(f)
@@ -473,27 +525,35 @@ def _guard(names: list[str]) -> Callable[[Path], list[Path]]:
 
 
 def _mcap_target(name: str, seeds, argv, check, guard: list[str], timeout: float = 180.0) -> Target:
-    return _register(Target(name=name, seeds=seeds, argv=argv, kind="binary", check=check, timeout_s=timeout,
-                            guarded=_guard(guard)))
+    return _register(
+        Target(name=name, seeds=seeds, argv=argv, kind="binary", check=check, timeout_s=timeout, guarded=_guard(guard))
+    )
 
 
 _mcap_target("capture.info", _capture_seeds, _argv_info, _info_check, [], 60)
 _mcap_target("capture.repair", _capture_seeds, _argv_repair, _repair_check, [], 60)
 _mcap_target("capture.postproc", _capture_seeds, _argv_postproc, _postproc_check, ["mocap.trc", "calibration.yaml"])
-_mcap_target("capture.track", _capture_seeds, _argv_track_capture, _track_check,
-             ["groundtruth.mcap", "subject.yaml", "calibration.yaml"])
-_mcap_target("groundtruth.track", _gt_seeds, _argv_track_gt, _track_check,
-             ["capture.mcap", "subject.yaml", "calibration.yaml"])
-_mcap_target("tracking.evaluate", _trk_seeds, _argv_evaluate, _evaluate_check, ["capture.mcap", "groundtruth.mcap"],
-             60)
+_mcap_target(
+    "capture.track",
+    _capture_seeds,
+    _argv_track_capture,
+    _track_check,
+    ["groundtruth.mcap", "subject.yaml", "calibration.yaml"],
+)
+_mcap_target(
+    "groundtruth.track", _gt_seeds, _argv_track_gt, _track_check, ["capture.mcap", "subject.yaml", "calibration.yaml"]
+)
+_mcap_target("tracking.evaluate", _trk_seeds, _argv_evaluate, _evaluate_check, ["capture.mcap", "groundtruth.mcap"], 60)
 
 
 # -- the .oni through the real OpenNI2 runtime
 
 
 def _oni_seeds(root: Path) -> list[Path]:
-    for cand in (REPO / "tests" / "data" / "oni" / "kinect_room_12frames.oni",
-                 REPO.parent / "shared" / "data" / "oni" / "kinect_room_12frames.oni"):
+    for cand in (
+        REPO / "tests" / "data" / "oni" / "kinect_room_12frames.oni",
+        REPO.parent / "shared" / "data" / "oni" / "kinect_room_12frames.oni",
+    ):
         if cand.is_file():
             return [cand]
     return []
@@ -516,8 +576,7 @@ def _oni_check(cp: subprocess.CompletedProcess, f: Path) -> str | None:
     return None
 
 
-_register(Target(name="oni.record", seeds=_oni_seeds, argv=_argv_oni, kind="binary", check=_oni_check,
-                 timeout_s=60.0))
+_register(Target(name="oni.record", seeds=_oni_seeds, argv=_argv_oni, kind="binary", check=_oni_check, timeout_s=60.0))
 
 
 def _merge_text_targets() -> None:

@@ -56,8 +56,24 @@ except ImportError:  # fuzz.py imports this module while it is being imported: t
 
 DATA = REPO / "tests" / "data"
 _NUM = re.compile(rb"(?<![A-Za-z_])-?\d+(?:\.\d+)?(?:[eE][-+]?\d+)?")
-_BAD_NUMBERS = [b"nan", b"NaN", b"inf", b"-inf", b"1e308", b"-1e308", b"1e999", b"abc", b"", b"0", b"-1",
-                b"1e-308", b"1,5", b"0x10", b".nan", b".inf"]
+_BAD_NUMBERS = [
+    b"nan",
+    b"NaN",
+    b"inf",
+    b"-inf",
+    b"1e308",
+    b"-1e308",
+    b"1e999",
+    b"abc",
+    b"",
+    b"0",
+    b"-1",
+    b"1e-308",
+    b"1,5",
+    b"0x10",
+    b".nan",
+    b".inf",
+]
 
 
 # --------------------------------------------------------------------------- mutations
@@ -74,14 +90,13 @@ def mutate_text(data: bytes, rng: np.random.Generator) -> tuple[bytes, str]:
     def line_index() -> int:  # a third in the first 8 lines (headers, YAML top keys)
         return int(rng.integers(0, min(L, 8))) if rng.random() < 1 / 3 else int(rng.integers(0, L))
 
-    op = rng.choice(["drop", "dup", "swap", "number", "number", "number", "utf8", "truncate", "flip", "tab",
-                     "indent"])
+    op = rng.choice(["drop", "dup", "swap", "number", "number", "number", "utf8", "truncate", "flip", "tab", "indent"])
     if op == "drop":
         i = line_index()
-        return b"\n".join(lines[:i] + lines[i + 1:]), f"drop line {i + 1}"
+        return b"\n".join(lines[:i] + lines[i + 1 :]), f"drop line {i + 1}"
     if op == "dup":
         i = line_index()
-        return b"\n".join(lines[:i + 1] + lines[i:]), f"duplicate line {i + 1}"
+        return b"\n".join(lines[: i + 1] + lines[i:]), f"duplicate line {i + 1}"
     if op == "swap":
         i, j = line_index(), line_index()
         lines[i], lines[j] = lines[j], lines[i]
@@ -93,7 +108,7 @@ def mutate_text(data: bytes, rng: np.random.Generator) -> tuple[bytes, str]:
             if ms:
                 m = ms[int(rng.integers(0, len(ms)))]
                 new = _BAD_NUMBERS[int(rng.integers(0, len(_BAD_NUMBERS)))]
-                lines[i] = lines[i][:m.start()] + new + lines[i][m.end():]
+                lines[i] = lines[i][: m.start()] + new + lines[i][m.end() :]
                 return b"\n".join(lines), f"line {i + 1}: number {m.group().decode()!r} -> {new.decode()!r}"
         op = "flip"
     if op == "utf8":
@@ -109,7 +124,7 @@ def mutate_text(data: bytes, rng: np.random.Generator) -> tuple[bytes, str]:
         i = line_index()
         if b"\t" in lines[i] and rng.random() < 0.5:
             k = lines[i].index(b"\t")
-            lines[i] = lines[i][:k] + lines[i][k + 1:]
+            lines[i] = lines[i][:k] + lines[i][k + 1 :]
             return b"\n".join(lines), f"line {i + 1}: a tab removed"
         k = int(rng.integers(0, len(lines[i]) + 1))
         lines[i] = lines[i][:k] + b"\t" + lines[i][k:]
@@ -133,8 +148,13 @@ def mutate_text(data: bytes, rng: np.random.Generator) -> tuple[bytes, str]:
 def _kin(argv: list, cwd: Path | None = None) -> None:
     env = dict(os.environ, PYTHONPATH=str(REPO))
     kinlab = REPO / ".venv" / "bin" / "kinlab"
-    cp = subprocess.run([str(kinlab if kinlab.exists() else "kinlab"), *map(str, argv)], cwd=cwd, env=env,
-                        capture_output=True, text=True)
+    cp = subprocess.run(
+        [str(kinlab if kinlab.exists() else "kinlab"), *map(str, argv)],
+        cwd=cwd,
+        env=env,
+        capture_output=True,
+        text=True,
+    )
     if cp.returncode != 0:
         raise SystemExit(f"fuzz_text: seed command kinlab {' '.join(map(str, argv))} failed:\n{cp.stderr[-3000:]}")
 
@@ -182,8 +202,12 @@ def _trc_seeds(root: Path) -> list[Path]:
 
 
 def _c3d_seeds(root: Path) -> list[Path]:
-    names = ("motion_analysis_jump.c3d", "qualisys_200hz_fullbody.c3d", "motion_analysis_evart_gaps.c3d",
-             "malformed_phoenix_dance.c3d")
+    names = (
+        "motion_analysis_jump.c3d",
+        "qualisys_200hz_fullbody.c3d",
+        "motion_analysis_evart_gaps.c3d",
+        "malformed_phoenix_dance.c3d",
+    )
     return [_copy_seed(DATA / "c3d" / n, root / "c3d" / n) for n in names]
 
 
@@ -245,8 +269,19 @@ def _argv_asfamc(f: Path, w: Path) -> list[str]:
     seed = Path((f.parent / ".seed").read_text())
     _link(seed.parent / other, f.parent / other)
     asf, amc = (f, f.parent / other) if f.suffix == ".asf" else (f.parent / other, f)
-    return ["sim", "trial", str(f.parent / "out"), "--motion", f"amc:{asf}:{amc}", "--seconds", "0.15",
-            "--background", "0", "--compression", "none"]
+    return [
+        "sim",
+        "trial",
+        str(f.parent / "out"),
+        "--motion",
+        f"amc:{asf}:{amc}",
+        "--seconds",
+        "0.15",
+        "--background",
+        "0",
+        "--compression",
+        "none",
+    ]
 
 
 def _numbers_in(f: Path) -> list[float]:
@@ -273,15 +308,28 @@ def _subject_seeds(root: Path) -> list[Path]:
     d.mkdir(parents=True, exist_ok=True)
     p = d / "subject.yaml"
     if not p.exists():
-        p.write_text("name: P7\nsex: female\nheight_m: 1.66\ngirth: 1.05\nspeed: 1.0\namplitude: 1.0\n"
-                     "lengths:\n  thigh: 0.41\n  shank: 0.40\n  upper_arm: 0.30\nradii:\n  head_x: 0.075\n"
-                     "  thigh_r: 0.078\nshirt_rgb: [200, 40, 40]\ntrousers_rgb: [30, 30, 60]\n")
+        p.write_text(
+            "name: P7\nsex: female\nheight_m: 1.66\ngirth: 1.05\nspeed: 1.0\namplitude: 1.0\n"
+            "lengths:\n  thigh: 0.41\n  shank: 0.40\n  upper_arm: 0.30\nradii:\n  head_x: 0.075\n"
+            "  thigh_r: 0.078\nshirt_rgb: [200, 40, 40]\ntrousers_rgb: [30, 30, 60]\n"
+        )
     return [p]
 
 
 def _argv_subject(f: Path, w: Path) -> list[str]:
-    return ["sim", "trial", str(f.parent / "out"), "--subject", str(f), "--seconds", "0.15", "--background", "0",
-            "--compression", "none"]
+    return [
+        "sim",
+        "trial",
+        str(f.parent / "out"),
+        "--subject",
+        str(f),
+        "--seconds",
+        "0.15",
+        "--background",
+        "0",
+        "--compression",
+        "none",
+    ]
 
 
 def _subject_check(cp: subprocess.CompletedProcess, f: Path) -> str | None:
@@ -352,8 +400,15 @@ def _extr_run(root: Path) -> Path:
         from calibration.camera import CameraModel, camera_info_dict
 
         o = w.optics
-        cam = CameraModel(int(o.width), int(o.height), float(o.fx), float(o.fy), float(o.cx), float(o.cy),
-                          tuple(float(v) for v in o.dist))  # type: ignore[arg-type]
+        cam = CameraModel(
+            int(o.width),
+            int(o.height),
+            float(o.fx),
+            float(o.fy),
+            float(o.cx),
+            float(o.cy),
+            tuple(float(v) for v in o.dist),
+        )  # type: ignore[arg-type]
         write_yaml(d / "intrinsics.yaml", {**camera_info_dict(cam), "kinlab_intrinsics": 1, "rms_px": 0.05})
         done.write_text("ok")
     return d
@@ -366,9 +421,21 @@ def _intr_seeds(root: Path) -> list[Path]:
 
 def _argv_intr(f: Path, w: Path) -> list[str]:
     d = _work_seeds(f) / "extr"
-    return ["calibrate", "extrinsics", str(d / "frames"), "--board", str(d / "board.yaml"), "--intrinsics", str(f),
-            "--mocap", str(d / "mocap.trc"), "-o", str(f.parent / "calibration.yaml"), "--report-dir",
-            str(f.parent / "report")]
+    return [
+        "calibrate",
+        "extrinsics",
+        str(d / "frames"),
+        "--board",
+        str(d / "board.yaml"),
+        "--intrinsics",
+        str(f),
+        "--mocap",
+        str(d / "mocap.trc"),
+        "-o",
+        str(f.parent / "calibration.yaml"),
+        "--report-dir",
+        str(f.parent / "report"),
+    ]
 
 
 def _work_seeds(f: Path) -> Path:
@@ -449,20 +516,44 @@ def _guard(names: list[str]):  # noqa: ANN202
     return lambda f: [f.parent / n for n in names if (f.parent / n).exists()]
 
 
-TARGETS: dict[str, Target] = {t.name: t for t in (
-    Target(name="trc.info", seeds=_trc_seeds, argv=_argv_info, kind="text", check=_mocap_check, timeout_s=60.0),
-    Target(name="c3d.info", seeds=_c3d_seeds, argv=_argv_info, kind="binary", check=_mocap_check, timeout_s=60.0),
-    Target(name="asfamc.sim", seeds=_cmu_seeds, argv=_argv_asfamc, kind="text", check=_asfamc_check,
-           timeout_s=180.0),
-    Target(name="board.print", seeds=_board_seeds, argv=_argv_board, kind="text", check=_board_check,
-           timeout_s=60.0),
-    Target(name="intrinsics.extrinsics", seeds=_intr_seeds, argv=_argv_intr, kind="text", check=_intr_check,
-           timeout_s=180.0),
-    Target(name="calibration.postproc", seeds=_calib_seeds, argv=_argv_calib, kind="text", check=_calib_check,
-           timeout_s=180.0, guarded=_guard(["capture.mcap", "mocap.trc"])),
-    Target(name="subject.sim", seeds=_subject_seeds, argv=_argv_subject, kind="text", check=_subject_check,
-           timeout_s=180.0),
-)}
+TARGETS: dict[str, Target] = {
+    t.name: t
+    for t in (
+        Target(name="trc.info", seeds=_trc_seeds, argv=_argv_info, kind="text", check=_mocap_check, timeout_s=60.0),
+        Target(name="c3d.info", seeds=_c3d_seeds, argv=_argv_info, kind="binary", check=_mocap_check, timeout_s=60.0),
+        Target(
+            name="asfamc.sim", seeds=_cmu_seeds, argv=_argv_asfamc, kind="text", check=_asfamc_check, timeout_s=180.0
+        ),
+        Target(
+            name="board.print", seeds=_board_seeds, argv=_argv_board, kind="text", check=_board_check, timeout_s=60.0
+        ),
+        Target(
+            name="intrinsics.extrinsics",
+            seeds=_intr_seeds,
+            argv=_argv_intr,
+            kind="text",
+            check=_intr_check,
+            timeout_s=180.0,
+        ),
+        Target(
+            name="calibration.postproc",
+            seeds=_calib_seeds,
+            argv=_argv_calib,
+            kind="text",
+            check=_calib_check,
+            timeout_s=180.0,
+            guarded=_guard(["capture.mcap", "mocap.trc"]),
+        ),
+        Target(
+            name="subject.sim",
+            seeds=_subject_seeds,
+            argv=_argv_subject,
+            kind="text",
+            check=_subject_check,
+            timeout_s=180.0,
+        ),
+    )
+}
 
 
 # --------------------------------------------------------------------------- a forking runner
@@ -476,12 +567,34 @@ def _prewarm() -> None:
     """Import once, before forking, what the commands import lazily."""
     import importlib
 
-    for m in ("yaml", "scipy.optimize", "scipy.spatial.transform", "scipy.interpolate", "cv2", "ezc3d", "mcap.reader",
-              "rich.console", "rich.progress", "rich.table", "kinlab.__main__", "capture.mocapfile.trc",
-              "capture.mocapfile.c3d", "capture.session", "calibration.pipeline", "calibration.extrinsics",
-              "calibration.intrinsics", "calibration.boardprint", "calibration.sanity", "postproc.groundtruth",
-              "postproc.clean", "postproc.quality", "labsim.asfamc", "labsim.subject", "capture.simsession",
-              "matplotlib.pyplot"):
+    for m in (
+        "yaml",
+        "scipy.optimize",
+        "scipy.spatial.transform",
+        "scipy.interpolate",
+        "cv2",
+        "ezc3d",
+        "mcap.reader",
+        "rich.console",
+        "rich.progress",
+        "rich.table",
+        "kinlab.__main__",
+        "capture.mocapfile.trc",
+        "capture.mocapfile.c3d",
+        "capture.session",
+        "calibration.pipeline",
+        "calibration.extrinsics",
+        "calibration.intrinsics",
+        "calibration.boardprint",
+        "calibration.sanity",
+        "postproc.groundtruth",
+        "postproc.clean",
+        "postproc.quality",
+        "labsim.asfamc",
+        "labsim.subject",
+        "capture.simsession",
+        "matplotlib.pyplot",
+    ):
         try:
             importlib.import_module(m)
         except Exception:  # noqa: BLE001 — a missing optional module only costs start-up in the child
@@ -519,8 +632,9 @@ def _child(argv: list[str], cdir: Path) -> None:
             os._exit(code)
 
 
-def run_forked(targets: list, n: int, seed: int, jobs: int, work: Path, keep: bool = False,
-               log: Path | None = None) -> dict[str, dict]:
+def run_forked(
+    targets: list, n: int, seed: int, jobs: int, work: Path, keep: bool = False, log: Path | None = None
+) -> dict[str, dict]:
     """``n`` cases per target in forked children (the outcome rules of bench/fuzz.py); returns its results."""
     import signal
     from collections import Counter
@@ -558,8 +672,16 @@ def run_forked(targets: list, n: int, seed: int, jobs: int, work: Path, keep: bo
             pid = os.fork()
             if pid == 0:
                 _child(argv, cdir)
-            running[pid] = {"i": i, "cdir": cdir, "f": f, "argv": argv, "what": what, "before": before,
-                            "t0": time.perf_counter(), "seed": sf.name}
+            running[pid] = {
+                "i": i,
+                "cdir": cdir,
+                "f": f,
+                "argv": argv,
+                "what": what,
+                "before": before,
+                "t0": time.perf_counter(),
+                "seed": sf.name,
+            }
 
         def finish(pid: int, status: int | None) -> dict:
             c = running.pop(pid)
@@ -583,8 +705,17 @@ def run_forked(targets: list, n: int, seed: int, jobs: int, work: Path, keep: bo
                     cp = subprocess.CompletedProcess(c["argv"], 0, out, err)
                     bad = t.check(cp, c["f"]) if t.check is not None else None
                     outcome, note = ("wrong", bad) if bad else ("ok", "")
-            rec = {"target": t.name, "seed": c["seed"], "mutation": c["what"], "outcome": outcome, "rc": rc,
-                   "modified": modified, "note": note, "wall_s": round(wall, 2), "argv": c["argv"]}
+            rec = {
+                "target": t.name,
+                "seed": c["seed"],
+                "mutation": c["what"],
+                "outcome": outcome,
+                "rc": rc,
+                "modified": modified,
+                "note": note,
+                "wall_s": round(wall, 2),
+                "argv": c["argv"],
+            }
             if not keep and outcome in ("ok", "clean") and not modified:
                 shutil.rmtree(c["cdir"], ignore_errors=True)
             return rec
@@ -615,11 +746,19 @@ def run_forked(targets: list, n: int, seed: int, jobs: int, work: Path, keep: bo
                         fh.write(json.dumps(rec) + "\n")
                 if done % 50 == 0 or done == n:
                     el = time.perf_counter() - t0
-                    print(f"  {t.name}: {done}/{n} ({el:.0f} s, ETA {el / done * (n - done):.0f} s) "
-                          + " ".join(f"{o} {counts[o]}" for o in fuzz.OUTCOMES if counts[o]), file=sys.stderr,
-                          flush=True)
-        results[t.name] = {"inputs": n, **{o: counts[o] for o in fuzz.OUTCOMES}, "modified": n_mod,
-                           "wall_s": round(time.perf_counter() - t0, 1), "examples": examples}
+                    print(
+                        f"  {t.name}: {done}/{n} ({el:.0f} s, ETA {el / done * (n - done):.0f} s) "
+                        + " ".join(f"{o} {counts[o]}" for o in fuzz.OUTCOMES if counts[o]),
+                        file=sys.stderr,
+                        flush=True,
+                    )
+        results[t.name] = {
+            "inputs": n,
+            **{o: counts[o] for o in fuzz.OUTCOMES},
+            "modified": n_mod,
+            "wall_s": round(time.perf_counter() - t0, 1),
+            "examples": examples,
+        }
     return results
 
 
@@ -643,8 +782,10 @@ def main(argv: list[str] | None = None) -> int:
     if unknown:
         ap.error(f"unknown targets {unknown}; known: {', '.join(TARGETS)}")
     a.work.mkdir(parents=True, exist_ok=True)
-    print(f"fuzz_text: {fuzz.machine()}; seed {a.seed}, {a.n} inputs per target, {a.jobs} jobs (forked), "
-          f"work {a.work}", file=sys.stderr)
+    print(
+        f"fuzz_text: {fuzz.machine()}; seed {a.seed}, {a.n} inputs per target, {a.jobs} jobs (forked), work {a.work}",
+        file=sys.stderr,
+    )
     res = run_forked([TARGETS[s] for s in names], a.n, a.seed, a.jobs, a.work, keep=a.keep, log=a.log)
     print(fuzz.format_table(res))
     print(f"machine after: {fuzz.machine()}")

@@ -46,8 +46,15 @@ def _plot(results: dict[str, list], path: Path) -> None:
             ax.plot([r.gap_s for r in rs], [r.rmse_mm for r in rs], st, label=f"{m}")
         acc = {r.gap_s: r for r in rows if r.method == "rigid"}
         for g, r in acc.items():
-            ax.annotate(f"{100 * r.coverage:.0f}%", (g, r.rmse_mm), textcoords="offset points", xytext=(0, -12),
-                        fontsize=7, ha="center", color="C1")
+            ax.annotate(
+                f"{100 * r.coverage:.0f}%",
+                (g, r.rmse_mm),
+                textcoords="offset points",
+                xytext=(0, -12),
+                fontsize=7,
+                ha="center",
+                color="C1",
+            )
         ax.set_yscale("log")
         ax.set_xlabel("gap length (s)")
         ax.set_ylabel("RMSE on the common gaps (mm)")
@@ -69,9 +76,11 @@ def main() -> None:
     ap.add_argument("--plot", type=Path, default=None, help="write RMSE vs gap length PNG")
     ap.add_argument("--pca-in-auto", action="store_true", help="the policy (auto) also considers the pca fill")
     a = ap.parse_args()
-    print(f"machine: {os.cpu_count()} cores, load {' '.join(f'{x:.2f}' for x in os.getloadavg())} "
-          f"(1/5/15 min); seeds {a.seed0}..{a.seed0 + a.seeds - 1}, {a.gaps} gaps per length and seed; "
-          f"pca in auto: {a.pca_in_auto}")
+    print(
+        f"machine: {os.cpu_count()} cores, load {' '.join(f'{x:.2f}' for x in os.getloadavg())} "
+        f"(1/5/15 min); seeds {a.seed0}..{a.seed0 + a.seeds - 1}, {a.gaps} gaps per length and seed; "
+        f"pca in auto: {a.pca_in_auto}"
+    )
     allrows: dict[str, list] = {}
     per_gap: list[tuple[str, int, GapResult]] = []
     for rel in FILES:
@@ -79,19 +88,27 @@ def main() -> None:
         t0 = time.perf_counter()
         gaps: list[GapResult] = []
         for seed in range(a.seed0, a.seed0 + a.seeds):
-            gs = selftest_gaps(d, np.random.default_rng(seed), n_gaps=a.gaps,
-                               params=FillParams(pca_in_policy=a.pca_in_auto))
+            gs = selftest_gaps(
+                d, np.random.default_rng(seed), n_gaps=a.gaps, params=FillParams(pca_in_policy=a.pca_in_auto)
+            )
             gaps += gs
             per_gap += [(rel, seed, g) for g in gs]
         dt = time.perf_counter() - t0
         rows = summarize(gaps)
         allrows[rel] = rows
         print()
-        print(format_table(rows, f"{rel}: {d.n_frames} frames x {d.n_markers} markers @ {d.rate_hz:g} Hz "
-                                 f"({dt:.1f} s for {a.seeds} seeds)"))
+        print(
+            format_table(
+                rows,
+                f"{rel}: {d.n_frames} frames x {d.n_markers} markers @ {d.rate_hz:g} Hz "
+                f"({dt:.1f} s for {a.seeds} seeds)",
+            )
+        )
         short = []
         for g in sorted({r.gap_s for r in rows if r.gap_s >= 0.2}):
-            best = max((r for r in rows if r.gap_s == g and r.method in ("rigid", "pattern", "pca")), key=lambda r: r.gain_pct)
+            best = max(
+                (r for r in rows if r.gap_s == g and r.method in ("rigid", "pattern", "pca")), key=lambda r: r.gain_pct
+            )
             short.append(f"{g:g}s {best.method} {best.gain_pct:.0f}%{'' if best.gain_pct >= 30 else ' BELOW'}")
         print("  >= 0.2 s, best of rigid/pattern/pca vs spline on the common gaps: " + ", ".join(short))
         allg = []

@@ -68,8 +68,9 @@ def overlay(D, K, js, frames, out: Path, title: str) -> None:
             col = (0, 0, 255) if name.startswith("R") else ((255, 0, 0) if name.startswith("L") else (0, 200, 0))
             cv2.circle(vis, (int(round(x)), int(round(y))), 4, col, -1)
             cv2.putText(vis, name, (int(x) + 5, int(y) - 3), cv2.FONT_HERSHEY_SIMPLEX, 0.35, col, 1)
-        cv2.putText(vis, f"{title} frame {fi} (R red, L blue)", (5, 15), cv2.FONT_HERSHEY_SIMPLEX, 0.45,
-                    (0, 255, 255), 1)
+        cv2.putText(
+            vis, f"{title} frame {fi} (R red, L blue)", (5, 15), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 255, 255), 1
+        )
         tiles.append(vis)
     cv2.imwrite(str(out), np.concatenate(tiles, 1))
 
@@ -95,10 +96,14 @@ def main() -> None:
     dz = [r[3] for r in rows]
     print(f"machine: {os.cpu_count()} cores, load {os.getloadavg()[0]:.2f}")
     print(f"import: {len(summ)} sequences, {n} frames in {dt:.1f} s ({n / dt:.0f} frames/s, incl. progress output)")
-    print(f"joints on the person: median {np.median(hits):.3f}, min {min(hits):.3f}; mirrored column: median"
-          f" {np.median(hm):.3f}, max {max(hm):.3f}")
-    print(f"right toe - right ankle depth: median {np.median(dz) * 1000:.0f} mm (negative: facing the camera),"
-          f" {sum(d < 0 for d in dz)}/{len(dz)} sequences negative")
+    print(
+        f"joints on the person: median {np.median(hits):.3f}, min {min(hits):.3f}; mirrored column: median"
+        f" {np.median(hm):.3f}, max {max(hm):.3f}"
+    )
+    print(
+        f"right toe - right ankle depth: median {np.median(dz) * 1000:.0f} mm (negative: facing the camera),"
+        f" {sum(d < 0 for d in dz)}/{len(dz)} sequences negative"
+    )
     print(f"right wrist travels farther than left: {sum(r[4] for r in rows)}/{len(rows)} sequences")
     print(f"overlay: {a.overlay}")
 

@@ -59,11 +59,24 @@ def calibrate(cdir: Path) -> Path:
     cal = cdir / "calibration.yaml"
     if cal.exists():
         return cal
-    r = _run(["calibrate", "intrinsics", cdir / "intrinsics", "--board", cdir / "board.yaml", "-o", cdir / "intrinsics.yaml"])
+    r = _run(
+        ["calibrate", "intrinsics", cdir / "intrinsics", "--board", cdir / "board.yaml", "-o", cdir / "intrinsics.yaml"]
+    )
     if r.returncode:
         raise SystemExit(f"intrinsics failed on {cdir}: {r.stderr[-800:]}")
-    r = _run(["calibrate", "extrinsics", cdir / "extrinsics", "--board", cdir / "board.yaml", "--intrinsics",
-              cdir / "intrinsics.yaml", "-o", cal])
+    r = _run(
+        [
+            "calibrate",
+            "extrinsics",
+            cdir / "extrinsics",
+            "--board",
+            cdir / "board.yaml",
+            "--intrinsics",
+            cdir / "intrinsics.yaml",
+            "-o",
+            cal,
+        ]
+    )
     if r.returncode:
         raise SystemExit(f"extrinsics failed on {cdir}: {r.stderr[-800:]}")
     return cal
@@ -87,11 +100,19 @@ def part_a(lab: Path) -> list[dict]:
         lat = yaml.safe_load(cal.read_text()).get("kinect_latency") or {}
         tr = json.loads((cdir / "extrinsics" / "truth" / "calibration_truth.json").read_text())
         truth = true_latency_ms(cdir / "extrinsics", np.array(tr["kinect_exposure_host_ns"], float), lambda i: i)
-        row = {"seed": s, "device": tr["device_serial"], "host": tr["host"], "truth_ms": round(truth, 3),
-               "latency_min_ms": tr["kinect_clock"]["latency_min_ns"] / 1e6, "board_ms": lat.get("value_ms"),
-               "board_sigma_ms": lat.get("sigma_ms"), "board_frames": lat.get("n_frames"), "board_reason": lat.get("reason"),
-               "board_err_ms": None if lat.get("value_ms") is None else round(lat["value_ms"] - truth, 3),
-               "calib_s": round(time.perf_counter() - t, 1)}
+        row = {
+            "seed": s,
+            "device": tr["device_serial"],
+            "host": tr["host"],
+            "truth_ms": round(truth, 3),
+            "latency_min_ms": tr["kinect_clock"]["latency_min_ns"] / 1e6,
+            "board_ms": lat.get("value_ms"),
+            "board_sigma_ms": lat.get("sigma_ms"),
+            "board_frames": lat.get("n_frames"),
+            "board_reason": lat.get("reason"),
+            "board_err_ms": None if lat.get("value_ms") is None else round(lat["value_ms"] - truth, 3),
+            "calib_s": round(time.perf_counter() - t, 1),
+        }
         g = lab / f"gesture_seed{s}"
         if (g / "capture.mcap").exists():
             out = g / "latency.yaml"
@@ -103,8 +124,14 @@ def part_a(lab: Path) -> list[dict]:
                 gl = yaml.safe_load(out.read_text())["kinect_latency"]
                 gt = json.loads((g / "truth" / "calibration_truth.json").read_text())
                 gtruth = true_latency_ms(g, np.array(gt["kinect_exposure_host_ns"], float), lambda i: i)
-                row.update({"gesture_ms": gl["value_ms"], "gesture_sigma_ms": gl["sigma_ms"],
-                            "gesture_truth_ms": round(gtruth, 3), "gesture_err_ms": round(gl["value_ms"] - gtruth, 3)})
+                row.update(
+                    {
+                        "gesture_ms": gl["value_ms"],
+                        "gesture_sigma_ms": gl["sigma_ms"],
+                        "gesture_truth_ms": round(gtruth, 3),
+                        "gesture_err_ms": round(gl["value_ms"] - gtruth, 3),
+                    }
+                )
         rows.append(row)
         print(json.dumps(row), flush=True)
     return rows
@@ -169,17 +196,27 @@ def part_b(lab: Path, names: list[str] | None, fill_modes: list[str]) -> list[di
             e, _f, n_all = joint_errors(sess)
             lat = rep.get("latency") or {}
             ja = rep.get("joint_availability") or {}
-            row = {"trial": name, "long_fill": mode, "postproc_s": round(dt, 1), "postproc_cpu_s": round(cpu, 1),
-                   "load": round(os.getloadavg()[0], 1), "align_mean_ms": round(mean_ms, 3),
-                   "align_max_abs_ms": round(max_ms, 3), "frames": n,
-                   "joint_rms_mm": round(float(np.sqrt(np.nanmean(e ** 2))), 3),
-                   "joint_p99_mm": round(float(np.nanpercentile(e, 99)), 2),
-                   "joint_measured_pct": round(100.0 * int(np.isfinite(e).sum()) / max(n_all, 1), 2),
-                   "joint_present_pct": ja.get("present_percent"), "missing_why": ja.get("missing_by_reason"),
-                   "latency_applied_ms": lat.get("applied_ms"), "latency_source": lat.get("source"),
-                   "verdict": lat.get("verdict"), "trial_check": lat.get("trial"),
-                   "long_fill_truth": _fill_truth(sess, rep) if mode == "on" else None,
-                   "warnings": [w[:160] for w in rep.get("warnings", [])]}
+            row = {
+                "trial": name,
+                "long_fill": mode,
+                "postproc_s": round(dt, 1),
+                "postproc_cpu_s": round(cpu, 1),
+                "load": round(os.getloadavg()[0], 1),
+                "align_mean_ms": round(mean_ms, 3),
+                "align_max_abs_ms": round(max_ms, 3),
+                "frames": n,
+                "joint_rms_mm": round(float(np.sqrt(np.nanmean(e**2))), 3),
+                "joint_p99_mm": round(float(np.nanpercentile(e, 99)), 2),
+                "joint_measured_pct": round(100.0 * int(np.isfinite(e).sum()) / max(n_all, 1), 2),
+                "joint_present_pct": ja.get("present_percent"),
+                "missing_why": ja.get("missing_by_reason"),
+                "latency_applied_ms": lat.get("applied_ms"),
+                "latency_source": lat.get("source"),
+                "verdict": lat.get("verdict"),
+                "trial_check": lat.get("trial"),
+                "long_fill_truth": _fill_truth(sess, rep) if mode == "on" else None,
+                "warnings": [w[:160] for w in rep.get("warnings", [])],
+            }
             rows.append(row)
             print(json.dumps(row), flush=True)
     return rows
@@ -197,7 +234,7 @@ def _fill_truth(sess: Path, rep: dict) -> dict | None:
     code = 7  # Status.PCA
     err = []
     with SessionReader(sess, sessionfiles.GROUNDTRUTH) as r:
-        for i, m in enumerate(r.iter_messages([topics.GT_MARKERS])):
+        for _i, m in enumerate(r.iter_messages([topics.GT_MARKERS])):
             st = np.asarray(m.msg.status)
             sel = np.nonzero(st == code)[0]
             for k in sel:
@@ -213,8 +250,11 @@ def _fill_truth(sess: Path, rep: dict) -> dict | None:
     if not err:
         return None
     e = np.array(err)
-    return {"samples": int(e.size), "rms_mm": round(float(np.sqrt(np.mean(e ** 2))), 2),
-            "p95_mm": round(float(np.percentile(e, 95)), 2)}
+    return {
+        "samples": int(e.size),
+        "rms_mm": round(float(np.sqrt(np.mean(e**2))), 2),
+        "p95_mm": round(float(np.percentile(e, 95)), 2),
+    }
 
 
 def joint_errors_by_flag(sess: Path) -> dict:
@@ -241,17 +281,23 @@ def joint_errors_by_flag(sess: Path) -> dict:
     out = {}
     for f, e in err.items():
         e = np.array(e)
-        out[f"flag{f}"] = {"share_pct": round(100.0 * e.size / max(n, 1), 2),
-                           "rms_mm": round(float(np.sqrt(np.mean(e ** 2))), 2) if e.size else None,
-                           "p95_mm": round(float(np.percentile(e, 95)), 2) if e.size else None}
+        out[f"flag{f}"] = {
+            "share_pct": round(100.0 * e.size / max(n, 1), 2),
+            "rms_mm": round(float(np.sqrt(np.mean(e**2))), 2) if e.size else None,
+            "p95_mm": round(float(np.percentile(e, 95)), 2) if e.size else None,
+        }
     return out
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("lab", type=Path)
-    ap.add_argument("--part", choices=["a", "b", "both", "flags"], default="both",
-                    help="flags: joint error per flag of the groundtruth.mcap already written (no postproc run)")
+    ap.add_argument(
+        "--part",
+        choices=["a", "b", "both", "flags"],
+        default="both",
+        help="flags: joint error per flag of the groundtruth.mcap already written (no postproc run)",
+    )
     ap.add_argument("--trials", nargs="*", default=None)
     ap.add_argument("--fill", nargs="+", default=["off", "on"], choices=["off", "on"])
     ap.add_argument("--json", type=Path, default=None)
@@ -268,18 +314,23 @@ def main() -> int:
     if a.part in ("a", "both"):
         rows = out["a"] = part_a(a.lab)
         errs = [abs(r["board_err_ms"]) for r in rows if r.get("board_err_ms") is not None]
-        print(f"(a) board: {len(errs)}/{len(rows)} determined, max |err| {max(errs, default=float('nan')):.3f} ms, "
-              f"σ {[r.get('board_sigma_ms') for r in rows]}; gestures: max |err| "
-              f"{max((abs(r['gesture_err_ms']) for r in rows if 'gesture_err_ms' in r), default=float('nan')):.3f} ms",
-              flush=True)
+        print(
+            f"(a) board: {len(errs)}/{len(rows)} determined, max |err| {max(errs, default=float('nan')):.3f} ms, "
+            f"σ {[r.get('board_sigma_ms') for r in rows]}; gestures: max |err| "
+            f"{max((abs(r['gesture_err_ms']) for r in rows if 'gesture_err_ms' in r), default=float('nan')):.3f} ms",
+            flush=True,
+        )
     if a.part in ("b", "both"):
         rows = out["b"] = part_b(a.lab, a.trials, a.fill)
         for mode in a.fill:
             rr = [r for r in rows if r["long_fill"] == mode]
             if rr:
-                print(f"(b) long fill {mode}: {len(rr)} trials, max |align mean| "
-                      f"{max(abs(r['align_mean_ms']) for r in rr):.3f} ms, max joint RMS "
-                      f"{max(r['joint_rms_mm'] for r in rr):.2f} mm", flush=True)
+                print(
+                    f"(b) long fill {mode}: {len(rr)} trials, max |align mean| "
+                    f"{max(abs(r['align_mean_ms']) for r in rr):.3f} ms, max joint RMS "
+                    f"{max(r['joint_rms_mm'] for r in rr):.2f} mm",
+                    flush=True,
+                )
     print(f"load {os.getloadavg()}", flush=True)
     if a.json:
         a.json.write_text(json.dumps(out, indent=1))

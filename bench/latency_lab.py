@@ -14,9 +14,20 @@ from pathlib import Path
 
 CALIB_SEEDS = (200, 201, 202, 203, 204, 205)
 #: (subject, motion, seconds, seed) — seeds not used before in this project's benches/tests
-TRIALS = (("S2", "M15", 20, 221), ("S2", "M16", 20, 222), ("S2", "M15", 90, 223), ("S2", "M16", 90, 224),
-          ("S1", "M02", 10, 225), ("S3", "M04", 10, 226), ("S4", "M14", 10, 227), ("S5", "M18", 10, 228),
-          ("S1", "M15", 20, 229), ("S3", "M16", 20, 230), ("S4", "M02", 12, 231), ("S5", "M04", 12, 232))
+TRIALS = (
+    ("S2", "M15", 20, 221),
+    ("S2", "M16", 20, 222),
+    ("S2", "M15", 90, 223),
+    ("S2", "M16", 90, 224),
+    ("S1", "M02", 10, 225),
+    ("S3", "M04", 10, 226),
+    ("S4", "M14", 10, 227),
+    ("S5", "M18", 10, 228),
+    ("S1", "M15", 20, 229),
+    ("S3", "M16", 20, 230),
+    ("S4", "M02", 12, 231),
+    ("S5", "M04", 12, 232),
+)
 
 
 def device(seed: int) -> dict[str, str]:
@@ -52,13 +63,20 @@ def main(argv: list[str] | None = None) -> int:
                 simulate_gesture(out, seed=s + 1000, seconds=4.0, status=False, world_options=device(s))
                 print(f"gesture seed {s}: done", file=sys.stderr, flush=True)
     if a.only in (None, "trials"):
-        for subj, mot, sec, seed in (TRIALS[::-1] if a.reverse else TRIALS):
+        for subj, mot, sec, seed in TRIALS[::-1] if a.reverse else TRIALS:
             out = a.dir / trial_name(subj, mot, sec, seed)
             if (out / "capture.mcap").exists():
                 continue
             t = time.perf_counter()
-            simulate_trial(out, subject=subj, motion=mot, seed=seed, seconds=float(sec), status=False,
-                           world_options=device(CALIB_SEEDS[0]))
+            simulate_trial(
+                out,
+                subject=subj,
+                motion=mot,
+                seed=seed,
+                seconds=float(sec),
+                status=False,
+                world_options=device(CALIB_SEEDS[0]),
+            )
             print(f"{out.name}: {time.perf_counter() - t:.0f} s", file=sys.stderr, flush=True)
     return 0
 

@@ -29,7 +29,9 @@ def main() -> None:
     ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--session", type=Path, default=None)
     ap.add_argument("--duration", type=float, default=90.0)
-    ap.add_argument("--calibration", type=Path, default=None, help="calibration.yaml (default: SESSION/calibration.yaml)")
+    ap.add_argument(
+        "--calibration", type=Path, default=None, help="calibration.yaml (default: SESSION/calibration.yaml)"
+    )
     a = ap.parse_args()
     from postproc.groundtruth import Options, run
 
@@ -49,16 +51,22 @@ def main() -> None:
             calib = a.calibration or sess / "calibration.yaml"
         times, cpus = [], []
         rep = {}
-        for i in range(a.runs):
+        for _i in range(a.runs):
             t, c = time.perf_counter(), time.process_time()
             rep = run(sess, Options(calibration=calib, force=True, progress=False))
             times.append(time.perf_counter() - t)
             cpus.append(time.process_time() - c)  # every thread of the process: what the stage costs, whatever the load
         print(f"machine: {os.cpu_count()} cores, load {os.getloadavg()[0]:.2f} (uptime load, shared)")
-        print(f"MOCAP {rep['mocap']['frames']} frames @ {rep['mocap']['rate_hz']:g} Hz, Kinect {rep['kinect']['frames']} frames")
-        print(f"kinlab postproc: median {statistics.median(times):.2f} s over {a.runs} runs "
-              f"(all: {', '.join(f'{x:.2f}' for x in times)}); target < 10 s")
-        print(f"CPU time (all threads): median {statistics.median(cpus):.2f} s (all: {', '.join(f'{x:.2f}' for x in cpus)})")
+        print(
+            f"MOCAP {rep['mocap']['frames']} frames @ {rep['mocap']['rate_hz']:g} Hz, Kinect {rep['kinect']['frames']} frames"
+        )
+        print(
+            f"kinlab postproc: median {statistics.median(times):.2f} s over {a.runs} runs "
+            f"(all: {', '.join(f'{x:.2f}' for x in times)}); target < 10 s"
+        )
+        print(
+            f"CPU time (all threads): median {statistics.median(cpus):.2f} s (all: {', '.join(f'{x:.2f}' for x in cpus)})"
+        )
         print("stages (last run, wall):", rep["timings"])
     finally:
         shutil.rmtree(tmp, ignore_errors=True)

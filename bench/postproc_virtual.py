@@ -41,10 +41,16 @@ def ideal_calibration(truth_json: Path, out: Path) -> None:
     t = json.loads(truth_json.read_text())
     i = t["intrinsics"]
     M = np.array(t["T_world_camera_mm"])
-    doc = {"camera_info": {"image_width": i["width"], "image_height": i["height"],
-                           "camera_matrix": {"data": [i["fx"], 0, i["cx"], 0, i["fy"], i["cy"], 0, 0, 1]},
-                           "distortion_model": "plumb_bob", "distortion_coefficients": {"data": i["dist_k1_k2_p1_p2_k3"]}},
-           "T_world_camera": {"matrix": M.tolist()}}
+    doc = {
+        "camera_info": {
+            "image_width": i["width"],
+            "image_height": i["height"],
+            "camera_matrix": {"data": [i["fx"], 0, i["cx"], 0, i["fy"], i["cy"], 0, 0, 1]},
+            "distortion_model": "plumb_bob",
+            "distortion_coefficients": {"data": i["dist_k1_k2_p1_p2_k3"]},
+        },
+        "T_world_camera": {"matrix": M.tolist()},
+    }
     out.write_text(yaml.safe_dump(doc))
 
 
@@ -54,16 +60,33 @@ def part_a(seed: int, motion: str, seconds: float, work: Path, calibration: Path
 
     sess = work / f"S1_{motion}_s{seed}"
     t = time.perf_counter()
-    subprocess.run(KINLAB + ["sim", "trial", str(sess), "--motion", motion, "--seed", str(seed),
-                             "--seconds", str(seconds), "--mocap-format", "c3d" if seed % 2 else "trc"],
-                   check=True, capture_output=True, cwd=REPO)
+    subprocess.run(
+        KINLAB
+        + [
+            "sim",
+            "trial",
+            str(sess),
+            "--motion",
+            motion,
+            "--seed",
+            str(seed),
+            "--seconds",
+            str(seconds),
+            "--mocap-format",
+            "c3d" if seed % 2 else "trc",
+        ],
+        check=True,
+        capture_output=True,
+        cwd=REPO,
+    )
     t_sim = time.perf_counter() - t
     cal = calibration or (work / f"ideal_{seed}.yaml")
     if calibration is None:
         ideal_calibration(sess / "truth" / "truth.json", cal)
     t = time.perf_counter()
-    r = subprocess.run(KINLAB + ["postproc", str(sess), "--calibration", str(cal), "--json"],
-                       capture_output=True, text=True, cwd=REPO)
+    r = subprocess.run(
+        KINLAB + ["postproc", str(sess), "--calibration", str(cal), "--json"], capture_output=True, text=True, cwd=REPO
+    )
     t_pp = time.perf_counter() - t
     if r.returncode:
         raise SystemExit(f"postproc failed on {sess}: {r.stderr}")
@@ -72,8 +95,14 @@ def part_a(seed: int, motion: str, seconds: float, work: Path, calibration: Path
     mt = np.load(sess / "truth" / "mocap_truth.npz")
     kt = np.load(sess / "truth" / "kinect_joints.npz")
     frames, expo = mt["mocap_frame"].astype(np.float64), mt["exposure_host_ns"].astype(np.float64)
-    out: dict = {"seed": seed, "motion": motion, "sim_s": round(t_sim, 1), "postproc_s": round(t_pp, 2),
-                 "postproc_internal_s": rep["timings"]["total_s"], "base": rep["clock"]["base"]}
+    out: dict = {
+        "seed": seed,
+        "motion": motion,
+        "sim_s": round(t_sim, 1),
+        "postproc_s": round(t_pp, 2),
+        "postproc_internal_s": rep["timings"]["total_s"],
+        "base": rep["clock"]["base"],
+    }
     for key, name in (("first_frame", "first_frame"), ("lower_envelope", "envelope"), ("box_anchored", "box")):
         d = rep["clock"][key]
         if d is None:
@@ -113,7 +142,7 @@ def part_a(seed: int, motion: str, seconds: float, work: Path, calibration: Path
 
     e, _frames, n_all = joint_errors(sess)
     n_meas = int(np.isfinite(e).sum())
-    out["joint_rms_mm"] = float(np.sqrt(np.mean(e ** 2)))
+    out["joint_rms_mm"] = float(np.sqrt(np.mean(e**2)))
     out["joint_p99_mm"] = float(np.percentile(e, 99))
     out["joint_measured_frac"] = n_meas / max(n_all, 1)
     inj = truth.get("mocap_injections", [])
@@ -169,31 +198,45 @@ def part_b(seed: int, motion: str, seconds: float) -> dict:
     after = cr.data.positions
     mask = np.isin(cr.status, [1, 6])
     err = np.linalg.norm(after - true_m, axis=2)[mask]
-    return {"seed": seed, "phantoms_injected": len(ph), "phantoms_removed": sum(1 for p in ph if p in cr.phantom_columns),
-            "real_samples": int(real.sum()), "real_rejected": int((cr.rejected & real).sum()),
-            "real_rejected_pct": 100.0 * float((cr.rejected & real).sum()) / max(int(real.sum()), 1),
-            "swaps_injected_seen": sw_seen, "swaps_repaired": rep_ok, "swaps_found": len(found),
-            "marker_err_rms_mm": float(np.sqrt(np.mean(err ** 2))), "marker_err_max_mm": float(err.max()),
-            "clean_s": round(dt, 2)}
+    return {
+        "seed": seed,
+        "phantoms_injected": len(ph),
+        "phantoms_removed": sum(1 for p in ph if p in cr.phantom_columns),
+        "real_samples": int(real.sum()),
+        "real_rejected": int((cr.rejected & real).sum()),
+        "real_rejected_pct": 100.0 * float((cr.rejected & real).sum()) / max(int(real.sum()), 1),
+        "swaps_injected_seen": sw_seen,
+        "swaps_repaired": rep_ok,
+        "swaps_found": len(found),
+        "marker_err_rms_mm": float(np.sqrt(np.mean(err**2))),
+        "marker_err_max_mm": float(err.max()),
+        "clean_s": round(dt, 2),
+    }
 
 
 def table(rows: list[dict]) -> None:
     """Per seed: clock errors by method (MOCAP frames vs true exposure), alignment at the Kinect frames
     before / after the refinement and by the first-frame method alone, the refinement ± σ and whether applied."""
-    print(f"{'motion':6s} {'seed':>4s} | {'clock err ms: ff':>16s} {'envelope':>8s} {'box':>7s} | "
-          f"{'align ms: ff':>12s} {'unrefined':>9s} | {'refinement err ± σ (ms)':>24s} {'applied':>7s} "
-          f"{'final':>7s} | joints mm")
+    print(
+        f"{'motion':6s} {'seed':>4s} | {'clock err ms: ff':>16s} {'envelope':>8s} {'box':>7s} | "
+        f"{'align ms: ff':>12s} {'unrefined':>9s} | {'refinement err ± σ (ms)':>24s} {'applied':>7s} "
+        f"{'final':>7s} | joints mm"
+    )
     for r in rows:
+
         def f(k: str, w: int = 7) -> str:
             return f"{r[k]:+{w}.3f}" if r.get(k) is not None else " " * (w - 1) + "-"
+
         re_ = r.get("refinement_err_ms")
         sig = r.get("refinement_sigma_ms")
         rs = f"{re_:+7.3f} ± {sig:6.3f}" if re_ is not None else "-"
         z = f" ({abs(re_) / sig:4.1f}σ)" if re_ is not None and sig and np.isfinite(sig) and sig > 0 else ""
-        print(f"{r['motion']:6s} {r['seed']:4d} | {f('offset_err_ms_first_frame', 16)} {f('offset_err_ms_envelope', 8)} "
-              f"{f('offset_err_ms_box')} | {f('align_err_ms_first_frame', 12)} {f('align_err_ms_unrefined', 9)} | "
-              f"{rs + z:>24s} {'yes' if r['refinement_applied'] else 'NO':>7s} {f('align_err_ms_refined')} | "
-              f"{r['joint_rms_mm']:.2f}")
+        print(
+            f"{r['motion']:6s} {r['seed']:4d} | {f('offset_err_ms_first_frame', 16)} {f('offset_err_ms_envelope', 8)} "
+            f"{f('offset_err_ms_box')} | {f('align_err_ms_first_frame', 12)} {f('align_err_ms_unrefined', 9)} | "
+            f"{rs + z:>24s} {'yes' if r['refinement_applied'] else 'NO':>7s} {f('align_err_ms_refined')} | "
+            f"{r['joint_rms_mm']:.2f}"
+        )
 
 
 def main() -> None:
@@ -209,32 +252,50 @@ def main() -> None:
     work = Path(tempfile.mkdtemp(prefix="kinlab_vl_"))
     try:
         if not a.skip_a:
-            print("\nPart A: whole pipeline on `kinlab sim trial` (ideal calibration from truth)" if a.calibration is None
-                  else f"\nPart A: whole pipeline, calibration {a.calibration}")
+            print(
+                "\nPart A: whole pipeline on `kinlab sim trial` (ideal calibration from truth)"
+                if a.calibration is None
+                else f"\nPart A: whole pipeline, calibration {a.calibration}"
+            )
             rows = []
-            for m in (a.motions or [a.motion]):
+            for m in a.motions or [a.motion]:
                 for s in a.seeds:
                     rows.append(part_a(s, m, a.seconds, work, a.calibration))
                     print(json.dumps(rows[-1]), flush=True)
             keys = [k for k in rows[0] if k.startswith(("offset_err", "drift_err", "align_err", "joint_rms"))]
-            print("summary (max |value| over seeds):", {k: round(max(abs(r[k]) for r in rows if k in r), 4) for k in keys})
-            print("\nclock offset error = host time of MOCAP frames minus their true exposure (mean); align = MOCAP time "
-                  "used at each Kinect frame minus the MOCAP time at its true exposure (mean, ms); refinement err = "
-                  "what the refinement leaves of the unrefined alignment error, applied or not")
+            print(
+                "summary (max |value| over seeds):", {k: round(max(abs(r[k]) for r in rows if k in r), 4) for k in keys}
+            )
+            print(
+                "\nclock offset error = host time of MOCAP frames minus their true exposure (mean); align = MOCAP time "
+                "used at each Kinect frame minus the MOCAP time at its true exposure (mean, ms); refinement err = "
+                "what the refinement leaves of the unrefined alignment error, applied or not"
+            )
             table(rows)
             ap_ = [r for r in rows if r["refinement_applied"]]
-            print(f"applied {len(ap_)}/{len(rows)}; max |final align| applied "
-                  f"{max((abs(r['align_err_ms_refined']) for r in ap_), default=float('nan')):.3f} ms; "
-                  f"max |err|/σ applied {max((abs(r['refinement_err_ms']) / r['refinement_sigma_ms'] for r in ap_), default=float('nan')):.2f}; "
-                  f"load {os.getloadavg()[0]:.2f}")
+            print(
+                f"applied {len(ap_)}/{len(rows)}; max |final align| applied "
+                f"{max((abs(r['align_err_ms_refined']) for r in ap_), default=float('nan')):.3f} ms; "
+                f"max |err|/σ applied {max((abs(r['refinement_err_ms']) / r['refinement_sigma_ms'] for r in ap_), default=float('nan')):.2f}; "
+                f"load {os.getloadavg()[0]:.2f}"
+            )
         if a.motions:
             return
         print("\nPart B: cleaning under heavy faults (phantoms 2/s, swaps 20/min, flickers 0.3/s per marker)")
         rows = [part_b(s, a.motion, a.seconds) for s in a.seeds]
         for r in rows:
             print(json.dumps(r))
-        tot = {k: sum(r[k] for r in rows) for k in ("phantoms_injected", "phantoms_removed", "real_samples", "real_rejected",
-                                                    "swaps_injected_seen", "swaps_repaired")}
+        tot = {
+            k: sum(r[k] for r in rows)
+            for k in (
+                "phantoms_injected",
+                "phantoms_removed",
+                "real_samples",
+                "real_rejected",
+                "swaps_injected_seen",
+                "swaps_repaired",
+            )
+        }
         print("summary:", tot, f"real rejected {100 * tot['real_rejected'] / max(tot['real_samples'], 1):.3f} %")
     finally:
         shutil.rmtree(work, ignore_errors=True)

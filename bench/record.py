@@ -133,8 +133,12 @@ def _client(port: int, seconds: float) -> subprocess.Popen:
         " 'latency_ms_median': float(np.median(lat)) if lat.size else None,"
         " 'latency_ms_p95': float(np.percentile(lat, 95)) if lat.size else None}))"
     )
-    return subprocess.Popen([sys.executable, "-c", code, str(REPO / "tests" / "capture"), str(port), str(seconds)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    return subprocess.Popen(
+        [sys.executable, "-c", code, str(REPO / "tests" / "capture"), str(port), str(seconds)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
 
 
 def worker_realtime(minutes: float, out: Path, compression: str = "zstd", preview: bool = False) -> dict:
@@ -148,8 +152,13 @@ def worker_realtime(minutes: float, out: Path, compression: str = "zstd", previe
 
         pv = Preview(f"127.0.0.1:{_free_port()}", rate_hz=5.0).start()
         client = _client(pv.port, minutes * 60 + 5)
-    rec = Recorder(dev, out, options=RecordOptions(seconds=minutes * 60, status=False, compression=compression),
-                   device_spec="pattern:fps=30", tap=None if pv is None else pv.offer)
+    rec = Recorder(
+        dev,
+        out,
+        options=RecordOptions(seconds=minutes * 60, status=False, compression=compression),
+        device_spec="pattern:fps=30",
+        tap=None if pv is None else pv.offer,
+    )
     if pv is not None:
         pv.sample = rec.sample
     sampler = _Sampler(1.0)
@@ -201,8 +210,12 @@ def worker_burst(seconds: float, compression: str, out: Path) -> dict:
     from capture.recorder import Recorder, RecordOptions
 
     dev = open_device("pattern:fps=0")
-    rec = Recorder(dev, out, options=RecordOptions(seconds=seconds, status=False, compression=compression),
-                   device_spec="pattern:fps=0")
+    rec = Recorder(
+        dev,
+        out,
+        options=RecordOptions(seconds=seconds, status=False, compression=compression),
+        device_spec="pattern:fps=0",
+    )
     sampler = _Sampler(0.5)
     tc = _ThreadCPU(rec)
     res = rec.run(handle_signals=False)
@@ -237,7 +250,7 @@ def worker_thesis(seconds: float, out: Path) -> dict:
     n_pairs = int(seconds * 30)
     frames = []
     t = 0
-    for i in range(n_pairs):
+    for _i in range(n_pairs):
         for f in dev.read(1.0):
             frames.append((f.stream, f.frame_index, f.device_timestamp_us, f.image.copy()))
     rss_end_of_trial = sampler.proc.memory_info().rss
@@ -245,8 +258,14 @@ def worker_thesis(seconds: float, out: Path) -> dict:
     with SessionWriter(out) as w:
         for stream, idx, ts, img in frames:
             t = 1_000_000_000 + ts * 1000
-            w.write_image(topics.STREAM_TOPICS[stream], img, encoding="16UC1" if stream == "depth" else "rgb8",
-                          stamp_ns=t, log_time_ns=t, sequence=idx)
+            w.write_image(
+                topics.STREAM_TOPICS[stream],
+                img,
+                encoding="16UC1" if stream == "depth" else "rgb8",
+                stamp_ns=t,
+                log_time_ns=t,
+                sequence=idx,
+            )
     write_s = time.monotonic() - t0
     sampler.stop()
     return {
@@ -274,8 +293,11 @@ def main() -> None:
     ap.add_argument("--compression", default="zstd", help="codec of the 30 Hz run (zstd, zstd:N, lz4, none)")
     ap.add_argument("--skip-realtime", action="store_true")
     ap.add_argument("--only-realtime", action="store_true", help="skip the burst and thesis measurements")
-    ap.add_argument("--preview", action="store_true",
-                    help="30 Hz run with the live preview (5 Hz) and a Foxglove WebSocket client connected")
+    ap.add_argument(
+        "--preview",
+        action="store_true",
+        help="30 Hz run with the live preview (5 Hz) and a Foxglove WebSocket client connected",
+    )
     ap.add_argument("--worker", nargs="+", help=argparse.SUPPRESS)
     a = ap.parse_args()
     if a.worker:
@@ -300,41 +322,63 @@ def main() -> None:
             r = _run_worker(["burst", str(a.burst_seconds), comp, str(tmp / f"burst_{name}.mcap")])
             (tmp / f"burst_{name}.mcap").unlink()
             results[f"burst_{name}"] = r
-            print(f"[burst {a.burst_seconds:g} s unthrottled] {r['compression']:<26} {r['pairs_per_s']:6.1f} pairs/s"
-                  f" = {r['x_real_time']:.2f}x real time, size {r['size_ratio']:.3f} of raw, dropped {r['dropped']},"
-                  f" late (buffer full, grab waited) {r['late']}, peak RSS {r['peak_rss_mb']:.0f} MB;"
-                  f" writer thread {r['writer_cpu_ms_per_pair']:.1f} CPU-ms per pair = {r['writer_bound_x_real_time']:.2f}x"
-                  f" real time if it had a core to itself", flush=True)
-        th = {"peak_rss_mb": float("nan"), "mb_per_minute_of_trial": float("nan")} if a.only_realtime else \
-            _run_worker(["thesis", str(a.thesis_seconds), str(tmp / "thesis.mcap")])
+            print(
+                f"[burst {a.burst_seconds:g} s unthrottled] {r['compression']:<26} {r['pairs_per_s']:6.1f} pairs/s"
+                f" = {r['x_real_time']:.2f}x real time, size {r['size_ratio']:.3f} of raw, dropped {r['dropped']},"
+                f" late (buffer full, grab waited) {r['late']}, peak RSS {r['peak_rss_mb']:.0f} MB;"
+                f" writer thread {r['writer_cpu_ms_per_pair']:.1f} CPU-ms per pair = {r['writer_bound_x_real_time']:.2f}x"
+                f" real time if it had a core to itself",
+                flush=True,
+            )
+        th = (
+            {"peak_rss_mb": float("nan"), "mb_per_minute_of_trial": float("nan")}
+            if a.only_realtime
+            else _run_worker(["thesis", str(a.thesis_seconds), str(tmp / "thesis.mcap")])
+        )
         results["thesis"] = th
         if not a.only_realtime:
-            print(f"[thesis design] {a.thesis_seconds:g} s of 30 Hz frames in RAM then written: peak RSS"
-              f" {th['peak_rss_mb']:.0f} MB (+{th['mb_per_minute_of_trial']:.0f} MB per minute of trial), write-after"
-              f" {th['write_after_s']:.1f} s", flush=True)
+            print(
+                f"[thesis design] {a.thesis_seconds:g} s of 30 Hz frames in RAM then written: peak RSS"
+                f" {th['peak_rss_mb']:.0f} MB (+{th['mb_per_minute_of_trial']:.0f} MB per minute of trial), write-after"
+                f" {th['write_after_s']:.1f} s",
+                flush=True,
+            )
         if not a.skip_realtime:
-            rt = _run_worker(["realtime", str(a.minutes), a.compression, "preview" if a.preview else "-",
-                              str(tmp / "realtime.mcap")])
+            rt = _run_worker(
+                ["realtime", str(a.minutes), a.compression, "preview" if a.preview else "-", str(tmp / "realtime.mcap")]
+            )
             results["realtime"] = rt
-            print(f"[kinlab recorder, 30 Hz {rt['compression']}, {a.minutes:g} min] pairs {rt['pairs']} of {rt['expected_pairs']}"
-                  f" expected, dropped {rt['dropped']}, late {rt['late']}; size {rt['size_ratio']:.3f} of raw")
-            print("   RSS MB at " + ", ".join(f"{k}: {v:.0f}" for k, v in rt["rss_mb_at"].items())
-                  + " | peak until " + ", ".join(f"{k}: {v:.0f}" for k, v in rt["peak_rss_mb_until"].items())
-                  + f" | peak in first 10 s: {rt['rss_mb_first_10s']:.0f}")
-            print(f"   CPU share of one core: writer thread {100 * rt['writer_cpu_share']:.1f}%, grab thread"
-                  f" {100 * rt['grab_cpu_share']:.1f}%, whole process {100 * rt['process_cpu_share']:.1f}%;"
-                  f" peak buffer fill {rt['peak_buffer_mb']:.1f} MB")
+            print(
+                f"[kinlab recorder, 30 Hz {rt['compression']}, {a.minutes:g} min] pairs {rt['pairs']} of {rt['expected_pairs']}"
+                f" expected, dropped {rt['dropped']}, late {rt['late']}; size {rt['size_ratio']:.3f} of raw"
+            )
+            print(
+                "   RSS MB at "
+                + ", ".join(f"{k}: {v:.0f}" for k, v in rt["rss_mb_at"].items())
+                + " | peak until "
+                + ", ".join(f"{k}: {v:.0f}" for k, v in rt["peak_rss_mb_until"].items())
+                + f" | peak in first 10 s: {rt['rss_mb_first_10s']:.0f}"
+            )
+            print(
+                f"   CPU share of one core: writer thread {100 * rt['writer_cpu_share']:.1f}%, grab thread"
+                f" {100 * rt['grab_cpu_share']:.1f}%, whole process {100 * rt['process_cpu_share']:.1f}%;"
+                f" peak buffer fill {rt['peak_buffer_mb']:.1f} MB"
+            )
             if a.preview:
                 c, sv = rt["preview_client"], rt["preview_server"]
-                print(f"   preview (5 Hz per stream, a Foxglove WebSocket client connected): client received"
-                      f" {c.get('n')} over {c.get('span_s', 0):.0f} s; latency frame received -> client median"
-                      f" {c.get('latency_ms_median')} ms, p95 {c.get('latency_ms_p95')} ms (server side: sent"
-                      f" {sv['sent']}, median {sv['latency_ms_median']:.1f} ms; {sv.get('yielded', 0)} ticks yielded to a filling"
-                      f" buffer); preview thread"
-                      f" {100 * rt['preview_cpu_share']:.1f}% of a core")
-            print(f"   side by side: peak RSS kinlab {rt['peak_rss_mb_until'][f'{a.minutes:g} min']:.0f} MB for"
-                  f" {a.minutes:g} min vs thesis design {th['peak_rss_mb']:.0f} MB for {a.thesis_seconds:g} s"
-                  f" (it would need ~{th['mb_per_minute_of_trial'] * a.minutes / 1024:.1f} GB for {a.minutes:g} min)")
+                print(
+                    f"   preview (5 Hz per stream, a Foxglove WebSocket client connected): client received"
+                    f" {c.get('n')} over {c.get('span_s', 0):.0f} s; latency frame received -> client median"
+                    f" {c.get('latency_ms_median')} ms, p95 {c.get('latency_ms_p95')} ms (server side: sent"
+                    f" {sv['sent']}, median {sv['latency_ms_median']:.1f} ms; {sv.get('yielded', 0)} ticks yielded to a filling"
+                    f" buffer); preview thread"
+                    f" {100 * rt['preview_cpu_share']:.1f}% of a core"
+                )
+            print(
+                f"   side by side: peak RSS kinlab {rt['peak_rss_mb_until'][f'{a.minutes:g} min']:.0f} MB for"
+                f" {a.minutes:g} min vs thesis design {th['peak_rss_mb']:.0f} MB for {a.thesis_seconds:g} s"
+                f" (it would need ~{th['mb_per_minute_of_trial'] * a.minutes / 1024:.1f} GB for {a.minutes:g} min)"
+            )
         print(f"finished {time.strftime('%H:%M:%S UTC', time.gmtime())}; load now {os.getloadavg()[0]:.2f}")
         print("json: " + json.dumps(results))
 

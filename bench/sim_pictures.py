@@ -24,8 +24,12 @@ sys.path.insert(0, str(REPO))
 from labsim.world import TrialWorld  # noqa: E402
 
 CMU = REPO / "tests" / "data" / "cmu"  # carried (tests/data/SOURCES.md)
-SHOTS = [("S1", "M02", 1, [2.5, 5.0]), ("S3", "M20", 1, [5.5]), ("S2", "M18", 2, [4.0]),
-         ("S4", f"amc:{CMU / '14.asf'}:{CMU / '14_24.amc'}", 1, [6.0])]
+SHOTS = [
+    ("S1", "M02", 1, [2.5, 5.0]),
+    ("S3", "M20", 1, [5.5]),
+    ("S2", "M18", 2, [4.0]),
+    ("S4", f"amc:{CMU / '14.asf'}:{CMU / '14_24.amc'}", 1, [6.0]),
+]
 
 
 def depth_colour(d: np.ndarray) -> np.ndarray:

@@ -93,7 +93,7 @@ def edge_holes(D: np.ndarray, near: int = 8, max_gap: int = 25, jump: float = 0.
             za, zb = row[a].astype(float), row[b].astype(float)
             for side, sel, uf in (("left", ok & (za > zb * (1 + jump)), b), ("right", ok & (zb > za * (1 + jump)), a)):
                 for u in uf[sel]:
-                    win = row[max(0, u - near):u] if side == "left" else row[u + 1:u + 1 + near]
+                    win = row[max(0, u - near) : u] if side == "left" else row[u + 1 : u + 1 + near]
                     stats[side][0] += int(np.count_nonzero(win == 0))
                     stats[side][1] += len(win)
                     stats[side][2] += 1
@@ -146,9 +146,15 @@ def noise_by_depth(D: np.ndarray) -> dict:
 def summary(D: np.ndarray, window) -> dict:
     u0, u1, v0, v1 = window
     v = D > 0
-    return {"valid": float(v.mean()), "valid_window": float(v[:, v0:v1 + 1, u0:u1 + 1].mean()),
-            "min": int(D[D > 0].min()), "max": int(D.max()), "edges": edge_holes(D), "noise": noise_by_depth(D),
-            "baselines": hole_baselines(D)}
+    return {
+        "valid": float(v.mean()),
+        "valid_window": float(v[:, v0 : v1 + 1, u0 : u1 + 1].mean()),
+        "min": int(D[D > 0].min()),
+        "max": int(D.max()),
+        "edges": edge_holes(D),
+        "noise": noise_by_depth(D),
+        "baselines": hole_baselines(D),
+    }
 
 
 def colour(d: np.ndarray) -> np.ndarray:
@@ -165,31 +171,53 @@ def main() -> None:
     ap.add_argument("--png", default=str(REPO / "docs" / "img" / "realism_real_vs_sim.png"))
     ap.add_argument("--set", nargs="*", default=[], help="override KinectModel fields, e.g. sigma_disp=0.05")
     a = ap.parse_args()
-    over = {k: (int(v) if isinstance(getattr(kinect.KinectModel, k, 0.0), int) else float(v))
-            for k, v in (s.split("=") for s in a.set)}
+    over = {
+        k: (int(v) if isinstance(getattr(kinect.KinectModel, k, 0.0), int) else float(v))
+        for k, v in (s.split("=") for s in a.set)
+    }
     model = kinect.KinectModel(**over)
     load = subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
     real, mirrored = read_real(ONI)
     sim = simulate(len(real), model=model)
     R, S = summary(real, model.registration_window), summary(sim, model.registration_window)
-    rows = [("valid-pixel fraction (whole image)", f"{R['valid']:.3f}", f"{S['valid']:.3f}"),
-            ("valid-pixel fraction (registration window)", f"{R['valid_window']:.3f}", f"{S['valid_window']:.3f}"),
-            ("depth range of valid pixels (mm)", f"{R['min']}–{R['max']}", f"{S['min']}–{S['max']}")]
-    for side, name in (("left", "background LEFT of foreground (projector-shadow side)"),
-                       ("right", "background RIGHT of foreground")):
+    rows = [
+        ("valid-pixel fraction (whole image)", f"{R['valid']:.3f}", f"{S['valid']:.3f}"),
+        ("valid-pixel fraction (registration window)", f"{R['valid_window']:.3f}", f"{S['valid_window']:.3f}"),
+        ("depth range of valid pixels (mm)", f"{R['min']}–{R['max']}", f"{S['min']}–{S['max']}"),
+    ]
+    for side, name in (
+        ("left", "background LEFT of foreground (projector-shadow side)"),
+        ("right", "background RIGHT of foreground"),
+    ):
         rows.append((f"invalid fraction, 1–8 px, {name}", f"{R['edges'][side][0]:.3f}", f"{S['edges'][side][0]:.3f}"))
-        rows.append((f"  depth edges of that kind per frame", f"{R['edges'][side][1]:.0f}", f"{S['edges'][side][1]:.0f}"))
-    for side, name in (("left", "LEFT of near surfaces (projector shadow)"), ("right", "RIGHT of near surfaces (IR-camera occlusion)")):
-        rows.append((f"effective baseline of holes {name}, m [runs/frame]",
-                     f"{R['baselines'][side][0]:.3f} [{R['baselines'][side][1]:.0f}]",
-                     f"{S['baselines'][side][0]:.3f} [{S['baselines'][side][1]:.0f}]"))
+        rows.append(
+            ("  depth edges of that kind per frame", f"{R['edges'][side][1]:.0f}", f"{S['edges'][side][1]:.0f}")
+        )
+    for side, name in (
+        ("left", "LEFT of near surfaces (projector shadow)"),
+        ("right", "RIGHT of near surfaces (IR-camera occlusion)"),
+    ):
+        rows.append(
+            (
+                f"effective baseline of holes {name}, m [runs/frame]",
+                f"{R['baselines'][side][0]:.3f} [{R['baselines'][side][1]:.0f}]",
+                f"{S['baselines'][side][0]:.3f} [{S['baselines'][side][1]:.0f}]",
+            )
+        )
     for b in BINS:
         nr, sr, qr = R["noise"][b]
         ns, ss, qs = S["noise"][b]
-        rows.append((f"temporal std on flat surfaces, {b[0]:.1f}–{b[1]:.1f} m (mm) [n px]",
-                     f"{sr:.1f} [{nr}]", f"{ss:.1f} [{ns}]"))
+        rows.append(
+            (
+                f"temporal std on flat surfaces, {b[0]:.1f}–{b[1]:.1f} m (mm) [n px]",
+                f"{sr:.1f} [{nr}]",
+                f"{ss:.1f} [{ns}]",
+            )
+        )
     for b in BINS:
-        rows.append((f"quantisation step, {b[0]:.1f}–{b[1]:.1f} m (mm)", f"{R['noise'][b][2]:.0f}", f"{S['noise'][b][2]:.0f}"))
+        rows.append(
+            (f"quantisation step, {b[0]:.1f}–{b[1]:.1f} m (mm)", f"{R['noise'][b][2]:.0f}", f"{S['noise'][b][2]:.0f}")
+        )
     w0 = max(len(r[0]) for r in rows)
     print(f"machine: {os.cpu_count()} cores; {load}")
     print(f"real: {ONI.name}, {len(real)} frames, mirrored in file: {mirrored} (un-mirrored here)")
@@ -208,15 +236,19 @@ def main() -> None:
     if a.write_doc:
         table = "\n".join(f"| {r[0]} | {r[1]} | {r[2]} |" for r in rows)
         params = "\n".join(f"| `{k}` | {getattr(model, k)} |" for k in model.__dataclass_fields__)
-        doc = (REPO / "docs" / "sensor-model.md")
+        doc = REPO / "docs" / "sensor-model.md"
         head = doc.read_text().split("<!-- TABLE -->")[0] if doc.exists() else "# Kinect v1 sensor model\n\n"
-        doc.write_text(head + "<!-- TABLE -->\n\nMeasured by `.venv/bin/python bench/sim_realism.py --write-doc` "
-                       f"({os.cpu_count()} cores; `{load}`).\nReal: `{ONI.name}` ({len(real)} frames, mirrored in the "
-                       "file, un-mirrored for the comparison). Simulated: labsim's static room with a chair, 12 frames.\n\n"
-                       "| metric | real | simulated |\n|---|---|---|\n" + table +
-                       "\n\n![real vs simulated depth](img/realism_real_vs_sim.png)\n\n"
-                       "Model parameters used (labsim.kinect.KinectModel defaults):\n\n| parameter | value |\n|---|---|\n"
-                       + params + "\n")
+        doc.write_text(
+            head + "<!-- TABLE -->\n\nMeasured by `.venv/bin/python bench/sim_realism.py --write-doc` "
+            f"({os.cpu_count()} cores; `{load}`).\nReal: `{ONI.name}` ({len(real)} frames, mirrored in the "
+            "file, un-mirrored for the comparison). Simulated: labsim's static room with a chair, 12 frames.\n\n"
+            "| metric | real | simulated |\n|---|---|---|\n"
+            + table
+            + "\n\n![real vs simulated depth](img/realism_real_vs_sim.png)\n\n"
+            "Model parameters used (labsim.kinect.KinectModel defaults):\n\n| parameter | value |\n|---|---|\n"
+            + params
+            + "\n"
+        )
         print(f"wrote {doc}")
 
 

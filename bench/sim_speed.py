@@ -18,7 +18,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from labsim import body, kinect, raycast, scene as scene_mod  # noqa: E402
+from labsim import kinect, raycast  # noqa: E402
 from labsim.world import TrialWorld  # noqa: E402
 
 
@@ -29,7 +29,9 @@ def main() -> None:
     ap.add_argument("--subject", default="S1")
     ap.add_argument("--repeats", type=int, default=1)
     a = ap.parse_args()
-    print(f"machine: {os.cpu_count()} cores; load: {subprocess.run(['uptime'], capture_output=True, text=True).stdout.strip()}")
+    print(
+        f"machine: {os.cpu_count()} cores; load: {subprocess.run(['uptime'], capture_output=True, text=True).stdout.strip()}"
+    )
     # warm-up (numba compile, cached on disk)
     w = TrialWorld(a.subject, a.motion, seed=99, seconds=0.2)
     for _ in w.kinect_frames():
@@ -85,12 +87,16 @@ def main() -> None:
             print(f"  kinect {k:12s} median {1000 * np.median(v):6.2f} ms/frame, total {sum(v):6.1f} s")
         print(f"  kinect all      {t_k:6.1f} s ({1000 * t_k / w.n_frames:.1f} ms/frame)")
         print(f"  mocap (pose, occlusion, noise, TRC) {t_m:6.1f} s; C3D + truth {t_w:5.1f} s")
-        print(f"  total {total:6.1f} s wall = {total / w.duration_s:.2f} x real time; "
-              f"CPU time of this process {c_k + c_m:6.1f} s = {(c_k + c_m) / w.duration_s:.2f} x real time")
+        print(
+            f"  total {total:6.1f} s wall = {total / w.duration_s:.2f} x real time; "
+            f"CPU time of this process {c_k + c_m:6.1f} s = {(c_k + c_m) / w.duration_s:.2f} x real time"
+        )
         cpu.append((c_k + c_m) / w.duration_s)
-    print(f"median total {np.median(totals):.1f} s for {a.seconds:.0f} s of trial = {np.median(totals) / a.seconds:.2f} x real time "
-          f"(wall); CPU {np.median(cpu):.2f} x real time; load after: "
-          f"{subprocess.run(['uptime'], capture_output=True, text=True).stdout.strip()}")
+    print(
+        f"median total {np.median(totals):.1f} s for {a.seconds:.0f} s of trial = {np.median(totals) / a.seconds:.2f} x real time "
+        f"(wall); CPU {np.median(cpu):.2f} x real time; load after: "
+        f"{subprocess.run(['uptime'], capture_output=True, text=True).stdout.strip()}"
+    )
 
 
 if __name__ == "__main__":

@@ -44,8 +44,7 @@ sys.path.insert(0, str(REPO / "bench"))
 from labsim import kinect  # noqa: E402
 
 REAL_FX = 285.63
-REAL_SESSIONS = ["S1_A01_T1", "S1_A05_T1", "S1_A09_T1", "S1_A22_T1", "S2_A01_T1", "S2_A05_T1", "S2_A09_T1",
-                 "S2_A22_T1"]
+REAL_SESSIONS = ["S1_A01_T1", "S1_A05_T1", "S1_A09_T1", "S1_A22_T1", "S2_A01_T1", "S2_A05_T1", "S2_A09_T1", "S2_A22_T1"]
 SIM_TRIALS = [("S1", "M02"), ("S2", "M05"), ("S3", "M19"), ("S4", "M11")]
 FB = kinect.KinectModel().fb
 DSTEP = kinect.KinectModel().disp_step
@@ -80,7 +79,7 @@ def frame_metrics(depth: np.ndarray, person: np.ndarray, fx: float) -> dict | No
     # the body (the gap between legs closed by merged feet, an arm on the hip)
     h = (sil & (depth == 0)).astype(np.uint8)
     n, lab, st, _ = cv2.connectedComponentsWithStats(h, connectivity=4)
-    small = np.isin(lab, 1 + np.flatnonzero(st[1:, cv2.CC_STAT_AREA] * mm_per_px ** 2 <= 2500.0))
+    small = np.isin(lab, 1 + np.flatnonzero(st[1:, cv2.CC_STAT_AREA] * mm_per_px**2 <= 2500.0))
     out["holes_small"] = float(small.sum() / sil.sum())
     out["holes_large"] = out["holes"] - out["holes_small"]
     out["resid2"] = outlier_share(depth, person.astype(np.uint8))
@@ -120,7 +119,9 @@ def frame_metrics(depth: np.ndarray, person: np.ndarray, fx: float) -> dict | No
     dt = cv2.distanceTransform(sil.astype(np.uint8), cv2.DIST_L2, 5)
     ridge = (dt >= cv2.dilate(dt, np.ones((3, 3), np.uint8))) & (dt >= 1.5)
     w = 2 * dt[ridge] * mm_per_px
-    out["w10_mm"], out["w25_mm"] = (float(np.percentile(w, 10)), float(np.percentile(w, 25))) if w.size else (np.nan,) * 2
+    out["w10_mm"], out["w25_mm"] = (
+        (float(np.percentile(w, 10)), float(np.percentile(w, 25))) if w.size else (np.nan,) * 2
+    )
     return out
 
 
@@ -173,8 +174,9 @@ def sim_frames(trials, n: int, model: kinect.KinectModel, seed: int = 0, seconds
     from tracker.detect import background_model
 
     for subj, mot in trials:
-        w = TrialWorld(subject=subj, motion=mot, trial=1, seed=seed, seconds=seconds, background_seconds=0.2,
-                       kinect_model=model)
+        w = TrialWorld(
+            subject=subj, motion=mot, trial=1, seed=seed, seconds=seconds, background_seconds=0.2, kinect_model=model
+        )
         bg = background_model(np.stack([w.rig.frame(i, None, "background").depth for i in range(w.n_background)]))
         idx = set(w.n_background + np.linspace(0, w.n_trial - 1, n).round().astype(int))
         for i in sorted(idx):
@@ -185,29 +187,34 @@ def sim_frames(trials, n: int, model: kinect.KinectModel, seed: int = 0, seconds
             yield f"{subj}_{mot}", np.where(fg2, d2, 0).astype(np.uint16), largest_component(fg2)
 
 
-KEYS = [("z_m", "median body depth (m)", "{:.2f}"),
-        ("gap_mm", "gap between distinct body depths (mm)", "{:.1f}"),
-        ("q_mm", "  model step 2.87e-3·z² at that depth (mm)", "{:.1f}"),
-        ("step0", "neighbour pairs on body: Δz = 0 steps", "{:.3f}"),
-        ("step1", "  Δz = 1 step", "{:.3f}"),
-        ("step2", "  Δz = 2 steps", "{:.3f}"),
-        ("step3", "  Δz ≥ 3 steps", "{:.3f}"),
-        ("resid2", "body pixels ≥ 2 steps off their 5×5 median (matching outliers)", "{:.4f}"),
-        ("room2", "room, flat surfaces 2.0–3.6 m (640×480): the same share", "{:.4f}"),
-        ("holes", "invalid share inside the silhouette", "{:.4f}"),
-        ("holes_small", "  in holes ≤ 50×50 mm (sensor holes)", "{:.4f}"),
-        ("holes_large", "  in larger enclosed regions (leg gap closed by merged feet)", "{:.4f}"),
-        ("edge_std_mm", "boundary roughness: std of distance to smoothed edge (mm)", "{:.2f}"),
-        ("edge_rms_mm", "boundary roughness: rms distance to smoothed edge (mm)", "{:.2f}"),
-        ("perim_ratio", "perimeter / convex-hull perimeter", "{:.2f}"),
-        ("w10_mm", "limb thickness, 10th pct of ridge widths (mm)", "{:.0f}"),
-        ("w25_mm", "limb thickness, 25th pct of ridge widths (mm)", "{:.0f}")]
+KEYS = [
+    ("z_m", "median body depth (m)", "{:.2f}"),
+    ("gap_mm", "gap between distinct body depths (mm)", "{:.1f}"),
+    ("q_mm", "  model step 2.87e-3·z² at that depth (mm)", "{:.1f}"),
+    ("step0", "neighbour pairs on body: Δz = 0 steps", "{:.3f}"),
+    ("step1", "  Δz = 1 step", "{:.3f}"),
+    ("step2", "  Δz = 2 steps", "{:.3f}"),
+    ("step3", "  Δz ≥ 3 steps", "{:.3f}"),
+    ("resid2", "body pixels ≥ 2 steps off their 5×5 median (matching outliers)", "{:.4f}"),
+    ("room2", "room, flat surfaces 2.0–3.6 m (640×480): the same share", "{:.4f}"),
+    ("holes", "invalid share inside the silhouette", "{:.4f}"),
+    ("holes_small", "  in holes ≤ 50×50 mm (sensor holes)", "{:.4f}"),
+    ("holes_large", "  in larger enclosed regions (leg gap closed by merged feet)", "{:.4f}"),
+    ("edge_std_mm", "boundary roughness: std of distance to smoothed edge (mm)", "{:.2f}"),
+    ("edge_rms_mm", "boundary roughness: rms distance to smoothed edge (mm)", "{:.2f}"),
+    ("perim_ratio", "perimeter / convex-hull perimeter", "{:.2f}"),
+    ("w10_mm", "limb thickness, 10th pct of ridge widths (mm)", "{:.0f}"),
+    ("w25_mm", "limb thickness, 25th pct of ridge widths (mm)", "{:.0f}"),
+]
 
 
 def summarise(rows: list[dict]) -> dict:
     # shares of pixels: pooled means (mostly 0 per frame); geometry: medians over frames
-    return {k: float((np.nanmean if k in MEANS else np.nanmedian)([r[k] for r in rows if k in r]))
-            for k, _, _ in KEYS if k != "room2"}
+    return {
+        k: float((np.nanmean if k in MEANS else np.nanmedian)([r[k] for r in rows if k in r]))
+        for k, _, _ in KEYS
+        if k != "room2"
+    }
 
 
 MEANS = {"resid2", "holes", "holes_small", "holes_large"}
@@ -217,20 +224,27 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--utd", type=Path, default=Path("/tmp/utd"), help="folder of imported UTD-MHAD sessions")
     ap.add_argument("--frames", type=int, default=10, help="frames per sequence / trial")
-    ap.add_argument("--before", action="store_true", help="also the model before the matching outliers "
-                    "(outlier_p = 0) as a column")
+    ap.add_argument(
+        "--before", action="store_true", help="also the model before the matching outliers (outlier_p = 0) as a column"
+    )
     ap.add_argument("--png", type=Path, default=None, help="write real (top) and virtual (bottom) frames to this PNG")
     ap.add_argument("--write-doc", action="store_true", help="write the table into docs/sensor-model.md")
     a = ap.parse_args(argv)
     if not (a.utd / REAL_SESSIONS[0] / "capture.mcap").is_file():
-        print(f"error: {a.utd}/{REAL_SESSIONS[0]}/capture.mcap not found: import UTD-MHAD first "
-              "(`kinlab import utd-mhad ../shared/data/utd_mhad -o /tmp/utd`)", file=sys.stderr)
+        print(
+            f"error: {a.utd}/{REAL_SESSIONS[0]}/capture.mcap not found: import UTD-MHAD first "
+            "(`kinlab import utd-mhad ../shared/data/utd_mhad -o /tmp/utd`)",
+            file=sys.stderr,
+        )
         return 2
     t0 = time.time()
     real = [m for _, d, p in real_frames(a.utd, REAL_SESSIONS, a.frames) if (m := frame_metrics(d, p, REAL_FX))]
     if a.png is not None:
-        write_png(a.png, [d for _, d, _ in real_frames(a.utd, REAL_SESSIONS[1:4], 1)],
-                  [d for _, d, _ in sim_frames(SIM_TRIALS[:3], 1, kinect.KinectModel())])
+        write_png(
+            a.png,
+            [d for _, d, _ in real_frames(a.utd, REAL_SESSIONS[1:4], 1)],
+            [d for _, d, _ in sim_frames(SIM_TRIALS[:3], 1, kinect.KinectModel())],
+        )
     cols = [("real (UTD-MHAD)", summarise(real) | {"room2": room_outliers(None)}, len(real))]
     models = [("virtual", kinect.KinectModel())]
     if a.before:
@@ -245,10 +259,12 @@ def main(argv=None) -> int:
     for k, label, fmt in KEYS:
         lines.append(f"| {label} | " + " | ".join(fmt.format(c[k]) for _, c, _ in cols) + " |")
     cmd = " ".join([".venv/bin/python", "bench/sim_vs_real.py", *(argv if argv is not None else sys.argv[1:])])
-    info = (f"Measured by `{cmd}` on {platform.node()} ({os.cpu_count()} cores, shared; `{load}`), "
-            f"{time.time() - t0:.0f} s. Real: {', '.join(REAL_SESSIONS)} ({a.frames} frames each, 320×240). "
-            f"Virtual: {', '.join(s + ' ' + m for s, m in SIM_TRIALS)}, seed 0, {a.frames} frames each, "
-            "640×480 subsampled to 320×240.")
+    info = (
+        f"Measured by `{cmd}` on {platform.node()} ({os.cpu_count()} cores, shared; `{load}`), "
+        f"{time.time() - t0:.0f} s. Real: {', '.join(REAL_SESSIONS)} ({a.frames} frames each, 320×240). "
+        f"Virtual: {', '.join(s + ' ' + m for s, m in SIM_TRIALS)}, seed 0, {a.frames} frames each, "
+        "640×480 subsampled to 320×240."
+    )
     print(info)
     print("\n".join(lines))
     if a.write_doc:
@@ -257,7 +273,7 @@ def main(argv=None) -> int:
         b, e = "<!-- PERSON-TABLE -->", "<!-- /PERSON-TABLE -->"
         block = f"{b}\n\n{info}\n\n" + "\n".join(lines) + f"\n\n{e}"
         if b in t and e in t:
-            t = t[:t.index(b)] + block + t[t.index(e) + len(e):]
+            t = t[: t.index(b)] + block + t[t.index(e) + len(e) :]
         elif "<!-- TABLE -->" in t:  # before bench/sim_realism.py's part, which that bench rewrites to the end
             i = t.index("<!-- TABLE -->")
             t = t[:i] + block + "\n\n" + t[i:]
@@ -269,10 +285,12 @@ def main(argv=None) -> int:
 
 def write_png(path: Path, real: list[np.ndarray], virtual: list[np.ndarray]) -> None:
     """Depth (2.2–3.6 m grey, invalid black) of real frames above virtual ones, 2× enlarged."""
+
     def grey(d):
         g = np.clip((3600.0 - d.astype(np.float64)) / 1400.0 * 235 + 20, 20, 255).astype(np.uint8)
         g[d == 0] = 0
         return cv2.resize(g, None, fx=2, fy=2, interpolation=cv2.INTER_NEAREST)
+
     path.parent.mkdir(parents=True, exist_ok=True)
     cv2.imwrite(str(path), np.vstack([np.hstack([grey(d) for d in real]), np.hstack([grey(d) for d in virtual])]))
 

@@ -80,15 +80,16 @@ def nearest_joint(p: np.ndarray, J: np.ndarray, parts: np.ndarray) -> str:
     return names[i]
 
 
-def overlay_png(path: Path, det: dt.Detections, K: np.ndarray, D: np.ndarray, T: np.ndarray, J: np.ndarray,
-                bad: list[int]) -> None:
+def overlay_png(
+    path: Path, det: dt.Detections, K: np.ndarray, D: np.ndarray, T: np.ndarray, J: np.ndarray, bad: list[int]
+) -> None:
     import cv2
 
     img = np.zeros(det.mask.shape + (3,), np.uint8)
     m1 = cv2.resize(np.clip(det.m1, 0, 1), det.mask.shape[::-1], interpolation=cv2.INTER_NEAREST)
     img[..., 1] = (m1 * 200).astype(np.uint8) * det.mask
     img[..., 0] = det.mask * 60
-    for (u, v) in det.candidates_px:
+    for u, v in det.candidates_px:
         cv2.circle(img, (int(u), int(v)), 6, (0, 255, 255), 1)
     for k in range(5):
         if np.all(np.isfinite(det.endpoint_px[k])):
@@ -96,7 +97,7 @@ def overlay_png(path: Path, det: dt.Detections, K: np.ndarray, D: np.ndarray, T:
             col = (0, 0, 255) if k in bad else (255, 255, 255)
             cv2.putText(img, PART_NAMES[k], (int(u) + 6, int(v)), cv2.FONT_HERSHEY_SIMPLEX, 0.4, col, 1)
             cv2.circle(img, (int(u), int(v)), 3, col, -1)
-    for q, name in zip(dt.project(J, K, D), sk.EVAL_JOINTS):
+    for q, _name in zip(dt.project(J, K, D), sk.EVAL_JOINTS):
         cv2.drawMarker(img, (int(q[0]), int(q[1])), (255, 0, 255), cv2.MARKER_CROSS, 6)
     for q in dt.project(T, K, D):
         cv2.drawMarker(img, (int(q[0]), int(q[1])), (255, 128, 0), cv2.MARKER_DIAMOND, 8)
@@ -127,18 +128,29 @@ def main() -> None:
     ap.add_argument("--per-motion", action="store_true")
     ap.add_argument("--png", type=Path, default=None)
     ap.add_argument("--json", type=Path, default=None)
-    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                    help="override a DetectConfig field (repeatable), e.g. --set t_end=0.8")
+    ap.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a DetectConfig field (repeatable), e.g. --set t_end=0.8",
+    )
     a = ap.parse_args()
     subs = set(a.subjects.split(",")) if a.subjects else None
     mots = {int(m.strip().lstrip("Mm")) for m in a.motions.split(",")} if a.motions else None
     trials = sorted(p.parent.parent for p in a.dataset.glob("*/truth/truth.json"))
-    trials = [d for d in trials if (subs is None or trial_key(d.name)[0] in subs)
-              and (mots is None or trial_key(d.name)[1] in mots)]
+    trials = [
+        d
+        for d in trials
+        if (subs is None or trial_key(d.name)[0] in subs) and (mots is None or trial_key(d.name)[1] in mots)
+    ]
     if not trials:
-        sys.exit(f"track_detect: no simulated trials (*/truth/truth.json) in {a.dataset}"
-                 + (f" for --subjects {a.subjects}" if a.subjects else "")
-                 + (f" --motions {a.motions}" if a.motions else "") + ": run `kinlab sim dataset` first")
+        sys.exit(
+            f"track_detect: no simulated trials (*/truth/truth.json) in {a.dataset}"
+            + (f" for --subjects {a.subjects}" if a.subjects else "")
+            + (f" --motions {a.motions}" if a.motions else "")
+            + ": run `kinlab sim dataset` first"
+        )
     from calibration.calibfile import load_calibration
     from capture import topics
     from capture.session import SessionReader
@@ -152,16 +164,29 @@ def main() -> None:
         k, _, v = kv.partition("=")
         if not hasattr(cfg, k):
             ap.error(f"--set {kv}: DetectConfig has no field {k!r}")
-        cfg = replace(cfg, **{k: type(getattr(cfg, k))(v) if not isinstance(getattr(cfg, k), bool)
-                              else v.lower() in ("1", "true", "yes")})
+        cfg = replace(
+            cfg,
+            **{
+                k: type(getattr(cfg, k))(v)
+                if not isinstance(getattr(cfg, k), bool)
+                else v.lower() in ("1", "true", "yes")
+            },
+        )
     if a.set:
         print("config overrides: " + ", ".join(a.set))
     per = {}  # trial name -> dict of counts
     t_det, t_m1, c_det = [], [], []
     print(f"machine: {os.cpu_count()} cores, load {os.getloadavg()[0]:.2f} (shared); {len(trials)} trials")
     for d in trials:
-        c = {"tp_id": np.zeros(5), "tp_cls": np.zeros(5), "fp_id": np.zeros(5), "fp_cls": np.zeros(5),
-             "fn": np.zeros(5), "frames": 0, "fp_hand_near": Counter()}
+        c = {
+            "tp_id": np.zeros(5),
+            "tp_cls": np.zeros(5),
+            "fp_id": np.zeros(5),
+            "fp_cls": np.zeros(5),
+            "fn": np.zeros(5),
+            "frames": 0,
+            "fp_hand_near": Counter(),
+        }
         cal = load_calibration(simlab.calibration_from_truth(d, tmp / f"{d.name}_calib.yaml"))
         dims = sk.BodyDims.from_yaml(simlab.subject_from_truth(d, tmp / f"{d.name}_subject.yaml"))
         sup = np.asarray(dims.suppression)[sk.ENDPOINT_INDEX]
@@ -221,8 +246,7 @@ def main() -> None:
                     c["fp_hand_near"][nearest_joint(E[k], joints[int(f.sequence)], T)] += 1
                     bad.append(k)
             if bad and a.png and det is not None and not png_done:
-                overlay_png(a.png / f"{d.name}_f{int(f.sequence):04d}.png", det, K, D, T,
-                            joints[int(f.sequence)], bad)
+                overlay_png(a.png / f"{d.name}_f{int(f.sequence):04d}.png", det, K, D, T, joints[int(f.sequence)], bad)
                 png_done = True
         per[d.name] = c
         print(f"  {d.name}: done", flush=True)
@@ -232,8 +256,10 @@ def main() -> None:
             return {}
         s = {k: sum(per[n][k] for n in names) for k in ("tp_id", "tp_cls", "fp_id", "fp_cls", "fn", "frames")}
         print(f"\n[{label}] {len(names)} trials, {s['frames']} frames scored (20 cm rule, §5.3.2)")
-        print(f"{'class':<6} {'P(id)':>7} {'R(id)':>7} {'P(cls)':>7} {'R(cls)':>7} {'R(part)':>7}   "
-              "thesis Table 5.1 P / R (TOF, ch. 5)")
+        print(
+            f"{'class':<6} {'P(id)':>7} {'R(id)':>7} {'P(cls)':>7} {'R(cls)':>7} {'R(part)':>7}   "
+            "thesis Table 5.1 P / R (TOF, ch. 5)"
+        )
         out = {"trials": len(names), "frames": int(s["frames"])}
         for cname, ks in CLASSES.items():
             ks = list(ks)
@@ -253,8 +279,10 @@ def main() -> None:
             result[g] = summary(sel, g)
     if a.per_motion:
         print("\nhands per motion (class rule), all selected subjects; false-positive hands by nearest true joint")
-        print(f"{'motion':<7} {'P':>6} {'R':>6} {'R(part)':>7} {'FP':>5}  {'head R':>6} {'foot R':>6}  "
-              "nearest true joint of the false hands")
+        print(
+            f"{'motion':<7} {'P':>6} {'R':>6} {'R(part)':>7} {'FP':>5}  {'head R':>6} {'foot R':>6}  "
+            "nearest true joint of the false hands"
+        )
         bym = defaultdict(list)
         for n in names:
             bym[trial_key(n)[1]].append(n)
@@ -268,15 +296,25 @@ def main() -> None:
             txt = " ".join(f"{k}:{v}" for k, v in near.most_common(5))
             _, Rh = rates(tp, fp, fn, [0])
             _, Rf = rates(tp, fp, fn, [3, 4])
-            print(f"M{m:<6} {P:6.3f} {R:6.3f} {part_recall(P, R):7.3f} {int(fp[1:3].sum()):5d}  {Rh:6.3f} {Rf:6.3f}  {txt}")
-            result["per_motion"][f"M{m}"] = {"P": P, "R": R, "fp": int(fp[1:3].sum()), "near": dict(near),
-                                             "head_R": Rh, "foot_R": Rf}
+            print(
+                f"M{m:<6} {P:6.3f} {R:6.3f} {part_recall(P, R):7.3f} {int(fp[1:3].sum()):5d}  {Rh:6.3f} {Rf:6.3f}  {txt}"
+            )
+            result["per_motion"][f"M{m}"] = {
+                "P": P,
+                "R": R,
+                "fp": int(fp[1:3].sum()),
+                "near": dict(near),
+                "head_R": Rh,
+                "foot_R": Rf,
+            }
         tot = sum((per[n]["fp_hand_near"] for n in names), Counter())
         print("all false hands by nearest joint: " + " ".join(f"{k}:{v}" for k, v in tot.most_common()))
     if t_det:
-        print(f"\nms/frame at 640x480: detection (foreground, m1, Tier-1/2, identity) median {np.median(t_det) * 1000:.2f}, "
-              f"p90 {np.percentile(t_det, 90) * 1000:.2f}; m1 kernel alone median {np.median(t_m1) * 1000:.2f}; "
-              f"CPU time per frame median {np.median(c_det) * 1000:.2f} (mean {np.mean(c_det) * 1000:.2f})")
+        print(
+            f"\nms/frame at 640x480: detection (foreground, m1, Tier-1/2, identity) median {np.median(t_det) * 1000:.2f}, "
+            f"p90 {np.percentile(t_det, 90) * 1000:.2f}; m1 kernel alone median {np.median(t_m1) * 1000:.2f}; "
+            f"CPU time per frame median {np.median(c_det) * 1000:.2f} (mean {np.mean(c_det) * 1000:.2f})"
+        )
         result["cpu_ms_median"] = float(np.median(c_det) * 1000)
         result["ms_median"] = float(np.median(t_det) * 1000)
         result["ms_p90"] = float(np.percentile(t_det, 90) * 1000)

@@ -99,7 +99,7 @@ def overlay(path: Path, det: dt.Detections, R: np.ndarray) -> None:
     if m.any():
         lo, hi = d[m].min(), d[m].max()
         img[..., :] = (m * (40 + 180 * (hi - d) / max(hi - lo, 1)))[..., None].astype(np.uint8)
-    for (u, v) in det.candidates_px:
+    for u, v in det.candidates_px:
         cv2.circle(img, (int(u), int(v)), 5, (0, 255, 255), 1)
     for k in range(5):
         if np.all(np.isfinite(det.endpoint_px[k])):
@@ -119,8 +119,9 @@ def main() -> None:
     ap.add_argument("--actions", default="1-27")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--per-action", action="store_true")
-    ap.add_argument("--foot-ref", choices=("foot", "ankle"), default="foot",
-                    help="the SDK joint a foot detection is scored against")
+    ap.add_argument(
+        "--foot-ref", choices=("foot", "ankle"), default="foot", help="the SDK joint a foot detection is scored against"
+    )
     ap.add_argument("--png", type=Path, default=None, help="overlay of every 10th frame of each sequence")
     a = ap.parse_args()
     if not a.data.is_dir():
@@ -131,8 +132,10 @@ def main() -> None:
     cfg = parse_set(a.set, dt.DetectConfig())
     if a.png:
         a.png.mkdir(parents=True, exist_ok=True)
-    print(f"machine: {os.cpu_count()} cores, load {os.getloadavg()[0]:.2f} (shared)"
-          + (f"; overrides {', '.join(a.set)}" if a.set else ""))
+    print(
+        f"machine: {os.cpu_count()} cores, load {os.getloadavg()[0]:.2f} (shared)"
+        + (f"; overrides {', '.join(a.set)}" if a.set else "")
+    )
     cpu = []
     tot = {}
     for s in subjects:
@@ -156,23 +159,36 @@ def main() -> None:
                     overlay(a.png / f"a{act:02d}_s{s}_f{t:03d}.png", det, ref[t])
             add(tot[s], c)
             if a.per_action:
-                print(f"  s{s} a{act:2d} " + "  ".join(f"{n} {pr(c[n])[0]:.2f}/{pr(c[n])[1]:.2f}" for n in CLASSES),
-                      flush=True)
-    print(f"\nUTD-MHAD, 20 cm rule (class rule), P / R per class; actions {a.actions}; "
-          f"reference: SDK head, hand, {a.foot_ref}")
+                print(
+                    f"  s{s} a{act:2d} " + "  ".join(f"{n} {pr(c[n])[0]:.2f}/{pr(c[n])[1]:.2f}" for n in CLASSES),
+                    flush=True,
+                )
+    print(
+        f"\nUTD-MHAD, 20 cm rule (class rule), P / R per class; actions {a.actions}; "
+        f"reference: SDK head, hand, {a.foot_ref}"
+    )
     print(f"{'subject':<8}" + "".join(f"{n + ' P':>8}{n + ' R':>8}" for n in CLASSES) + f"{'frames':>8}")
     allc = new_counts()
     for s in subjects:
         add(allc, tot[s])
-        print(f"{'s' + str(s):<8}" + "".join(f"{pr(tot[s][n])[0]:8.3f}{pr(tot[s][n])[1]:8.3f}" for n in CLASSES)
-              + f"{tot[s]['head']['ref']:8d}")
+        print(
+            f"{'s' + str(s):<8}"
+            + "".join(f"{pr(tot[s][n])[0]:8.3f}{pr(tot[s][n])[1]:8.3f}" for n in CLASSES)
+            + f"{tot[s]['head']['ref']:8d}"
+        )
     print(f"{'all':<8}" + "".join(f"{pr(allc[n])[0]:8.3f}{pr(allc[n])[1]:8.3f}" for n in CLASSES))
-    print("R(any): a reference part in view with any candidate (no class, no identity) within 20 cm: "
-          + ", ".join(f"{n} " + "/".join(f"{tot[s][n]['any'] / max(tot[s][n]['ref'], 1):.3f}" for s in subjects)
-                      for n in CLASSES) + " (per subject)")
+    print(
+        "R(any): a reference part in view with any candidate (no class, no identity) within 20 cm: "
+        + ", ".join(
+            f"{n} " + "/".join(f"{tot[s][n]['any'] / max(tot[s][n]['ref'], 1):.3f}" for s in subjects) for n in CLASSES
+        )
+        + " (per subject)"
+    )
     cpu = np.array(cpu) * 1000
-    print(f"CPU ms/frame at 320x240 (detect, one core): median {np.median(cpu):.2f}, p90 {np.percentile(cpu, 90):.2f}, "
-          f"mean {cpu.mean():.2f}; load now {os.getloadavg()[0]:.2f}")
+    print(
+        f"CPU ms/frame at 320x240 (detect, one core): median {np.median(cpu):.2f}, p90 {np.percentile(cpu, 90):.2f}, "
+        f"mean {cpu.mean():.2f}; load now {os.getloadavg()[0]:.2f}"
+    )
 
 
 if __name__ == "__main__":

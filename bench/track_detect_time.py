@@ -42,8 +42,12 @@ def time_frames(frames, K, bg, dist=None) -> dict[str, np.ndarray]:
 
 def report(label: str, t: dict[str, np.ndarray]) -> None:
     med = {k: float(np.median(v)) for k, v in t.items()}
-    print(f"{label}: " + ", ".join(f"{k} median {med[k]:.2f} ms (p90 {np.percentile(t[k], 90):.2f})" for k in t)
-          + f"; new/lsc {med['new'] / med['lsc']:.2f}; {len(t['new'])} frames", flush=True)
+    print(
+        f"{label}: "
+        + ", ".join(f"{k} median {med[k]:.2f} ms (p90 {np.percentile(t[k], 90):.2f})" for k in t)
+        + f"; new/lsc {med['new'] / med['lsc']:.2f}; {len(t['new'])} frames",
+        flush=True,
+    )
 
 
 def main() -> None:

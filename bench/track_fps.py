@@ -44,9 +44,12 @@ def main() -> None:
                 cpu.append(res.fps_cpu)
                 det.append(np.median(res.detect_s) * 1000)
                 filt.append(np.median(res.filter_s) * 1000)
-        print(f"{c:<8} wall {np.median(wall):5.1f} fps   CPU-time {np.median(cpu):5.1f} fps   "
-              f"(median detection {np.median(det):.1f} ms, filter {np.median(filt):.1f} ms per frame; "
-              f"{len(wall)} runs)  particles {cfg.particles}", flush=True)
+        print(
+            f"{c:<8} wall {np.median(wall):5.1f} fps   CPU-time {np.median(cpu):5.1f} fps   "
+            f"(median detection {np.median(det):.1f} ms, filter {np.median(filt):.1f} ms per frame; "
+            f"{len(wall)} runs)  particles {cfg.particles}",
+            flush=True,
+        )
     print(f"load now {os.getloadavg()[0]:.2f}")
 
 

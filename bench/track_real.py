@@ -45,14 +45,19 @@ def main(argv=None) -> int:
     ap.add_argument("--sessions", default="")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", type=Path)
-    ap.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
-                    help="a PFConfig field for this run, e.g. --set coverage_points=160 (repeatable)")
+    ap.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="FIELD=VALUE",
+        help="a PFConfig field for this run, e.g. --set coverage_points=160 (repeatable)",
+    )
     args = ap.parse_args(argv)
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     from threadpoolctl import threadpool_limits
 
-    from tracker import metrics, runner, track_session
     from tracker import inputs as tin
+    from tracker import metrics, track_session
     from tracker.outputs import read_tracked_joints
 
     over = {}
@@ -68,30 +73,59 @@ def main(argv=None) -> int:
     if not sessions:
         print(f"no sessions in {args.root}", file=sys.stderr)
         return 2
-    print(f"# bench/track_real.py {args.root} init={args.init} subject-from={args.subject_from} seed={args.seed} "
-          f"set={over}; "
-          f"{machine()}", flush=True)
+    print(
+        f"# bench/track_real.py {args.root} init={args.init} subject-from={args.subject_from} seed={args.seed} "
+        f"set={over}; "
+        f"{machine()}",
+        flush=True,
+    )
     rows, per = [], {}
     t0 = time.time()
     with threadpool_limits(1):
         for k, s in enumerate(sessions, 1):
-            doc = track_session.run(s, init=args.init, seed=args.seed, video=False, progress=False, force=True,
-                                    subject_from=args.subject_from, pf_overrides=over or None)
+            doc = track_session.run(
+                s,
+                init=args.init,
+                seed=args.seed,
+                video=False,
+                progress=False,
+                force=True,
+                subject_from=args.subject_from,
+                pf_overrides=over or None,
+            )
             frames, J = read_tracked_joints(s)
             gt = tin.read_ground_truth(s) or {}
             G = np.stack([gt.get(int(f), np.full((14, 3), np.nan)) for f in frames])
             facts = tin.session_facts(s)
-            r = {"session": s.name, "subject": facts.get("subject", "?"), "motion": facts.get("motion", "?"),
-                 "frames": doc["frames"], "fps_cpu": doc["fps_cpu"],
-                 **{k2: doc.get(k2) for k2 in ("oae", "oae_still", "oae_ref_still", "oae_moving", "oae_still_moving",
-                                               "oae_ref_still_moving", "moving_joints")},
-                 "jae": doc.get("jae")}
+            r = {
+                "session": s.name,
+                "subject": facts.get("subject", "?"),
+                "motion": facts.get("motion", "?"),
+                "frames": doc["frames"],
+                "fps_cpu": doc["fps_cpu"],
+                **{
+                    k2: doc.get(k2)
+                    for k2 in (
+                        "oae",
+                        "oae_still",
+                        "oae_ref_still",
+                        "oae_moving",
+                        "oae_still_moving",
+                        "oae_ref_still_moving",
+                        "moving_joints",
+                    )
+                },
+                "jae": doc.get("jae"),
+            }
             rows.append(r)
             per[s.name] = (J, G)
             f = lambda v: "  -  " if v is None else f"{v * 100:5.1f}"  # noqa: E731
-            print(f"{s.name:12s} OAE {f(r['oae'])} still {f(r['oae_still'])} ref {f(r['oae_ref_still'])} | moving "
-                  f"{f(r['oae_moving'])} still {f(r['oae_still_moving'])}  {r['fps_cpu']:.0f} fps/CPU  "
-                  f"[{k}/{len(sessions)}, {time.time() - t0:.0f} s]", flush=True)
+            print(
+                f"{s.name:12s} OAE {f(r['oae'])} still {f(r['oae_still'])} ref {f(r['oae_ref_still'])} | moving "
+                f"{f(r['oae_moving'])} still {f(r['oae_still_moving'])}  {r['fps_cpu']:.0f} fps/CPU  "
+                f"[{k}/{len(sessions)}, {time.time() - t0:.0f} s]",
+                flush=True,
+            )
     # per-joint offset fitted on the other subject
     subs = sorted({r["subject"] for r in rows})
     off = {}
@@ -107,8 +141,10 @@ def main(argv=None) -> int:
         else:
             r["oae_offset"] = None
     print()
-    print("| subject | OAE | offset-corrected | still pose | first reference held | beats still (all) | "
-          "beats still (moving joints) | worst action | fps/CPU |")
+    print(
+        "| subject | OAE | offset-corrected | still pose | first reference held | beats still (all) | "
+        "beats still (moving joints) | worst action | fps/CPU |"
+    )
     print("|---|---|---|---|---|---|---|---|---|")
     for sub in subs + ["all"]:
         R = [r for r in rows if sub == "all" or r["subject"] == sub]
@@ -118,14 +154,18 @@ def main(argv=None) -> int:
         wins_m = sum(r["oae_moving"] < r["oae_still_moving"] for r in mv)
         worst = max(R, key=lambda r: r["oae"])
         fps = np.median([r["fps_cpu"] for r in R])
-        print(f"| {sub} | {m('oae'):.2f} | {m('oae_offset') if any(r['oae_offset'] is not None for r in R) else float('nan'):.2f} "
-              f"| {m('oae_still'):.2f} | {m('oae_ref_still'):.2f} | {wins}/{len(R)} | {wins_m}/{len(mv)} | "
-              f"{worst['session']} {worst['oae'] * 100:.1f} | {fps:.0f} |")
+        print(
+            f"| {sub} | {m('oae'):.2f} | {m('oae_offset') if any(r['oae_offset'] is not None for r in R) else float('nan'):.2f} "
+            f"| {m('oae_still'):.2f} | {m('oae_ref_still'):.2f} | {wins}/{len(R)} | {wins_m}/{len(mv)} | "
+            f"{worst['session']} {worst['oae'] * 100:.1f} | {fps:.0f} |"
+        )
     losers = [r["session"] for r in rows if r["oae"] >= r["oae_still"]]
     print(f"\nloses to the still pose: {', '.join(losers) or 'none'}")
     print(f"machine at the end: {machine()}; wall {time.time() - t0:.0f} s")
     if args.json:
-        args.json.write_text(json.dumps({"rows": rows, "machine": machine(), "args": vars(args)}, default=str, indent=1))
+        args.json.write_text(
+            json.dumps({"rows": rows, "machine": machine(), "args": vars(args)}, default=str, indent=1)
+        )
     return 0
 
 

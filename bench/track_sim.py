@@ -96,7 +96,6 @@ def load_trial(d: Path, tmp: Path) -> tuple[inputs.Inputs, dict]:
     gt = {int(k): J[i] for i, k in enumerate(fi)}
     from capture import topics
     from capture.session import SessionReader
-
     from tracker.detect import background_model
 
     with SessionReader(d) as r:
@@ -130,34 +129,51 @@ def _m(rows, key):
 def summary(rows: list[dict], cfgs: list[str]) -> None:
     """Per motion (mean over its trials) each configuration's OAE with its still pose beside,
     the first true pose held, then mean / worst / wins over the still pose / frames per CPU s."""
-    print(f"{'motion':<7}" + "".join(f"{c + ' (still)':>20}" for c in cfgs) + f"{'ref held':>9}{'thesis':>8}"
-          "   (OAE cm; still = own first estimate held; ref = first true pose held; thesis = Table 6.3 same subject)")
+    print(
+        f"{'motion':<7}" + "".join(f"{c + ' (still)':>20}" for c in cfgs) + f"{'ref held':>9}{'thesis':>8}"
+        "   (OAE cm; still = own first estimate held; ref = first true pose held; thesis = Table 6.3 same subject)"
+    )
     motions = thesis.MOTIONS + tuple(sorted({r["motion"] for r in rows} - set(thesis.MOTIONS)))
     for m in motions:
         rr = [r for r in rows if r["motion"] == m]
         if not rr:
             continue
         subj = rr[0]["subject"]
-        th = thesis.TABLE_6_3[m][thesis.SUBJECTS.index(subj)] if (m in thesis.TABLE_6_3 and subj in thesis.SUBJECTS) else float("nan")
-        cells = "".join(f"{_m([r for r in rr if r['config'] == c], 'oae_cm'):11.1f} ({_m([r for r in rr if r['config'] == c], 'oae_still_cm'):5.1f})"
-                        for c in cfgs)
+        th = (
+            thesis.TABLE_6_3[m][thesis.SUBJECTS.index(subj)]
+            if (m in thesis.TABLE_6_3 and subj in thesis.SUBJECTS)
+            else float("nan")
+        )
+        cells = "".join(
+            f"{_m([r for r in rr if r['config'] == c], 'oae_cm'):11.1f} ({_m([r for r in rr if r['config'] == c], 'oae_still_cm'):5.1f})"
+            for c in cfgs
+        )
         print(f"{m:<7}" + cells + f"{_m(rr, 'oae_ref_still_cm'):9.1f}{th:8.1f}")
     for label, f in (("mean", np.nanmean), ("max", np.nanmax)):
-        print(f"{label:<7}" + "".join(
-            f"{f([r['oae_cm'] for r in rows if r['config'] == c]):11.1f} ({f([r.get('oae_still_cm', np.nan) for r in rows if r['config'] == c]):5.1f})"
-            for c in cfgs) + f"{f([r.get('oae_ref_still_cm', np.nan) for r in rows]):9.1f}")
+        print(
+            f"{label:<7}"
+            + "".join(
+                f"{f([r['oae_cm'] for r in rows if r['config'] == c]):11.1f} ({f([r.get('oae_still_cm', np.nan) for r in rows if r['config'] == c]):5.1f})"
+                for c in cfgs
+            )
+            + f"{f([r.get('oae_ref_still_cm', np.nan) for r in rows]):9.1f}"
+        )
     for c in cfgs:
         rr = [r for r in rows if r["config"] == c]
         wins = sum(r["oae_cm"] < r.get("oae_still_cm", np.nan) for r in rr)
         mv = [r for r in rr if np.isfinite(r.get("oae_moving_cm", np.nan))]
         wins_m = sum(r["oae_moving_cm"] < r["oae_still_moving_cm"] for r in mv)
         ms = sorted({r["motion"] for r in rr})
-        wins_mo = sum(_m([r for r in rr if r["motion"] == m], "oae_cm") < _m([r for r in rr if r["motion"] == m], "oae_still_cm")
-                      for m in ms)
-        print(f"{c}: beats its still pose on {wins}/{len(rr)} trials, {wins_mo}/{len(ms)} motions (mean over subjects),"
-              f" {wins_m}/{len(mv)} trials on the moving joints; frames per CPU second median"
-              f" {np.median([r.get('fps_cpu', np.nan) for r in rr]):.1f} (min {np.min([r.get('fps_cpu', np.nan) for r in rr]):.1f}),"
-              f" wall {np.median([r.get('wall_fps', np.nan) for r in rr]):.1f}")
+        wins_mo = sum(
+            _m([r for r in rr if r["motion"] == m], "oae_cm") < _m([r for r in rr if r["motion"] == m], "oae_still_cm")
+            for m in ms
+        )
+        print(
+            f"{c}: beats its still pose on {wins}/{len(rr)} trials, {wins_mo}/{len(ms)} motions (mean over subjects),"
+            f" {wins_m}/{len(mv)} trials on the moving joints; frames per CPU second median"
+            f" {np.median([r.get('fps_cpu', np.nan) for r in rr]):.1f} (min {np.min([r.get('fps_cpu', np.nan) for r in rr]):.1f}),"
+            f" wall {np.median([r.get('wall_fps', np.nan) for r in rr]):.1f}"
+        )
 
 
 def main() -> None:
@@ -173,8 +189,10 @@ def main() -> None:
     if a.subjects:
         trials = [d for d in trials if d.name.split("_")[0] in a.subjects.split(",")]
     cfgs = a.configs.split(",")
-    print(f"machine: {os.cpu_count()} cores, load {os.getloadavg()[0]:.2f} (shared); {len(trials)} trials; "
-          f"particles {BASE.particles}")
+    print(
+        f"machine: {os.cpu_count()} cores, load {os.getloadavg()[0]:.2f} (shared); {len(trials)} trials; "
+        f"particles {BASE.particles}"
+    )
     rows = []
     from threadpoolctl import threadpool_limits
 
@@ -186,10 +204,14 @@ def main() -> None:
         # benchmark only (truth): frames in which a true joint lies outside the part of the image with depth
         gtj = runner.gt_array(inp, np.array([int(f.sequence) for f in fr]))
         win = runner.view_window(inp.background)
-        gt_out = int(sum(runner.outside_image(g, inp.K, fr[0].image.shape, win).any() for g in gtj if np.all(np.isfinite(g))))
+        gt_out = int(
+            sum(runner.outside_image(g, inp.K, fr[0].image.shape, win).any() for g in gtj if np.all(np.isfinite(g)))
+        )
         for c in cfgs:
             cfg, reach, init, *det = CONFIGS[c]
-            opts = runner.TrackOptions(pf=cfg, init=init, seed=a.seed, reach_gate=reach, **({"detect": det[0]} if det else {}))
+            opts = runner.TrackOptions(
+                pf=cfg, init=init, seed=a.seed, reach_gate=reach, **({"detect": det[0]} if det else {})
+            )
             t = time.perf_counter()
             res = runner.track(inp, fr, opts)
             wall = time.perf_counter() - t
@@ -199,27 +221,54 @@ def main() -> None:
             cm = lambda v: float("nan") if v is None else v * 100  # noqa: E731
             inv = res.status == 0
             s_in = metrics.score(res.joints[inv], g[inv]) if inv.any() else None
-            rows.append({"trial": d.name, **facts, "config": c, "oae_cm": s.oae * 100, "oae_std_cm": s.oae_std * 100,
-                         "oae_still_cm": cm(b["oae_still"]), "oae_ref_still_cm": cm(b["oae_ref_still"]),
-                         "oae_moving_cm": cm(b["oae_moving"]), "oae_still_moving_cm": cm(b["oae_still_moving"]),
-                         "oae_ref_still_moving_cm": cm(b["oae_ref_still_moving"]), "moving_joints": b["moving_joints"],
-                         "within_10cm": s.within_10cm, "fps": res.fps, "fps_cpu": res.fps_cpu, "wall_fps": len(fr) / wall,
-                         "detect_ms": float(np.median(res.detect_s) * 1000), "filter_ms": float(np.median(res.filter_s) * 1000),
-                         "frames": len(fr), "untracked": int(np.sum(~np.isin(res.status, (0, 4)))),
-                         "out_of_view_frames": int(np.sum(res.status == 4)),
-                         "gt_out_of_view_frames": gt_out,
-                         "oae_in_view_cm": (s_in.oae * 100 if s_in is not None else float("nan")),
-                         "collapsed_frames": int(res.collapsed.sum()), "max_collapsed_run": _max_run(res.collapsed),
-                         "load": os.getloadavg()[0], "jae_cm": [v * 100 for v in s.jae]})
+            rows.append(
+                {
+                    "trial": d.name,
+                    **facts,
+                    "config": c,
+                    "oae_cm": s.oae * 100,
+                    "oae_std_cm": s.oae_std * 100,
+                    "oae_still_cm": cm(b["oae_still"]),
+                    "oae_ref_still_cm": cm(b["oae_ref_still"]),
+                    "oae_moving_cm": cm(b["oae_moving"]),
+                    "oae_still_moving_cm": cm(b["oae_still_moving"]),
+                    "oae_ref_still_moving_cm": cm(b["oae_ref_still_moving"]),
+                    "moving_joints": b["moving_joints"],
+                    "within_10cm": s.within_10cm,
+                    "fps": res.fps,
+                    "fps_cpu": res.fps_cpu,
+                    "wall_fps": len(fr) / wall,
+                    "detect_ms": float(np.median(res.detect_s) * 1000),
+                    "filter_ms": float(np.median(res.filter_s) * 1000),
+                    "frames": len(fr),
+                    "untracked": int(np.sum(~np.isin(res.status, (0, 4)))),
+                    "out_of_view_frames": int(np.sum(res.status == 4)),
+                    "gt_out_of_view_frames": gt_out,
+                    "oae_in_view_cm": (s_in.oae * 100 if s_in is not None else float("nan")),
+                    "collapsed_frames": int(res.collapsed.sum()),
+                    "max_collapsed_run": _max_run(res.collapsed),
+                    "load": os.getloadavg()[0],
+                    "jae_cm": [v * 100 for v in s.jae],
+                }
+            )
             r = rows[-1]
-            oov = (f"  out of view {r['out_of_view_frames']} frames (truth: {gt_out}), in view OAE {r['oae_in_view_cm']:.1f}"
-                   if r["out_of_view_frames"] or gt_out else "")
-            th = (thesis.TABLE_6_3.get(r["motion"], (float("nan"),) * 5)[thesis.SUBJECTS.index(r["subject"])]
-                  if r["subject"] in thesis.SUBJECTS else float("nan"))
-            print(f"{d.name:<14} {c:<8} OAE {r['oae_cm']:5.1f} cm (still {r['oae_still_cm']:5.1f}, ref {r['oae_ref_still_cm']:5.1f};"
-                  f" moving {r['oae_moving_cm']:5.1f} / still {r['oae_still_moving_cm']:5.1f})"
-                  f"  within10 {r['within_10cm'] * 100:4.0f}%  {r['fps_cpu']:5.1f} fps/CPU ({r['wall_fps']:5.1f} wall; detect"
-                  f" {r['detect_ms']:.1f} ms, filter {r['filter_ms']:.1f} ms)  thesis {th:.1f}{oov}", flush=True)
+            oov = (
+                f"  out of view {r['out_of_view_frames']} frames (truth: {gt_out}), in view OAE {r['oae_in_view_cm']:.1f}"
+                if r["out_of_view_frames"] or gt_out
+                else ""
+            )
+            th = (
+                thesis.TABLE_6_3.get(r["motion"], (float("nan"),) * 5)[thesis.SUBJECTS.index(r["subject"])]
+                if r["subject"] in thesis.SUBJECTS
+                else float("nan")
+            )
+            print(
+                f"{d.name:<14} {c:<8} OAE {r['oae_cm']:5.1f} cm (still {r['oae_still_cm']:5.1f}, ref {r['oae_ref_still_cm']:5.1f};"
+                f" moving {r['oae_moving_cm']:5.1f} / still {r['oae_still_moving_cm']:5.1f})"
+                f"  within10 {r['within_10cm'] * 100:4.0f}%  {r['fps_cpu']:5.1f} fps/CPU ({r['wall_fps']:5.1f} wall; detect"
+                f" {r['detect_ms']:.1f} ms, filter {r['filter_ms']:.1f} ms)  thesis {th:.1f}{oov}",
+                flush=True,
+            )
         if a.json:  # after every trial, so a run stopped early keeps what it measured
             a.json.write_text(json.dumps(rows, indent=1))
     print()

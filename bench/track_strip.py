@@ -16,8 +16,22 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-EDGES = [("H", "N"), ("N", "RS"), ("N", "LS"), ("RS", "RE"), ("RE", "RW"), ("LS", "LE"), ("LE", "LW"),
-         ("N", "RH"), ("N", "LH"), ("RH", "LH"), ("RH", "RK"), ("RK", "RA"), ("LH", "LK"), ("LK", "LA")]
+EDGES = [
+    ("H", "N"),
+    ("N", "RS"),
+    ("N", "LS"),
+    ("RS", "RE"),
+    ("RE", "RW"),
+    ("LS", "LE"),
+    ("LE", "LW"),
+    ("N", "RH"),
+    ("N", "LH"),
+    ("RH", "LH"),
+    ("RH", "RK"),
+    ("RK", "RA"),
+    ("LH", "LK"),
+    ("LK", "LA"),
+]
 
 
 def _draw(img, uv, col, s):
@@ -65,8 +79,9 @@ def row(session: Path, n: int, scale: int) -> np.ndarray:
             g = np.zeros(d.shape, np.uint8)
             if m.any():
                 g[m] = np.clip(255 - (d[m] - d[m].min()) / (np.ptp(d[m]) + 1) * 170, 60, 255)
-            img = cv2.resize(cv2.cvtColor(g, cv2.COLOR_GRAY2BGR), None, fx=scale, fy=scale,
-                             interpolation=cv2.INTER_NEAREST)
+            img = cv2.resize(
+                cv2.cvtColor(g, cv2.COLOR_GRAY2BGR), None, fx=scale, fy=scale, interpolation=cv2.INTER_NEAREST
+            )
             i = int(np.flatnonzero(frames == k)[0])
             G = gt.get(k)
             err = float(np.nanmean(np.linalg.norm(J[i] - G, axis=1))) if G is not None else float("nan")
@@ -75,7 +90,9 @@ def row(session: Path, n: int, scale: int) -> np.ndarray:
             _draw(img, project(J[i], K, D), (230, 140, 30), scale)
             labels.append(f"#{k}  {err * 100:.1f} cm")
             rows, cols = np.flatnonzero(m.any(1)), np.flatnonzero(m.any(0))
-            boxes.append((rows[0], rows[-1], cols[0], cols[-1]) if rows.size else (0, d.shape[0] - 1, 0, d.shape[1] - 1))
+            boxes.append(
+                (rows[0], rows[-1], cols[0], cols[-1]) if rows.size else (0, d.shape[0] - 1, 0, d.shape[1] - 1)
+            )
             tiles.append(img)
     r0 = max(min(b[0] for b in boxes) - 25, 0) * scale
     r1 = min(max(b[1] for b in boxes) + 10, tiles[0].shape[0] // scale) * scale
@@ -85,8 +102,9 @@ def row(session: Path, n: int, scale: int) -> np.ndarray:
     for c, text in zip(crops, labels):
         cv2.putText(c, text, (4, 14), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1, cv2.LINE_AA)
     out = np.hstack(crops)
-    cv2.putText(out, session.name, (6, out.shape[0] - 8), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (200, 255, 200), 1,
-                cv2.LINE_AA)
+    cv2.putText(
+        out, session.name, (6, out.shape[0] - 8), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (200, 255, 200), 1, cv2.LINE_AA
+    )
     return out
 
 

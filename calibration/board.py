@@ -85,7 +85,9 @@ class BoardSpec:
             "marker_height_mm": self.marker_height_mm,
             "marker_diameter_mm": self.marker_diameter_mm,
             "asymmetric_marker": self.asymmetric_marker,
-            "markers": [{"name": n, "x": float(x), "y": float(y)} for n, (x, y) in zip(self.marker_names, self.marker_xy)],
+            "markers": [
+                {"name": n, "x": float(x), "y": float(y)} for n, (x, y) in zip(self.marker_names, self.marker_xy)
+            ],
         }
 
 
@@ -105,8 +107,10 @@ def _num(d: dict, key: str, where: str, default=None, positive: bool = False, no
     if not np.isfinite(v) or (positive and v <= 0) or (nonneg and v < 0):
         raise BoardFileError(f"{where}: field '{key}' must be {'positive' if positive else 'non-negative'}, got {v}")
     if abs(v) > MAX_BOARD_MM:
-        raise BoardFileError(f"{where}: field '{key}' is {v:g} mm; no calibration board is {MAX_BOARD_MM / 1000:g} m "
-                             "across — fix the board file (lengths in mm)")
+        raise BoardFileError(
+            f"{where}: field '{key}' is {v:g} mm; no calibration board is {MAX_BOARD_MM / 1000:g} m "
+            "across — fix the board file (lengths in mm)"
+        )
     return v
 
 
@@ -172,7 +176,9 @@ def load_board(path: str | Path) -> BoardSpec:
 
     p = Path(path)
     if not p.is_file():
-        raise BoardFileError(f"board file {p} not found; write one (docs/calibration.md) or use `kinlab sim` to get one")
+        raise BoardFileError(
+            f"board file {p} not found; write one (docs/calibration.md) or use `kinlab sim` to get one"
+        )
     return board_from_dict(read_yaml(p, BoardFileError), str(p))
 
 

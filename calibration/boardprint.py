@@ -4,8 +4,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
-
 from calibration.board import BoardSpec
 from calibration.errors import InputError
 
@@ -41,9 +39,13 @@ def print_board(board: BoardSpec, out: Path, dpi: int = 150) -> Path:
         ax.plot([x, x], [y - r, y + r], color="red" if asym else "tab:blue", lw=0.5)
         ax.text(x + r, y - r, name, fontsize=5, color="red" if asym else "tab:blue")
     ax.plot([x0 + 10, x0 + 110], [y1 - 8, y1 - 8], color="black", lw=1)
-    ax.text(x0 + 10, y1 - 11, f"100 mm | {board.board_id} | {board.cols}x{board.rows} inner corners, {s:g} mm squares, "
-            f"marker centres {board.marker_height_mm:g} mm above the surface; origin = first inner corner (top-left)",
-            fontsize=4)
+    ax.text(
+        x0 + 10,
+        y1 - 11,
+        f"100 mm | {board.board_id} | {board.cols}x{board.rows} inner corners, {s:g} mm squares, "
+        f"marker centres {board.marker_height_mm:g} mm above the surface; origin = first inner corner (top-left)",
+        fontsize=4,
+    )
     ax.plot([0], [0], marker="+", color="green", ms=8)
     fig.savefig(out, dpi=dpi)
     plt.close(fig)

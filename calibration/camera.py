@@ -38,8 +38,10 @@ def project_points(P: np.ndarray, K: np.ndarray, dist: np.ndarray | None = None)
                 k1, k2, p1, p2, k3 = d
                 r2 = x * x + y * y
                 rad = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
-                x, y = (x * rad + 2 * p1 * x * y + p2 * (r2 + 2 * x * x),
-                        y * rad + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y)
+                x, y = (
+                    x * rad + 2 * p1 * x * y + p2 * (r2 + 2 * x * x),
+                    y * rad + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y,
+                )
         K = np.asarray(K, dtype=np.float64)
         uv = np.stack([K[0, 0] * x + K[0, 2], K[1, 1] * y + K[1, 2]], axis=-1)
     uv[~front] = np.nan
@@ -76,13 +78,20 @@ class CameraModel:
         return np.asarray(self.dist, dtype=float)
 
     @classmethod
-    def from_arrays(cls, K: np.ndarray, D: np.ndarray, width: int, height: int) -> "CameraModel":
+    def from_arrays(cls, K: np.ndarray, D: np.ndarray, width: int, height: int) -> CameraModel:
         K = np.asarray(K, dtype=float)
         d = np.zeros(5)
         dd = np.asarray(D, dtype=float).ravel()[:5]
         d[: len(dd)] = dd
-        return cls(int(width), int(height), float(K[0, 0]), float(K[1, 1]), float(K[0, 2]), float(K[1, 2]),
-                   tuple(float(v) for v in d))  # type: ignore[arg-type]
+        return cls(
+            int(width),
+            int(height),
+            float(K[0, 0]),
+            float(K[1, 1]),
+            float(K[0, 2]),
+            float(K[1, 2]),
+            tuple(float(v) for v in d),
+        )  # type: ignore[arg-type]
 
     def project(self, points_cam: np.ndarray) -> np.ndarray:
         """(N, 3) camera-frame points (any unit) -> (N, 2) distorted pixels; z <= 0 gives NaN
@@ -118,8 +127,9 @@ def camera_from_info_dict(d: dict, source: str) -> CameraModel:
     """Inverse of :func:`camera_info_dict` (also accepts a calibration.yaml that embeds one)."""
     if isinstance(d, dict) and "camera_info" in d and isinstance(d["camera_info"], dict):
         d = d["camera_info"]
-    if not isinstance(d, dict) or not all(k in d for k in ("camera_matrix", "distortion_coefficients", "image_width",
-                                                            "image_height")):
+    if not isinstance(d, dict) or not all(
+        k in d for k in ("camera_matrix", "distortion_coefficients", "image_width", "image_height")
+    ):
         raise InputError(
             f"{source}: not a camera_info YAML (needs image_width, image_height, camera_matrix.data, "
             f"distortion_coefficients.data)"
@@ -132,8 +142,9 @@ def camera_from_info_dict(d: dict, source: str) -> CameraModel:
         key = "image_width / image_height (integers)"
         w, h = int(d["image_width"]), int(d["image_height"])
     except (KeyError, TypeError, ValueError, OverflowError):
-        raise InputError(f"{source}: {key} does not read as expected; re-run `kinlab calibrate intrinsics` or "
-                         "restore the file") from None
+        raise InputError(
+            f"{source}: {key} does not read as expected; re-run `kinlab calibrate intrinsics` or restore the file"
+        ) from None
     model = str(d.get("distortion_model", "plumb_bob"))
     if model != "plumb_bob":
         raise InputError(f"{source}: distortion_model '{model}' is not supported (plumb_bob only)")
@@ -160,26 +171,36 @@ def check_intrinsics(K: np.ndarray, D: np.ndarray, width: int, height: int, sour
     names = ("fx", "skew", "cx", "row 2 col 1", "fy", "cy", "row 3 col 1", "row 3 col 2", "row 3 col 3")
     for i, v in enumerate(K.ravel()):
         if not np.isfinite(v):
-            raise InputError(f"{source}: camera_matrix.data[{i}] ({names[i]}) is {v}; a camera matrix holds finite "
-                             f"numbers — {fix}")
+            raise InputError(
+                f"{source}: camera_matrix.data[{i}] ({names[i]}) is {v}; a camera matrix holds finite numbers — {fix}"
+            )
     if K[0, 1] != 0 or K[1, 0] != 0 or K[2, 0] != 0 or K[2, 1] != 0 or K[2, 2] != 1:
-        raise InputError(f"{source}: camera_matrix.data must be [fx, 0, cx, 0, fy, cy, 0, 0, 1], got "
-                         f"{[float(v) for v in K.ravel()]}; {fix}")
+        raise InputError(
+            f"{source}: camera_matrix.data must be [fx, 0, cx, 0, fy, cy, 0, 0, 1], got "
+            f"{[float(v) for v in K.ravel()]}; {fix}"
+        )
     size = max(width, height)
     for name, f in (("fx", K[0, 0]), ("fy", K[1, 1])):
         if not (0 < f <= MAX_FOCAL_WIDTHS * size):
-            raise InputError(f"{source}: camera_matrix {name} is {f:g} px; a focal length lies in (0, "
-                             f"{MAX_FOCAL_WIDTHS * size:g}] px for {width}x{height} images — {fix}")
+            raise InputError(
+                f"{source}: camera_matrix {name} is {f:g} px; a focal length lies in (0, "
+                f"{MAX_FOCAL_WIDTHS * size:g}] px for {width}x{height} images — {fix}"
+            )
     for name, c, n in (("cx", K[0, 2], width), ("cy", K[1, 2], height)):
         if not (-0.5 * n <= c <= 1.5 * n):
-            raise InputError(f"{source}: camera_matrix {name} is {c:g} px, far outside the {width}x{height} image; {fix}")
+            raise InputError(
+                f"{source}: camera_matrix {name} is {c:g} px, far outside the {width}x{height} image; {fix}"
+            )
     if D.size > 5:
-        raise InputError(f"{source}: distortion_coefficients.data has {D.size} values; plumb_bob has 5 "
-                         "(k1, k2, p1, p2, k3)")
+        raise InputError(
+            f"{source}: distortion_coefficients.data has {D.size} values; plumb_bob has 5 (k1, k2, p1, p2, k3)"
+        )
     for i, v in enumerate(D):
         if not (np.isfinite(v) and abs(v) <= MAX_DISTORTION):
-            raise InputError(f"{source}: distortion_coefficients.data[{i}] ({('k1', 'k2', 'p1', 'p2', 'k3')[i]}) is "
-                             f"{v:g}; plumb_bob coefficients are finite and within ±{MAX_DISTORTION:g} — {fix}")
+            raise InputError(
+                f"{source}: distortion_coefficients.data[{i}] ({('k1', 'k2', 'p1', 'p2', 'k3')[i]}) is "
+                f"{v:g}; plumb_bob coefficients are finite and within ±{MAX_DISTORTION:g} — {fix}"
+            )
 
 
 def load_camera(path) -> CameraModel:
@@ -193,4 +214,3 @@ def load_camera(path) -> CameraModel:
 
     d = read_yaml(p, InputError)
     return camera_from_info_dict(d, str(p))
-

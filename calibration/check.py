@@ -17,8 +17,9 @@ from calibration.inputs import open_frames
 from calibration.mocapfile import find_mocap, read_mocap
 
 
-def check_trial(calib_path: Path, trial: Path, mocap: Path | None, out: Path | None, n_frames: int = 6,
-                mocap_offset_s: float = 0.0) -> tuple[list[Path], str]:
+def check_trial(
+    calib_path: Path, trial: Path, mocap: Path | None, out: Path | None, n_frames: int = 6, mocap_offset_s: float = 0.0
+) -> tuple[list[Path], str]:
     import cv2
 
     cal = load_calibration(calib_path)
@@ -52,8 +53,16 @@ def check_trial(calib_path: Path, trial: Path, mocap: Path | None, out: Path | N
                 inside += 1
                 cv2.drawMarker(bgr, (int(round(u)), int(round(v))), (0, 255, 0), cv2.MARKER_CROSS, 9, 1, cv2.LINE_AA)
         shown += len(P)
-        cv2.putText(bgr, f"{label}: MOCAP sample {j + 1}, {len(P)} markers", (8, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.45,
-                    (255, 255, 255), 1, cv2.LINE_AA)
+        cv2.putText(
+            bgr,
+            f"{label}: MOCAP sample {j + 1}, {len(P)} markers",
+            (8, 18),
+            cv2.FONT_HERSHEY_SIMPLEX,
+            0.45,
+            (255, 255, 255),
+            1,
+            cv2.LINE_AA,
+        )
         p = out / f"check_{i:05d}.png"
         cv2.imwrite(str(p), bgr)
         paths.append(p)

@@ -14,8 +14,9 @@ from calibration.board import BoardSpec
 from calibration.camera import CameraModel
 
 
-def board_plane_residuals(depth_mm: np.ndarray, cam: CameraModel, R_cb: np.ndarray, t_cb: np.ndarray,
-                          board: BoardSpec, erode_px: int = 3) -> dict:
+def board_plane_residuals(
+    depth_mm: np.ndarray, cam: CameraModel, R_cb: np.ndarray, t_cb: np.ndarray, board: BoardSpec, erode_px: int = 3
+) -> dict:
     """Signed distances (mm) of depth pixels inside the chessboard's inner rectangle to the board plane.
 
     depth_mm : (H, W) uint16, 0 = no depth. R_cb, t_cb : T_camera_board (mm).
@@ -24,8 +25,15 @@ def board_plane_residuals(depth_mm: np.ndarray, cam: CameraModel, R_cb: np.ndarr
     import cv2
 
     s = board.square_mm
-    rect = np.array([[0, 0, 0], [(board.cols - 1) * s, 0, 0], [(board.cols - 1) * s, (board.rows - 1) * s, 0],
-                     [0, (board.rows - 1) * s, 0]], float)
+    rect = np.array(
+        [
+            [0, 0, 0],
+            [(board.cols - 1) * s, 0, 0],
+            [(board.cols - 1) * s, (board.rows - 1) * s, 0],
+            [0, (board.rows - 1) * s, 0],
+        ],
+        float,
+    )
     uv = cam.project(rect @ np.asarray(R_cb).T + t_cb)
     mask = np.zeros(depth_mm.shape, np.uint8)
     cv2.fillPoly(mask, [np.round(uv).astype(np.int32)], 1)

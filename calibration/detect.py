@@ -171,7 +171,8 @@ def check_pattern_size(images_labels: list, cols: int, rows: int, source: str) -
         if big is not None:
             raise DetectionError(
                 f"board file {source} says {cols}x{rows} inner corners, but view {label} shows a chessboard of at "
-                f"least {big[0]}x{big[1]}; fix 'pattern' in the board file")
+                f"least {big[0]}x{big[1]}; fix 'pattern' in the board file"
+            )
 
 
 class PatternGuard:
@@ -189,7 +190,7 @@ class PatternGuard:
         self.misses = 0
         self.checked_larger = 0
 
-    def seen(self, label: str, image: np.ndarray, det: "Detection | None") -> None:
+    def seen(self, label: str, image: np.ndarray, det: Detection | None) -> None:
         import cv2
 
         if det is not None:
@@ -209,4 +210,5 @@ class PatternGuard:
 
                     raise DetectionError(
                         f"board file {self.source} says {self.cols}x{self.rows} inner corners, but {label} shows a "
-                        f"{other[0]}x{other[1]} chessboard; fix 'pattern' in the board file")
+                        f"{other[0]}x{other[1]} chessboard; fix 'pattern' in the board file"
+                    )

@@ -22,10 +22,10 @@ from calibration.camera import CameraModel
 from calibration.correspond import Correspondence, match_markers
 from calibration.detect import PatternGuard, detect, probe_pattern_size
 from calibration.errors import CorrespondenceError, DegenerateError, DetectionError
-from capture.mocapfile.markers import MarkerData
 from calibration.pose import PoseCandidate, pose_candidates, pose_covariance
-from calibration.segments import ImagePlacement, image_placements, mocap_placements
+from calibration.segments import image_placements, mocap_placements
 from calibration.world import Fit, rotation_angle_deg, solve_corner_pnp, solve_plain, solve_rigid, solve_virtual
+from capture.mocapfile.markers import MarkerData
 
 METHODS = ("rigid", "virtual_lstsq", "corner_pnp")
 SOLVERS = ("rigid", "virtual_lstsq", "plain_lstsq", "corner_pnp")
@@ -124,8 +124,10 @@ def _choose_candidates(cands: list[list[PoseCandidate]], corrs: list[Corresponde
     if K == 1:
         best = min(range(len(cands[0])), key=lambda i: (cands[0][i].flipped, cands[0][i].rms_px))
         choice.append(best)
-        warns.append("one placement only: the board pose ambiguity cannot be cross-checked and no "
-                     "leave-one-out error exists; record 3 or more placements")
+        warns.append(
+            "one placement only: the board pose ambiguity cannot be cross-checked and no "
+            "leave-one-out error exists; record 3 or more placements"
+        )
         return choice, warns
     for k in range(K):
         scores = []
@@ -162,8 +164,13 @@ def _solve(method: str, pls: list[Placement], offset_mm: float, cam: CameraModel
     if method == "plain_lstsq":
         return solve_plain(Pc, Pw)
     if method == "corner_pnp":
-        return solve_corner_pnp(np.vstack([p.world_corners for p in pls]), np.vstack([p.corners for p in pls]),
-                                cam.K, cam.D, solve_rigid(Pc, Pw))
+        return solve_corner_pnp(
+            np.vstack([p.world_corners for p in pls]),
+            np.vstack([p.corners for p in pls]),
+            cam.K,
+            cam.D,
+            solve_rigid(Pc, Pw),
+        )
     raise ValueError(method)
 
 
@@ -186,16 +193,27 @@ def solve_all(pls: list[Placement], cam: CameraModel, offset_mm: float) -> dict:
                 loo_px.append(float(np.sqrt((_reprojection(f2, [pls[k]], cam) ** 2).mean())))
         note = ""
         if method == "plain_lstsq" and fit.degenerate:
-            note = (f"degenerate: rank {fit.rank} of 3 (cond {fit.cond:.3g}); coplanar markers leave the matrix "
-                    f"undetermined along the board normal — not a valid transformation")
+            note = (
+                f"degenerate: rank {fit.rank} of 3 (cond {fit.cond:.3g}); coplanar markers leave the matrix "
+                f"undetermined along the board normal — not a valid transformation"
+            )
         out[method] = SolverReport(
-            fit, float(np.sqrt((allr**2).mean())), float(allr.max()), float(np.sqrt((rep**2).mean())),
-            tuple(float(np.sqrt((r**2).mean())) for r in per), per_marker,
-            None if loo is None else tuple(loo), None if loo_px is None else tuple(loo_px), note)
+            fit,
+            float(np.sqrt((allr**2).mean())),
+            float(allr.max()),
+            float(np.sqrt((rep**2).mean())),
+            tuple(float(np.sqrt((r**2).mean())) for r in per),
+            per_marker,
+            None if loo is None else tuple(loo),
+            None if loo_px is None else tuple(loo_px),
+            note,
+        )
     return out
 
 
-def detect_all(frames, board: BoardSpec, cam: CameraModel | None, progress=None) -> tuple[list, list[str], tuple[int, int] | None, object]:
+def detect_all(
+    frames, board: BoardSpec, cam: CameraModel | None, progress=None
+) -> tuple[list, list[str], tuple[int, int] | None, object]:
     """Detect the chessboard in every frame: (corners list with None, labels, image size, first image)."""
     corners, labels = [], []
     size = None
@@ -253,29 +271,43 @@ def calibrate_extrinsics(
             if other is not None:
                 raise DetectionError(
                     f"board file {board.source or board.board_id} says {board.cols}x{board.rows} inner corners, but "
-                    f"{labels[0]} shows a {other[0]}x{other[1]} chessboard; fix 'pattern' in the board file")
+                    f"{labels[0]} shows a {other[0]}x{other[1]} chessboard; fix 'pattern' in the board file"
+                )
         raise DetectionError(
             f"no {board.cols}x{board.rows} chessboard found in any of the {n} colour frames; is the board in view "
-            f"and does the board file ({board.source or board.board_id}) match it?")
+            f"and does the board file ({board.source or board.board_id}) match it?"
+        )
     ipl = image_placements(corners, min_frames=min_frames)
     if not ipl:
         raise DetectionError(
             f"the board is seen in {sum(c is not None for c in corners)} of {n} frames but never held still for "
-            f"{min_frames} frames; hold the board still for about a second at each placement")
+            f"{min_frames} frames; hold the board still for about a second at each placement"
+        )
     mpl = mocap_placements(mocap.positions, mocap.labels, mocap.rate_hz)
     if len(mpl) != len(ipl):
         raise CorrespondenceError(
             f"the colour frames show {len(ipl)} static board placement(s) but the MOCAP file {mocap.source} shows "
             f"{len(mpl)}; both must record the same placements (start MOCAP before the first placement, keep the "
-            f"board in the camera's view while it is still)")
+            f"board in the camera's view while it is still)"
+        )
     cands, corrs = [], []
     obj = board.object_points.astype(float)
     layout = board.marker_points
     for k, (ip, mp) in enumerate(zip(ipl, mpl)):
-        where = (f"placement {k + 1} (frames {labels[ip.frames[0]]}…{labels[ip.frames[-1]]}, "
-                 f"MOCAP samples {mp.samples[0] + 1}–{mp.samples[1]})")
-        corr = match_markers(layout, board.marker_names, mp.points, asymmetric=board.asymmetric_marker,
-                             square_mm=board.square_mm, max_missing=max_missing, max_extra=max_extra, where=where)
+        where = (
+            f"placement {k + 1} (frames {labels[ip.frames[0]]}…{labels[ip.frames[-1]]}, "
+            f"MOCAP samples {mp.samples[0] + 1}–{mp.samples[1]})"
+        )
+        corr = match_markers(
+            layout,
+            board.marker_names,
+            mp.points,
+            asymmetric=board.asymmetric_marker,
+            square_mm=board.square_mm,
+            max_missing=max_missing,
+            max_extra=max_extra,
+            where=where,
+        )
         corrs.append(corr)
         cands.append(pose_candidates(obj, ip.corners, cam, board.symmetric_pattern))
     choice, warns = _choose_candidates(cands, corrs)
@@ -288,35 +320,65 @@ def calibrate_extrinsics(
         L = layout[corr.layout_index]
         Pc = L @ c.R.T + c.t
         Pw = mp.points[corr.point_index]
-        pls.append(Placement(
-            k, (ip.frames[0], ip.frames[-1] + 1), mp.samples, c.R, c.t, c.rms_px, s_rot, s_t, ratio, c.flipped,
-            tuple(board.marker_names[i] for i in corr.layout_index), Pc, Pw, c.R[:, 2].copy(), corr.R[:, 2].copy(),
-            corr.missing, len(corr.extra), corr.rms_mm, c_corners, labels[ip.frames[len(ip.frames) // 2]],
-            obj @ corr.R.T + corr.t))
+        pls.append(
+            Placement(
+                k,
+                (ip.frames[0], ip.frames[-1] + 1),
+                mp.samples,
+                c.R,
+                c.t,
+                c.rms_px,
+                s_rot,
+                s_t,
+                ratio,
+                c.flipped,
+                tuple(board.marker_names[i] for i in corr.layout_index),
+                Pc,
+                Pw,
+                c.R[:, 2].copy(),
+                corr.R[:, 2].copy(),
+                corr.missing,
+                len(corr.extra),
+                corr.rms_mm,
+                c_corners,
+                labels[ip.frames[len(ip.frames) // 2]],
+                obj @ corr.R.T + corr.t,
+            )
+        )
         if ratio < 1.2:
-            warns.append(f"placement {k + 1}: the two planar pose solutions fit the image almost equally well "
-                         f"(ratio {ratio:.2f}); chosen by the MOCAP markers — tilt the board more")
+            warns.append(
+                f"placement {k + 1}: the two planar pose solutions fit the image almost equally well "
+                f"(ratio {ratio:.2f}); chosen by the MOCAP markers — tilt the board more"
+            )
     if len(pls) >= 2:
-        angs = [rotation_angle_deg(a.R_cb @ b.R_cb.T) for i, a in enumerate(pls) for b in pls[i + 1:]]
-        dists = [float(np.linalg.norm(a.t_cb - b.t_cb)) for i, a in enumerate(pls) for b in pls[i + 1:]]
+        angs = [rotation_angle_deg(a.R_cb @ b.R_cb.T) for i, a in enumerate(pls) for b in pls[i + 1 :]]
+        dists = [float(np.linalg.norm(a.t_cb - b.t_cb)) for i, a in enumerate(pls) for b in pls[i + 1 :]]
         spread = (max(angs), max(dists))
         if spread[0] < min_spread_deg and spread[1] < min_spread_mm:
             raise DegenerateError(
                 f"the {len(pls)} placements are nearly the same (at most {spread[0]:.1f}° and {spread[1]:.0f} mm "
                 f"apart); move the board to different positions and tilts in the MOCAP volume (≥ {min_spread_mm:.0f} mm "
-                f"or ≥ {min_spread_deg:.0f}° apart), or record a single placement")
+                f"or ≥ {min_spread_deg:.0f}° apart), or record a single placement"
+            )
     solvers = solve_all(pls, cam, offset_mm)
     for m in METHODS:
         rep = solvers[m]
         if rep.loo_rms_mm is not None:
             worst = int(np.argmax(rep.loo_rms_mm))
             if rep.loo_rms_mm[worst] > 5 * max(np.median(rep.loo_rms_mm), 1.0):
-                warns.append(f"{m}: placement {worst + 1} disagrees with the others (leave-one-out "
-                             f"{rep.loo_rms_mm[worst]:.1f} mm); was the board moved during its MOCAP recording?")
+                warns.append(
+                    f"{m}: placement {worst + 1} disagrees with the others (leave-one-out "
+                    f"{rep.loo_rms_mm[worst]:.1f} mm); was the board moved during its MOCAP recording?"
+                )
     from calibration import sanity
 
     warns += sanity.check_residuals(
-        solvers[method], method, pls, board,
+        solvers[method],
+        method,
+        pls,
+        board,
         sanity.MAX_MARKER_RMS_MM if max_marker_rms_mm is None else max_marker_rms_mm,
-        sanity.MAX_REPROJECTION_PX if max_reprojection_px is None else max_reprojection_px, solve_rigid)
+        sanity.MAX_REPROJECTION_PX if max_reprojection_px is None else max_reprojection_px,
+        solve_rigid,
+    )
     return ExtrinsicsResult(cam, board, tuple(pls), solvers, method, offset_mm, n, tuple(warns))

@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Iterator
 
 import numpy as np
 
@@ -50,7 +50,9 @@ def _session_source(p: Path) -> FrameSource:
     except CaptureError as exc:
         raise InputError(f"{p}: cannot read the session ({exc})") from None
     if info is None:
-        raise InputError(f"{p}: the session has no colour frames on {topics.COLOR}; record the calibration run with colour on")
+        raise InputError(
+            f"{p}: the session has no colour frames on {topics.COLOR}; record the calibration run with colour on"
+        )
     count = getattr(info, "count", None)
 
     def gen():
@@ -82,7 +84,9 @@ def open_frames(inputs: list[Path]) -> FrameSource:
         elif p.suffix.lower() in IMAGE_SUFFIXES:
             files.append(p)
         else:
-            raise InputError(f"input {p} is neither a session (.mcap / folder with capture.mcap), an image folder nor an image")
+            raise InputError(
+                f"input {p} is neither a session (.mcap / folder with capture.mcap), an image folder nor an image"
+            )
     if not files:
         raise InputError(f"no images found in {', '.join(map(str, paths))} (looked for {', '.join(IMAGE_SUFFIXES)})")
 

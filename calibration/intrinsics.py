@@ -9,8 +9,8 @@ a lower RMS), drop per-view outliers with a stated reason and solve again.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass, field
-from typing import Iterable
 
 import numpy as np
 
@@ -99,7 +99,9 @@ def _calibrate(obj: np.ndarray, imgs: list[np.ndarray], size: tuple[int, int], k
     crit = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 100, 1e-10)
     O = [obj] * len(imgs)
     I = [c.astype(np.float32).reshape(-1, 1, 2) for c in imgs]
-    rms, K, D, rv, tv, std_in, _, per_view = cv2.calibrateCameraExtended(O, I, size, None, None, flags=flags, criteria=crit)
+    rms, K, D, rv, tv, std_in, _, per_view = cv2.calibrateCameraExtended(
+        O, I, size, None, None, flags=flags, criteria=crit
+    )
     return rms, K, D.ravel(), rv, tv, std_in.ravel(), per_view.ravel()
 
 
@@ -141,14 +143,22 @@ def calibrate_intrinsics(
             size = (img.shape[1], img.shape[0])
             first_image = img
         elif (img.shape[1], img.shape[0]) != size:
-            raise InputError(f"view {label}: size {img.shape[1]}x{img.shape[0]} differs from the first view's {size[0]}x{size[1]}")
+            raise InputError(
+                f"view {label}: size {img.shape[1]}x{img.shape[0]} differs from the first view's {size[0]}x{size[1]}"
+            )
         d = detect(img, cols, rows)
         guard.seen(f"view {label}", img, d)
         if d is None:
             results.append(ViewResult(label, "no board", f"no full {cols}x{rows} chessboard found"))
         elif not (d.edge_width_px <= max_edge_width_px):
-            results.append(ViewResult(label, "rejected", f"blurred: edge width {d.edge_width_px:.1f} px > {max_edge_width_px} px",
-                                      edge_width_px=d.edge_width_px))
+            results.append(
+                ViewResult(
+                    label,
+                    "rejected",
+                    f"blurred: edge width {d.edge_width_px:.1f} px > {max_edge_width_px} px",
+                    edge_width_px=d.edge_width_px,
+                )
+            )
         else:
             results.append(ViewResult(label, "candidate", edge_width_px=d.edge_width_px))
             dets.append((i, d))
@@ -161,10 +171,18 @@ def calibrate_intrinsics(
         keep = []
         by_idx = dict(dets)
         for i, d in dets:
-            motion = [float(np.max(np.linalg.norm(d.corners - by_idx[j].corners, axis=1))) for j in (i - 1, i + 1) if j in by_idx]
+            motion = [
+                float(np.max(np.linalg.norm(d.corners - by_idx[j].corners, axis=1)))
+                for j in (i - 1, i + 1)
+                if j in by_idx
+            ]
             if motion and min(motion) > max_motion_px:
-                results[i] = ViewResult(results[i].label, "rejected", f"moving: corners moved {min(motion):.1f} px between frames",
-                                        edge_width_px=d.edge_width_px)
+                results[i] = ViewResult(
+                    results[i].label,
+                    "rejected",
+                    f"moving: corners moved {min(motion):.1f} px between frames",
+                    edge_width_px=d.edge_width_px,
+                )
             else:
                 keep.append((i, d))
         dets = keep
@@ -191,7 +209,9 @@ def calibrate_intrinsics(
     picked = {dets[j][0] for j in pick}
     for i, d in dets:
         if i not in picked:
-            results[i] = ViewResult(results[i].label, "unused", "similar to a picked view", edge_width_px=d.edge_width_px)
+            results[i] = ViewResult(
+                results[i].label, "unused", "similar to a picked view", edge_width_px=d.edge_width_px
+            )
     active = [dets[j] for j in pick]
     obj = board.object_points
     dropped: dict[int, str] = {}
@@ -209,7 +229,7 @@ def calibrate_intrinsics(
     rms3, K3, D3, rv3, tv3, std3, pv3 = _calibrate(obj, [d.corners for _, d in active], size, k3=True)
     if std3[8] > 0 and abs(D3[4]) > 3 * std3[8] and rms3 < 0.98 * rms:
         k3_free = True
-        rms, K, D, rv, tv, std, per_view = rms3, K3, D3, rv3, tv3, std3, pv3
+        rms, K, D, rv, _tv, std, per_view = rms3, K3, D3, rv3, tv3, std3, pv3
     import cv2
 
     tilts = []
@@ -223,12 +243,24 @@ def calibrate_intrinsics(
     cov = _coverage([d.corners for _, d in active], w, h)
     warns = []
     if cov < 0.6:
-        warns.append(f"the used views cover only {cov:.0%} of the image; distortion near the image edges is poorly "
-                     f"constrained — add views with the board in the image corners")
+        warns.append(
+            f"the used views cover only {cov:.0%} of the image; distortion near the image edges is poorly "
+            f"constrained — add views with the board in the image corners"
+        )
     if max(tilts) < 20:
-        warns.append(f"the board is never tilted more than {max(tilts):.0f}°; focal length is poorly constrained — "
-                     f"add views tilted 30–45°")
+        warns.append(
+            f"the board is never tilted more than {max(tilts):.0f}°; focal length is poorly constrained — "
+            f"add views tilted 30–45°"
+        )
     names = ["fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3"]
     cam = CameraModel.from_arrays(K, D, w, h)
-    return IntrinsicsResult(cam, float(rms), {n: float(s) for n, s in zip(names, std[:9])}, k3_free, tuple(results),
-                            cov, float(max(tilts)), tuple(warns))
+    return IntrinsicsResult(
+        cam,
+        float(rms),
+        {n: float(s) for n, s in zip(names, std[:9])},
+        k3_free,
+        tuple(results),
+        cov,
+        float(max(tilts)),
+        tuple(warns),
+    )

@@ -72,26 +72,38 @@ class KinectLatency:
         return d
 
     @classmethod
-    def from_dict(cls, d: dict, source: str = CALIBRATION_YAML) -> "KinectLatency":
+    def from_dict(cls, d: dict, source: str = CALIBRATION_YAML) -> KinectLatency:
         """Read a ``kinect_latency`` block; an InputError naming ``source`` and the key if it is malformed."""
         if not isinstance(d, dict):
             raise InputError(f"{source}: kinect_latency must be a mapping, got {type(d).__name__}")
         for k in ("value_ms", "sigma_ms", "device_serial", "host", "method", "n_frames"):
             if k not in d:
-                raise InputError(f"{source}: kinect_latency lacks '{k}'; re-run `kinlab calibrate extrinsics` "
-                                 "or `kinlab calibrate latency`")
+                raise InputError(
+                    f"{source}: kinect_latency lacks '{k}'; re-run `kinlab calibrate extrinsics` "
+                    "or `kinlab calibrate latency`"
+                )
         v, s = d["value_ms"], d["sigma_ms"]
         for k, x in (("value_ms", v), ("sigma_ms", s)):
             if x is not None and not (isinstance(x, (int, float)) and math.isfinite(x)):
                 raise InputError(f"{source}: kinect_latency.{k} must be a number or null, got {x!r}")
         if v is not None and (s is None or s <= 0 or not -200 < v < 500):
-            raise InputError(f"{source}: kinect_latency {v} ms with σ {s}: outside −200…500 ms or without a "
-                             "positive sigma_ms; re-measure it")
-        return cls(None if v is None else float(v), None if s is None else float(s), str(d["device_serial"]),
-                   str(d["host"]), str(d["method"]), int(d["n_frames"]), str(d.get("reason", "")),
-                   None if d.get("sigma_boot_ms") is None else float(d["sigma_boot_ms"]),
-                   tuple(float(h) for h in d.get("halves_ms") or ()), str(d.get("clock", "box-anchored")),
-                   str(d.get("session", "")))
+            raise InputError(
+                f"{source}: kinect_latency {v} ms with σ {s}: outside −200…500 ms or without a "
+                "positive sigma_ms; re-measure it"
+            )
+        return cls(
+            None if v is None else float(v),
+            None if s is None else float(s),
+            str(d["device_serial"]),
+            str(d["host"]),
+            str(d["method"]),
+            int(d["n_frames"]),
+            str(d.get("reason", "")),
+            None if d.get("sigma_boot_ms") is None else float(d["sigma_boot_ms"]),
+            tuple(float(h) for h in d.get("halves_ms") or ()),
+            str(d.get("clock", "box-anchored")),
+            str(d.get("session", "")),
+        )
 
 
 # ------------------------------------------------------------------ the MOCAP clock from the sync events
@@ -107,8 +119,10 @@ def mocap_clock(events: list, rate_hz: float, first_frame: int, source: str) -> 
 
     fr = [e for e in events if e.kind == "frame" and e.mocap_frame >= 0]
     if len(fr) < 3:
-        raise InputError(f"{source}: {len(fr)} MOCAP frame sync events; the Kinect latency needs the run recorded "
-                         "with the MOCAP link (kinlab record --mocap …)")
+        raise InputError(
+            f"{source}: {len(fr)} MOCAP frame sync events; the Kinect latency needs the run recorded "
+            "with the MOCAP link (kinlab record --mocap …)"
+        )
     n = np.array([e.mocap_frame for e in fr], float)
     host = np.array([e.host_time_ns for e in fr], np.int64)
     h0 = int(host.min())
@@ -193,7 +207,7 @@ class _Grid:
 
         H, W = shape
         self.step = step
-        vv, uu = np.mgrid[step // 2:H:step, step // 2:W:step]
+        vv, uu = np.mgrid[step // 2 : H : step, step // 2 : W : step]
         self.uu, self.vv = uu, vv
         pts = np.stack([uu.ravel(), vv.ravel()], axis=1).astype(np.float64).reshape(-1, 1, 2)
         und = cv2.undistortPoints(pts, np.asarray(camera.K, float), np.asarray(camera.D, float)).reshape(-1, 2)
@@ -241,7 +255,7 @@ def _cost(M: np.ndarray) -> np.ndarray:
     if len(M) == 0:
         return np.full(M.shape[1], np.inf)
     med = np.median(M, axis=0)
-    return np.minimum((M - med) ** 2, TRUNC_MM ** 2).sum(axis=0)
+    return np.minimum((M - med) ** 2, TRUNC_MM**2).sum(axis=0)
 
 
 def _argmin(cost: np.ndarray, grid_ms: np.ndarray) -> tuple[float, bool]:
@@ -255,8 +269,19 @@ def _argmin(cost: np.ndarray, grid_ms: np.ndarray) -> tuple[float, bool]:
     return float(grid_ms[i] + np.clip(off, -1, 1) * (grid_ms[1] - grid_ms[0])), False
 
 
-def estimate(inp: _Inputs, camera, marker_h: float, rng: np.random.Generator, *,  # type: ignore[no-untyped-def]
-             device_serial: str, host: str, method: str, clock: str, session: str, progress=None) -> KinectLatency:
+def estimate(
+    inp: _Inputs,
+    camera,
+    marker_h: float,
+    rng: np.random.Generator,
+    *,  # type: ignore[no-untyped-def]
+    device_serial: str,
+    host: str,
+    method: str,
+    clock: str,
+    session: str,
+    progress=None,
+) -> KinectLatency:
     """The latency from prepared inputs (see module docstring); ``progress(i, n)`` per grid step if given."""
     F = len(inp.stamps_ns)
     grid = _Grid(camera, inp.depth[0].shape)
@@ -274,9 +299,12 @@ def estimate(inp: _Inputs, camera, marker_h: float, rng: np.random.Generator, *,
             speed[k] = np.linalg.norm(b[pb[2]].mean(axis=0) - a[pa[2]].mean(axis=0)) / 0.04
     moving = np.nonzero(speed > MOVING_MM_S)[0]
     if moving.size < MIN_MOVING:
-        return lat(f"not determined: the board moves (MOCAP centroid > {MOVING_MM_S:g} mm/s) in {moving.size} "
-                   f"Kinect frames, {MIN_MOVING} are needed — carry the board between placements while both "
-                   "systems record, or record a sync gesture (kinlab calibrate latency)", int(moving.size))
+        return lat(
+            f"not determined: the board moves (MOCAP centroid > {MOVING_MM_S:g} mm/s) in {moving.size} "
+            f"Kinect frames, {MIN_MOVING} are needed — carry the board between placements while both "
+            "systems record, or record a sync gesture (kinlab calibrate latency)",
+            int(moving.size),
+        )
 
     def residuals(deltas_ms: np.ndarray) -> np.ndarray:
         M = np.full((moving.size, deltas_ms.size), np.nan)
@@ -291,14 +319,19 @@ def estimate(inp: _Inputs, camera, marker_h: float, rng: np.random.Generator, *,
     Mc = residuals(coarse)
     d0, edge = _argmin(_cost(Mc), coarse)
     if edge:
-        return lat(f"not determined: the depth/MOCAP consistency has no minimum inside {COARSE_MS[0]:g}…"
-                   f"{COARSE_MS[1]:g} ms (best at {d0:+.0f} ms)", int(moving.size))
+        return lat(
+            f"not determined: the depth/MOCAP consistency has no minimum inside {COARSE_MS[0]:g}…"
+            f"{COARSE_MS[1]:g} ms (best at {d0:+.0f} ms)",
+            int(moving.size),
+        )
     fine = d0 + np.arange(-FINE_HALF_MS, FINE_HALF_MS + 1e-9, FINE_STEP_MS)
     Mf = residuals(fine)
     Mf = Mf[np.isfinite(Mf).all(axis=1)]
     if len(Mf) < MIN_MOVING:
-        return lat(f"not determined: only {len(Mf)} moving frames with the board's markers seen throughout the "
-                   "search", int(len(Mf)))
+        return lat(
+            f"not determined: only {len(Mf)} moving frames with the board's markers seen throughout the search",
+            int(len(Mf)),
+        )
     value, edge = _argmin(_cost(Mf), fine)
     if edge:
         return lat(f"not determined: the fine search around {d0:+.1f} ms hit its edge", int(moving.size))
@@ -315,26 +348,41 @@ def estimate(inp: _Inputs, camera, marker_h: float, rng: np.random.Generator, *,
     s_boot = float(1.4826 * np.median(np.abs(boots - np.median(boots))))
     h = n // 2
     halves = (_argmin(_cost(Mf[:h]), fine)[0], _argmin(_cost(Mf[h:]), fine)[0])
-    sigma = math.sqrt(s_boot ** 2 + ((halves[0] - halves[1]) / 2) ** 2 + FINE_STEP_MS ** 2 / 12)
+    sigma = math.sqrt(s_boot**2 + ((halves[0] - halves[1]) / 2) ** 2 + FINE_STEP_MS**2 / 12)
     if sigma > MAX_SIGMA_MS:
-        return lat(f"not determined: estimate {value:+.2f} ms but σ {sigma:.2f} ms > {MAX_SIGMA_MS:g} ms (bootstrap "
-                   f"{s_boot:.2f} ms, halves {halves[0]:+.2f} / {halves[1]:+.2f} ms)", int(n), None, None, s_boot, halves)
+        return lat(
+            f"not determined: estimate {value:+.2f} ms but σ {sigma:.2f} ms > {MAX_SIGMA_MS:g} ms (bootstrap "
+            f"{s_boot:.2f} ms, halves {halves[0]:+.2f} / {halves[1]:+.2f} ms)",
+            int(n),
+            None,
+            None,
+            s_boot,
+            halves,
+        )
     return lat("", int(n), round(value, 3), round(sigma, 3), round(s_boot, 3), tuple(round(x, 3) for x in halves))
 
 
 # ------------------------------------------------------------------ from a session
-def measure_session(session: str | Path, camera, R_world_camera: np.ndarray, t_world_camera_mm: np.ndarray,  # type: ignore[no-untyped-def]
-                    marker_height_mm: float, *, mocap: str | Path | None = None, method: str = "calibration-board",
-                    rng: np.random.Generator | None = None, progress=None) -> KinectLatency:
+def measure_session(
+    session: str | Path,
+    camera,
+    R_world_camera: np.ndarray,
+    t_world_camera_mm: np.ndarray,  # type: ignore[no-untyped-def]
+    marker_height_mm: float,
+    *,
+    mocap: str | Path | None = None,
+    method: str = "calibration-board",
+    rng: np.random.Generator | None = None,
+    progress=None,
+) -> KinectLatency:
     """Measure the Kinect stamp latency on a recorded session (folder with capture.mcap, its MOCAP export
     beside it or ``mocap``): its depth frames, frame stamps and sync events, the calibration's camera and
     T_world_camera (mm)."""
+    from calibration.mocapfile import find_mocap, read_mocap
     from capture import topics
     from capture.clockmap import fit_device_clock
     from capture.errors import CaptureError
     from capture.session import SessionReader
-
-    from calibration.mocapfile import find_mocap, read_mocap
 
     if method not in METHODS:
         raise InputError(f"latency method must be one of {', '.join(METHODS)}, got {method!r}")
@@ -365,9 +413,18 @@ def measure_session(session: str | Path, camera, R_world_camera: np.ndarray, t_w
     t_m = (off - ref) + np.arange(T) * per_frame
     P = (np.asarray(mo.positions, float) - np.asarray(t_world_camera_mm, float)) @ np.asarray(R_world_camera, float)
     inp = _Inputs(np.asarray(stamps, np.int64), [d for _, d in frames], P, t_m, ref)
-    return estimate(inp, camera, float(marker_height_mm), rng or np.random.default_rng(0),
-                    device_serial=str(meta.get("device_serial", "")), host=str(meta.get("host", "")), method=method,
-                    clock=clock, session=str(sdir), progress=progress)
+    return estimate(
+        inp,
+        camera,
+        float(marker_height_mm),
+        rng or np.random.default_rng(0),
+        device_serial=str(meta.get("device_serial", "")),
+        host=str(meta.get("host", "")),
+        method=method,
+        clock=clock,
+        session=str(sdir),
+        progress=progress,
+    )
 
 
 def session_latency(src, res, board, mocap) -> KinectLatency:  # type: ignore[no-untyped-def]
@@ -378,21 +435,42 @@ def session_latency(src, res, board, mocap) -> KinectLatency:  # type: ignore[no
 
     sdir = src.session_dir
     try:
-        lat = measure_session(src.path, res.camera, np.asarray(res.fit.R), np.asarray(res.fit.t),
-                              float(board.marker_height_mm), mocap=mocap, method="calibration-board")
+        lat = measure_session(
+            src.path,
+            res.camera,
+            np.asarray(res.fit.R),
+            np.asarray(res.fit.t),
+            float(board.marker_height_mm),
+            mocap=mocap,
+            method="calibration-board",
+        )
     except InputError as exc:
         from capture.session import SessionReader
 
         with SessionReader(src.path) as r:
             meta = r.metadata.get("session", {}) if isinstance(r.metadata, dict) else {}
-        lat = KinectLatency(None, None, str(meta.get("device_serial", "")), str(meta.get("host", "")),
-                            "calibration-board", 0, f"not determined: {exc}", session=str(sdir))
+        lat = KinectLatency(
+            None,
+            None,
+            str(meta.get("device_serial", "")),
+            str(meta.get("host", "")),
+            "calibration-board",
+            0,
+            f"not determined: {exc}",
+            session=str(sdir),
+        )
     if lat.determined:
-        print(f"kinlab: Kinect stamp latency {lat.value_ms:.2f} ± {lat.sigma_ms:.2f} ms ({lat.n_frames} frames with the "
-              f"board moving; device {lat.device_serial or '?'} on {lat.host or '?'})", file=sys.stderr)
+        print(
+            f"kinlab: Kinect stamp latency {lat.value_ms:.2f} ± {lat.sigma_ms:.2f} ms ({lat.n_frames} frames with the "
+            f"board moving; device {lat.device_serial or '?'} on {lat.host or '?'})",
+            file=sys.stderr,
+        )
     else:
-        print(f"kinlab: warning: {sdir}: Kinect stamp latency {lat.reason}; calibration.yaml records it as not "
-              "determined (post-processing falls back to each trial's own estimate)", file=sys.stderr)
+        print(
+            f"kinlab: warning: {sdir}: Kinect stamp latency {lat.reason}; calibration.yaml records it as not "
+            "determined (post-processing falls back to each trial's own estimate)",
+            file=sys.stderr,
+        )
     return lat
 
 

@@ -13,8 +13,8 @@ from __future__ import annotations
 from pathlib import Path
 
 from calibration.errors import InputError
-from capture.topics import CALIB_COLOR_INFO as CALIB_INFO_TOPIC
 from capture.sessionfiles import CALIBRATION_MCAP
+from capture.topics import CALIB_COLOR_INFO as CALIB_INFO_TOPIC
 from capture.topics import TF_STATIC as CALIB_TF_TOPIC
 
 
@@ -22,8 +22,17 @@ def _no_progress(total, label, fn):
     return fn(None)
 
 
-def run_intrinsics(inputs: list[Path], board_yaml: Path, out_yaml: Path, *, sequence: bool | None = None,
-                   max_views: int = 30, min_views: int = 6, max_edge_width_px: float = 4.0, progress=None):
+def run_intrinsics(
+    inputs: list[Path],
+    board_yaml: Path,
+    out_yaml: Path,
+    *,
+    sequence: bool | None = None,
+    max_views: int = 30,
+    min_views: int = 6,
+    max_edge_width_px: float = 4.0,
+    progress=None,
+):
     """Calibrate intrinsics from a session / image folder / images and write intrinsics.yaml."""
     from calibration.board import load_board
     from calibration.calibfile import intrinsics_dict, write_yaml
@@ -33,17 +42,37 @@ def run_intrinsics(inputs: list[Path], board_yaml: Path, out_yaml: Path, *, sequ
     b = load_board(board_yaml)
     src = open_frames(list(inputs))
     seq = (src.kind == "session") if sequence is None else sequence
-    res = (progress or _no_progress)(src.count, "detecting", lambda adv: calibrate_intrinsics(
-        src.open(), b, max_views=max_views, min_views=min_views, max_edge_width_px=max_edge_width_px,
-        sequence=seq, progress=adv))
+    res = (progress or _no_progress)(
+        src.count,
+        "detecting",
+        lambda adv: calibrate_intrinsics(
+            src.open(),
+            b,
+            max_views=max_views,
+            min_views=min_views,
+            max_edge_width_px=max_edge_width_px,
+            sequence=seq,
+            progress=adv,
+        ),
+    )
     write_yaml(out_yaml, intrinsics_dict(res, ", ".join(map(str, inputs))))
     return res
 
 
-def run_extrinsics(session: Path, board_yaml: Path, out_yaml: Path, *, intrinsics: Path | None = None,
-                   mocap: Path | None = None, method: str = "rigid", offset_mm: float = 200.0,
-                   report_dir: Path | None = None, progress=None, max_marker_rms_mm: float | None = None,
-                   max_reprojection_px: float | None = None):
+def run_extrinsics(
+    session: Path,
+    board_yaml: Path,
+    out_yaml: Path,
+    *,
+    intrinsics: Path | None = None,
+    mocap: Path | None = None,
+    method: str = "rigid",
+    offset_mm: float = 200.0,
+    report_dir: Path | None = None,
+    progress=None,
+    max_marker_rms_mm: float | None = None,
+    max_reprojection_px: float | None = None,
+):
     """Camera-to-World from a static-board run; writes calibration.yaml, report/ and (for a session) the .mcap beside -o.
 
     Returns (ExtrinsicsResult, {"calibration", "report_dir", "overlays", "report_json", "report_md", "mcap"}).
@@ -75,22 +104,36 @@ def run_extrinsics(session: Path, board_yaml: Path, out_yaml: Path, *, intrinsic
         raw.add(session_file(src.path).resolve())
     for o in (out_yaml, mcap_out):
         if o.resolve() in raw:
-            raise InputError(f"-o {out_yaml}: the output {o} would overwrite an input of this calibration; "
-                             "give another output name")
+            raise InputError(
+                f"-o {out_yaml}: the output {o} would overwrite an input of this calibration; give another output name"
+            )
     if intrinsics is None:
         cand = base / "intrinsics.yaml"
         if not cand.is_file():
-            raise InputError(f"no --intrinsics given and no {cand}; run `kinlab calibrate intrinsics` on the "
-                             f"intrinsics run first and pass its output with --intrinsics")
+            raise InputError(
+                f"no --intrinsics given and no {cand}; run `kinlab calibrate intrinsics` on the "
+                f"intrinsics run first and pass its output with --intrinsics"
+            )
         intrinsics = cand
     cam = load_camera(intrinsics)
     if mocap is None:
         mocap = find_mocap(base)
     mo = read_mocap(mocap)
     corners, labels, _, first = (progress or _no_progress)(
-        src.count, "detecting", lambda adv: detect_all(src.open(), b, cam, progress=adv))
-    res = calibrate_extrinsics(corners, labels, mo, b, cam, method=method, offset_mm=offset_mm, first_image=first,
-                               max_marker_rms_mm=max_marker_rms_mm, max_reprojection_px=max_reprojection_px)
+        src.count, "detecting", lambda adv: detect_all(src.open(), b, cam, progress=adv)
+    )
+    res = calibrate_extrinsics(
+        corners,
+        labels,
+        mo,
+        b,
+        cam,
+        method=method,
+        offset_mm=offset_mm,
+        first_image=first,
+        max_marker_rms_mm=max_marker_rms_mm,
+        max_reprojection_px=max_reprojection_px,
+    )
     intr_d = yaml.safe_load(Path(intrinsics).read_text()) or {}  # valid: load_camera read it
     intr_rms = intr_d.get("rms_px") if isinstance(intr_d, dict) else None
     intr_rms = intr_rms if isinstance(intr_rms, (int, float)) else None  # an informative figure only
@@ -102,8 +145,12 @@ def run_extrinsics(session: Path, board_yaml: Path, out_yaml: Path, *, intrinsic
     from calibration.latency import latency_into, session_latency
 
     latency = session_latency(src, res, b, mocap) if src.kind == "session" else None
-    write_yaml(out_yaml, latency_into(latency, calibration_dict(res, str(session), str(board_yaml), intr_rms, str(intrinsics),
-                                          depth=depth)))
+    write_yaml(
+        out_yaml,
+        latency_into(
+            latency, calibration_dict(res, str(session), str(board_yaml), intr_rms, str(intrinsics), depth=depth)
+        ),
+    )
     rdir = Path(report_dir) if report_dir else out_yaml.parent / "report"
     want = {p.frames[0] + (p.frames[1] - p.frames[0]) // 2: p.index for p in res.placements}
     images = {}
@@ -119,8 +166,15 @@ def run_extrinsics(session: Path, board_yaml: Path, out_yaml: Path, *, intrinsic
     overlays = write_overlays(res, images, rdir)
     jpath, mpath = write_reports(res, rdir, str(out_yaml), depth=depth)
     mcap = write_session_mcap(src, res, mcap_out) if src.kind == "session" else None
-    return res, {"depth_check": depth, "calibration": out_yaml, "report_dir": rdir, "overlays": overlays, "report_json": jpath,
-                 "report_md": mpath, "mcap": mcap}
+    return res, {
+        "depth_check": depth,
+        "calibration": out_yaml,
+        "report_dir": rdir,
+        "overlays": overlays,
+        "report_json": jpath,
+        "report_md": mpath,
+        "mcap": mcap,
+    }
 
 
 def write_session_mcap(src, res, path: Path | None = None) -> Path:
@@ -130,9 +184,8 @@ def write_session_mcap(src, res, path: Path | None = None) -> Path:
     import numpy as np
 
     from capture import topics
-    from capture.session import SessionReader, SessionWriter
-
     from capture.atomic import atomic_output
+    from capture.session import SessionReader, SessionWriter
 
     path = Path(path) if path is not None else src.session_dir / CALIBRATION_MCAP
     with SessionReader(src.path) as r:
@@ -140,8 +193,22 @@ def write_session_mcap(src, res, path: Path | None = None) -> Path:
     stamp = int(tr[1]) if tr else 0
     fit = res.fit
     with atomic_output(path, force=True) as tmp, SessionWriter(tmp) as w:
-        w.write_camera_info(CALIB_INFO_TOPIC, K=res.camera.K, D=res.camera.D, width=res.camera.width,
-                            height=res.camera.height, stamp_ns=stamp, log_time_ns=stamp)
-        w.write_transform(parent=topics.WORLD_FRAME, child=topics.COLOR_FRAME, R=fit.R, t_m=np.asarray(fit.t) / 1000.0,
-                          stamp_ns=stamp, log_time_ns=stamp, topic=CALIB_TF_TOPIC)
+        w.write_camera_info(
+            CALIB_INFO_TOPIC,
+            K=res.camera.K,
+            D=res.camera.D,
+            width=res.camera.width,
+            height=res.camera.height,
+            stamp_ns=stamp,
+            log_time_ns=stamp,
+        )
+        w.write_transform(
+            parent=topics.WORLD_FRAME,
+            child=topics.COLOR_FRAME,
+            R=fit.R,
+            t_m=np.asarray(fit.t) / 1000.0,
+            stamp_ns=stamp,
+            log_time_ns=stamp,
+            topic=CALIB_TF_TOPIC,
+        )
     return path

@@ -58,7 +58,9 @@ def pose_candidates(obj: np.ndarray, corners: np.ndarray, cam: CameraModel, symm
     return out
 
 
-def pose_covariance(obj: np.ndarray, corners: np.ndarray, cam: CameraModel, R: np.ndarray, t: np.ndarray) -> tuple[float, float]:
+def pose_covariance(
+    obj: np.ndarray, corners: np.ndarray, cam: CameraModel, R: np.ndarray, t: np.ndarray
+) -> tuple[float, float]:
     """(σ_rotation_deg, σ_translation_mm): RMS of the 1-σ errors from σ² (JᵀJ)⁻¹."""
     import cv2
 

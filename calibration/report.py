@@ -33,9 +33,11 @@ def draw_overlay(image: np.ndarray, placement, res, legend: bool = True) -> np.n
                 cv2.drawMarker(img, (int(round(uv[0])), int(round(uv[1]))), col, mk, 9, 1, cv2.LINE_AA)
     if legend:
         rep = res.solvers[res.method]
-        lines = [f"placement {placement.index + 1}: {len(placement.names)} markers, missing: {', '.join(placement.missing) or 'none'}",
-                 "o board markers (chessboard pose)  + MOCAP, rigid  x MOCAP, thesis",
-                 f"residual {rep.per_placement_rms_mm[placement.index]:.2f} mm, pose fit {placement.pose_rms_px:.2f} px"]
+        lines = [
+            f"placement {placement.index + 1}: {len(placement.names)} markers, missing: {', '.join(placement.missing) or 'none'}",
+            "o board markers (chessboard pose)  + MOCAP, rigid  x MOCAP, thesis",
+            f"residual {rep.per_placement_rms_mm[placement.index]:.2f} mm, pose fit {placement.pose_rms_px:.2f} px",
+        ]
         cv2.rectangle(img, (0, 0), (img.shape[1], 8 + 16 * len(lines)), (0, 0, 0), -1)
         for i, s in enumerate(lines):
             cv2.putText(img, s, (6, 16 + 16 * i), cv2.FONT_HERSHEY_SIMPLEX, 0.42, (255, 255, 255), 1, cv2.LINE_AA)
@@ -78,11 +80,14 @@ def summary(res) -> dict:
     out = {"method": res.method, "placements": len(res.placements), "solvers": {}, "warnings": list(res.warnings)}
     for m, r in res.solvers.items():
         out["solvers"][m] = {
-            "marker_rms_mm": r.residual_rms_mm, "marker_max_mm": r.residual_max_mm,
+            "marker_rms_mm": r.residual_rms_mm,
+            "marker_max_mm": r.residual_max_mm,
             "reprojection_rms_px": r.reprojection_rms_px,
             "loo_rms_mm": None if r.loo_rms_mm is None else list(r.loo_rms_mm),
             "loo_reprojection_px": None if r.loo_reprojection_px is None else list(r.loo_reprojection_px),
-            "degenerate": bool(r.fit.degenerate), "rank": r.fit.rank, "note": r.note,
+            "degenerate": bool(r.fit.degenerate),
+            "rank": r.fit.rank,
+            "note": r.note,
             "t_world_camera_mm": [float(v) for v in r.fit.t],
         }
     return out
@@ -98,20 +103,40 @@ def _fmt(v, nd=2):
 
 def markdown(res, calib_path: str, depth: dict | None = None) -> str:
     s = summary(res)
-    lines = [f"# Camera-to-World calibration", "", f"- output: `{calib_path}`", f"- board: {res.board.board_id}",
-             f"- placements: {len(res.placements)}, colour frames: {res.n_frames}", f"- method written: **{res.method}**",
-             "", "| solver | marker RMS mm | max mm | reprojection px | leave-one-out mm (median, max) | note |",
-             "|---|---|---|---|---|---|"]
+    lines = [
+        "# Camera-to-World calibration",
+        "",
+        f"- output: `{calib_path}`",
+        f"- board: {res.board.board_id}",
+        f"- placements: {len(res.placements)}, colour frames: {res.n_frames}",
+        f"- method written: **{res.method}**",
+        "",
+        "| solver | marker RMS mm | max mm | reprojection px | leave-one-out mm (median, max) | note |",
+        "|---|---|---|---|---|---|",
+    ]
     for m, r in s["solvers"].items():
-        lines.append(f"| {m} | {_fmt(r['marker_rms_mm'])} | {_fmt(r['marker_max_mm'])} | {_fmt(r['reprojection_rms_px'], 3)} "
-                     f"| {_fmt(r['loo_rms_mm'])} | {r['note']} |")
-    lines += ["", "| placement | markers | missing | phantoms | pose px | σ rot ° | σ t mm | IPPE ratio |", "|---|---|---|---|---|---|---|---|"]
+        lines.append(
+            f"| {m} | {_fmt(r['marker_rms_mm'])} | {_fmt(r['marker_max_mm'])} | {_fmt(r['reprojection_rms_px'], 3)} "
+            f"| {_fmt(r['loo_rms_mm'])} | {r['note']} |"
+        )
+    lines += [
+        "",
+        "| placement | markers | missing | phantoms | pose px | σ rot ° | σ t mm | IPPE ratio |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for p in res.placements:
-        lines.append(f"| {p.index + 1} | {len(p.names)} | {', '.join(p.missing) or '-'} | {p.phantoms} | {p.pose_rms_px:.3f} "
-                     f"| {p.sigma_rot_deg:.3f} | {p.sigma_t_mm:.2f} | {p.ippe_ratio:.1f} |")
+        lines.append(
+            f"| {p.index + 1} | {len(p.names)} | {', '.join(p.missing) or '-'} | {p.phantoms} | {p.pose_rms_px:.3f} "
+            f"| {p.sigma_rot_deg:.3f} | {p.sigma_t_mm:.2f} | {p.ippe_ratio:.1f} |"
+        )
     if depth:
-        lines += ["", "Depth check (registered depth vs the calibrated board plane):", "",
-                  "| placement | median mm | robust σ mm | pixels |", "|---|---|---|---|"]
+        lines += [
+            "",
+            "Depth check (registered depth vs the calibrated board plane):",
+            "",
+            "| placement | median mm | robust σ mm | pixels |",
+            "|---|---|---|---|",
+        ]
         for k, dd in sorted(depth.items()):
             lines.append(f"| {k + 1} | {dd['median_mm']:+.1f} | {dd['robust_sigma_mm']:.1f} | {dd['pixels']} |")
     if res.warnings:

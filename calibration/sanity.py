@@ -31,7 +31,7 @@ def _rms_fit(pls: list, Pc_of, method_solve) -> float:
     Pc = np.vstack([Pc_of(p) for p in pls])
     fit = method_solve(Pc, Pw)
     r = np.linalg.norm(Pc @ fit.R.T + fit.t - Pw, axis=1)
-    return float(np.sqrt((r ** 2).mean()))
+    return float(np.sqrt((r**2).mean()))
 
 
 def square_scale_fit(pls: list, method_solve, lo: float = 0.5, hi: float = 2.0) -> tuple[float, float]:
@@ -43,8 +43,12 @@ def square_scale_fit(pls: list, method_solve, lo: float = 0.5, hi: float = 2.0) 
     from scipy.optimize import minimize_scalar
 
     L = {id(p): (p.P_cam - p.t_cb) @ p.R_cb for p in pls}  # the matched markers in the board frame
-    best = minimize_scalar(lambda s: _rms_fit(pls, lambda p: L[id(p)] @ p.R_cb.T + s * p.t_cb, method_solve),
-                           bounds=(lo, hi), method="bounded", options={"xatol": 1e-5})
+    best = minimize_scalar(
+        lambda s: _rms_fit(pls, lambda p: L[id(p)] @ p.R_cb.T + s * p.t_cb, method_solve),
+        bounds=(lo, hi),
+        method="bounded",
+        options={"xatol": 1e-5},
+    )
     return float(best.x), float(best.fun)
 
 
@@ -62,8 +66,12 @@ def marker_height_fit(pls: list, height_mm: float, method_solve, hi: float = 200
         lay[:, 2] = -h
         return lay @ p.R_cb.T + p.t_cb
 
-    best = minimize_scalar(lambda h: _rms_fit(pls, lambda p: pc(p, h), method_solve), bounds=(0.0, hi),
-                           method="bounded", options={"xatol": 1e-3})
+    best = minimize_scalar(
+        lambda h: _rms_fit(pls, lambda p: pc(p, h), method_solve),
+        bounds=(0.0, hi),
+        method="bounded",
+        options={"xatol": 1e-3},
+    )
     return float(best.x), float(best.fun)
 
 
@@ -88,23 +96,32 @@ def likely_cause(rep, pls: list, board, method_solve) -> str:
     h, rms_h = marker_height_fit(pls, board.marker_height_mm, method_solve)
     sq, hh = board.square_mm, board.marker_height_mm
     if abs(s - 1) > 0.005 and rms_s < 0.5 * rms and rms_s <= rms_h:
-        return (f"square_mm in the board file {where} is {sq:g} mm, but the markers fit a {sq * s:.1f} mm square "
-                f"(marker RMS would be {rms_s:.2f} mm) — measure the printed squares and fix square_mm")
+        return (
+            f"square_mm in the board file {where} is {sq:g} mm, but the markers fit a {sq * s:.1f} mm square "
+            f"(marker RMS would be {rms_s:.2f} mm) — measure the printed squares and fix square_mm"
+        )
     if abs(h - hh) > 2.0 and rms_h < 0.5 * rms:
-        return (f"marker_height_mm in the board file {where} is {hh:g} mm, but the markers fit {h:.1f} mm above the "
-                f"board (marker RMS would be {rms_h:.2f} mm) — measure the marker centres' height and fix "
-                "marker_height_mm")
+        return (
+            f"marker_height_mm in the board file {where} is {hh:g} mm, but the markers fit {h:.1f} mm above the "
+            f"board (marker RMS would be {rms_h:.2f} mm) — measure the marker centres' height and fix "
+            "marker_height_mm"
+        )
     bad = worst_markers(rep.per_marker_mm)
     if bad:
         names = ", ".join(f"{k} ({v:.0f} mm)" for k, v in bad)
-        return (f"the marker layout in the board file {where}: the residuals are largest at {names} — check their "
-                "x, y against the board")
-    return (f"the board file {where} does not describe this board (square_mm, the markers' x, y, "
-            "marker_height_mm), the intrinsics are of another camera, or the board moved during its MOCAP recording")
+        return (
+            f"the marker layout in the board file {where}: the residuals are largest at {names} — check their "
+            "x, y against the board"
+        )
+    return (
+        f"the board file {where} does not describe this board (square_mm, the markers' x, y, "
+        "marker_height_mm), the intrinsics are of another camera, or the board moved during its MOCAP recording"
+    )
 
 
-def check_residuals(rep, method: str, pls: list, board, max_marker_rms_mm: float, max_reprojection_px: float,
-                    method_solve) -> list[str]:
+def check_residuals(
+    rep, method: str, pls: list, board, max_marker_rms_mm: float, max_reprojection_px: float, method_solve
+) -> list[str]:
     """Raise :class:`ResidualError` when ``rep`` (the written solver's SolverReport) exceeds a limit.
 
     Returns warnings: residuals above a third of a limit (still far above a good run) with their
@@ -117,11 +134,15 @@ def check_residuals(rep, method: str, pls: list, board, max_marker_rms_mm: float
     if not px <= max_reprojection_px:
         over.append(f"reprojection RMS {px:.2f} px > {max_reprojection_px:g} px (--max-reprojection)")
     if over:
-        raise ResidualError(f"{method}: {' and '.join(over)} — far above what the board and the MOCAP allow (a good "
-                            f"run: about 1 mm and 0.5 px); nothing written. Likely cause: "
-                            f"{likely_cause(rep, pls, board, method_solve)}")
+        raise ResidualError(
+            f"{method}: {' and '.join(over)} — far above what the board and the MOCAP allow (a good "
+            f"run: about 1 mm and 0.5 px); nothing written. Likely cause: "
+            f"{likely_cause(rep, pls, board, method_solve)}"
+        )
     if rms > max_marker_rms_mm / 3 or px > max_reprojection_px / 3:
-        return [f"{method}: marker RMS {rms:.1f} mm, reprojection {px:.2f} px — well above a good run (about 1 mm, "
-                f"0.5 px), though within the limits (--max-marker-rms {max_marker_rms_mm:g}, --max-reprojection "
-                f"{max_reprojection_px:g}). Likely cause: {likely_cause(rep, pls, board, method_solve)}"]
+        return [
+            f"{method}: marker RMS {rms:.1f} mm, reprojection {px:.2f} px — well above a good run (about 1 mm, "
+            f"0.5 px), though within the limits (--max-marker-rms {max_marker_rms_mm:g}, --max-reprojection "
+            f"{max_reprojection_px:g}). Likely cause: {likely_cause(rep, pls, board, method_solve)}"
+        ]
     return []

@@ -41,7 +41,9 @@ class MocapPlacement:
     scatter_mm: np.ndarray
 
 
-def image_placements(corners: list[np.ndarray | None], max_motion_px: float = 0.5, min_frames: int = 3) -> list[ImagePlacement]:
+def image_placements(
+    corners: list[np.ndarray | None], max_motion_px: float = 0.5, min_frames: int = 3
+) -> list[ImagePlacement]:
     """Group per-frame corners ((N, 2) or None) into static placements."""
     out: list[ImagePlacement] = []
     run: list[int] = []
@@ -66,8 +68,14 @@ def image_placements(corners: list[np.ndarray | None], max_motion_px: float = 0.
     return out
 
 
-def mocap_placements(xyz: np.ndarray, names: tuple[str, ...], rate_hz: float, max_speed_mm_s: float = 40.0,
-                     min_duration_s: float = 0.1, min_points: int = 4) -> list[MocapPlacement]:
+def mocap_placements(
+    xyz: np.ndarray,
+    names: tuple[str, ...],
+    rate_hz: float,
+    max_speed_mm_s: float = 40.0,
+    min_duration_s: float = 0.1,
+    min_points: int = 4,
+) -> list[MocapPlacement]:
     """Static placements in a (T, C, 3) MOCAP array (NaN = missing).
 
     A sample is static when the median speed of its visible points is below

@@ -79,16 +79,23 @@ def rotation_angle_deg(R: np.ndarray) -> float:
     return float(np.degrees(np.arccos(np.clip((np.trace(R) - 1) / 2, -1.0, 1.0))))
 
 
-def solve_corner_pnp(world_corners: np.ndarray, image_corners: np.ndarray, K: np.ndarray, D: np.ndarray,
-                     init: Fit) -> Fit:
+def solve_corner_pnp(
+    world_corners: np.ndarray, image_corners: np.ndarray, K: np.ndarray, D: np.ndarray, init: Fit
+) -> Fit:
     """world_corners (N, 3) mm, image_corners (N, 2) px, K (3, 3), D (5,); init: a T_world_camera guess."""
     import cv2
 
     Rcw = init.R.T
     tcw = -init.R.T @ init.t
     rv, _ = cv2.Rodrigues(Rcw)
-    rv, tv = cv2.solvePnPRefineLM(np.asarray(world_corners, np.float64), np.asarray(image_corners, np.float64),
-                                  K, D, rv.copy(), tcw.reshape(3, 1).copy())
+    rv, tv = cv2.solvePnPRefineLM(
+        np.asarray(world_corners, np.float64),
+        np.asarray(image_corners, np.float64),
+        K,
+        D,
+        rv.copy(),
+        tcw.reshape(3, 1).copy(),
+    )
     R, _ = cv2.Rodrigues(rv)
     t = tv.ravel()
     return Fit("corner_pnp", R.T, -R.T @ t)

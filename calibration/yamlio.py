@@ -18,9 +18,11 @@ def read_yaml(p: Path, error: type[Exception]) -> object:
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:
-        line = raw[:exc.start].count(b"\n") + 1
-        raise error(f"{p}: line {line}: byte 0x{raw[exc.start]:02x} is not UTF-8 text; a kinlab YAML file is "
-                    "UTF-8 — save it as UTF-8 (or restore it)") from None
+        line = raw[: exc.start].count(b"\n") + 1
+        raise error(
+            f"{p}: line {line}: byte 0x{raw[exc.start]:02x} is not UTF-8 text; a kinlab YAML file is "
+            "UTF-8 — save it as UTF-8 (or restore it)"
+        ) from None
     try:
         return yaml.safe_load(text)
     except yaml.YAMLError as exc:

@@ -19,8 +19,8 @@ import contextlib
 import errno
 import os
 import re
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Iterator
 
 from capture import sessionfiles
 from capture.errors import CaptureError
@@ -223,5 +223,16 @@ def write_bytes(path: str | os.PathLike, data: bytes, *, force: bool = True, mkd
     return path
 
 
-__all__ = ["atomic_output", "oserror_names", "probe_writable", "write_text", "write_bytes", "check_writable", "clean_stale", "is_temp", "temp_name",
-           "OutputExistsError", "OutputWriteError"]
+__all__ = [
+    "atomic_output",
+    "oserror_names",
+    "probe_writable",
+    "write_text",
+    "write_bytes",
+    "check_writable",
+    "clean_stale",
+    "is_temp",
+    "temp_name",
+    "OutputExistsError",
+    "OutputWriteError",
+]

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
-from typing import Optional
 
 import typer
 
@@ -18,8 +17,8 @@ from capture.sessionfiles import CAPTURE as CAPTURE_FILE
 def _record(
     out_dir: Path,
     device: str,
-    seconds: Optional[float],
-    fps: Optional[float],
+    seconds: float | None,
+    fps: float | None,
     subject: str,
     motion: str,
     trial: str,
@@ -32,7 +31,7 @@ def _record(
     playback: str,
     stall_timeout: float,
     status: bool,
-    preview: Optional[str] = None,
+    preview: str | None = None,
     preview_rate: float = 5.0,
 ) -> None:
     from capture.devices import open_device
@@ -49,10 +48,16 @@ def _record(
             " choose a new session folder"
         )
     opts = RecordOptions(
-        seconds=seconds, background_s=background, buffer_mb=buffer_mb, policy=policy, compression=compression,
-        stall_timeout_s=stall_timeout, status=status,
-        session=tuple((k, v) for k, v in (("subject", subject), ("motion", motion), ("trial", trial),
-                                          ("operator", operator)) if v),
+        seconds=seconds,
+        background_s=background,
+        buffer_mb=buffer_mb,
+        policy=policy,
+        compression=compression,
+        stall_timeout_s=stall_timeout,
+        status=status,
+        session=tuple(
+            (k, v) for k, v in (("subject", subject), ("motion", motion), ("trial", trial), ("operator", operator)) if v
+        ),
     )
     opts.validate()
     dev_opts: dict = {"playback": playback}
@@ -75,10 +80,20 @@ def _record(
             if created and out_dir.is_dir() and not any(out_dir.iterdir()):
                 out_dir.rmdir()
             raise
-        print(f"kinlab record: live preview on ws://{pv.host}:{pv.port} (Foxglove: Open connection,"
-              " Foxglove WebSocket)", file=sys.stderr, flush=True)
-    rec = Recorder(dev, out_file, link=link, options=opts, device_spec=device, mocap_spec=mocap or "none",
-                   tap=None if pv is None else pv.offer)
+        print(
+            f"kinlab record: live preview on ws://{pv.host}:{pv.port} (Foxglove: Open connection, Foxglove WebSocket)",
+            file=sys.stderr,
+            flush=True,
+        )
+    rec = Recorder(
+        dev,
+        out_file,
+        link=link,
+        options=opts,
+        device_spec=device,
+        mocap_spec=mocap or "none",
+        tap=None if pv is None else pv.offer,
+    )
     if pv is not None:
         pv.sample = rec.sample
     try:
@@ -91,8 +106,11 @@ def _record(
         if pv is not None:
             st = pv.stats()
             pv.stop()
-            print(f"kinlab record: preview sent {st['sent']} images, latency (frame received -> sent)"
-                  f" median {st['latency_ms_median']:.1f} ms, p95 {st['latency_ms_p95']:.1f} ms", file=sys.stderr)
+            print(
+                f"kinlab record: preview sent {st['sent']} images, latency (frame received -> sent)"
+                f" median {st['latency_ms_median']:.1f} ms, p95 {st['latency_ms_p95']:.1f} ms",
+                file=sys.stderr,
+            )
     w = result.frames_written
     print(
         f"kinlab record: {out_file}: {result.stop_reason}; depth {w.get('depth', 0)} colour {w.get('color', 0)}"
@@ -102,8 +120,11 @@ def _record(
         file=sys.stderr,
     )
     if result.mocap_lost:
-        print(f"kinlab record: warning: the MOCAP link was lost during the trial ({result.mocap_lost});"
-              " the Kinect recording continued, sync events stop there", file=sys.stderr)
+        print(
+            f"kinlab record: warning: the MOCAP link was lost during the trial ({result.mocap_lost});"
+            " the Kinect recording continued, sync events stop there",
+            file=sys.stderr,
+        )
     if result.stop_reason == "disk_full":
         raise DiskFullError(result.stop_text)
     if result.stop_reason in ("device_stopped", "device_stalled"):
@@ -120,15 +141,21 @@ def register(app: typer.Typer) -> None:
     @app.command("record")
     def record(
         out_dir: Path = typer.Argument(..., help="New session folder; capture.mcap is written there."),
-        device: str = typer.Option(..., "--device", "-d",
-                                   help="openni | openni:URI | openni:FILE.oni | pattern[:k=v,..] | replay:SESSION | sim..."),
-        seconds: Optional[float] = typer.Option(None, "--seconds", help="Trial length (default: until Ctrl-C)."),
-        fps: Optional[float] = typer.Option(None, "--fps", help="Frame rate of pattern/sim devices."),
+        device: str = typer.Option(
+            ...,
+            "--device",
+            "-d",
+            help="openni | openni:URI | openni:FILE.oni | pattern[:k=v,..] | replay:SESSION | sim...",
+        ),
+        seconds: float | None = typer.Option(None, "--seconds", help="Trial length (default: until Ctrl-C)."),
+        fps: float | None = typer.Option(None, "--fps", help="Frame rate of pattern/sim devices."),
         subject: str = typer.Option("", "--subject", help="Subject id, e.g. S1."),
         motion: str = typer.Option("", "--motion", help="Motion id, e.g. M02."),
         trial: str = typer.Option("", "--trial", help="Trial number."),
         operator: str = typer.Option("", "--operator", help="Who recorded."),
-        buffer_mb: float = typer.Option(192.0, "--buffer-mb", help="Bounded frame buffer (MB); 192 ≈ 4 s of 640x480 depth+colour at 30 Hz."),
+        buffer_mb: float = typer.Option(
+            192.0, "--buffer-mb", help="Bounded frame buffer (MB); 192 ≈ 4 s of 640x480 depth+colour at 30 Hz."
+        ),
         compression: str = typer.Option("zstd", "--compression", help="zstd (level 1) | zstd:LEVEL | lz4 | none."),
         mocap: str = typer.Option("none", "--mocap", help="MOCAP link: none | serial:PORT."),
         background: float = typer.Option(0.0, "--background", help="Seconds of empty-scene background clip first."),
@@ -136,13 +163,34 @@ def register(app: typer.Typer) -> None:
         playback: str = typer.Option("real", "--playback", help=".oni playback: real (original timing) | fast."),
         stall_timeout: float = typer.Option(2.0, "--stall-timeout", help="No frame for this long = device stopped."),
         status: bool = typer.Option(True, "--status/--no-status", help="Live status line on stderr."),
-        preview: Optional[str] = typer.Option(None, "--preview", help="Serve a live preview to Foxglove"
-                                              " (WebSocket) on HOST:PORT, e.g. 127.0.0.1:8765 (docs/recording.md)."),
+        preview: str | None = typer.Option(
+            None,
+            "--preview",
+            help="Serve a live preview to Foxglove (WebSocket) on HOST:PORT, e.g. 127.0.0.1:8765 (docs/recording.md).",
+        ),
         preview_rate: float = typer.Option(5.0, "--preview-rate", help="Preview images per second per stream."),
     ) -> None:
         """Record a Kinect trial (depth + colour, MOCAP sync events) into OUT_DIR/capture.mcap."""
-        _record(out_dir, device, seconds, fps, subject, motion, trial, operator, buffer_mb, compression, mocap,
-                background, policy, playback, stall_timeout, status, preview, preview_rate)
+        _record(
+            out_dir,
+            device,
+            seconds,
+            fps,
+            subject,
+            motion,
+            trial,
+            operator,
+            buffer_mb,
+            compression,
+            mocap,
+            background,
+            policy,
+            playback,
+            stall_timeout,
+            status,
+            preview,
+            preview_rate,
+        )
 
     @app.command("info")
     def info(
@@ -198,11 +246,12 @@ def register(app: typer.Typer) -> None:
         for d in rep.damaged[:10]:
             print(f"  unreadable: {d}", file=sys.stderr)
         if not rep.lossless:
-            print(f"kinlab repair: warning: {rep.output} is readable but NOT the whole recording; the loss is recorded"
-                  " in its 'repair' metadata and every later stage will warn about it", file=sys.stderr)
+            print(
+                f"kinlab repair: warning: {rep.output} is readable but NOT the whole recording; the loss is recorded"
+                " in its 'repair' metadata and every later stage will warn about it",
+                file=sys.stderr,
+            )
 
     from capture import cli_import  # `kinlab import …` (light: its heavy imports are inside the commands)
 
     cli_import.register(app)
-
-

@@ -8,14 +8,15 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
-from typing import Optional
 
 import typer
 
 
 def register(app: typer.Typer) -> None:
-    sim = typer.Typer(help="Virtual lab: simulate trials and calibration runs as real sessions (+ hidden truth/).",
-                      no_args_is_help=True)
+    sim = typer.Typer(
+        help="Virtual lab: simulate trials and calibration runs as real sessions (+ hidden truth/).",
+        no_args_is_help=True,
+    )
 
     @sim.command("trial")
     def trial_cmd(
@@ -24,20 +25,32 @@ def register(app: typer.Typer) -> None:
         motion: str = typer.Option("M02", help="M1…M22, or amc:SKELETON.asf:MOTION.amc (CMU, 120 fps)."),
         trial: int = typer.Option(1, help="Trial number (changes the trial-to-trial variation)."),
         seed: int = typer.Option(0, help="Seed of everything random; same seed, same bytes."),
-        seconds: Optional[float] = typer.Option(None, help="Trial length (default: the motion's own length)."),
+        seconds: float | None = typer.Option(None, help="Trial length (default: the motion's own length)."),
         mocap_format: str = typer.Option("trc", help="MOCAP export format: trc or c3d."),
         background: float = typer.Option(1.0, help="Seconds of empty-room background clip before the trial."),
         compression: str = typer.Option("zstd", help="zstd, lz4 or none."),
-        device_serial: Optional[str] = typer.Option(None, help="Serial of the virtual Kinect (its drift and, with "
-                                                    "--host, its stamp latency belong to it; default: the lab's)."),
-        host: Optional[str] = typer.Option(None, help="Name of the virtual recording host (default: the lab's)."),
+        device_serial: str | None = typer.Option(
+            None,
+            help="Serial of the virtual Kinect (its drift and, with "
+            "--host, its stamp latency belong to it; default: the lab's).",
+        ),
+        host: str | None = typer.Option(None, help="Name of the virtual recording host (default: the lab's)."),
     ) -> None:
         """Simulate one trial: capture.mcap (via the recorder), mocap.trc|c3d, truth/."""
         from capture.simsession import simulate_trial
 
-        rec = simulate_trial(out, subject=subject, motion=motion, trial=trial, seed=seed, seconds=seconds,
-                             mocap_format=mocap_format, background_s=background, compression=compression,
-                             world_options=_device_options(device_serial, host))
+        rec = simulate_trial(
+            out,
+            subject=subject,
+            motion=motion,
+            trial=trial,
+            seed=seed,
+            seconds=seconds,
+            mocap_format=mocap_format,
+            background_s=background,
+            compression=compression,
+            world_options=_device_options(device_serial, host),
+        )
         print(f"kinlab sim trial: {rec.session}: {rec.capture.name}, {rec.mocap.name}, truth/", file=sys.stderr)
 
     @sim.command("calibration")
@@ -46,24 +59,27 @@ def register(app: typer.Typer) -> None:
         seed: int = typer.Option(0, help="Seed."),
         placements: int = typer.Option(4, help="Number of static board placements in the MOCAP volume."),
         views: int = typer.Option(24, help="Key poses of the waved board for intrinsics."),
-        device_serial: Optional[str] = typer.Option(None, help="Serial of the virtual Kinect (default: the lab's)."),
-        host: Optional[str] = typer.Option(None, help="Name of the virtual recording host (default: the lab's)."),
+        device_serial: str | None = typer.Option(None, help="Serial of the virtual Kinect (default: the lab's)."),
+        host: str | None = typer.Option(None, help="Name of the virtual recording host (default: the lab's)."),
     ) -> None:
         """Simulate a calibration run: intrinsics/ and extrinsics/ sessions and board.yaml."""
         from capture.simsession import simulate_calibration
 
-        out_ = simulate_calibration(out, seed=seed, placements=placements, views=views,
-                                    world_options=_device_options(device_serial, host))
-        print(f"kinlab sim calibration: {out}: intrinsics/, extrinsics/ (+ mocap.trc), {Path(out_['board']).name}",
-              file=sys.stderr)
+        out_ = simulate_calibration(
+            out, seed=seed, placements=placements, views=views, world_options=_device_options(device_serial, host)
+        )
+        print(
+            f"kinlab sim calibration: {out}: intrinsics/, extrinsics/ (+ mocap.trc), {Path(out_['board']).name}",
+            file=sys.stderr,
+        )
 
     @sim.command("gesture")
     def gesture_cmd(
         out: Path = typer.Argument(..., help="New session folder (e.g. sync_2026-03-05)."),
         seed: int = typer.Option(0, help="Seed."),
         seconds: float = typer.Option(4.0, help="Length of the sweep of the board before the camera (1–60 s)."),
-        device_serial: Optional[str] = typer.Option(None, help="Serial of the virtual Kinect (default: the lab's)."),
-        host: Optional[str] = typer.Option(None, help="Name of the virtual recording host (default: the lab's)."),
+        device_serial: str | None = typer.Option(None, help="Serial of the virtual Kinect (default: the lab's)."),
+        host: str | None = typer.Option(None, help="Name of the virtual recording host (default: the lab's)."),
     ) -> None:
         """Simulate a sync gesture: the board swept before the Kinect for a few seconds, MOCAP recording."""
         from capture.simsession import simulate_gesture
@@ -78,7 +94,7 @@ def register(app: typer.Typer) -> None:
         motions: str = typer.Option(",".join(f"M{i}" for i in range(1, 23)), help="Comma-separated motions."),
         trials: int = typer.Option(3, help="Trials per subject and motion."),
         seed: int = typer.Option(0, help="Seed."),
-        seconds: Optional[float] = typer.Option(None, help="Trial length (default: each motion's own length)."),
+        seconds: float | None = typer.Option(None, help="Trial length (default: each motion's own length)."),
         mocap_format: str = typer.Option("trc", help="trc or c3d."),
     ) -> None:
         """Simulate a calibration run and subjects × motions × trials trials."""
@@ -89,8 +105,9 @@ def register(app: typer.Typer) -> None:
             raise CaptureError(f"--trials {trials}: need at least 1")
         subj = [s.strip() for s in subjects.split(",") if s.strip()]
         mots = [m.strip() for m in motions.split(",") if m.strip()]
-        made = simulate_dataset(out, subjects=subj, motions=mots, trials=trials, seed=seed, seconds=seconds,
-                                mocap_format=mocap_format)
+        made = simulate_dataset(
+            out, subjects=subj, motions=mots, trials=trials, seed=seed, seconds=seconds, mocap_format=mocap_format
+        )
         print(f"kinlab sim dataset: {out}: {len(made)} sessions", file=sys.stderr)
 
     app.add_typer(sim, name="sim")

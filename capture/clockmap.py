@@ -60,8 +60,13 @@ def lower_envelope(x, y) -> tuple[float, float]:  # type: ignore[no-untyped-def]
         raise CaptureError(f"lower envelope: need ≥ 2 matching points, got {x.size} and {y.size}")
     xm, ym = float(x.mean()), float(y.min())
     xc, yc = x - xm, y - ym
-    res = linprog(c=[-x.size, -xc.sum()], A_ub=np.column_stack([np.ones(x.size), xc]), b_ub=yc,
-                  bounds=[(None, None), (None, None)], method="highs")
+    res = linprog(
+        c=[-x.size, -xc.sum()],
+        A_ub=np.column_stack([np.ones(x.size), xc]),
+        b_ub=yc,
+        bounds=[(None, None), (None, None)],
+        method="highs",
+    )
     if not res.success:
         raise CaptureError(f"lower-envelope fit failed: {res.message}")
     a, b = res.x
@@ -94,13 +99,25 @@ class DeviceClockFit:
         return self.host0_ns + np.round(self.offset_ns + self.slope * d * 1000.0).astype(np.int64)
 
     def to_dict(self) -> dict:
-        return {"device0_us": self.device0_us, "host0_ns": self.host0_ns, "offset_ns": self.offset_ns,
-                "slope": self.slope, "n": self.n, "fixed_slope": self.fixed_slope}
+        return {
+            "device0_us": self.device0_us,
+            "host0_ns": self.host0_ns,
+            "offset_ns": self.offset_ns,
+            "slope": self.slope,
+            "n": self.n,
+            "fixed_slope": self.fixed_slope,
+        }
 
     @classmethod
-    def from_dict(cls, d: dict) -> "DeviceClockFit":
-        return cls(int(d["device0_us"]), int(d["host0_ns"]), float(d["offset_ns"]), float(d["slope"]), int(d["n"]),
-                   bool(d.get("fixed_slope", False)))
+    def from_dict(cls, d: dict) -> DeviceClockFit:
+        return cls(
+            int(d["device0_us"]),
+            int(d["host0_ns"]),
+            float(d["offset_ns"]),
+            float(d["slope"]),
+            int(d["n"]),
+            bool(d.get("fixed_slope", False)),
+        )
 
 
 def fit_device_clock(device_us, host_receive_ns, source: str = "capture") -> DeviceClockFit:  # type: ignore[no-untyped-def]
@@ -119,8 +136,10 @@ def fit_device_clock(device_us, host_receive_ns, source: str = "capture") -> Dev
         raise CaptureError(f"{source}: need ≥ 2 frame stamps to fit the device clock, got {dev.size}")
     if np.any(np.diff(dev) <= 0):
         k = int(np.argmax(np.diff(dev) <= 0))
-        raise CaptureError(f"{source}: device timestamps do not increase at frame stamp {k + 1} "
-                           f"({int(dev[k])} → {int(dev[k + 1])} µs); the device clock was reset")
+        raise CaptureError(
+            f"{source}: device timestamps do not increase at frame stamp {k + 1} "
+            f"({int(dev[k])} → {int(dev[k + 1])} µs); the device clock was reset"
+        )
     d0, h0 = int(dev[0]), int(host[0])
     x = (dev - d0) * 1e-3  # ms of device time
     y = (host - h0) * 1e-6  # ms of host time

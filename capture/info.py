@@ -63,16 +63,21 @@ def summarise(path: str | Path, *, with_frames: bool = False) -> dict[str, Any]:
         # one pass over the small records (they share chunks with the images, so each pass
         # decompresses the whole file)
         stamps, drops, events, sync = [], [], [], []
-        kinds = {topics.FRAME_STAMPS: (FrameStamp, stamps), topics.DROPS: (DropRecord, drops),
-                 topics.EVENTS: (SessionEvent, events), topics.SYNC: (SyncEvent, sync)}
+        kinds = {
+            topics.FRAME_STAMPS: (FrameStamp, stamps),
+            topics.DROPS: (DropRecord, drops),
+            topics.EVENTS: (SessionEvent, events),
+            topics.SYNC: (SyncEvent, sync),
+        }
         for m in r.iter_messages(list(kinds)):
             cls, dst = kinds[m.topic]
             dst.append(cls.from_msg(m.msg))
         by_stream: dict[str, list] = {}
         for s in stamps:
             by_stream.setdefault(s.stream, []).append(s)
-        streams = {name: _stream_summary(by_stream.get(name, []), with_frames) for name in IMAGE_STREAMS
-                   if name in by_stream}
+        streams = {
+            name: _stream_summary(by_stream.get(name, []), with_frames) for name in IMAGE_STREAMS if name in by_stream
+        }
         per: dict[str, Counter] = {}
         for d in drops:
             per.setdefault(d.stream, Counter())[d.reason] += d.count
@@ -89,16 +94,22 @@ def summarise(path: str | Path, *, with_frames: bool = False) -> dict[str, Any]:
         if r.recovered and not r.topics and not r.metadata:
             from capture.session import SessionCorruptError
 
-            raise SessionCorruptError(f"{r.path}: nothing in it can be read (no complete record after the MCAP "
-                                      "header); it is not a usable session file")
+            raise SessionCorruptError(
+                f"{r.path}: nothing in it can be read (no complete record after the MCAP "
+                "header); it is not a usable session file"
+            )
         damaged = [d.describe(r._topic_of()) for d in r.damages if not d.tail]
         if damaged:
-            note = (f"DAMAGED: {len(damaged)} unreadable byte ranges, skipped ({'; '.join(damaged[:3])});"
-                    f" run `kinlab repair {r.path} -o NEW.mcap` to copy every readable chunk")
+            note = (
+                f"DAMAGED: {len(damaged)} unreadable byte ranges, skipped ({'; '.join(damaged[:3])});"
+                f" run `kinlab repair {r.path} -o NEW.mcap` to copy every readable chunk"
+            )
         elif r.recovered:
-            note = ("file has no summary (writer killed or disk full)" if not r.summary_damaged else
-                    "the file's summary is damaged") + \
-                ": read up to its last complete chunk; run `kinlab repair` for an indexed copy"
+            note = (
+                "file has no summary (writer killed or disk full)"
+                if not r.summary_damaged
+                else "the file's summary is damaged"
+            ) + ": read up to its last complete chunk; run `kinlab repair` for an indexed copy"
         else:
             note = integ.problem or ""
         out = {
@@ -121,8 +132,9 @@ def summarise(path: str | Path, *, with_frames: bool = False) -> dict[str, Any]:
                 "last_mocap_frame": frames[-1].mocap_frame if frames else None,
                 "trigger_host_time_ns": next((e.host_time_ns for e in sync if e.kind == "trigger"), None),
             },
-            "events": [{"host_time_ns": e.host_time_ns, "level": e.level, "code": e.code, "text": e.text}
-                       for e in events],
+            "events": [
+                {"host_time_ns": e.host_time_ns, "level": e.level, "code": e.code, "text": e.text} for e in events
+            ],
             "metadata": r.metadata,
         }
     return out
@@ -142,12 +154,16 @@ def format_text(s: dict[str, Any]) -> str:
         lines.append("  session: " + ", ".join(f"{k}={v}" for k, v in sess.items()))
     dev = meta.get("device", {})
     if dev:
-        lines.append(f"  device: {dev.get('spec', '')} ({dev.get('name', '')}, serial {dev.get('serial', '') or '-'})"
-                     + (f"; depth registration: {dev['depth_registration']}" if "depth_registration" in dev else ""))
+        lines.append(
+            f"  device: {dev.get('spec', '')} ({dev.get('name', '')}, serial {dev.get('serial', '') or '-'})"
+            + (f"; depth registration: {dev['depth_registration']}" if "depth_registration" in dev else "")
+        )
     prov = meta.get("provenance", {})
     if prov:  # an imported recording (kinlab import): whose data, from which files, under which terms
-        lines.append(f"  provenance: {prov.get('dataset', '')} ({prov.get('source_files', '')});"
-                     f" licence: {prov.get('licence', '') or '-'}")
+        lines.append(
+            f"  provenance: {prov.get('dataset', '')} ({prov.get('source_files', '')});"
+            f" licence: {prov.get('licence', '') or '-'}"
+        )
     lines.append(f"  duration: {s['duration_s']:.3f} s")
     lines.append("  streams:")
     for name, v in s["streams"].items():
@@ -159,17 +175,26 @@ def format_text(s: dict[str, Any]) -> str:
             f"..{v['last_device_timestamp_us']} us"
         )
     p = s["pairing"]
-    lines.append(f"  pairing: {p['pairs']} depth/colour pairs, unpaired depth {p['unpaired_depth']},"
-                 f" colour {p['unpaired_color']}, |dt| median {p['dt_median_ms']:.2f} ms max {p['dt_max_ms']:.2f} ms")
+    lines.append(
+        f"  pairing: {p['pairs']} depth/colour pairs, unpaired depth {p['unpaired_depth']},"
+        f" colour {p['unpaired_color']}, |dt| median {p['dt_median_ms']:.2f} ms max {p['dt_max_ms']:.2f} ms"
+    )
     if s["drops"]:
-        lines.append("  drops: " + "; ".join(f"{st}: " + ", ".join(f"{k} {n}" for k, n in c.items())
-                                             for st, c in s["drops"].items()))
+        lines.append(
+            "  drops: "
+            + "; ".join(f"{st}: " + ", ".join(f"{k} {n}" for k, n in c.items()) for st, c in s["drops"].items())
+        )
     else:
         lines.append("  drops: none")
     sy = s["sync"]
-    lines.append(f"  MOCAP sync: {sy['events']} events {sy['kinds'] or ''}"
-                 + (f", MOCAP frames {sy['first_mocap_frame']}..{sy['last_mocap_frame']}" if sy["first_mocap_frame"]
-                    is not None else ""))
+    lines.append(
+        f"  MOCAP sync: {sy['events']} events {sy['kinds'] or ''}"
+        + (
+            f", MOCAP frames {sy['first_mocap_frame']}..{sy['last_mocap_frame']}"
+            if sy["first_mocap_frame"] is not None
+            else ""
+        )
+    )
     lines.append("  topics:")
     for t, v in s["topics"].items():
         lines.append(f"    {t:<40} {v['count']:7d}  {v['type']}")

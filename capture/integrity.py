@@ -42,25 +42,39 @@ class Integrity:
         """One sentence naming the file and how much is missing, or None for a complete file."""
         parts = []
         if self.summary == "ok" and self.main_expected:
-            parts.append(f"{self.file} holds only {self.main_count} of the {self.main_expected} {self.main_topic} "
-                         "messages its writer announced")
+            parts.append(
+                f"{self.file} holds only {self.main_count} of the {self.main_expected} {self.main_topic} "
+                "messages its writer announced"
+            )
         if self.summary != "ok":
-            why = ("it has no summary: its writer was killed, the disk filled or the file was cut"
-                   if self.summary == "missing" else "its summary is damaged")
-            have = f"{self.main_count} {self.main_topic} messages readable" if self.main_topic else \
-                f"{self.messages} messages readable"
+            why = (
+                "it has no summary: its writer was killed, the disk filled or the file was cut"
+                if self.summary == "missing"
+                else "its summary is damaged"
+            )
+            have = (
+                f"{self.main_count} {self.main_topic} messages readable"
+                if self.main_topic
+                else f"{self.messages} messages readable"
+            )
             if self.main_expected:
-                have = (f"only {self.main_count} of {self.main_expected} {self.main_topic} messages are readable "
-                        f"({self.main_expected - self.main_count} missing)")
+                have = (
+                    f"only {self.main_count} of {self.main_expected} {self.main_topic} messages are readable "
+                    f"({self.main_expected - self.main_count} missing)"
+                )
             elif self.main_topic:
                 have += "; how many are missing is unknown (the end of the file is lost)"
-            parts.append(f"{self.file} is incomplete — {why}; {have}"
-                         + (f", {self.unreadable_bytes} bytes unreadable" if self.unreadable_bytes else ""))
+            parts.append(
+                f"{self.file} is incomplete — {why}; {have}"
+                + (f", {self.unreadable_bytes} bytes unreadable" if self.unreadable_bytes else "")
+            )
         if self.repaired_from is not None and (self.repair_lost or self.repair_lost_bytes):
-            lost = (f"{self.repair_lost} messages" if self.repair_lost is not None else "an unknown number of messages")
-            parts.append(f"{self.file} was rebuilt by `kinlab repair` from the damaged {self.repaired_from}: "
-                         f"{lost} ({self.repair_lost_bytes or 0} bytes) could not be recovered"
-                         + (f"; {self.main_count} {self.main_topic} messages remain" if self.main_topic else ""))
+            lost = f"{self.repair_lost} messages" if self.repair_lost is not None else "an unknown number of messages"
+            parts.append(
+                f"{self.file} was rebuilt by `kinlab repair` from the damaged {self.repaired_from}: "
+                f"{lost} ({self.repair_lost_bytes or 0} bytes) could not be recovered"
+                + (f"; {self.main_count} {self.main_topic} messages remain" if self.main_topic else "")
+            )
         if self.built_from_incomplete:
             parts.append(f"{self.file} was built from incomplete input ({', '.join(self.built_from_incomplete)})")
         return "; ".join(parts) if parts else None
@@ -106,8 +120,15 @@ def integrity_of(reader: Any, main_topic: str | None = None) -> Integrity:
                 main_topic = t
                 break
         else:  # nothing of it readable: the writer's metadata says what the file is
-            main_topic = (topics.GT_JOINTS if "postproc" in meta else topics.TRACK_JOINTS if "tracker" in meta
-                          else topics.DEPTH if "recorder" in meta else "")
+            main_topic = (
+                topics.GT_JOINTS
+                if "postproc" in meta
+                else topics.TRACK_JOINTS
+                if "tracker" in meta
+                else topics.DEPTH
+                if "recorder" in meta
+                else ""
+            )
     count = tops[main_topic].count if main_topic in tops else 0
     messages = sum(t.count for t in tops.values())
     rep = meta.get(REPAIR_RECORD)
@@ -137,8 +158,20 @@ def integrity_of(reader: Any, main_topic: str | None = None) -> Integrity:
             except (ValueError, TypeError):
                 built.append(f"unreadable {name} record")
     complete = summary == "ok" and expected is None and not (rep and (lost or lost_bytes)) and not built
-    return Integrity(str(reader.path), complete, summary, int(unreadable), int(messages), main_topic, int(count),
-                     expected, rep.get("source") if rep else None, lost, lost_bytes, tuple(built))
+    return Integrity(
+        str(reader.path),
+        complete,
+        summary,
+        int(unreadable),
+        int(messages),
+        main_topic,
+        int(count),
+        expected,
+        rep.get("source") if rep else None,
+        lost,
+        lost_bytes,
+        tuple(built),
+    )
 
 
 def check_inputs(paths: list[Path], stage: str) -> dict[str, dict]:

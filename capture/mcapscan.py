@@ -17,9 +17,10 @@ import io
 import re
 import struct
 import zlib
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any
 
 #: a chunk whose header claims more than this uncompressed is damaged (kinlab chunks are a few MB)
 MAX_CHUNK_UNCOMPRESSED = 1 << 30
@@ -27,8 +28,9 @@ MAGIC = b"\x89MCAP0\r\n"
 _HDR = struct.Struct("<BQ")
 
 # chunk header: opcode, length, start, end, uncompressed size, crc, compression string, records length
-_CHUNK_RE = re.compile(rb"\x06.{8}.{8}.{8}.{8}.{4}(?:\x04\x00\x00\x00zstd|\x03\x00\x00\x00lz4|\x00\x00\x00\x00)",
-                       re.DOTALL)
+_CHUNK_RE = re.compile(
+    rb"\x06.{8}.{8}.{8}.{8}.{4}(?:\x04\x00\x00\x00zstd|\x03\x00\x00\x00lz4|\x00\x00\x00\x00)", re.DOTALL
+)
 # a metadata record with a short lower-case name (the session's facts), or the data-end record
 _META_RE = re.compile(rb"\x0c.{8}[\x01-\x3f]\x00\x00\x00[a-z_]", re.DOTALL)
 _DATA_END_RE = re.compile(rb"\x0f\x04\x00\x00\x00\x00\x00\x00\x00", re.DOTALL)
@@ -73,11 +75,20 @@ def _parse(op: int, body: bytes) -> Any:
 
     s = ReadDataStream(io.BytesIO(body))
     cls = {
-        Opcode.ATTACHMENT: R.Attachment, Opcode.ATTACHMENT_INDEX: R.AttachmentIndex, Opcode.CHANNEL: R.Channel,
-        Opcode.CHUNK: R.Chunk, Opcode.CHUNK_INDEX: R.ChunkIndex, Opcode.DATA_END: R.DataEnd,
-        Opcode.FOOTER: R.Footer, Opcode.HEADER: R.Header, Opcode.MESSAGE_INDEX: R.MessageIndex,
-        Opcode.METADATA: R.Metadata, Opcode.METADATA_INDEX: R.MetadataIndex, Opcode.SCHEMA: R.Schema,
-        Opcode.STATISTICS: R.Statistics, Opcode.SUMMARY_OFFSET: R.SummaryOffset,
+        Opcode.ATTACHMENT: R.Attachment,
+        Opcode.ATTACHMENT_INDEX: R.AttachmentIndex,
+        Opcode.CHANNEL: R.Channel,
+        Opcode.CHUNK: R.Chunk,
+        Opcode.CHUNK_INDEX: R.ChunkIndex,
+        Opcode.DATA_END: R.DataEnd,
+        Opcode.FOOTER: R.Footer,
+        Opcode.HEADER: R.Header,
+        Opcode.MESSAGE_INDEX: R.MessageIndex,
+        Opcode.METADATA: R.Metadata,
+        Opcode.METADATA_INDEX: R.MetadataIndex,
+        Opcode.SCHEMA: R.Schema,
+        Opcode.STATISTICS: R.Statistics,
+        Opcode.SUMMARY_OFFSET: R.SummaryOffset,
     }.get(Opcode(op))
     if op == Opcode.MESSAGE:
         rec = R.Message.read(s, len(body))
@@ -221,8 +232,7 @@ class Scan:
         return self._plausible(fh, q + 9 + length, ops)
 
     def records(self) -> Iterator[tuple[int, Any]]:
-        from mcap.records import Chunk, Footer, MessageIndex
-        from mcap.records import DataEnd
+        from mcap.records import Chunk, DataEnd, Footer, MessageIndex
 
         ops = _opcodes()
         with open(self.path, "rb") as fh:
@@ -234,21 +244,32 @@ class Scan:
                 fh.seek(pos)
                 hdr = fh.read(9)
                 if len(hdr) < 9:
-                    self.damages.append(Damage(pos, self.size, "end of file", "the file ends inside a record header",
-                                               tail=True))
+                    self.damages.append(
+                        Damage(pos, self.size, "end of file", "the file ends inside a record header", tail=True)
+                    )
                     return
                 op, length = _HDR.unpack(hdr)
                 if op not in ops or length > self.size - pos - 9:
                     nxt = self._resync(fh, pos + 1, ops)
                     if nxt is None:
                         truncated = op in ops
-                        self.damages.append(Damage(
-                            pos, self.size, "end of file" if truncated else "record header",
-                            "the file ends inside this record (writer killed or file cut)" if truncated
-                            else f"unknown record type 0x{op:02x}; nothing readable after it", tail=True))
+                        self.damages.append(
+                            Damage(
+                                pos,
+                                self.size,
+                                "end of file" if truncated else "record header",
+                                "the file ends inside this record (writer killed or file cut)"
+                                if truncated
+                                else f"unknown record type 0x{op:02x}; nothing readable after it",
+                                tail=True,
+                            )
+                        )
                         return
-                    self.damages.append(Damage(pos, nxt, "record header",
-                                               f"unreadable record header (type 0x{op:02x}, length {length})"))
+                    self.damages.append(
+                        Damage(
+                            pos, nxt, "record header", f"unreadable record header (type 0x{op:02x}, length {length})"
+                        )
+                    )
                     pending = None
                     pos = nxt
                     continue

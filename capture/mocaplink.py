@@ -24,7 +24,8 @@ docs/syncbox-protocol.md), and prefixes registered with :func:`register_mocap_li
 from __future__ import annotations
 
 import importlib
-from typing import Any, Callable, Protocol, runtime_checkable
+from collections.abc import Callable
+from typing import Any, Protocol, runtime_checkable
 
 from capture.errors import CaptureError
 from capture.records import SyncEvent

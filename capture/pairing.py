@@ -23,8 +23,13 @@ def pair_stats(depth_ns: np.ndarray, color_ns: np.ndarray, period_ns: float) -> 
     d = np.sort(np.asarray(depth_ns, dtype=np.int64))
     c = np.sort(np.asarray(color_ns, dtype=np.int64))
     if d.size == 0 or c.size == 0:
-        return {"pairs": 0, "unpaired_depth": int(d.size), "unpaired_color": int(c.size),
-                "dt_median_ms": float("nan"), "dt_max_ms": float("nan")}
+        return {
+            "pairs": 0,
+            "unpaired_depth": int(d.size),
+            "unpaired_color": int(c.size),
+            "dt_median_ms": float("nan"),
+            "dt_max_ms": float("nan"),
+        }
 
     def nearest(a: np.ndarray, b: np.ndarray) -> np.ndarray:
         j = np.clip(np.searchsorted(b, a), 1, b.size - 1) if b.size > 1 else np.zeros(a.size, int)

@@ -23,7 +23,7 @@ from __future__ import annotations
 import json
 import threading
 import time
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 
@@ -64,8 +64,14 @@ def colourise_depth(depth: np.ndarray) -> np.ndarray:
 class Preview:
     """Foxglove WebSocket preview of a running recorder (see module docstring)."""
 
-    def __init__(self, address: str = DEFAULT_ADDRESS, rate_hz: float = 5.0, scale: float = 0.5,
-                 jpeg_quality: int = 70, sample: Callable[[], dict] | None = None) -> None:
+    def __init__(
+        self,
+        address: str = DEFAULT_ADDRESS,
+        rate_hz: float = 5.0,
+        scale: float = 0.5,
+        jpeg_quality: int = 70,
+        sample: Callable[[], dict] | None = None,
+    ) -> None:
         if not rate_hz > 0:
             raise CaptureError(f"--preview-rate {rate_hz}: must be > 0")
         self.host, self.port = parse_address(address)
@@ -86,18 +92,24 @@ class Preview:
     def offer(self, stream: str, image: np.ndarray) -> None:
         self._mail[stream] = (image, time.time_ns())
 
-    def start(self) -> "Preview":
+    def start(self) -> Preview:
         import foxglove
         from foxglove.channels import CompressedImageChannel
 
         try:
-            self._server = foxglove.start_server(name="kinlab record", host=self.host, port=self.port,
-                                                 message_backlog_size=8)
+            self._server = foxglove.start_server(
+                name="kinlab record", host=self.host, port=self.port, message_backlog_size=8
+            )
         except RuntimeError as exc:
-            raise CaptureError(f"preview: cannot listen on {self.host}:{self.port} ({exc}); is another recording"
-                               " or program using that port? Choose another with --preview HOST:PORT") from None
+            raise CaptureError(
+                f"preview: cannot listen on {self.host}:{self.port} ({exc}); is another recording"
+                " or program using that port? Choose another with --preview HOST:PORT"
+            ) from None
         self.port = self._server.port
-        self._ch = {"depth": CompressedImageChannel("/preview/depth"), "color": CompressedImageChannel("/preview/color")}
+        self._ch = {
+            "depth": CompressedImageChannel("/preview/depth"),
+            "color": CompressedImageChannel("/preview/color"),
+        }
         self._status = foxglove.Channel("/preview/status", message_encoding="json")
         self._thread = threading.Thread(target=self._run, name="kinlab-preview", daemon=True)
         self._thread.start()
@@ -136,17 +148,31 @@ class Preview:
                 last[stream] = t_ns
                 try:
                     data = self._encode(stream, img)
-                    ch.log(CompressedImage(timestamp=Timestamp(t_ns // 10**9, t_ns % 10**9), frame_id="kinect_color_optical_frame",
-                                           data=data, format="jpeg"), log_time=t_ns)
+                    ch.log(
+                        CompressedImage(
+                            timestamp=Timestamp(t_ns // 10**9, t_ns % 10**9),
+                            frame_id="kinect_color_optical_frame",
+                            data=data,
+                            format="jpeg",
+                        ),
+                        log_time=t_ns,
+                    )
                 except Exception:  # the preview must never take the recording down
                     continue
                 self.sent += 1
                 self.latency_ms.append((time.time_ns() - t_ns) / 1e6)
             if s is not None:
                 try:
-                    self._status.log(json.dumps({**{k: v for k, v in s.items() if k != "delivered"},
-                                                 "frames": s.get("delivered", {}), "preview_sent": self.sent,
-                                                 "preview_yielded": self.yielded}))
+                    self._status.log(
+                        json.dumps(
+                            {
+                                **{k: v for k, v in s.items() if k != "delivered"},
+                                "frames": s.get("delivered", {}),
+                                "preview_sent": self.sent,
+                                "preview_yielded": self.yielded,
+                            }
+                        )
+                    )
                 except Exception:
                     pass
             self._stop.wait(max(0.0, nxt - time.monotonic()))
@@ -161,5 +187,9 @@ class Preview:
 
     def stats(self) -> dict[str, float]:
         lat = np.asarray(self.latency_ms[-1000:]) if self.latency_ms else np.zeros(0)
-        return {"sent": self.sent, "yielded": self.yielded, "latency_ms_median": float(np.median(lat)) if lat.size else float("nan"),
-                "latency_ms_p95": float(np.percentile(lat, 95)) if lat.size else float("nan")}
+        return {
+            "sent": self.sent,
+            "yielded": self.yielded,
+            "latency_ms_median": float(np.median(lat)) if lat.size else float("nan"),
+            "latency_ms_p95": float(np.percentile(lat, 95)) if lat.size else float("nan"),
+        }

@@ -47,8 +47,16 @@ from capture.pairing import pair_stats
 from capture.records import DropRecord, SessionEvent, SyncEvent
 
 ENCODING = {"depth": "16UC1", "color": "rgb8"}
-STOP_REASONS = ("duration", "interrupted", "device_end", "device_stopped", "device_stalled", "disk_full",
-                "write_error", "grab_error")
+STOP_REASONS = (
+    "duration",
+    "interrupted",
+    "device_end",
+    "device_stopped",
+    "device_stalled",
+    "disk_full",
+    "write_error",
+    "grab_error",
+)
 
 
 class RecordingIncomplete(CaptureError):
@@ -115,13 +123,15 @@ class RecordResult:
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> "RecordResult":
+    def from_dict(cls, d: dict[str, Any]) -> RecordResult:
         return cls(**d)
 
     @property
     def dropped(self) -> int:
-        return sum(v.get("n_buffer_full", 0) + v.get("n_device_gap", 0) + v.get("n_write_failed", 0)
-                   for v in self.ledger.values())
+        return sum(
+            v.get("n_buffer_full", 0) + v.get("n_device_gap", 0) + v.get("n_write_failed", 0)
+            for v in self.ledger.values()
+        )
 
     @property
     def late(self) -> int:
@@ -155,8 +165,17 @@ def _iso(ns: int) -> str:
 class Recorder:
     """Record one session file from ``device`` (built, not yet opened) and an optional MOCAP link."""
 
-    def __init__(self, device, out_file: str | Path, *, link=None, options: RecordOptions = RecordOptions(),
-                 device_spec: str = "", mocap_spec: str = "none", tap=None) -> None:
+    def __init__(
+        self,
+        device,
+        out_file: str | Path,
+        *,
+        link=None,
+        options: RecordOptions = RecordOptions(),
+        device_spec: str = "",
+        mocap_spec: str = "none",
+        tap=None,
+    ) -> None:
         options.validate()
         # tap(stream, image): called by the grab thread with every trial and background frame; it must
         # return at once (capture.preview.Preview.offer stores a reference). If it raises it is dropped.
@@ -208,9 +227,15 @@ class Recorder:
         self.c.sync += 1
         if ev.kind == "lost" and not self.mocap_lost:
             self.mocap_lost = ev.text or "link lost"
-            self.buffer.put_control("event", SessionEvent(
-                ev.host_time_ns, "warning", "mocap_lost",
-                f"MOCAP link lost ({ev.text}); the Kinect recording continues without sync events"))
+            self.buffer.put_control(
+                "event",
+                SessionEvent(
+                    ev.host_time_ns,
+                    "warning",
+                    "mocap_lost",
+                    f"MOCAP link lost ({ev.text}); the Kinect recording continues without sync events",
+                ),
+            )
 
     def _drops(self, recs: list[DropRecord]) -> None:
         for r in recs:
@@ -227,8 +252,10 @@ class Recorder:
         return {
             "phase": self.phase,
             "elapsed_s": time.monotonic() - self._t_wall0 if self._t_wall0 else 0.0,
-            "delivered": {"depth": self.c.delivered.get("depth", 0) + self.c.delivered.get("background_depth", 0),
-                          "color": self.c.delivered.get("color", 0) + self.c.delivered.get("background_color", 0)},
+            "delivered": {
+                "depth": self.c.delivered.get("depth", 0) + self.c.delivered.get("background_depth", 0),
+                "color": self.c.delivered.get("color", 0) + self.c.delivered.get("background_color", 0),
+            },
             "fill": self.buffer.fill,
             "fill_mb": self.buffer.fill_bytes / 2**20,
             "capacity_mb": self.buffer.capacity / 2**20,
@@ -301,8 +328,10 @@ class Recorder:
                 wall_ns = time.time_ns()
                 if not frames:
                     if time.monotonic() - last_frame_wall > o.stall_timeout_s:
-                        text = (f"device '{self.device_spec}' delivered no frame for {o.stall_timeout_s:g} s"
-                                f" (last frame at {self._last_host}); the session was closed")
+                        text = (
+                            f"device '{self.device_spec}' delivered no frame for {o.stall_timeout_s:g} s"
+                            f" (last frame at {self._last_host}); the session was closed"
+                        )
                         self._event("error", "device_stalled", text)
                         self._stop("device_stalled", text)
                         break
@@ -362,8 +391,9 @@ class Recorder:
             for ev in link.stop():
                 self._sync(ev)
         except Exception as exc:
-            self.buffer.put_control("event", SessionEvent(time.time_ns(), "warning", "mocap_stop",
-                                                          f"MOCAP link stop failed: {exc}"))
+            self.buffer.put_control(
+                "event", SessionEvent(time.time_ns(), "warning", "mocap_stop", f"MOCAP link stop failed: {exc}")
+            )
 
     # ------------------------------------------------------------------ writer side
     def _write_item(self, w, it) -> None:
@@ -372,13 +402,32 @@ class Recorder:
             f: _Frame = it.payload
             if not self._camera_info_written and self._info is not None and self._info.K is not None:
                 for t in (topics.COLOR_INFO, topics.DEPTH_INFO):  # depth is registered to colour
-                    w.write_camera_info(t, K=self._info.K, D=self._info.D or (0.0,) * 5, width=self._info.width,
-                                        height=self._info.height, stamp_ns=f.stamp_ns, log_time_ns=f.host_ns)
+                    w.write_camera_info(
+                        t,
+                        K=self._info.K,
+                        D=self._info.D or (0.0,) * 5,
+                        width=self._info.width,
+                        height=self._info.height,
+                        stamp_ns=f.stamp_ns,
+                        log_time_ns=f.host_ns,
+                    )
                 self._camera_info_written = True
-            w.write_image(f.topic, f.image, encoding=ENCODING[f.stream.rsplit("_", 1)[-1]], stamp_ns=f.stamp_ns,
-                          log_time_ns=f.host_ns, sequence=f.index, frame_id=topics.COLOR_FRAME)
-            w.write_frame_stamp(stream=f.stream, frame_index=f.index, device_timestamp_us=f.device_ts_us,
-                                stamp_ns=f.stamp_ns, host_receive_ns=f.host_ns)
+            w.write_image(
+                f.topic,
+                f.image,
+                encoding=ENCODING[f.stream.rsplit("_", 1)[-1]],
+                stamp_ns=f.stamp_ns,
+                log_time_ns=f.host_ns,
+                sequence=f.index,
+                frame_id=topics.COLOR_FRAME,
+            )
+            w.write_frame_stamp(
+                stream=f.stream,
+                frame_index=f.index,
+                device_timestamp_us=f.device_ts_us,
+                stamp_ns=f.stamp_ns,
+                host_receive_ns=f.host_ns,
+            )
             self.c.written[f.stream] = self.c.written.get(f.stream, 0) + 1
             with self._lk:
                 self.ledger.written(f.stream)
@@ -430,15 +479,17 @@ class Recorder:
 
         info = self._info
         meta = dict(self.opts.session)
-        meta.update({
-            "device": self.device_spec,
-            "device_serial": info.serial if info else "",
-            # the recording host (the Kinect's stamp latency belongs to the device on this host's USB/driver)
-            "host": str(getattr(self.device, "host_id", "") or socket.gethostname()),
-            "software_version": version(),
-            "started_at": _iso(first_host_ns),
-            "clock": "virtual (device host times)" if self.virtual else "host wall clock",
-        })
+        meta.update(
+            {
+                "device": self.device_spec,
+                "device_serial": info.serial if info else "",
+                # the recording host (the Kinect's stamp latency belongs to the device on this host's USB/driver)
+                "host": str(getattr(self.device, "host_id", "") or socket.gethostname()),
+                "software_version": version(),
+                "started_at": _iso(first_host_ns),
+                "clock": "virtual (device host times)" if self.virtual else "host wall clock",
+            }
+        )
         return meta
 
     # ------------------------------------------------------------------ run
@@ -457,16 +508,22 @@ class Recorder:
         try:
             if self.link is not None:
                 self._link_info = self.link.open() or {}
-            w = SessionWriter(self.out_file, compression=self.opts.compression, chunk_size=self.opts.chunk_size,
-                              fsync=self.opts.fsync)
+            w = SessionWriter(
+                self.out_file, compression=self.opts.compression, chunk_size=self.opts.chunk_size, fsync=self.opts.fsync
+            )
             w.add_metadata("device", {"spec": self.device_spec, **self._info.metadata()})
             w.add_metadata("mocap", {"spec": self.mocap_spec, **self._link_info})
-            w.add_metadata("recorder", {
-                "buffer_mb": repr(self.opts.buffer_mb), "policy": self.opts.policy,
-                "compression": self.opts.compression, "chunk_size": str(self.opts.chunk_size),
-                "background_s": repr(self.opts.background_s),
-                "seconds": "" if self.opts.seconds is None else repr(self.opts.seconds),
-            })
+            w.add_metadata(
+                "recorder",
+                {
+                    "buffer_mb": repr(self.opts.buffer_mb),
+                    "policy": self.opts.policy,
+                    "compression": self.opts.compression,
+                    "chunk_size": str(self.opts.chunk_size),
+                    "background_s": repr(self.opts.background_s),
+                    "seconds": "" if self.opts.seconds is None else repr(self.opts.seconds),
+                },
+            )
         except BaseException:
             if w is not None:
                 w.abandon()
@@ -478,8 +535,9 @@ class Recorder:
         old_handlers = {}
         if handle_signals and threading.current_thread() is threading.main_thread():
             for sig in (signal.SIGINT, signal.SIGTERM):
-                old_handlers[sig] = signal.signal(sig, lambda *_: self._stop(
-                    "interrupted", "stopped by the operator (Ctrl-C / SIGTERM)"))
+                old_handlers[sig] = signal.signal(
+                    sig, lambda *_: self._stop("interrupted", "stopped by the operator (Ctrl-C / SIGTERM)")
+                )
         status = None
         self._t_wall0 = time.monotonic()
         try:
@@ -545,10 +603,17 @@ class Recorder:
                 self._fault = exc
                 self.stop_reason, self.stop_text = "disk_full", str(exc)
                 w.abandon()
-        result = RecordResult(**{**result.to_dict(), "stop_reason": self.stop_reason,
-                                 "stop_text": self.stop_text, "bytes_written": self.out_file.stat().st_size,
-                                 "frames_written": dict(self.c.written),
-                                 "ledger": self.ledger.summary(), "mocap_lost": self.mocap_lost})
+        result = RecordResult(
+            **{
+                **result.to_dict(),
+                "stop_reason": self.stop_reason,
+                "stop_text": self.stop_text,
+                "bytes_written": self.out_file.stat().st_size,
+                "frames_written": dict(self.c.written),
+                "ledger": self.ledger.summary(),
+                "mocap_lost": self.mocap_lost,
+            }
+        )
         return result
 
     def _finish(self) -> RecordResult:
@@ -576,8 +641,10 @@ class Recorder:
         )
         level = "info" if self.stop_reason in ("duration", "interrupted", "device_end") else "error"
         if t_end is not None:
-            self.buffer.put_control("event", SessionEvent(self._now() or t_end, level, "recording_stop",
-                                                          f"{self.stop_reason}: {self.stop_text}"))
+            self.buffer.put_control(
+                "event",
+                SessionEvent(self._now() or t_end, level, "recording_stop", f"{self.stop_reason}: {self.stop_text}"),
+            )
         meta = {
             "stop_reason": self.stop_reason,
             "stop_text": self.stop_text,

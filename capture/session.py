@@ -27,9 +27,10 @@ from __future__ import annotations
 
 import errno
 import os
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable, Iterator
+from typing import Any
 
 import numpy as np
 
@@ -154,8 +155,9 @@ def parse_compression(spec: str) -> tuple[str, int | None]:
     """
     codec, _, level = str(spec).partition(":")
     if codec not in ("zstd", "lz4", "none") or (level and codec != "zstd"):
-        raise CaptureError(f"unknown compression {spec!r}; use zstd, zstd:LEVEL (1-19, or negative for faster),"
-                           " lz4 or none")
+        raise CaptureError(
+            f"unknown compression {spec!r}; use zstd, zstd:LEVEL (1-19, or negative for faster), lz4 or none"
+        )
     if codec != "zstd":
         return codec, None
     try:
@@ -443,12 +445,18 @@ class SessionWriter:
         )
 
     def write_sync_event(self, ev: SyncEvent) -> None:
-        self.write(topics.SYNC, SyncEvent.TYPENAME, ev.to_msg(), log_time_ns=ev.host_time_ns,
-                   sequence=max(ev.mocap_frame, 0))
+        self.write(
+            topics.SYNC, SyncEvent.TYPENAME, ev.to_msg(), log_time_ns=ev.host_time_ns, sequence=max(ev.mocap_frame, 0)
+        )
 
     def write_drop(self, rec: DropRecord) -> None:
-        self.write(topics.DROPS, DropRecord.TYPENAME, rec.to_msg(), log_time_ns=rec.host_time_ns,
-                   sequence=max(rec.first_index, 0))
+        self.write(
+            topics.DROPS,
+            DropRecord.TYPENAME,
+            rec.to_msg(),
+            log_time_ns=rec.host_time_ns,
+            sequence=max(rec.first_index, 0),
+        )
 
     def write_event(self, ev: SessionEvent) -> None:
         self.write(topics.EVENTS, SessionEvent.TYPENAME, ev.to_msg(), log_time_ns=ev.host_time_ns)
@@ -493,7 +501,7 @@ class SessionWriter:
         except OSError:
             pass
 
-    def __enter__(self) -> "SessionWriter":
+    def __enter__(self) -> SessionWriter:
         return self
 
     def __exit__(self, *exc) -> None:
@@ -603,7 +611,7 @@ class SessionReader:
             return {cid: ch.topic for cid, ch in self._summary.channels.items()}
         return dict(getattr(self, "_stream_topic_of", {}))
 
-    def _damaged(self, where: str, exc: BaseException | None = None) -> "SessionDamagedError":
+    def _damaged(self, where: str, exc: BaseException | None = None) -> SessionDamagedError:
         """A SessionDamagedError for damage met while reading; describes every damaged range of the file."""
         from capture.mcapscan import Scan
 
@@ -723,7 +731,8 @@ class SessionReader:
                     f"decode as {typename or 'its type'} ({type(exc).__name__}: {str(exc)[:120]}); the file is "
                     f"damaged or was not written by kinlab. Run `kinlab repair {self.path} -o NEW.mcap` for a copy "
                     "with every readable chunk (a damaged message inside a readable chunk stays damaged: "
-                    "re-export the file if you can)") from None
+                    "re-export the file if you can)"
+                ) from None
             yield Message(topic, typename, m.log_time, m.publish_time, m.sequence, decoded)
 
     def iter_frames(self, topic: str, start_ns: int | None = None, end_ns: int | None = None) -> Iterator[Frame]:
@@ -787,9 +796,8 @@ class SessionReader:
         """One streaming pass collecting topic counts, time range and metadata (files read without an index)."""
         if getattr(self, "_pass", None) is not None:
             return
-        from mcap.records import Channel, Schema
+        from mcap.records import Channel, Metadata, Schema
         from mcap.records import Message as McapMessage
-        from mcap.records import Metadata
 
         st = _StreamState()
         if self._summary is not None:
@@ -823,8 +831,11 @@ class SessionReader:
                 s = self._summary
                 counts = s.statistics.channel_message_counts if s.statistics else {}
                 self._topics = {
-                    ch.topic: TopicInfo(ch.topic, s.schemas[ch.schema_id].name if ch.schema_id in s.schemas else "",
-                                        int(counts.get(cid, 0)))
+                    ch.topic: TopicInfo(
+                        ch.topic,
+                        s.schemas[ch.schema_id].name if ch.schema_id in s.schemas else "",
+                        int(counts.get(cid, 0)),
+                    )
                     for cid, ch in s.channels.items()
                 }
             else:
@@ -835,8 +846,12 @@ class SessionReader:
     @property
     def time_range(self) -> tuple[int, int] | None:
         """(first, last) message log time in ns, or None for an empty file."""
-        if not self.recovered and not self.tolerant and self._summary.statistics \
-                and self._summary.statistics.message_count:
+        if (
+            not self.recovered
+            and not self.tolerant
+            and self._summary.statistics
+            and self._summary.statistics.message_count
+        ):
             st = self._summary.statistics
             return st.message_start_time, st.message_end_time
         self._full_pass()
@@ -855,7 +870,8 @@ class SessionReader:
                     raise SessionDamagedError(
                         f"{self.path} is damaged: a metadata record cannot be read ({type(exc).__name__}: "
                         f"{str(exc)[:120]}); run `kinlab repair {self.path} -o NEW.mcap` for a copy with every "
-                        "readable record") from None
+                        "readable record"
+                    ) from None
             else:
                 self._full_pass()
                 out = self._pass[2]
@@ -870,7 +886,8 @@ class SessionReader:
             except Exception as exc:
                 raise SessionDamagedError(
                     f"{self.path} is damaged: an attachment cannot be read ({type(exc).__name__}); run "
-                    f"`kinlab repair {self.path} -o NEW.mcap` for a copy with every readable record") from None
+                    f"`kinlab repair {self.path} -o NEW.mcap` for a copy with every readable record"
+                ) from None
         from mcap.records import Attachment
 
         return [(a.name, a.media_type, a.data) for a in self._stream_records() if isinstance(a, Attachment)]
@@ -884,7 +901,7 @@ class SessionReader:
     def close(self) -> None:
         self._fh.close()
 
-    def __enter__(self) -> "SessionReader":
+    def __enter__(self) -> SessionReader:
         return self
 
     def __exit__(self, *exc) -> None:
@@ -1033,8 +1050,9 @@ def repair(src: str | os.PathLike, dst: str | os.PathLike, compression: str = "z
                     unknown = True
             if expected_total is not None:
                 lost = max(expected_total - n, 0)
-                lost_ch = {c: k - by_channel.get(c, 0) for c, k in expected_by_channel.items()
-                           if k > by_channel.get(c, 0)}
+                lost_ch = {
+                    c: k - by_channel.get(c, 0) for c, k in expected_by_channel.items() if k > by_channel.get(c, 0)
+                }
                 unknown = False
             else:
                 lost = sum(lost_ch.values()) + orphans
@@ -1043,16 +1061,35 @@ def repair(src: str | os.PathLike, dst: str | os.PathLike, compression: str = "z
             damaged = tuple(d.describe(topic_of) for d in scan.damages)
             lost_topics = tuple(sorted((topic_of.get(c, f"channel {c}"), k) for c, k in lost_ch.items()))
             messages_lost = None if (unknown and lost == 0) else lost
-            w.add_metadata(REPAIR_RECORD, {
-                "source": str(src_p), "source_bytes": str(size), "source_complete": "yes" if was_complete else "no",
-                "messages_kept": str(n), "messages_lost": "unknown" if messages_lost is None else str(messages_lost),
-                "bytes_unreadable": str(unreadable), "damaged_ranges": str(len(scan.mid_damages)),
-                "lost_topics": json.dumps(dict(lost_topics)), "damage": json.dumps(list(damaged)[:50]),
-            })
+            w.add_metadata(
+                REPAIR_RECORD,
+                {
+                    "source": str(src_p),
+                    "source_bytes": str(size),
+                    "source_complete": "yes" if was_complete else "no",
+                    "messages_kept": str(n),
+                    "messages_lost": "unknown" if messages_lost is None else str(messages_lost),
+                    "bytes_unreadable": str(unreadable),
+                    "damaged_ranges": str(len(scan.mid_damages)),
+                    "lost_topics": json.dumps(dict(lost_topics)),
+                    "damage": json.dumps(list(damaged)[:50]),
+                },
+            )
             w.finish()
             out.flush()
-    return RepairReport(str(src_p), str(dst_p), n, counts, n_meta, n_att, was_complete and not scan.damages,
-                        unreadable, messages_lost, damaged, lost_topics)
+    return RepairReport(
+        str(src_p),
+        str(dst_p),
+        n,
+        counts,
+        n_meta,
+        n_att,
+        was_complete and not scan.damages,
+        unreadable,
+        messages_lost,
+        damaged,
+        lost_topics,
+    )
 
 
 __all__ = [

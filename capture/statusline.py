@@ -11,12 +11,14 @@ from __future__ import annotations
 import sys
 import threading
 import time
-from typing import Callable, TextIO
+from collections.abc import Callable
+from typing import TextIO
 
 
 class StatusLine:
-    def __init__(self, sample: Callable[[], dict], stream: TextIO | None = None, period_s: float = 0.5,
-                 log_every_s: float = 10.0) -> None:
+    def __init__(
+        self, sample: Callable[[], dict], stream: TextIO | None = None, period_s: float = 0.5, log_every_s: float = 10.0
+    ) -> None:
         self.sample = sample
         self.stream = stream or sys.stderr
         self.tty = bool(getattr(self.stream, "isatty", lambda: False)())

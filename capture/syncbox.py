@@ -69,8 +69,9 @@ class SerialSyncBox:
         import serial
 
         try:
-            self._ser = serial.Serial(self.port, BAUD, bytesize=8, parity="N", stopbits=1,
-                                      timeout=self.read_timeout_s, write_timeout=1.0)
+            self._ser = serial.Serial(
+                self.port, BAUD, bytesize=8, parity="N", stopbits=1, timeout=self.read_timeout_s, write_timeout=1.0
+            )
         except (serial.SerialException, OSError) as exc:
             raise MocapLinkError(
                 f"MOCAP sync box: cannot open serial port {self.port} ({exc}); check the cable and the port"

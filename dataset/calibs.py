@@ -43,7 +43,7 @@ class CalibInfo:
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, d: dict) -> "CalibInfo":
+    def from_dict(cls, d: dict) -> CalibInfo:
         return cls(**d)
 
 
@@ -75,8 +75,17 @@ def read_calibration(root: Path, rel: str) -> CalibInfo:
         if not isinstance(d, dict) or "T_world_camera" not in d:
             raise ValueError("no T_world_camera (not a `kinlab calibrate extrinsics` output)")
     except (OSError, ValueError, yaml.YAMLError) as exc:
-        return CalibInfo(rel, "", "", False, "", float("nan"), float("nan"), float("nan"),
-                         error=f"{p}: cannot be used as a calibration ({str(exc).splitlines()[0]})")
+        return CalibInfo(
+            rel,
+            "",
+            "",
+            False,
+            "",
+            float("nan"),
+            float("nan"),
+            float("nan"),
+            error=f"{p}: cannot be used as a calibration ({str(exc).splitlines()[0]})",
+        )
     res = d.get("residuals") or {}
     intr = d.get("intrinsics") or {}
     cands = []
@@ -98,8 +107,16 @@ def read_calibration(root: Path, rel: str) -> CalibInfo:
     if not when and d.get("date"):
         when, source = str(d["date"]), "calibration.yaml date (when `kinlab calibrate` ran)"
     t = parse_time(when)
-    return CalibInfo(rel, t.isoformat() if t else "", source if t else "", virtual, str(d.get("board_id", "") or ""),
-                     _num(res.get("marker_rms_mm")), _num(res.get("reprojection_rms_px")), _num(intr.get("rms_px")))
+    return CalibInfo(
+        rel,
+        t.isoformat() if t else "",
+        source if t else "",
+        virtual,
+        str(d.get("board_id", "") or ""),
+        _num(res.get("marker_rms_mm")),
+        _num(res.get("reprojection_rms_px")),
+        _num(intr.get("rms_px")),
+    )
 
 
 def load_overrides(root: Path) -> dict:
@@ -116,18 +133,24 @@ def load_overrides(root: Path) -> dict:
     except yaml.YAMLError as exc:
         raise AssignmentError(f"{p}: not valid YAML ({str(exc).splitlines()[0]}); fix or delete it") from None
     if not isinstance(d, dict) or not all(isinstance(d.get(k, {}) or {}, dict) for k in ("calibration", "selection")):
-        raise AssignmentError(f"{p}: expected 'calibration:' (session or glob: calibration.yaml) and 'selection:' "
-                              "(SUBJECT/MOTION: session) maps")
+        raise AssignmentError(
+            f"{p}: expected 'calibration:' (session or glob: calibration.yaml) and 'selection:' "
+            "(SUBJECT/MOTION: session) maps"
+        )
     unknown = set(d) - {"calibration", "selection"}
     if unknown:
-        raise AssignmentError(f"{p}: unknown section(s) {', '.join(sorted(map(str, unknown)))}; "
-                              "use 'calibration:' and 'selection:'")
-    return {"calibration": {str(k): str(v) for k, v in (d.get("calibration") or {}).items()},
-            "selection": {str(k): str(v) for k, v in (d.get("selection") or {}).items()}}
+        raise AssignmentError(
+            f"{p}: unknown section(s) {', '.join(sorted(map(str, unknown)))}; use 'calibration:' and 'selection:'"
+        )
+    return {
+        "calibration": {str(k): str(v) for k, v in (d.get("calibration") or {}).items()},
+        "selection": {str(k): str(v) for k, v in (d.get("selection") or {}).items()},
+    }
 
 
-def assign(sessions: dict[str, tuple[str, bool]], calibs: list[CalibInfo], overrides: dict[str, str],
-           root: Path) -> dict[str, Assignment]:
+def assign(
+    sessions: dict[str, tuple[str, bool]], calibs: list[CalibInfo], overrides: dict[str, str], root: Path
+) -> dict[str, Assignment]:
     """``sessions``: relative folder → (started_at ISO, virtual_clock). Returns an Assignment for each."""
     usable = [c for c in calibs if not c.error]
     known = {c.path for c in usable}
@@ -137,24 +160,37 @@ def assign(sessions: dict[str, tuple[str, bool]], calibs: list[CalibInfo], overr
         hit = next((v for k, v in overrides.items() if k == rel or fnmatch.fnmatchcase(rel, k)), None)
         if hit is not None:
             if hit not in known:
-                out[rel] = Assignment("", "", f"{ovf}: {rel} → {hit}, but {Path(root) / hit} is not a usable "
-                                              "calibration.yaml under the dataset root")
+                out[rel] = Assignment(
+                    "",
+                    "",
+                    f"{ovf}: {rel} → {hit}, but {Path(root) / hit} is not a usable "
+                    "calibration.yaml under the dataset root",
+                )
             else:
                 out[rel] = Assignment(hit, f"override in {ovf.name}")
             continue
         if virtual:
             if len(usable) == 1:
-                out[rel] = Assignment(usable[0].path, "the dataset's only calibration (virtual-lab clock: "
-                                                      "recording dates are arbitrary)")
+                out[rel] = Assignment(
+                    usable[0].path, "the dataset's only calibration (virtual-lab clock: recording dates are arbitrary)"
+                )
             else:
-                out[rel] = Assignment("", "", f"{Path(root) / rel}: a virtual-lab session (arbitrary clock) and "
-                                              f"{len(usable)} calibrations in the dataset: name one for it under "
-                                              f"'calibration:' in {ovf}")
+                out[rel] = Assignment(
+                    "",
+                    "",
+                    f"{Path(root) / rel}: a virtual-lab session (arbitrary clock) and "
+                    f"{len(usable)} calibrations in the dataset: name one for it under "
+                    f"'calibration:' in {ovf}",
+                )
             continue
         t = parse_time(started)
         if t is None:
-            out[rel] = Assignment("", "", f"{Path(root) / rel}: capture.mcap has no start time (session metadata "
-                                          f"started_at); name its calibration under 'calibration:' in {ovf}")
+            out[rel] = Assignment(
+                "",
+                "",
+                f"{Path(root) / rel}: capture.mcap has no start time (session metadata "
+                f"started_at); name its calibration under 'calibration:' in {ovf}",
+            )
             continue
         timed = [(parse_time(c.recorded_at), c) for c in usable if not c.virtual_clock]
         timed = [(ct, c) for ct, c in timed if ct is not None]
@@ -162,25 +198,39 @@ def assign(sessions: dict[str, tuple[str, bool]], calibs: list[CalibInfo], overr
         before = [(ct, c) for ct, c in same_day if ct <= t]
         if before:
             ct, c = before[-1]
-            out[rel] = Assignment(c.path, f"latest calibration of {t.date()} before the session "
-                                          f"(calibration {ct:%H:%M:%S}, session {t:%H:%M:%S} UTC)")
+            out[rel] = Assignment(
+                c.path,
+                f"latest calibration of {t.date()} before the session "
+                f"(calibration {ct:%H:%M:%S}, session {t:%H:%M:%S} UTC)",
+            )
         elif same_day:
             ct, c = same_day[0]
-            out[rel] = Assignment("", "", f"{Path(root) / rel} was recorded at {t:%Y-%m-%d %H:%M:%S} UTC, before "
-                                          f"the first calibration of its day, {Path(root) / c.path} "
-                                          f"({ct:%H:%M:%S} UTC, {c.time_source}); if an earlier calibration "
-                                          f"applies, name it under 'calibration:' in {ovf}")
+            out[rel] = Assignment(
+                "",
+                "",
+                f"{Path(root) / rel} was recorded at {t:%Y-%m-%d %H:%M:%S} UTC, before "
+                f"the first calibration of its day, {Path(root) / c.path} "
+                f"({ct:%H:%M:%S} UTC, {c.time_source}); if an earlier calibration "
+                f"applies, name it under 'calibration:' in {ovf}",
+            )
         else:
             prev = sorted(((ct, c) for ct, c in timed if ct < t), key=lambda x: x[0])
-            hint = (f"; the latest before it is {Path(root) / prev[-1][1].path} ({prev[-1][0]:%Y-%m-%d}) — name it "
-                    f"under 'calibration:' in {ovf} if the set-up did not move") if prev else ""
-            out[rel] = Assignment("", "", f"{Path(root) / rel} (recorded {t:%Y-%m-%d %H:%M:%S} UTC): no calibration "
-                                          f"recorded on {t.date()}{hint}")
+            hint = (
+                (
+                    f"; the latest before it is {Path(root) / prev[-1][1].path} ({prev[-1][0]:%Y-%m-%d}) — name it "
+                    f"under 'calibration:' in {ovf} if the set-up did not move"
+                )
+                if prev
+                else ""
+            )
+            out[rel] = Assignment(
+                "",
+                "",
+                f"{Path(root) / rel} (recorded {t:%Y-%m-%d %H:%M:%S} UTC): no calibration recorded on {t.date()}{hint}",
+            )
     return out
 
 
 def day_of(c: CalibInfo) -> str:
     t = parse_time(c.recorded_at)
     return "" if t is None else ("virtual " if c.virtual_clock else "") + t.date().isoformat()
-
-

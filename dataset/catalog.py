@@ -12,9 +12,9 @@ import json
 import os
 import sqlite3
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Optional
 
 from capture.sessionfiles import CAPTURE
 from dataset.errors import CatalogError
@@ -62,20 +62,25 @@ def open_catalog(root: Path) -> sqlite3.Connection:
             if sv > SCHEMA:
                 w = con.execute("SELECT value FROM meta WHERE key='written_by'").fetchone()
                 con.close()
-                raise CatalogError(f"{p} was written by kinlab {w[0] if w else '?'} (catalog schema {sv}); this "
-                                   f"kinlab ({version()}) reads schema {SCHEMA}: upgrade kinlab, or delete {p.name} "
-                                   "(it is only an index: `kinlab dataset scan` rebuilds it)")
+                raise CatalogError(
+                    f"{p} was written by kinlab {w[0] if w else '?'} (catalog schema {sv}); this "
+                    f"kinlab ({version()}) reads schema {SCHEMA}: upgrade kinlab, or delete {p.name} "
+                    "(it is only an index: `kinlab dataset scan` rebuilds it)"
+                )
         elif have:
             con.close()
-            raise CatalogError(f"{p} is an SQLite file but not a kinlab catalog; move it away (kinlab keeps its "
-                               f"catalog in {CATALOG_FILE})")
+            raise CatalogError(
+                f"{p} is an SQLite file but not a kinlab catalog; move it away (kinlab keeps its "
+                f"catalog in {CATALOG_FILE})"
+            )
         con.executescript(_TABLES)
         con.execute("INSERT OR REPLACE INTO meta VALUES ('schema', ?)", (str(SCHEMA),))
         con.execute("INSERT OR REPLACE INTO meta VALUES ('written_by', ?)", (version(),))
         con.commit()
     except sqlite3.DatabaseError as exc:
-        raise CatalogError(f"{p}: not a usable catalog ({exc}); delete it — it is only an index, "
-                           "`kinlab dataset scan` rebuilds it") from None
+        raise CatalogError(
+            f"{p}: not a usable catalog ({exc}); delete it — it is only an index, `kinlab dataset scan` rebuilds it"
+        ) from None
     return con
 
 
@@ -93,8 +98,12 @@ class ScanResult:
     seconds: float = 0.0
 
     def todo(self, stages: tuple[str, ...]) -> list[tuple[str, str]]:
-        return [(s, st) for s, row in sorted(self.sessions.items()) for st in stages
-                if row["stages"].get(st, {}).get("state") == "todo"]
+        return [
+            (s, st)
+            for s, row in sorted(self.sessions.items())
+            for st in stages
+            if row["stages"].get(st, {}).get("state") == "todo"
+        ]
 
 
 class _Cache:
@@ -102,21 +111,22 @@ class _Cache:
 
     def __init__(self, con: sqlite3.Connection, root: Path) -> None:
         self.root = str(root)
-        self.sigs = {r["path"]: FileSig(r["size"], r["mtime_ns"], r["sha256"])
-                     for r in con.execute("SELECT * FROM files")}
+        self.sigs = {
+            r["path"]: FileSig(r["size"], r["mtime_ns"], r["sha256"]) for r in con.execute("SELECT * FROM files")
+        }
         self.seen: dict[str, FileSig] = {}
         self.hashed = 0
 
     def rel(self, p: str) -> str:
         p = str(p)
         if p.startswith(self.root + "/"):
-            return p[len(self.root) + 1:]
+            return p[len(self.root) + 1 :]
         return os.path.relpath(p, self.root)
 
-    def get(self, p: str) -> Optional[FileSig]:
+    def get(self, p: str) -> FileSig | None:
         return self.sigs.get(self.rel(p))
 
-    def sig(self, p: Path) -> Optional[FileSig]:
+    def sig(self, p: Path) -> FileSig | None:
         k = self.get(str(p))
         s = signature(p, known=k)
         if s is not None:
@@ -125,13 +135,14 @@ class _Cache:
             self.seen[self.rel(str(p))] = s
         return s
 
-    def lookup(self, p: str) -> Optional[FileSig]:
+    def lookup(self, p: str) -> FileSig | None:
         """For :func:`dataset.stages.evaluate`: a known signature; the result it computes is noted."""
         return self.get(p)
 
 
-def scan(root: Path, con: sqlite3.Connection | None = None, progress: bool = True,
-         say: Callable[[str], None] | None = None) -> ScanResult:
+def scan(
+    root: Path, con: sqlite3.Connection | None = None, progress: bool = True, say: Callable[[str], None] | None = None
+) -> ScanResult:
     """Index ``root`` into its catalog (incremental) and return what was found."""
     from dataset import calibs as cb
     from dataset import stages as stg
@@ -178,25 +189,40 @@ def scan(root: Path, con: sqlite3.Connection | None = None, progress: bool = Tru
             res.problems.append(ci.error)
     overrides = cb.load_overrides(root)
     trials = {r: f for r, f in facts.items() if f.kind == "trial"}
-    assigned = cb.assign({r: (f.started_at, f.virtual_clock) for r, f in trials.items()},
-                         [cb.CalibInfo.from_dict(d) for d in res.calibrations.values()], overrides["calibration"],
-                         root)
+    assigned = cb.assign(
+        {r: (f.started_at, f.virtual_clock) for r, f in trials.items()},
+        [cb.CalibInfo.from_dict(d) for d in res.calibrations.values()],
+        overrides["calibration"],
+        root,
+    )
     claims: dict[tuple[str, str, int], list[str]] = {}
     for r, f in trials.items():
         claims.setdefault((f.subject, f.motion, f.trial), []).append(r)
     dup = {}
     for (su, mo, tr), rs in claims.items():
         if len(rs) > 1:
-            msg = (f"{su} {mo} trial {tr} is claimed by {len(rs)} sessions ({', '.join(rs)}): correct the "
-                   "subject/motion/trial of all but one (their capture.mcap metadata), or move one out of the dataset")
+            msg = (
+                f"{su} {mo} trial {tr} is claimed by {len(rs)} sessions ({', '.join(rs)}): correct the "
+                "subject/motion/trial of all but one (their capture.mcap metadata), or move one out of the dataset"
+            )
             res.problems.append(msg)
             for r in rs:
                 dup[r] = msg
     with _progress(progress, len(facts), "checking stages") as tick:
         for rel, f in sorted(facts.items()):
-            row = {"path": rel, **f.to_dict(), "calibration": "", "calibration_reason": "", "problem": "",
-                   "mocap_file": "", "mocap_quality": None, "percent_measured": None, "percent_filled": None,
-                   "oae": None, "stages": {}}
+            row = {
+                "path": rel,
+                **f.to_dict(),
+                "calibration": "",
+                "calibration_reason": "",
+                "problem": "",
+                "mocap_file": "",
+                "mocap_quality": None,
+                "percent_measured": None,
+                "percent_filled": None,
+                "oae": None,
+                "stages": {},
+            }
             if f.kind == "trial":
                 a = assigned[rel]
                 row.update(calibration=a.calibration, calibration_reason=a.reason)
@@ -240,8 +266,13 @@ def _summaries(sdir: Path, row: dict) -> None:
     for st in stg.STAGES:
         rec = stg.read_record(sdir, st) if row["stages"][st]["state"] == "done" else None
         summ = (rec or {}).get("summary") or {}
-        row["stages"][st].update(version=(rec or {}).get("version"), finished=(rec or {}).get("finished"),
-                                 frames=(rec or {}).get("frames"), stage_s=(rec or {}).get("stage_s"), summary=summ)
+        row["stages"][st].update(
+            version=(rec or {}).get("version"),
+            finished=(rec or {}).get("finished"),
+            frames=(rec or {}).get("frames"),
+            stage_s=(rec or {}).get("stage_s"),
+            summary=summ,
+        )
         if st == "postproc":
             row["mocap_quality"] = summ.get("quality_score")
             row["percent_measured"] = summ.get("percent_measured")
@@ -254,30 +285,98 @@ def _store(con: sqlite3.Connection, res: ScanResult, cache: _Cache) -> None:
     now = time.time()
     with con:
         con.execute("DELETE FROM files")
-        con.executemany("INSERT INTO files VALUES (?,?,?,?)",
-                        [(k, s.size, s.mtime_ns, s.sha256) for k, s in cache.seen.items()])
+        con.executemany(
+            "INSERT INTO files VALUES (?,?,?,?)", [(k, s.size, s.mtime_ns, s.sha256) for k, s in cache.seen.items()]
+        )
         con.execute("DELETE FROM sessions")
         con.execute("DELETE FROM stages")
-        cols = ("path", "kind", "subject", "motion", "trial", "started_at", "virtual_clock", "duration_s",
-                "depth_frames", "drops", "capture_sha256", "calibration", "calibration_reason", "problem",
-                "mocap_file", "mocap_quality", "percent_measured", "percent_filled", "oae", "facts", "scanned_at")
+        cols = (
+            "path",
+            "kind",
+            "subject",
+            "motion",
+            "trial",
+            "started_at",
+            "virtual_clock",
+            "duration_s",
+            "depth_frames",
+            "drops",
+            "capture_sha256",
+            "calibration",
+            "calibration_reason",
+            "problem",
+            "mocap_file",
+            "mocap_quality",
+            "percent_measured",
+            "percent_filled",
+            "oae",
+            "facts",
+            "scanned_at",
+        )
         rows, srows = [], []
         for rel, r in res.sessions.items():
             cap = cache.seen.get(os.path.join(rel, CAPTURE))
-            facts = {k: r[k] for k in ("kind", "subject", "motion", "trial", "started_at", "virtual_clock",
-                                       "duration_s", "depth_frames", "drops", "device_serial", "software_version")}
-            rows.append((rel, r["kind"], r["subject"], r["motion"], r["trial"], r["started_at"], int(r["virtual_clock"]),
-                         r["duration_s"], r["depth_frames"], r["drops"], cap.sha256 if cap else None, r["calibration"],
-                         r["calibration_reason"], r["problem"], r["mocap_file"], r["mocap_quality"],
-                         r["percent_measured"], r["percent_filled"], r["oae"], json.dumps(facts), now))
+            facts = {
+                k: r[k]
+                for k in (
+                    "kind",
+                    "subject",
+                    "motion",
+                    "trial",
+                    "started_at",
+                    "virtual_clock",
+                    "duration_s",
+                    "depth_frames",
+                    "drops",
+                    "device_serial",
+                    "software_version",
+                )
+            }
+            rows.append(
+                (
+                    rel,
+                    r["kind"],
+                    r["subject"],
+                    r["motion"],
+                    r["trial"],
+                    r["started_at"],
+                    int(r["virtual_clock"]),
+                    r["duration_s"],
+                    r["depth_frames"],
+                    r["drops"],
+                    cap.sha256 if cap else None,
+                    r["calibration"],
+                    r["calibration_reason"],
+                    r["problem"],
+                    r["mocap_file"],
+                    r["mocap_quality"],
+                    r["percent_measured"],
+                    r["percent_filled"],
+                    r["oae"],
+                    json.dumps(facts),
+                    now,
+                )
+            )
             for st, d in r["stages"].items():
-                srows.append((rel, st, d["state"], d["reason"], d.get("version"), d.get("finished"), d.get("frames"),
-                              d.get("stage_s"), json.dumps(d.get("summary") or {})))
+                srows.append(
+                    (
+                        rel,
+                        st,
+                        d["state"],
+                        d["reason"],
+                        d.get("version"),
+                        d.get("finished"),
+                        d.get("frames"),
+                        d.get("stage_s"),
+                        json.dumps(d.get("summary") or {}),
+                    )
+                )
         con.executemany(f"INSERT INTO sessions ({','.join(cols)}) VALUES ({','.join('?' * len(cols))})", rows)
         con.executemany("INSERT INTO stages VALUES (?,?,?,?,?,?,?,?,?)", srows)
         con.execute("DELETE FROM calibrations")
-        con.executemany("INSERT INTO calibrations VALUES (?,?)",
-                        [(k, json.dumps(v)) for k, v in res.calibrations.items()])
+        con.executemany(
+            "INSERT INTO calibrations VALUES (?,?)", [(k, json.dumps(v)) for k, v in res.calibrations.items()]
+        )
         con.execute("DELETE FROM skipped")
         con.executemany("INSERT INTO skipped VALUES (?,?)", list(res.skipped.items()))
 
@@ -295,8 +394,14 @@ class _progress:
         from rich.console import Console
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
-        self.p = Progress(TextColumn(self.what), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
-                          console=Console(stderr=True), transient=True)
+        self.p = Progress(
+            TextColumn(self.what),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TimeRemainingColumn(),
+            console=Console(stderr=True),
+            transient=True,
+        )
         self.p.__enter__()
         task = self.p.add_task(self.what, total=self.total)
         return lambda: self.p.advance(task)

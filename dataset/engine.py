@@ -49,8 +49,10 @@ def _lock(root: Path):  # type: ignore[no-untyped-def]
         fh.seek(0)
         who = fh.read().strip()
         fh.close()
-        raise DatasetError(f"another `kinlab dataset run` is working on {root} ({who or 'pid unknown'}); wait for it "
-                           "to finish or stop it, then run again") from None
+        raise DatasetError(
+            f"another `kinlab dataset run` is working on {root} ({who or 'pid unknown'}); wait for it "
+            "to finish or stop it, then run again"
+        ) from None
     fh.seek(0)
     fh.truncate()
     fh.write(f"pid {os.getpid()}\n")
@@ -69,26 +71,41 @@ def start_client(opt: RunOptions):  # type: ignore[no-untyped-def]
         try:
             return Client(opt.scheduler, timeout=f"{opt.connect_timeout_s}s", set_as_default=False), None
         except (OSError, TimeoutError, ValueError) as exc:
-            raise SchedulerError(f"--scheduler {opt.scheduler}: no Dask scheduler answered within "
-                                 f"{opt.connect_timeout_s:g} s ({str(exc).splitlines()[0][:200]}); check the address "
-                                 "and that `dask scheduler` runs there (tls:// needs Dask's security configuration, "
-                                 "docs/dataset.md); nothing was started") from None
+            raise SchedulerError(
+                f"--scheduler {opt.scheduler}: no Dask scheduler answered within "
+                f"{opt.connect_timeout_s:g} s ({str(exc).splitlines()[0][:200]}); check the address "
+                "and that `dask scheduler` runs there (tls:// needs Dask's security configuration, "
+                "docs/dataset.md); nothing was started"
+            ) from None
     if opt.workers < 1:
         raise DatasetError(f"--workers {opt.workers}: need at least 1")
     env = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}))
     env.update({"OMP_NUM_THREADS": 1, "MKL_NUM_THREADS": 1, "OPENBLAS_NUM_THREADS": 1, "NUMBA_NUM_THREADS": 1})
-    with dask.config.set({"distributed.scheduler.allowed-failures": 0,
-                          "distributed.nanny.pre-spawn-environ": env,
-                          "distributed.worker.daemon": False}):
+    with dask.config.set(
+        {
+            "distributed.scheduler.allowed-failures": 0,
+            "distributed.nanny.pre-spawn-environ": env,
+            "distributed.worker.daemon": False,
+        }
+    ):
         try:
-            cluster = LocalCluster(n_workers=opt.workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                   scheduler_port=0, dashboard_address="127.0.0.1:8787" if opt.dashboard else None,
-                                   # without a dashboard the scheduler still serves /health and /metrics:
-                                   # on loopback, on a free port
-                                   scheduler_kwargs={"dashboard": opt.dashboard, "dashboard_address":
-                                                     "127.0.0.1:8787" if opt.dashboard else "127.0.0.1:0"},
-                                   worker_dashboard_address=None, memory_limit=opt.memory,
-                                   silence_logs=logging.ERROR)
+            cluster = LocalCluster(
+                n_workers=opt.workers,
+                threads_per_worker=1,
+                processes=True,
+                host="127.0.0.1",
+                scheduler_port=0,
+                dashboard_address="127.0.0.1:8787" if opt.dashboard else None,
+                # without a dashboard the scheduler still serves /health and /metrics:
+                # on loopback, on a free port
+                scheduler_kwargs={
+                    "dashboard": opt.dashboard,
+                    "dashboard_address": "127.0.0.1:8787" if opt.dashboard else "127.0.0.1:0",
+                },
+                worker_dashboard_address=None,
+                memory_limit=opt.memory,
+                silence_logs=logging.ERROR,
+            )
         except ValueError as exc:
             raise DatasetError(f"--memory-per-worker {opt.memory}: {exc}") from None
         return Client(cluster, set_as_default=False), cluster
@@ -120,31 +137,47 @@ def run_dataset(root: Path, opt: RunOptions) -> dict:
         res = scan(root, con, progress=opt.progress)
         jobs, blocked, known_failed = _plan(res, opt)
         t_all = time.perf_counter()
-        n_up = sum(1 for r in res.sessions.values() for s in opt.stages if r["stages"].get(s, {}).get("state") == "done")
+        n_up = sum(
+            1 for r in res.sessions.values() for s in opt.stages if r["stages"].get(s, {}).get("state") == "done"
+        )
         if not jobs:
-            msg = f"nothing to do: {n_up} stage(s) of {sum(r['kind'] == 'trial' for r in res.sessions.values())} " \
-                  "session(s) are up to date"
+            msg = (
+                f"nothing to do: {n_up} stage(s) of {sum(r['kind'] == 'trial' for r in res.sessions.values())} "
+                "session(s) are up to date"
+            )
             if known_failed or blocked:
-                msg += f"; {len(known_failed)} failed before on the same inputs (--retry-failed to retry), " \
-                       f"{len(blocked)} blocked (see `kinlab dataset status`)"
+                msg += (
+                    f"; {len(known_failed)} failed before on the same inputs (--retry-failed to retry), "
+                    f"{len(blocked)} blocked (see `kinlab dataset status`)"
+                )
             _say(msg)
             fails = known_failed + blocked
             _failure_table(fails, opt)
             con.close()
-            return {"ran": 0, "done": 0, "failed": fails, "up_to_date": n_up, "wall_s": 0.0, "frames": 0,
-                    "nothing_to_do": True}
+            return {
+                "ran": 0,
+                "done": 0,
+                "failed": fails,
+                "up_to_date": n_up,
+                "wall_s": 0.0,
+                "frames": 0,
+                "nothing_to_do": True,
+            }
         summ = _execute(root, jobs, opt)
         res2 = scan(root, con, progress=False)
         con.close()
         summ["failed"] = summ["failed"] + known_failed + blocked
         summ["wall_s"] = time.perf_counter() - t_all
-        summ["up_to_date_after"] = sum(1 for r in res2.sessions.values() for s in opt.stages
-                                       if r["stages"].get(s, {}).get("state") == "done")
+        summ["up_to_date_after"] = sum(
+            1 for r in res2.sessions.values() for s in opt.stages if r["stages"].get(s, {}).get("state") == "done"
+        )
         _failure_table(summ["failed"], opt)
         fps = summ["frames"] / summ["run_s"] if summ["run_s"] > 0 else 0.0
-        _say(f"{summ['done']} stage(s) done in {summ['run_s']:.1f} s ({summ['frames']} frames, {fps:.1f} frames/s, "
-             f"{summ['workers']} worker thread(s)); {len(summ['failed'])} failed"
-             + (f"; STOPPED: {summ['stopped']}" if summ.get("stopped") else ""))
+        _say(
+            f"{summ['done']} stage(s) done in {summ['run_s']:.1f} s ({summ['frames']} frames, {fps:.1f} frames/s, "
+            f"{summ['workers']} worker thread(s)); {len(summ['failed'])} failed"
+            + (f"; STOPPED: {summ['stopped']}" if summ.get("stopped") else "")
+        )
         return summ
     finally:
         lock.close()
@@ -162,11 +195,17 @@ def _plan(res, opt: RunOptions):  # type: ignore[no-untyped-def]
         for s in stg.STAGES:
             d = row["stages"][s]
             if s not in opt.stages:
-                if d["state"] != "done" and any(t in opt.stages for t in stg.STAGES[stg.STAGES.index(s) + 1:]):
+                if d["state"] != "done" and any(t in opt.stages for t in stg.STAGES[stg.STAGES.index(s) + 1 :]):
                     later = [t for t in opt.stages if stg.STAGES.index(t) > stg.STAGES.index(s)]
                     if row["stages"][later[0]]["state"] != "done":
-                        blocked.append({"session": rel, "stage": later[0], "kind": "blocked",
-                                        "message": f"needs {s} ({d['state']}: {d['reason']}), which is not in --stages"})
+                        blocked.append(
+                            {
+                                "session": rel,
+                                "stage": later[0],
+                                "kind": "blocked",
+                                "message": f"needs {s} ({d['state']}: {d['reason']}), which is not in --stages",
+                            }
+                        )
                     break
                 continue
             state = d["state"]
@@ -176,8 +215,14 @@ def _plan(res, opt: RunOptions):  # type: ignore[no-untyped-def]
                 chain.append(s)
                 inputs[s] = d["inputs"]
             elif state == "failed":
-                failed.append({"session": rel, "stage": s, "kind": "input", "message": d["reason"] +
-                               " (failed before on the same inputs; --retry-failed to retry)"})
+                failed.append(
+                    {
+                        "session": rel,
+                        "stage": s,
+                        "kind": "input",
+                        "message": d["reason"] + " (failed before on the same inputs; --retry-failed to retry)",
+                    }
+                )
                 break
             elif state == "blocked":
                 blocked.append({"session": rel, "stage": s, "kind": "blocked", "message": d["reason"]})
@@ -205,11 +250,15 @@ def _execute(root: Path, jobs: list[_Job], opt: RunOptions) -> dict:
             seen = client.run(os.path.isdir, str(root))
             blind = [w for w, ok in seen.items() if not ok]
             if not seen:
-                raise SchedulerError(f"--scheduler {opt.scheduler}: the scheduler has no workers; start some "
-                                     "(`dask worker ADDRESS --nthreads 1`) and run again")
+                raise SchedulerError(
+                    f"--scheduler {opt.scheduler}: the scheduler has no workers; start some "
+                    "(`dask worker ADDRESS --nthreads 1`) and run again"
+                )
             if blind:
-                raise SchedulerError(f"workers {', '.join(blind)} cannot see {root}: the dataset must be on a file "
-                                     "system shared at the same path by every worker (docs/dataset.md)")
+                raise SchedulerError(
+                    f"workers {', '.join(blind)} cannot see {root}: the dataset must be on a file "
+                    "system shared at the same path by every worker (docs/dataset.md)"
+                )
         slots = max(1, sum(client.nthreads().values()))
         ver = stg.version()
         queue = list(jobs)
@@ -224,8 +273,13 @@ def _execute(root: Path, jobs: list[_Job], opt: RunOptions) -> dict:
         def submit(job: _Job) -> None:
             st = job.chain[0]
             task = stg.StageTask(str(root), job.session, st, job.calibration, job.inputs.get(st, {}), opt.video, ver)
-            fut = client.submit(_remote, task.to_dict(), key=f"{st}-{job.session}-{job.attempts}-{time.time_ns()}",
-                                pure=False, retries=0)
+            fut = client.submit(
+                _remote,
+                task.to_dict(),
+                key=f"{st}-{job.session}-{job.attempts}-{time.time_ns()}",
+                pure=False,
+                retries=0,
+            )
             running[fut] = job
             ac.add(fut)
 
@@ -242,22 +296,33 @@ def _execute(root: Path, jobs: list[_Job], opt: RunOptions) -> dict:
                 except Exception as exc:  # noqa: BLE001 - the worker died (KilledWorker) or the link broke
                     job.attempts += 1
                     if job.attempts <= 1 and not stopped:
-                        prog.log(f"[yellow]worker died[/] while running {st} of {job.session} ({type(exc).__name__}); "
-                                 "retrying once")
+                        prog.log(
+                            f"[yellow]worker died[/] while running {st} of {job.session} ({type(exc).__name__}); "
+                            "retrying once"
+                        )
                         queue.insert(0, job)
                     else:
-                        failed.append({"session": job.session, "stage": st, "kind": "worker_died",
-                                       "message": f"the worker running it died {job.attempts} times "
-                                                  f"({type(exc).__name__}: {str(exc)[:160]}); killed, or over its "
-                                                  "memory limit (--memory-per-worker)"})
+                        failed.append(
+                            {
+                                "session": job.session,
+                                "stage": st,
+                                "kind": "worker_died",
+                                "message": f"the worker running it died {job.attempts} times "
+                                f"({type(exc).__name__}: {str(exc)[:160]}); killed, or over its "
+                                "memory limit (--memory-per-worker)",
+                            }
+                        )
                         prog.log(f"[red]failed[/] {job.session} {st}: worker died twice")
                 else:
                     per_task.append(r.to_dict())
                     if r.status in ("done", "skipped"):
                         done_stages += r.status == "done"
                         frames_done += r.frames
-                        prog.log(f"{r.status} {job.session} {st}: {r.frames} frames, {r.stage_s:.1f} s"
-                                 if r.status == "done" else f"{job.session} {st}: {r.message}")
+                        prog.log(
+                            f"{r.status} {job.session} {st}: {r.frames} frames, {r.stage_s:.1f} s"
+                            if r.status == "done"
+                            else f"{job.session} {st}: {r.message}"
+                        )
                         job.chain.pop(0)
                         job.attempts = 0
                         if job.chain:
@@ -268,24 +333,47 @@ def _execute(root: Path, jobs: list[_Job], opt: RunOptions) -> dict:
                         failed.append({"session": job.session, "stage": st, "kind": r.kind, "message": r.message})
                         prog.log(f"[red]failed[/] {job.session} {st}: {r.message.splitlines()[0][:200]}")
                         for later in job.chain[1:]:
-                            failed.append({"session": job.session, "stage": later, "kind": "not_run",
-                                           "message": f"not run: {st} failed"})
+                            failed.append(
+                                {
+                                    "session": job.session,
+                                    "stage": later,
+                                    "kind": "not_run",
+                                    "message": f"not run: {st} failed",
+                                }
+                            )
                         if r.kind == "disk_full" and not stopped:
-                            stopped = (f"disk full ({r.message.splitlines()[0][:200]}); free space and run again — "
-                                       "finished stages are kept, nothing half-written counts as finished")
+                            stopped = (
+                                f"disk full ({r.message.splitlines()[0][:200]}); free space and run again — "
+                                "finished stages are kept, nothing half-written counts as finished"
+                            )
                             prog.log(f"[red]stopping the batch[/]: {stopped}")
                 while not stopped and queue and len(running) < slots:
                     submit(queue.pop(0))
-                prog.update(done_sessions, len(running), len({f['session'] for f in failed}), frames_done)
+                prog.update(done_sessions, len(running), len({f["session"] for f in failed}), frames_done)
         if stopped:
             for job in queue:
                 for s in job.chain:
-                    failed.append({"session": job.session, "stage": s, "kind": "not_run",
-                                   "message": "not started: the batch stopped (disk full)"})
+                    failed.append(
+                        {
+                            "session": job.session,
+                            "stage": s,
+                            "kind": "not_run",
+                            "message": "not started: the batch stopped (disk full)",
+                        }
+                    )
         run_s = time.perf_counter() - t_start
-        return {"ran": len(per_task), "done": done_stages, "failed": failed, "frames": frames_done,
-                "run_s": run_s, "cluster_start_s": t_cluster, "workers": slots, "stopped": stopped,
-                "tasks": per_task, "nothing_to_do": False}
+        return {
+            "ran": len(per_task),
+            "done": done_stages,
+            "failed": failed,
+            "frames": frames_done,
+            "run_s": run_s,
+            "cluster_start_s": t_cluster,
+            "workers": slots,
+            "stopped": stopped,
+            "tasks": per_task,
+            "nothing_to_do": False,
+        }
     finally:
         client.close()
         if cluster is not None:
@@ -305,8 +393,9 @@ def _failure_table(fails: list[dict], opt: RunOptions) -> None:
     from dataset.status import console
 
     con = console(stderr=True)
-    tab = Table("session", "stage", "kind", "message", title=f"{len({f['session'] for f in fails})} session(s) "
-                                                              "not finished")
+    tab = Table(
+        "session", "stage", "kind", "message", title=f"{len({f['session'] for f in fails})} session(s) not finished"
+    )
     for f in fails:
         tab.add_row(f["session"], f["stage"], f["kind"], f["message"].splitlines()[0][:300])
     con.print(tab)
@@ -320,13 +409,19 @@ class _Progress:
         self.t0 = time.perf_counter()
         self.p = None
 
-    def __enter__(self) -> "_Progress":
+    def __enter__(self) -> _Progress:
         if self.on:
             from rich.console import Console
             from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
-            self.p = Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.fields[info]}"),
-                              TimeElapsedColumn(), console=Console(stderr=True), transient=False)
+            self.p = Progress(
+                TextColumn("{task.description}"),
+                BarColumn(),
+                TextColumn("{task.fields[info]}"),
+                TimeElapsedColumn(),
+                console=Console(stderr=True),
+                transient=False,
+            )
             self.p.__enter__()
             self.task = self.p.add_task("dataset", total=max(1, self.total), info="")
         return self
@@ -338,9 +433,13 @@ class _Progress:
         fps = frames / el if el > 0 and frames else 0.0
         eta = (self.total - frames) / fps if fps > 0 else float("nan")
         eta_s = "ETA -" if eta != eta else f"ETA {int(eta) // 60}:{int(eta) % 60:02d}"
-        self.p.update(self.task, completed=frames, info=f"sessions {done}/{self.n} done, {running} running, "
-                                                        f"{failed} failed | {frames}/{self.total} frames "
-                                                        f"{fps:.1f} frames/s | {eta_s}")
+        self.p.update(
+            self.task,
+            completed=frames,
+            info=f"sessions {done}/{self.n} done, {running} running, "
+            f"{failed} failed | {frames}/{self.total} frames "
+            f"{fps:.1f} frames/s | {eta_s}",
+        )
 
     def log(self, msg: str) -> None:
         if self.p is not None:

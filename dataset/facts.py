@@ -37,7 +37,7 @@ class SessionFacts:
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, d: dict) -> "SessionFacts":
+    def from_dict(cls, d: dict) -> SessionFacts:
         return cls(**d)
 
 
@@ -53,7 +53,6 @@ def read_facts(session_dir: Path) -> SessionFacts:
     from capture import topics
     from capture.errors import CaptureError
     from capture.session import SessionReader
-
     from dataset.errors import DatasetError
 
     path = Path(session_dir) / CAPTURE
@@ -95,10 +94,19 @@ def read_facts(session_dir: Path) -> SessionFacts:
         trial_n = int(trial)
     except (TypeError, ValueError):
         trial_n = 0
-    return SessionFacts("calibration" if is_cal else "trial", subject, motion if is_cal else normalise_motion(motion),
-                        trial_n, str(s.get("started_at", "")), str(s.get("clock", "")).startswith("virtual"), dur,
-                        int(info.count) if info is not None and info.count else 0, int(drops),
-                        str(s.get("device_serial", "")), str(s.get("software_version", "")))
+    return SessionFacts(
+        "calibration" if is_cal else "trial",
+        subject,
+        motion if is_cal else normalise_motion(motion),
+        trial_n,
+        str(s.get("started_at", "")),
+        str(s.get("clock", "")).startswith("virtual"),
+        dur,
+        int(info.count) if info is not None and info.count else 0,
+        int(drops),
+        str(s.get("device_serial", "")),
+        str(s.get("software_version", "")),
+    )
 
 
 def parse_time(s: str) -> dt.datetime | None:

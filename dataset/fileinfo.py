@@ -7,9 +7,9 @@ from __future__ import annotations
 
 import hashlib
 import os
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Optional
 
 CHUNK = 1 << 20
 
@@ -26,7 +26,7 @@ class FileSig:
         return {"size": self.size, "mtime_ns": self.mtime_ns, "sha256": self.sha256}
 
     @classmethod
-    def from_dict(cls, d: dict) -> "FileSig":
+    def from_dict(cls, d: dict) -> FileSig:
         return cls(int(d["size"]), int(d["mtime_ns"]), str(d["sha256"]))
 
 
@@ -52,8 +52,9 @@ def stat_sig(path: Path) -> tuple[int, int] | None:
     return int(st.st_size), int(st.st_mtime_ns)
 
 
-def signature(path: Path, known: Optional[FileSig] = None,
-              cache: Optional[Callable[[str], Optional[FileSig]]] = None) -> FileSig | None:
+def signature(
+    path: Path, known: FileSig | None = None, cache: Callable[[str], FileSig | None] | None = None
+) -> FileSig | None:
     """The signature of ``path`` (None if missing). ``known`` (or ``cache(str(path))``): a signature
     from before; when its size and mtime still match, its sha256 is reused without reading the file."""
     sm = stat_sig(path)

@@ -66,8 +66,11 @@ def discover(root: Path) -> Layout:
             sessions.append(rel(d))
             found = True
             return found
-        subdirs = sorted(e.name for e in entries if e.is_dir(follow_symlinks=False)
-                         and not e.name.startswith(".") and e.name not in IGNORED_DIRS)
+        subdirs = sorted(
+            e.name
+            for e in entries
+            if e.is_dir(follow_symlinks=False) and not e.name.startswith(".") and e.name not in IGNORED_DIRS
+        )
         if depth < MAX_DEPTH:
             for n in subdirs:
                 found = walk(d / n, depth + 1) or found

@@ -47,8 +47,10 @@ def _write_overrides(root: Path, edits: list[str], res) -> None:  # type: ignore
     ov = load_overrides(root)
     for e in edits:
         if "=" not in e or "/" not in e.split("=", 1)[0]:
-            raise SelectionError(f"--override {e!r}: write SUBJECT/MOTION=SESSION (e.g. S1/M2=S1_M02_T3), or "
-                                 "SUBJECT/MOTION= to remove an override")
+            raise SelectionError(
+                f"--override {e!r}: write SUBJECT/MOTION=SESSION (e.g. S1/M2=S1_M02_T3), or "
+                "SUBJECT/MOTION= to remove an override"
+            )
         k, v = e.split("=", 1)
         su, mo = k.split("/", 1)
         k = _key(su.strip(), normalise_motion(mo))
@@ -58,8 +60,10 @@ def _write_overrides(root: Path, edits: list[str], res) -> None:  # type: ignore
             continue
         row = res.sessions.get(v)
         if row is None or row["kind"] != "trial":
-            raise SelectionError(f"--override {e!r}: {root / v} is not a trial session of the dataset "
-                                 "(give its folder relative to the root)")
+            raise SelectionError(
+                f"--override {e!r}: {root / v} is not a trial session of the dataset "
+                "(give its folder relative to the root)"
+            )
         if _key(row["subject"], row["motion"]) != k:
             raise SelectionError(f"--override {e!r}: {v} is {row['subject']} {row['motion']}, not {k}")
         ov["selection"][k] = v
@@ -93,8 +97,16 @@ def select(root: Path, overrides: list[str] | None = None, progress: bool = True
                 excluded.append({"session": r["path"], "reason": f"no MOCAP quality score: {exc}"})
                 continue
         groups.setdefault((r["subject"], r["motion"]), []).append(
-            {"session": r["path"], "trial": r["trial"], "score": float(score), "source": source,
-             "percent_measured": r["percent_measured"], "percent_filled": r["percent_filled"], "drops": r["drops"]})
+            {
+                "session": r["path"],
+                "trial": r["trial"],
+                "score": float(score),
+                "source": source,
+                "percent_measured": r["percent_measured"],
+                "percent_filled": r["percent_filled"],
+                "drops": r["drops"],
+            }
+        )
     from tracker.thesis import MOTIONS
 
     order = {m: i for i, m in enumerate(MOTIONS)}
@@ -107,22 +119,51 @@ def select(root: Path, overrides: list[str] | None = None, progress: bool = True
         if k in ov:
             hit = next((c for c in cands if c["session"] == ov[k]), None)
             if hit is None:
-                raise SelectionError(f"{root / 'overrides.yaml'}: selection {k}: {ov[k]} is not a scored trial of "
-                                     f"{k} ({', '.join(c['session'] for c in cands)}); fix or remove the override")
+                raise SelectionError(
+                    f"{root / 'overrides.yaml'}: selection {k}: {ov[k]} is not a scored trial of "
+                    f"{k} ({', '.join(c['session'] for c in cands)}); fix or remove the override"
+                )
             pick, how = hit, "override"
-        picks.append({"subject": su, "motion": mo, "session": pick["session"], "score": pick["score"], "how": how,
-                      "best_by_score": best["session"], "runner_up": runner["session"] if runner else None,
-                      "runner_score": runner["score"] if runner else None,
-                      "margin": (best["score"] - runner["score"]) if runner else None, "trials": len(cands),
-                      "candidates": cands})
+        picks.append(
+            {
+                "subject": su,
+                "motion": mo,
+                "session": pick["session"],
+                "score": pick["score"],
+                "how": how,
+                "best_by_score": best["session"],
+                "runner_up": runner["session"] if runner else None,
+                "runner_score": runner["score"] if runner else None,
+                "margin": (best["score"] - runner["score"]) if runner else None,
+                "trials": len(cands),
+                "candidates": cands,
+            }
+        )
     with con:
         con.execute("DELETE FROM selection")
-        con.executemany("INSERT INTO selection VALUES (?,?,?,?,?,?,?,?,?)",
-                        [(p["subject"], p["motion"], p["session"], p["score"], p["runner_up"], p["runner_score"],
-                          p["margin"], p["how"], json.dumps(p["candidates"])) for p in picks])
+        con.executemany(
+            "INSERT INTO selection VALUES (?,?,?,?,?,?,?,?,?)",
+            [
+                (
+                    p["subject"],
+                    p["motion"],
+                    p["session"],
+                    p["score"],
+                    p["runner_up"],
+                    p["runner_score"],
+                    p["margin"],
+                    p["how"],
+                    json.dumps(p["candidates"]),
+                )
+                for p in picks
+            ],
+        )
     con.close()
-    return {"picks": picks, "excluded": excluded,
-            "score": "percent of joint-marker samples measured after cleaning - 10 x longest unfilled gap (s)"}
+    return {
+        "picks": picks,
+        "excluded": excluded,
+        "score": "percent of joint-marker samples measured after cleaning - 10 x longest unfilled gap (s)",
+    }
 
 
 def print_selection(sel: dict) -> None:
@@ -133,9 +174,17 @@ def print_selection(sel: dict) -> None:
     con = console()
     tab = Table("subject", "motion", "selected", "score", "how", "runner-up", "score", "margin", "trials")
     for p in sel["picks"]:
-        tab.add_row(p["subject"], p["motion"], p["session"], f"{p['score']:.2f}", p["how"], p["runner_up"] or "-",
-                    "-" if p["runner_score"] is None else f"{p['runner_score']:.2f}",
-                    "-" if p["margin"] is None else f"{p['margin']:.2f}", str(p["trials"]))
+        tab.add_row(
+            p["subject"],
+            p["motion"],
+            p["session"],
+            f"{p['score']:.2f}",
+            p["how"],
+            p["runner_up"] or "-",
+            "-" if p["runner_score"] is None else f"{p['runner_score']:.2f}",
+            "-" if p["margin"] is None else f"{p['margin']:.2f}",
+            str(p["trials"]),
+        )
     con.print(tab)
     for e in sel["excluded"]:
         con.print(f"left out {e['session']}: {e['reason']}")

@@ -18,9 +18,9 @@ import os
 import socket
 import time
 import traceback
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Callable, Optional
 
 from capture import sessionfiles as sf
 from dataset.fileinfo import FileSig, signature
@@ -32,8 +32,10 @@ REPORT = sf.REPORT_DIR
 #: outputs each stage must leave (relative to the session folder), then those it may leave
 OUTPUTS = {
     "postproc": ((sf.GROUNDTRUTH, sf.SUBJECT, f"{REPORT}/quality.json"), (f"{REPORT}/marker_availability.png",)),
-    "track": ((sf.TRACKING, f"{REPORT}/metrics.json"),
-              (f"{REPORT}/jae.png", f"{REPORT}/ae.png", f"{REPORT}/overlay.mp4", f"{REPORT}/overlay_last.png")),
+    "track": (
+        (sf.TRACKING, f"{REPORT}/metrics.json"),
+        (f"{REPORT}/jae.png", f"{REPORT}/ae.png", f"{REPORT}/overlay.mp4", f"{REPORT}/overlay_last.png"),
+    ),
 }
 PRIMARY = {"postproc": sf.GROUNDTRUTH, "track": sf.TRACKING}
 DEPENDS = {"postproc": None, "track": "postproc"}
@@ -63,7 +65,7 @@ class StageTask:
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, d: dict) -> "StageTask":
+    def from_dict(cls, d: dict) -> StageTask:
         return cls(**d)
 
 
@@ -87,7 +89,7 @@ class StageResult:
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, d: dict) -> "StageResult":
+    def from_dict(cls, d: dict) -> StageResult:
         return cls(**d)
 
 
@@ -157,10 +159,13 @@ def _call_stage(task: StageTask) -> tuple[int, dict]:
         rep = run(sdir, Options(calibration=cal, force=True, progress=False))
         q = rep.get("quality", {})
         ref = rep.get("refinement") or {}
-        return int(rep["kinect"]["frames"]), {"quality_score": q.get("score"), "percent_measured":
-                                              q.get("percent_measured"), "percent_filled": q.get("percent_filled"),
-                                              "refinement_applied": ref.get("applied"),
-                                              "warnings": len(rep.get("warnings", []))}
+        return int(rep["kinect"]["frames"]), {
+            "quality_score": q.get("score"),
+            "percent_measured": q.get("percent_measured"),
+            "percent_filled": q.get("percent_filled"),
+            "refinement_applied": ref.get("applied"),
+            "warnings": len(rep.get("warnings", [])),
+        }
     if task.stage == "track":
         from tracker import track_session
 
@@ -171,7 +176,7 @@ def _call_stage(task: StageTask) -> tuple[int, dict]:
 
 
 def _disk_full(exc: BaseException) -> bool:
-    e: Optional[BaseException] = exc
+    e: BaseException | None = exc
     while e is not None:
         if isinstance(e, OSError) and e.errno in (errno.ENOSPC, errno.EDQUOT, errno.EFBIG):
             return True
@@ -184,9 +189,13 @@ def _disk_full(exc: BaseException) -> bool:
 def _room_error(exc: BaseException) -> bool:
     import importlib
 
-    for mod, cls in (("capture.errors", "CaptureError"), ("calibration.errors", "CalibrationError"),
-                     ("postproc.errors", "PostprocError"), ("tracker.errors", "TrackerError"),
-                     ("dataset.errors", "DatasetError")):
+    for mod, cls in (
+        ("capture.errors", "CaptureError"),
+        ("calibration.errors", "CalibrationError"),
+        ("postproc.errors", "PostprocError"),
+        ("tracker.errors", "TrackerError"),
+        ("dataset.errors", "DatasetError"),
+    ):
         try:
             if isinstance(exc, getattr(importlib.import_module(mod), cls)):
                 return True
@@ -232,8 +241,14 @@ def run_stage(task: StageTask) -> StageResult:
         except Exception as exc:  # noqa: BLE001 - an input vanished or became ambiguous since the plan
             return StageResult(status="failed", kind="input", message=str(exc), **base)
         rec = read_record(sdir, task.stage)
-        if rec and not rec.get("corrupt") and rec.get("inputs") == sigs and rec.get("version") == task.version \
-                and rec.get("calibration") == task.calibration and _outputs_match(sdir, task.stage, rec) is None:
+        if (
+            rec
+            and not rec.get("corrupt")
+            and rec.get("inputs") == sigs
+            and rec.get("version") == task.version
+            and rec.get("calibration") == task.calibration
+            and _outputs_match(sdir, task.stage, rec) is None
+        ):
             return StageResult(status="skipped", message="done meanwhile by another run", **base)
         started = time.time()
         try:
@@ -242,18 +257,27 @@ def run_stage(task: StageTask) -> StageResult:
                     record_path(sdir, task.stage, suffix).unlink()
                 except FileNotFoundError:
                     pass
-            write_json_atomic(record_path(sdir, task.stage, ".running"), {"host": host, "pid": pid,
-                                                                           "started": started})
+            write_json_atomic(record_path(sdir, task.stage, ".running"), {"host": host, "pid": pid, "started": started})
             ts = time.perf_counter()
             frames, summary = _call_stage(task)
             stage_s = time.perf_counter() - ts
-            doc = {"stage": task.stage, "version": task.version, "calibration": task.calibration,
-                   "inputs": sigs, "outputs": outputs_sigs(sdir, task.stage),
-                   "command": "kinlab " + " ".join(command(Path(task.root), task.session, task.stage,
-                                                           task.calibration, task.video)),
-                   "options": {"video": task.video} if task.stage == "track" else {},
-                   "started": started, "finished": time.time(), "stage_s": round(stage_s, 3), "frames": frames,
-                   "host": host, "pid": pid, "summary": _finite(summary)}
+            doc = {
+                "stage": task.stage,
+                "version": task.version,
+                "calibration": task.calibration,
+                "inputs": sigs,
+                "outputs": outputs_sigs(sdir, task.stage),
+                "command": "kinlab "
+                + " ".join(command(Path(task.root), task.session, task.stage, task.calibration, task.video)),
+                "options": {"video": task.video} if task.stage == "track" else {},
+                "started": started,
+                "finished": time.time(),
+                "stage_s": round(stage_s, 3),
+                "frames": frames,
+                "host": host,
+                "pid": pid,
+                "summary": _finite(summary),
+            }
             missing = [n for n in OUTPUTS[task.stage][0] if n not in doc["outputs"]]
             if missing:
                 raise RuntimeError(f"{task.stage} finished without writing {', '.join(missing)} in {sdir}")
@@ -268,9 +292,19 @@ def run_stage(task: StageTask) -> StageResult:
                 kind = "crash"
                 msg = f"{type(exc).__name__}: {exc}\n" + "".join(traceback.format_exception(exc)[-6:])
             try:
-                write_json_atomic(record_path(sdir, task.stage, ".failed"), {
-                    "kind": kind, "message": msg, "inputs": sigs, "version": task.version,
-                    "calibration": task.calibration, "time": time.time(), "host": host, "pid": pid})
+                write_json_atomic(
+                    record_path(sdir, task.stage, ".failed"),
+                    {
+                        "kind": kind,
+                        "message": msg,
+                        "inputs": sigs,
+                        "version": task.version,
+                        "calibration": task.calibration,
+                        "time": time.time(),
+                        "host": host,
+                        "pid": pid,
+                    },
+                )
             except OSError:
                 pass
             return StageResult(status="failed", kind=kind, message=msg, wall_s=time.perf_counter() - t0, **base)
@@ -328,8 +362,15 @@ class StageState:
     inputs: dict = field(default_factory=dict)
 
 
-def evaluate(root: Path, session: str, stage: str, calibration: str, upstream: StageState | None,
-             cache: Callable[[str], Optional[FileSig]] | None = None, ver: str | None = None) -> StageState:
+def evaluate(
+    root: Path,
+    session: str,
+    stage: str,
+    calibration: str,
+    upstream: StageState | None,
+    cache: Callable[[str], FileSig | None] | None = None,
+    ver: str | None = None,
+) -> StageState:
     """Is ``stage`` of ``session`` done and current, and if not, why (module docstring)."""
     ver = ver or version()
     sdir = Path(root) / session
@@ -361,15 +402,28 @@ def evaluate(root: Path, session: str, stage: str, calibration: str, upstream: S
     if upstream_todo:
         return StageState("todo", f"{DEPENDS[stage]} is to be (re)done first", sigs)
     failed = read_record(sdir, stage, ".failed")
-    if failed and not failed.get("corrupt") and failed.get("kind") == "input" and failed.get("inputs") == sigs \
-            and failed.get("version") == ver and failed.get("calibration") == calibration:
+    if (
+        failed
+        and not failed.get("corrupt")
+        and failed.get("kind") == "input"
+        and failed.get("inputs") == sigs
+        and failed.get("version") == ver
+        and failed.get("calibration") == calibration
+    ):
         return StageState("failed", str(failed.get("message", "")), sigs)
     if rec is None:
         if (sdir / prim).exists():
-            return StageState("todo", f"{prim} has no provenance record (made outside `kinlab dataset run`, or the "
-                                      "run was killed before it finished)", sigs)
-        why = "failed before: " + str(failed.get("message", ""))[:200] if failed and not failed.get("corrupt") \
+            return StageState(
+                "todo",
+                f"{prim} has no provenance record (made outside `kinlab dataset run`, or the "
+                "run was killed before it finished)",
+                sigs,
+            )
+        why = (
+            "failed before: " + str(failed.get("message", ""))[:200]
+            if failed and not failed.get("corrupt")
             else f"no {prim}"
+        )
         return StageState("todo", why, sigs)
     if rec.get("corrupt"):
         return StageState("todo", f"{record_path(sdir, stage)} is unreadable", sigs)
@@ -382,11 +436,16 @@ def evaluate(root: Path, session: str, stage: str, calibration: str, upstream: S
         label = sf.CALIBRATION_YAML if name == "calibration" else name
         out = (rec.get("outputs") or {}).get(prim)
         older = out is not None and os.stat(p).st_mtime_ns > int(out["mtime_ns"])
-        return StageState("todo", f"{prim} {'older than' if older else 'made before a change of'} {label} "
-                                  f"({label} changed since: sha256 differs)", sigs)
+        return StageState(
+            "todo",
+            f"{prim} {'older than' if older else 'made before a change of'} {label} "
+            f"({label} changed since: sha256 differs)",
+            sigs,
+        )
     if set(rec.get("inputs") or {}) != set(sigs):
-        return StageState("todo", f"{prim}'s inputs differ ({', '.join(sorted(set(sigs) ^ set(rec.get('inputs') or {})))})",
-                          sigs)
+        return StageState(
+            "todo", f"{prim}'s inputs differ ({', '.join(sorted(set(sigs) ^ set(rec.get('inputs') or {})))})", sigs
+        )
     bad = _outputs_match(sdir, stage, rec)
     if bad:
         return StageState("todo", bad, sigs)

@@ -9,8 +9,17 @@ from dataset.stages import STAGES
 
 
 def counts(res: ScanResult) -> dict:
-    c = {"trials": 0, "calibration_sessions": 0, "calibrations": len(res.calibrations), "skipped": len(res.skipped),
-         "done": 0, "todo": 0, "failed": 0, "blocked": 0, "problems": len(res.problems)}
+    c = {
+        "trials": 0,
+        "calibration_sessions": 0,
+        "calibrations": len(res.calibrations),
+        "skipped": len(res.skipped),
+        "done": 0,
+        "todo": 0,
+        "failed": 0,
+        "blocked": 0,
+        "problems": len(res.problems),
+    }
     for row in res.sessions.values():
         c["trials" if row["kind"] == "trial" else "calibration_sessions"] += 1
         for d in row["stages"].values():
@@ -21,15 +30,42 @@ def counts(res: ScanResult) -> dict:
 def status_doc(res: ScanResult) -> dict:
     """JSON-able status: counts, per-session stage states and reasons, skipped folders, problems."""
     sess = []
-    for rel, r in sorted(res.sessions.items()):
-        sess.append({k: r[k] for k in ("path", "kind", "subject", "motion", "trial", "started_at", "virtual_clock",
-                                       "duration_s", "depth_frames", "drops", "calibration", "calibration_reason",
-                                       "problem", "mocap_file", "mocap_quality", "oae")}
-                    | {"stages": {s: {k: d.get(k) for k in ("state", "reason", "version", "finished")}
-                                  for s, d in r["stages"].items()}})
-    return {"counts": counts(res), "sessions": sess,
-            "skipped": [{"path": k, "reason": v} for k, v in sorted(res.skipped.items())],
-            "calibrations": list(res.calibrations.values()), "problems": res.problems}
+    for _rel, r in sorted(res.sessions.items()):
+        sess.append(
+            {
+                k: r[k]
+                for k in (
+                    "path",
+                    "kind",
+                    "subject",
+                    "motion",
+                    "trial",
+                    "started_at",
+                    "virtual_clock",
+                    "duration_s",
+                    "depth_frames",
+                    "drops",
+                    "calibration",
+                    "calibration_reason",
+                    "problem",
+                    "mocap_file",
+                    "mocap_quality",
+                    "oae",
+                )
+            }
+            | {
+                "stages": {
+                    s: {k: d.get(k) for k in ("state", "reason", "version", "finished")} for s, d in r["stages"].items()
+                }
+            }
+        )
+    return {
+        "counts": counts(res),
+        "sessions": sess,
+        "skipped": [{"path": k, "reason": v} for k, v in sorted(res.skipped.items())],
+        "calibrations": list(res.calibrations.values()),
+        "problems": res.problems,
+    }
 
 
 def console(stderr: bool = False):  # type: ignore[no-untyped-def]
@@ -47,8 +83,9 @@ def print_status(res: ScanResult, root: Path, all_rows: bool = False) -> None:
 
     con = console()
     c = counts(res)
-    tab = Table("session", "subject", "motion", "trial", "calibration", *STAGES, "why", title=f"{root}",
-                show_lines=False)
+    tab = Table(
+        "session", "subject", "motion", "trial", "calibration", *STAGES, "why", title=f"{root}", show_lines=False
+    )
     shown = 0
     style = {"done": "green", "todo": "yellow", "failed": "red", "blocked": "magenta"}
     for rel, r in sorted(res.sessions.items()):
@@ -60,8 +97,15 @@ def print_status(res: ScanResult, root: Path, all_rows: bool = False) -> None:
         why = "; ".join(f"{s}: {d['reason']}" for s, d in st.items() if d["state"] != "done" and d["reason"])
         if r["problem"] and why.count(r["problem"]) > 1:
             why = r["problem"]
-        tab.add_row(rel, r["subject"], r["motion"], str(r["trial"]), r["calibration"] or "-",
-                    *(f"[{style[st[s]['state']]}]{st[s]['state']}[/]" for s in STAGES), why)
+        tab.add_row(
+            rel,
+            r["subject"],
+            r["motion"],
+            str(r["trial"]),
+            r["calibration"] or "-",
+            *(f"[{style[st[s]['state']]}]{st[s]['state']}[/]" for s in STAGES),
+            why,
+        )
         shown += 1
     if shown:
         con.print(tab)
@@ -69,6 +113,8 @@ def print_status(res: ScanResult, root: Path, all_rows: bool = False) -> None:
         con.print(f"skipped {k}: {v}")
     for p in res.problems:
         con.print(f"[red]problem:[/] {p}")
-    con.print(f"{c['trials']} trials: stages done {c['done']}, to do {c['todo']}, failed {c['failed']}, "
-              f"blocked {c['blocked']}; {c['skipped']} folders skipped; {c['calibrations']} calibration file(s)"
-              + ("" if c["todo"] or c["failed"] or c["blocked"] else " — everything is up to date"))
+    con.print(
+        f"{c['trials']} trials: stages done {c['done']}, to do {c['todo']}, failed {c['failed']}, "
+        f"blocked {c['blocked']}; {c['skipped']} folders skipped; {c['calibrations']} calibration file(s)"
+        + ("" if c["todo"] or c["failed"] or c["blocked"] else " — everything is up to date")
+    )

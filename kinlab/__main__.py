@@ -16,7 +16,16 @@ import sys
 import typer
 
 # Modules that add commands, in the order they appear in --help.
-CLI_MODULES = ("capture.cli", "capture.cli_sim", "calibration.cli", "postproc.cli", "tracker.cli", "labsim.cli", "dataset.cli", "station.cli")
+CLI_MODULES = (
+    "capture.cli",
+    "capture.cli_sim",
+    "calibration.cli",
+    "postproc.cli",
+    "tracker.cli",
+    "labsim.cli",
+    "dataset.cli",
+    "station.cli",
+)
 # (module, exception class name) of each room's root exception.
 ROOT_ERRORS = (
     ("labsim.errors", "LabsimError"),
@@ -41,6 +50,7 @@ def build_app() -> typer.Typer:
     @app.callback()
     def _root() -> None:
         """kinlab: record Kinect trials, calibrate against MOCAP, build ground truth, track."""
+
     for modname in CLI_MODULES:
         try:
             mod = importlib.import_module(modname)
@@ -90,8 +100,10 @@ def main(argv: list[str] | None = None) -> None:
         if os.environ.get("KINLAB_DEBUG"):
             raise
         where = f" ({exc.filename})" if getattr(exc, "filename", None) else ""
-        print(f"kinlab: error: {exc.strerror or exc}{where}; check the disk, the folder's permissions and the path",
-              file=sys.stderr)
+        print(
+            f"kinlab: error: {exc.strerror or exc}{where}; check the disk, the folder's permissions and the path",
+            file=sys.stderr,
+        )
         sys.exit(2)
     except typer.TyperException as exc:  # usage errors: unknown option, missing argument, bad value
         show = getattr(exc, "show", None)

@@ -75,8 +75,24 @@ def run(out: Path) -> None:
         console.print(f"{trial} exists, kept")
         dt = 0.0
     else:
-        dt = _run(console, ["sim", "trial", str(trial), "--subject", DEMO_SUBJECT, "--motion", DEMO_MOTION,
-                            "--seconds", str(DEMO_SECONDS), "--background", "1", "--seed", "1"])
+        dt = _run(
+            console,
+            [
+                "sim",
+                "trial",
+                str(trial),
+                "--subject",
+                DEMO_SUBJECT,
+                "--motion",
+                DEMO_MOTION,
+                "--seconds",
+                str(DEMO_SECONDS),
+                "--background",
+                "1",
+                "--seed",
+                "1",
+            ],
+        )
     summary.append(("sim trial", f"{dt:.0f} s", f"{trial}: capture.mcap, mocap.trc"))
 
     stage("3/6 kinlab info")
@@ -91,16 +107,45 @@ def run(out: Path) -> None:
         intr = calib / "intrinsics.yaml"
         dt = 0.0
         if not intr.exists():
-            dt += _run(console, ["calibrate", "intrinsics", str(calib / "intrinsics"), "--board",
-                                 str(calib / "board.yaml"), "-o", str(intr)])
+            dt += _run(
+                console,
+                [
+                    "calibrate",
+                    "intrinsics",
+                    str(calib / "intrinsics"),
+                    "--board",
+                    str(calib / "board.yaml"),
+                    "-o",
+                    str(intr),
+                ],
+            )
         if not cal_yaml.exists():
-            dt += _run(console, ["calibrate", "extrinsics", str(calib / "extrinsics"), "--board",
-                                 str(calib / "board.yaml"), "--intrinsics", str(intr), "-o", str(cal_yaml)])
+            dt += _run(
+                console,
+                [
+                    "calibrate",
+                    "extrinsics",
+                    str(calib / "extrinsics"),
+                    "--board",
+                    str(calib / "board.yaml"),
+                    "--intrinsics",
+                    str(intr),
+                    "-o",
+                    str(cal_yaml),
+                ],
+            )
         e = truth_eval.calibration_errors(cal_yaml, calib / "extrinsics" / "truth" / "calibration_truth.json")
-        console.print(f"against the truth: rotation {e['rotation_deg']:.3f} deg, translation {e['translation_mm']:.2f} mm, "
-                      f"fx {e['fx_px']:+.2f} fy {e['fy_px']:+.2f} cx {e['cx_px']:+.2f} cy {e['cy_px']:+.2f} px")
-        summary.append(("calibrate", f"{dt:.0f} s",
-                        f"T_world_camera error {e['rotation_deg']:.3f} deg / {e['translation_mm']:.2f} mm"))
+        console.print(
+            f"against the truth: rotation {e['rotation_deg']:.3f} deg, translation {e['translation_mm']:.2f} mm, "
+            f"fx {e['fx_px']:+.2f} fy {e['fy_px']:+.2f} cx {e['cx_px']:+.2f} cy {e['cy_px']:+.2f} px"
+        )
+        summary.append(
+            (
+                "calibrate",
+                f"{dt:.0f} s",
+                f"T_world_camera error {e['rotation_deg']:.3f} deg / {e['translation_mm']:.2f} mm",
+            )
+        )
 
     stage("5/6 MOCAP post-processing")
     if "postproc" not in have or not cal_yaml.exists():
@@ -129,9 +174,13 @@ def run(out: Path) -> None:
     else:
         dt = _run(console, ["track", str(trial), "--seed", "1"])
         m = json.loads((trial / "report" / "metrics.json").read_text())
-        still = "" if m.get("oae_still") is None else f"; still pose (first estimate held) {100 * m['oae_still']:.1f} cm"
-        text = (f"OAE {100 * m['oae']:.1f} cm{still} (thesis: 10.7 cm over its 110 real videos), "
-                f"{100 * m['within_10cm']:.0f} % of joints within 10 cm, {m['fps']:.1f} frames/s")
+        still = (
+            "" if m.get("oae_still") is None else f"; still pose (first estimate held) {100 * m['oae_still']:.1f} cm"
+        )
+        text = (
+            f"OAE {100 * m['oae']:.1f} cm{still} (thesis: 10.7 cm over its 110 real videos), "
+            f"{100 * m['within_10cm']:.0f} % of joints within 10 cm, {m['fps']:.1f} frames/s"
+        )
         summary.append(("track", f"{dt:.0f} s", text))
 
     table = Table(title=f"kinlab demo — {out} ({time.perf_counter() - t_all:.0f} s)")

@@ -23,9 +23,15 @@ def calibration_errors(calibration_yaml: Path, truth_json: Path) -> dict[str, fl
     dt = float(np.linalg.norm(cal.t_world_camera_mm - T[:3, 3]))
     K = np.asarray(cal.camera.K, float)
     ti = t["intrinsics"]
-    return {"rotation_deg": ang, "translation_mm": dt, "fx_px": float(K[0, 0] - ti["fx"]),
-            "fy_px": float(K[1, 1] - ti["fy"]), "cx_px": float(K[0, 2] - ti["cx"]), "cy_px": float(K[1, 2] - ti["cy"]),
-            "marker_rms_mm": float(cal.marker_rms_mm)}
+    return {
+        "rotation_deg": ang,
+        "translation_mm": dt,
+        "fx_px": float(K[0, 0] - ti["fx"]),
+        "fy_px": float(K[1, 1] - ti["fy"]),
+        "cx_px": float(K[0, 2] - ti["cx"]),
+        "cy_px": float(K[1, 2] - ti["cy"]),
+        "marker_rms_mm": float(cal.marker_rms_mm),
+    }
 
 
 def joint_errors(session: Path) -> tuple[np.ndarray, int, int]:
@@ -72,8 +78,11 @@ def clock_errors(session: Path, quality_json: Path) -> dict[str, float]:
     clk = json.loads(Path(quality_json).read_text())["clock"]
     true_first = t["first_frame_host_ns"]
     out = {}
-    for key, name in (("first_frame_host_ns", "offset_error_ms"), ("first_frame_host_ns_envelope", "envelope_error_ms"),
-                      ("first_frame_host_ns_firstframe", "first_frame_method_error_ms")):
+    for key, name in (
+        ("first_frame_host_ns", "offset_error_ms"),
+        ("first_frame_host_ns_envelope", "envelope_error_ms"),
+        ("first_frame_host_ns_firstframe", "first_frame_method_error_ms"),
+    ):
         if key in clk:
             out[name] = (clk[key] - true_first) / 1e6
     out["drift_error_ppm"] = float(clk["drift_ppm"] - t["drift_ppm"])

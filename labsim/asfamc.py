@@ -42,14 +42,44 @@ INCH = 0.0254
 # CMU (x left, y up, z forward) → body frame (x left, y back, z up)
 A_CMU = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
 # our node → CMU bone whose global rotation drives it
-NODE_TO_BONE = {"root": "root", "waist": "lowerback", "chest": "thorax", "neck": "lowerneck", "headj": "head",
-                "rsho": "rhumerus", "relb": "rradius", "rwri": "rhand", "lsho": "lhumerus", "lelb": "lradius",
-                "lwri": "lhand", "rhip": "rfemur", "rkne": "rtibia", "rank": "rfoot",
-                "lhip": "lfemur", "lkne": "ltibia", "lank": "lfoot"}
+NODE_TO_BONE = {
+    "root": "root",
+    "waist": "lowerback",
+    "chest": "thorax",
+    "neck": "lowerneck",
+    "headj": "head",
+    "rsho": "rhumerus",
+    "relb": "rradius",
+    "rwri": "rhand",
+    "lsho": "lhumerus",
+    "lelb": "lradius",
+    "lwri": "lhand",
+    "rhip": "rfemur",
+    "rkne": "rtibia",
+    "rank": "rfoot",
+    "lhip": "lfemur",
+    "lkne": "ltibia",
+    "lank": "lfoot",
+}
 # our node → (child node whose offset is the node's bone)
-NODE_CHILD = {"waist": "chest", "chest": "neck", "neck": "headj", "headj": "headc", "rsho": "relb", "relb": "rwri",
-              "rwri": "rhand", "lsho": "lelb", "lelb": "lwri", "lwri": "lhand", "rhip": "rkne", "rkne": "rank",
-              "rank": "rtoe", "lhip": "lkne", "lkne": "lank", "lank": "ltoe"}
+NODE_CHILD = {
+    "waist": "chest",
+    "chest": "neck",
+    "neck": "headj",
+    "headj": "headc",
+    "rsho": "relb",
+    "relb": "rwri",
+    "rwri": "rhand",
+    "lsho": "lelb",
+    "lelb": "lwri",
+    "lwri": "lhand",
+    "rhip": "rkne",
+    "rkne": "rank",
+    "rank": "rtoe",
+    "lhip": "lkne",
+    "lkne": "lank",
+    "lank": "ltoe",
+}
 
 
 @dataclass
@@ -86,8 +116,12 @@ def _floats(path, line, toks, n=None) -> list[float]:
         raise _err(path, line, f"expected numbers, got {' '.join(toks)!r}") from None
     bad = next((t for t, x in zip(toks, v) if not abs(x) <= 1e6), None)  # also NaN
     if bad is not None:
-        raise _err(path, line, f"value {bad!r} is not a finite number within ±1e6 (an angle in degrees or a "
-                               "length/position in the file's units); the file is damaged — restore it")
+        raise _err(
+            path,
+            line,
+            f"value {bad!r} is not a finite number within ±1e6 (an angle in degrees or a "
+            "length/position in the file's units); the file is damaged — restore it",
+        )
     if n is not None and len(v) != n:
         raise _err(path, line, f"expected {n} numbers, got {len(v)}")
     return v
@@ -143,8 +177,15 @@ def parse_asf(path: str | Path) -> Asf:
                 for k in ("name", "direction", "length"):
                     if k not in cur:
                         raise _err(path, cur["line"], f"bone without '{k}'")
-                b = Bone(cur["name"], np.asarray(cur["direction"]), cur["length"], np.asarray(cur.get("axis", [0, 0, 0])),
-                         cur.get("axis_order", "XYZ"), cur["dof"], cur["line"])
+                b = Bone(
+                    cur["name"],
+                    np.asarray(cur["direction"]),
+                    cur["length"],
+                    np.asarray(cur.get("axis", [0, 0, 0])),
+                    cur.get("axis_order", "XYZ"),
+                    cur["dof"],
+                    cur["line"],
+                )
                 if b.name in bones:
                     raise _err(path, ln, f"bone {b.name!r} defined twice")
                 bones[b.name] = b
@@ -197,8 +238,8 @@ def parse_asf(path: str | Path) -> Asf:
 @dataclass
 class Amc:
     path: Path
-    frames: np.ndarray          # (T,) frame numbers
-    values: dict                # bone → (T, ndof) array
+    frames: np.ndarray  # (T,) frame numbers
+    values: dict  # bone → (T, ndof) array
 
 
 def parse_amc(path: str | Path, asf: Asf) -> Amc:
@@ -232,8 +273,11 @@ def parse_amc(path: str | Path, asf: Asf) -> Amc:
         v = _floats(path, ln, tok[1:])
         if len(v) != ndof[name]:
             where = f"{asf.path.name}:{asf.bones[name].line}" if name in asf.bones else f"{asf.path.name} :root order"
-            raise _err(path, ln, f"bone {name!r} has {len(v)} values but {where} declares {ndof[name]} dof "
-                                 "(AMC does not match its ASF)")
+            raise _err(
+                path,
+                ln,
+                f"bone {name!r} has {len(v)} values but {where} declares {ndof[name]} dof (AMC does not match its ASF)",
+            )
         cur[name] = v
     if not frames:
         raise LabsimError(f"{path}: no frames (expected a frame number line followed by 'bone values' lines)")
@@ -378,13 +422,21 @@ def _view_map(extent: np.ndarray, optics=None, T_world_camera=None):
     uv = opt.project(pc)
     m = IMAGE_MARGIN_PX
     with np.errstate(invalid="ignore"):
-        good = ((uv[..., 0] >= m) & (uv[..., 0] <= opt.width - 1 - m) & (uv[..., 1] >= m)
-                & (uv[..., 1] <= opt.height - 1 - m) & (pc[..., 2] >= DEPTH_RANGE[0]) & (pc[..., 2] <= DEPTH_RANGE[1]))
+        good = (
+            (uv[..., 0] >= m)
+            & (uv[..., 0] <= opt.width - 1 - m)
+            & (uv[..., 1] >= m)
+            & (uv[..., 1] <= opt.height - 1 - m)
+            & (pc[..., 2] >= DEPTH_RANGE[0])
+            & (pc[..., 2] <= DEPTH_RANGE[1])
+        )
     ok[iy, ix] = good.all(axis=1)
     return ok, xs, ys
 
 
-def place_in_view(path_xy: np.ndarray, extent: np.ndarray, optics=None, T_world_camera=None) -> tuple[int, np.ndarray, float]:
+def place_in_view(
+    path_xy: np.ndarray, extent: np.ndarray, optics=None, T_world_camera=None
+) -> tuple[int, np.ndarray, float]:
     """Turn and shift a pelvis path so that the Kinect sees the whole body all along it.
 
     path_xy : (T, 2) pelvis path (m), facing the camera at the start. extent : (S, 3) body
@@ -441,9 +493,11 @@ def view_share_warning(motion: str, share: float, turned_deg: float) -> str | No
     if not share < 1.0:
         return None
     pct = min(99, int(round(100.0 * share)))
-    return (f"CMU path {motion}: only {pct} % of the path keeps the whole body in the Kinect's view; the best "
-            f"placement found (turned {turned_deg:g}°) leaves body parts outside the image or the depth range for "
-            f"the rest (a path longer than the view: choose a shorter motion for full-body frames)")
+    return (
+        f"CMU path {motion}: only {pct} % of the path keeps the whole body in the Kinect's view; the best "
+        f"placement found (turned {turned_deg:g}°) leaves body parts outside the image or the depth range for "
+        f"the rest (a path longer than the view: choose a shorter motion for full-body frames)"
+    )
 
 
 class AmcMotion:
@@ -455,8 +509,10 @@ class AmcMotion:
         self.asf = parse_asf(asf_path)
         missing = [b for b in NODE_TO_BONE.values() if b != "root" and b not in self.asf.bones]
         if missing:
-            raise LabsimError(f"{self.asf.path}: skeleton lacks bones needed for retargeting: {', '.join(missing)} "
-                              "(a CMU-style ASF is expected)")
+            raise LabsimError(
+                f"{self.asf.path}: skeleton lacks bones needed for retargeting: {', '.join(missing)} "
+                "(a CMU-style ASF is expected)"
+            )
         self.amc = parse_amc(amc_path, self.asf)
         self.subject = subject
         self.name = f"amc:{Path(asf_path).name}:{Path(amc_path).name}"

@@ -124,7 +124,9 @@ class Board:
         on_board = (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1)
         return np.where(on_board, out, np.nan)
 
-    def albedo_filtered(self, x: np.ndarray, y: np.ndarray, hx: np.ndarray, hy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def albedo_filtered(
+        self, x: np.ndarray, y: np.ndarray, hx: np.ndarray, hy: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Box-filtered (anti-aliased) reflectance of the board and board coverage.
 
         x, y : (...) board-plane sample points, mm; hx, hy : (...) half-widths of the pixel

@@ -32,14 +32,58 @@ from labsim.subject import Subject
 
 JOINTS = ("H", "N", "RS", "LS", "RE", "LE", "RW", "LW", "RH", "LH", "RK", "LK", "RA", "LA")
 
-NODES = ("root", "waist", "chest", "neck", "headj", "headc",
-         "rsho", "relb", "rwri", "rhand", "lsho", "lelb", "lwri", "lhand",
-         "rhip", "rkne", "rank", "rtoe", "rheel", "lhip", "lkne", "lank", "ltoe", "lheel")
-PARENT = {"root": None, "waist": "root", "chest": "waist", "neck": "chest", "headj": "neck", "headc": "headj",
-          "rsho": "chest", "relb": "rsho", "rwri": "relb", "rhand": "rwri",
-          "lsho": "chest", "lelb": "lsho", "lwri": "lelb", "lhand": "lwri",
-          "rhip": "root", "rkne": "rhip", "rank": "rkne", "rtoe": "rank", "rheel": "rank",
-          "lhip": "root", "lkne": "lhip", "lank": "lkne", "ltoe": "lank", "lheel": "lank"}
+NODES = (
+    "root",
+    "waist",
+    "chest",
+    "neck",
+    "headj",
+    "headc",
+    "rsho",
+    "relb",
+    "rwri",
+    "rhand",
+    "lsho",
+    "lelb",
+    "lwri",
+    "lhand",
+    "rhip",
+    "rkne",
+    "rank",
+    "rtoe",
+    "rheel",
+    "lhip",
+    "lkne",
+    "lank",
+    "ltoe",
+    "lheel",
+)
+PARENT = {
+    "root": None,
+    "waist": "root",
+    "chest": "waist",
+    "neck": "chest",
+    "headj": "neck",
+    "headc": "headj",
+    "rsho": "chest",
+    "relb": "rsho",
+    "rwri": "relb",
+    "rhand": "rwri",
+    "lsho": "chest",
+    "lelb": "lsho",
+    "lwri": "lelb",
+    "lhand": "lwri",
+    "rhip": "root",
+    "rkne": "rhip",
+    "rank": "rkne",
+    "rtoe": "rank",
+    "rheel": "rank",
+    "lhip": "root",
+    "lkne": "lhip",
+    "lank": "lkne",
+    "ltoe": "lank",
+    "lheel": "lank",
+}
 IDX = {n: i for i, n in enumerate(NODES)}
 MARKER_RADIUS = 0.007  # 14 mm retro-reflective markers; centre sits this far off the skin
 
@@ -51,15 +95,26 @@ def node_offsets(s: Subject) -> np.ndarray:
     """(N, 3) offset of each node from its parent, in the parent's frame (metres)."""
     t = s.thoracic
     off = {
-        "root": (0, 0, 0), "waist": (0, 0, s.lumbar), "chest": (0, 0, 0.45 * t), "neck": (0, 0, 0.55 * t),
-        "headj": (0, 0, s.neck), "headc": (0, -0.012, s.head_centre),
-        "rsho": (-s.shoulder_width / 2, 0, 0.55 * t), "lsho": (s.shoulder_width / 2, 0, 0.55 * t),
-        "relb": (0, 0, -s.upper_arm), "lelb": (0, 0, -s.upper_arm),
-        "rwri": (0, 0, -s.forearm), "lwri": (0, 0, -s.forearm),
-        "rhand": (0, 0, -s.hand), "lhand": (0, 0, -s.hand),
-        "rhip": (-s.hip_width / 2, 0, 0), "lhip": (s.hip_width / 2, 0, 0),
-        "rkne": (0, 0, -s.thigh), "lkne": (0, 0, -s.thigh),
-        "rank": (0, 0, -s.shank), "lank": (0, 0, -s.shank),
+        "root": (0, 0, 0),
+        "waist": (0, 0, s.lumbar),
+        "chest": (0, 0, 0.45 * t),
+        "neck": (0, 0, 0.55 * t),
+        "headj": (0, 0, s.neck),
+        "headc": (0, -0.012, s.head_centre),
+        "rsho": (-s.shoulder_width / 2, 0, 0.55 * t),
+        "lsho": (s.shoulder_width / 2, 0, 0.55 * t),
+        "relb": (0, 0, -s.upper_arm),
+        "lelb": (0, 0, -s.upper_arm),
+        "rwri": (0, 0, -s.forearm),
+        "lwri": (0, 0, -s.forearm),
+        "rhand": (0, 0, -s.hand),
+        "lhand": (0, 0, -s.hand),
+        "rhip": (-s.hip_width / 2, 0, 0),
+        "lhip": (s.hip_width / 2, 0, 0),
+        "rkne": (0, 0, -s.thigh),
+        "lkne": (0, 0, -s.thigh),
+        "rank": (0, 0, -s.shank),
+        "lank": (0, 0, -s.shank),
         "rtoe": (0, -s.foot_forward, -s.ankle_height + s.foot_r),
         "ltoe": (0, -s.foot_forward, -s.ankle_height + s.foot_r),
         "rheel": (0, s.heel_back, -s.ankle_height + s.foot_r),
@@ -133,16 +188,26 @@ def fk_local(s: Subject, angles: np.ndarray, root_pos: np.ndarray) -> Pose:
 # Limbs are two capsules each, the distal one as thin as the joint (where the markers sit on the skin).
 CAPSULES = (
     ("neck", "headj", "neck_r", MAT_SKIN, 0.0, 1.0),
-    ("rsho", "relb", "upper_arm_r", MAT_SHIRT, 0.0, 0.55), ("rsho", "relb", "elbow_r", MAT_SHIRT, 0.55, 1.0),
-    ("lsho", "lelb", "upper_arm_r", MAT_SHIRT, 0.0, 0.55), ("lsho", "lelb", "elbow_r", MAT_SHIRT, 0.55, 1.0),
-    ("relb", "rwri", "forearm_r", MAT_SKIN, 0.0, 0.5), ("relb", "rwri", "wrist_r", MAT_SKIN, 0.5, 1.0),
-    ("lelb", "lwri", "forearm_r", MAT_SKIN, 0.0, 0.5), ("lelb", "lwri", "wrist_r", MAT_SKIN, 0.5, 1.0),
-    ("rwri", "rhand", "hand_r", MAT_SKIN, 0.0, 0.75), ("lwri", "lhand", "hand_r", MAT_SKIN, 0.0, 0.75),
-    ("rhip", "rkne", "thigh_r", MAT_TROUSERS, 0.0, 0.55), ("rhip", "rkne", "knee_r", MAT_TROUSERS, 0.55, 1.0),
-    ("lhip", "lkne", "thigh_r", MAT_TROUSERS, 0.0, 0.55), ("lhip", "lkne", "knee_r", MAT_TROUSERS, 0.55, 1.0),
-    ("rkne", "rank", "shank_r", MAT_TROUSERS, 0.0, 0.55), ("rkne", "rank", "ankle_r", MAT_TROUSERS, 0.55, 1.0),
-    ("lkne", "lank", "shank_r", MAT_TROUSERS, 0.0, 0.55), ("lkne", "lank", "ankle_r", MAT_TROUSERS, 0.55, 1.0),
-    ("rheel", "rtoe", "foot_r", MAT_SHOES, 0.0, 1.0), ("lheel", "ltoe", "foot_r", MAT_SHOES, 0.0, 1.0),
+    ("rsho", "relb", "upper_arm_r", MAT_SHIRT, 0.0, 0.55),
+    ("rsho", "relb", "elbow_r", MAT_SHIRT, 0.55, 1.0),
+    ("lsho", "lelb", "upper_arm_r", MAT_SHIRT, 0.0, 0.55),
+    ("lsho", "lelb", "elbow_r", MAT_SHIRT, 0.55, 1.0),
+    ("relb", "rwri", "forearm_r", MAT_SKIN, 0.0, 0.5),
+    ("relb", "rwri", "wrist_r", MAT_SKIN, 0.5, 1.0),
+    ("lelb", "lwri", "forearm_r", MAT_SKIN, 0.0, 0.5),
+    ("lelb", "lwri", "wrist_r", MAT_SKIN, 0.5, 1.0),
+    ("rwri", "rhand", "hand_r", MAT_SKIN, 0.0, 0.75),
+    ("lwri", "lhand", "hand_r", MAT_SKIN, 0.0, 0.75),
+    ("rhip", "rkne", "thigh_r", MAT_TROUSERS, 0.0, 0.55),
+    ("rhip", "rkne", "knee_r", MAT_TROUSERS, 0.55, 1.0),
+    ("lhip", "lkne", "thigh_r", MAT_TROUSERS, 0.0, 0.55),
+    ("lhip", "lkne", "knee_r", MAT_TROUSERS, 0.55, 1.0),
+    ("rkne", "rank", "shank_r", MAT_TROUSERS, 0.0, 0.55),
+    ("rkne", "rank", "ankle_r", MAT_TROUSERS, 0.55, 1.0),
+    ("lkne", "lank", "shank_r", MAT_TROUSERS, 0.0, 0.55),
+    ("lkne", "lank", "ankle_r", MAT_TROUSERS, 0.55, 1.0),
+    ("rheel", "rtoe", "foot_r", MAT_SHOES, 0.0, 1.0),
+    ("lheel", "ltoe", "foot_r", MAT_SHOES, 0.0, 1.0),
 )
 
 
@@ -189,6 +254,7 @@ def primitives(s: Subject, pose: Pose) -> BodyPrims:
 
 # ---------------------------------------------------------------- markers and joints
 
+
 @dataclass(frozen=True)
 class MarkerSet:
     """A MOCAP marker set: K markers, each on a node with an offset in a frame node's axes.
@@ -205,9 +271,12 @@ class MarkerSet:
     neck: object
 
     def to_dict(self) -> dict:
-        return {"name": self.name, "markers": list(self.names),
-                "pairs": {k: list(v) for k, v in self.pairs.items()},
-                "neck": self.neck if isinstance(self.neck, str) else list(self.neck)}
+        return {
+            "name": self.name,
+            "markers": list(self.names),
+            "pairs": {k: list(v) for k, v in self.pairs.items()},
+            "neck": self.neck if isinstance(self.neck, str) else list(self.neck),
+        }
 
 
 def _side(prefix: str, med_sign: float) -> list:
@@ -231,15 +300,32 @@ def _side(prefix: str, med_sign: float) -> list:
 
 _HEAD = [("HEADF", "headc", "headj", (0, -1, 0), "head_y"), ("HEADB", "headc", "headj", (0, 1, 0), "head_y")]
 _SPECS26 = _HEAD + _side("R", 1.0) + _side("L", -1.0)  # right side: medial is +x (towards the midline)
-_PAIRS = {"H": ("HEADF", "HEADB"), "RS": ("RSHOF", "RSHOB"), "LS": ("LSHOF", "LSHOB"),
-          "RE": ("RELBM", "RELBL"), "LE": ("LELBM", "LELBL"), "RW": ("RWRIM", "RWRIL"), "LW": ("LWRIM", "LWRIL"),
-          "RH": ("RHIPF", "RHIPB"), "LH": ("LHIPF", "LHIPB"), "RK": ("RKNEM", "RKNEL"), "LK": ("LKNEM", "LKNEL"),
-          "RA": ("RANKM", "RANKL"), "LA": ("LANKM", "LANKL")}
-MARKERS_26 = MarkerSet("thesis26", tuple(m[0] for m in _SPECS26), tuple(m[1:] for m in _SPECS26),
-                       dict(_PAIRS), "shoulders")
+_PAIRS = {
+    "H": ("HEADF", "HEADB"),
+    "RS": ("RSHOF", "RSHOB"),
+    "LS": ("LSHOF", "LSHOB"),
+    "RE": ("RELBM", "RELBL"),
+    "LE": ("LELBM", "LELBL"),
+    "RW": ("RWRIM", "RWRIL"),
+    "LW": ("LWRIM", "LWRIL"),
+    "RH": ("RHIPF", "RHIPB"),
+    "LH": ("LHIPF", "LHIPB"),
+    "RK": ("RKNEM", "RKNEL"),
+    "LK": ("LKNEM", "LKNEL"),
+    "RA": ("RANKM", "RANKL"),
+    "LA": ("LANKM", "LANKL"),
+}
+MARKERS_26 = MarkerSet(
+    "thesis26", tuple(m[0] for m in _SPECS26), tuple(m[1:] for m in _SPECS26), dict(_PAIRS), "shoulders"
+)
 _SPECS28 = _SPECS26 + [("STRN", "neck", "chest", (0, -1, 0), "neck_r"), ("C7", "neck", "chest", (0, 1, 0), "neck_r")]
-MARKERS_28 = MarkerSet("thesis28", tuple(m[0] for m in _SPECS28), tuple(m[1:] for m in _SPECS28),
-                       {**_PAIRS, "N": ("STRN", "C7")}, ("STRN", "C7"))
+MARKERS_28 = MarkerSet(
+    "thesis28",
+    tuple(m[0] for m in _SPECS28),
+    tuple(m[1:] for m in _SPECS28),
+    {**_PAIRS, "N": ("STRN", "C7")},
+    ("STRN", "C7"),
+)
 MARKER_SETS = {"thesis26": MARKERS_26, "thesis28": MARKERS_28}
 
 

@@ -53,10 +53,10 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
-from typing import Iterator
 
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
@@ -129,8 +129,13 @@ class CalibrationWorld:
         self.mocap_rate_hz = float(mocap_rate_hz)
         self.read_noise = float(read_noise)
         self.exposure_s = exposure_ms / 1000.0
-        self.noise_model = MocapNoiseModel(noise_mm=mocap_noise_mm, flicker_rate_hz=0.02, phantom_rate_hz=0.1,
-                                           phantom_mean_frames=60.0, swap_rate_per_min=0.0)
+        self.noise_model = MocapNoiseModel(
+            noise_mm=mocap_noise_mm,
+            flicker_rate_hz=0.02,
+            phantom_rate_hz=0.1,
+            phantom_mean_frames=60.0,
+            swap_rate_per_min=0.0,
+        )
         self.phantom = phantom
         self.missing_prob = missing_prob
         self.missing_markers = missing_markers  # {placement: [marker names]} overrides the random choice
@@ -172,8 +177,13 @@ class CalibrationWorld:
     def _fits(self, T_cb: RigidTransform, margin: float = 8.0) -> bool:
         uv = self.optics.project(T_cb.apply(self._outline()))
         o = self.optics
-        return bool(np.all(np.isfinite(uv)) and np.all(uv[:, 0] > margin) and np.all(uv[:, 0] < o.width - margin)
-                    and np.all(uv[:, 1] > margin) and np.all(uv[:, 1] < o.height - margin))
+        return bool(
+            np.all(np.isfinite(uv))
+            and np.all(uv[:, 0] > margin)
+            and np.all(uv[:, 0] < o.width - margin)
+            and np.all(uv[:, 1] > margin)
+            and np.all(uv[:, 1] < o.height - margin)
+        )
 
     def _wave_pose(self, i: int, n: int, max_tilt: float) -> RigidTransform:
         """T_camera_board of key pose i of the waving run: spread over a 4 × 3 image grid, tilted."""
@@ -243,8 +253,13 @@ class CalibrationWorld:
                     place.append(-1)
             for _ in range(hold):
                 poses.append((np.asarray(T.R), np.asarray(T.t)))
-                phase.append("gesture" if self.kind == "gesture" else
-                             f"hold-{k:02d}" if self.kind == "intrinsics" else f"placement-{k:02d}")
+                phase.append(
+                    "gesture"
+                    if self.kind == "gesture"
+                    else f"hold-{k:02d}"
+                    if self.kind == "intrinsics"
+                    else f"placement-{k:02d}"
+                )
                 place.append(k if self.kind == "extrinsics" else -1)
         self._poses = poses
         self._phase = phase
@@ -301,10 +316,14 @@ class CalibrationWorld:
         # only the pixels near the board: bounding box of its projected outline (sampled edges: distortion bends them)
         x0, y0, x1, y1 = self.board.extent
         s = np.linspace(0.0, 1.0, 9)
-        edge = np.concatenate([np.stack([x0 + (x1 - x0) * s, np.full_like(s, y0)], 1),
-                               np.stack([x0 + (x1 - x0) * s, np.full_like(s, y1)], 1),
-                               np.stack([np.full_like(s, x0), y0 + (y1 - y0) * s], 1),
-                               np.stack([np.full_like(s, x1), y0 + (y1 - y0) * s], 1)])
+        edge = np.concatenate(
+            [
+                np.stack([x0 + (x1 - x0) * s, np.full_like(s, y0)], 1),
+                np.stack([x0 + (x1 - x0) * s, np.full_like(s, y1)], 1),
+                np.stack([np.full_like(s, x0), y0 + (y1 - y0) * s], 1),
+                np.stack([np.full_like(s, x1), y0 + (y1 - y0) * s], 1),
+            ]
+        )
         P = T.apply(np.hstack([edge, np.zeros((len(edge), 1))]))
         if np.any(P[:, 2] <= 0):
             u0, v0, u1, v1 = 0, 0, W, H
@@ -381,8 +400,14 @@ class CalibrationWorld:
             k = int(math.ceil(L)) | 1
             ker = np.zeros((k, k), np.float32)
             cc = k // 2
-            cv2.line(ker, (int(round(cc - m[0] / 2)), int(round(cc - m[1] / 2))),
-                     (int(round(cc + m[0] / 2)), int(round(cc + m[1] / 2))), 1.0, 1, cv2.LINE_AA)
+            cv2.line(
+                ker,
+                (int(round(cc - m[0] / 2)), int(round(cc - m[1] / 2))),
+                (int(round(cc + m[0] / 2)), int(round(cc + m[1] / 2))),
+                1.0,
+                1,
+                cv2.LINE_AA,
+            )
             ker /= ker.sum()
             img = cv2.filter2D(img, -1, ker, borderType=cv2.BORDER_REPLICATE)
         gain = np.float32(rng.uniform(0.85, 1.1) * 235.0)
@@ -515,9 +540,13 @@ class CalibrationWorld:
         order = rng.permutation(len(cols))
         xyz = np.stack([cols[o] for o in order], axis=1)
         names = [f"U{i + 1:03d}" for i in range(len(cols))]
-        return {"names": names, "xyz": xyz, "what": {names[i]: what[o] for i, o in enumerate(order)},
-                "missing": {k: [self.board.marker_names[m] for m in v] for k, v in missing.items()},
-                "injections": obs.injections}
+        return {
+            "names": names,
+            "xyz": xyz,
+            "what": {names[i]: what[o] for i, o in enumerate(order)},
+            "missing": {k: [self.board.marker_names[m] for m in v] for k, v in missing.items()},
+            "injections": obs.injections,
+        }
 
     def _segment_of_mocap(self, kin: np.ndarray) -> np.ndarray:
         """(T,) placement of each MOCAP sample's trajectories: a new set starts when the board is picked up
@@ -536,9 +565,13 @@ class CalibrationWorld:
         m = self._mocap
         path = Path(path)
         if fmt == "trc":
-            mocapfiles.write_trc(path, m["names"], m["xyz"], self.mocap_rate_hz, first_frame=int(self._mocap_frames()[0]))
+            mocapfiles.write_trc(
+                path, m["names"], m["xyz"], self.mocap_rate_hz, first_frame=int(self._mocap_frames()[0])
+            )
         elif fmt == "c3d":
-            mocapfiles.write_c3d(path, m["names"], m["xyz"], self.mocap_rate_hz, first_frame=int(self._mocap_frames()[0]))
+            mocapfiles.write_c3d(
+                path, m["names"], m["xyz"], self.mocap_rate_hz, first_frame=int(self._mocap_frames()[0])
+            )
         else:
             raise LabsimError(f"calibscene: fmt must be 'trc' or 'c3d', got {fmt!r}")
         return path
@@ -552,25 +585,42 @@ class CalibrationWorld:
         out = {
             "kind": self.kind,
             "seed": self.seed,
-            "intrinsics": {"width": o.width, "height": o.height, "fx": o.fx, "fy": o.fy, "cx": o.cx, "cy": o.cy,
-                           "dist": list(o.dist)},
+            "intrinsics": {
+                "width": o.width,
+                "height": o.height,
+                "fx": o.fx,
+                "fy": o.fy,
+                "cx": o.cx,
+                "cy": o.cy,
+                "dist": list(o.dist),
+            },
             "T_world_camera": self.T_world_camera.matrix().tolist(),
             "board": self.board.to_dict(),
             "fps": self.fps,
             "mocap_rate_hz": self.mocap_rate_hz,
             "frame_phase": self._phase,
             "frame_placement": self._place,
-            "device_serial": self.device_serial, "host": self.host,
-            "kinect_clock": {"fps": c.fps, "device_offset_us": c.device_offset_us, "drift_ppm": c.drift_ppm,
-                             "latency_min_ns": c.latency_min_ns, "latency_extra_mean_ns": c.latency_extra_ns,
-                             "host_start_ns": self.host_start_ns},
+            "device_serial": self.device_serial,
+            "host": self.host,
+            "kinect_clock": {
+                "fps": c.fps,
+                "device_offset_us": c.device_offset_us,
+                "drift_ppm": c.drift_ppm,
+                "latency_min_ns": c.latency_min_ns,
+                "latency_extra_mean_ns": c.latency_extra_ns,
+                "host_start_ns": self.host_start_ns,
+            },
             "kinect_exposure_host_ns": [int(round(x)) for x in self.kinect_exposure_ns()],
         }
         if self.trigger_ns is not None:
             mc = self.mocap_clock
-            out["mocap_clock"] = {"trigger_host_ns": self.trigger_ns, "start_latency_ns": mc.start_latency_ns,
-                                  "drift_ppm": mc.drift_ppm, "first_frame": mc.first_frame,
-                                  "first_frame_host_ns": int(round(self.trigger_ns + mc.start_latency_ns))}
+            out["mocap_clock"] = {
+                "trigger_host_ns": self.trigger_ns,
+                "start_latency_ns": mc.start_latency_ns,
+                "drift_ppm": mc.drift_ppm,
+                "first_frame": mc.first_frame,
+                "first_frame_host_ns": int(round(self.trigger_ns + mc.start_latency_ns)),
+            }
         pl = []
         for k, T in enumerate(self.keys if self.kind != "gesture" else []):
             frames = [i for i, p in enumerate(self._phase) if p.endswith(f"-{k:02d}")]

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import sys
 import time
-from typing import Optional
 
 import typer
 
@@ -20,7 +19,7 @@ def register(app: typer.Typer) -> None:
     def syncbox_cmd(
         seed: int = typer.Option(0, help="Seed of the MOCAP clock (start latency, drift, box clock)."),
         rate: float = typer.Option(200.0, help="MOCAP frame rate, Hz."),
-        seconds: Optional[float] = typer.Option(None, help="Serve this long, then exit (default: until Ctrl-C)."),
+        seconds: float | None = typer.Option(None, help="Serve this long, then exit (default: until Ctrl-C)."),
     ) -> None:
         """Serve a virtual sync box on a pseudo-terminal: record with --mocap serial:<the printed port>."""
         import numpy as np
@@ -33,8 +32,11 @@ def register(app: typer.Typer) -> None:
             raise LabsimError(f"--seconds {seconds}: must be > 0")
         clock = MocapClock.random(np.random.default_rng(seed), rate_hz=rate)
         with PtySyncBox(clock) as box:
-            print(f"virtual sync box on {box.port} (MOCAP {rate:g} Hz, start latency "
-                  f"{clock.start_latency_ns / 1e6:.1f} ms, drift {clock.drift_ppm:+.1f} ppm)", flush=True)
+            print(
+                f"virtual sync box on {box.port} (MOCAP {rate:g} Hz, start latency "
+                f"{clock.start_latency_ns / 1e6:.1f} ms, drift {clock.drift_ppm:+.1f} ppm)",
+                flush=True,
+            )
             print(f"record with: kinlab record OUT --device pattern --mocap serial:{box.port}", file=sys.stderr)
             t_end = None if seconds is None else time.monotonic() + seconds
             try:

@@ -60,30 +60,30 @@ class KinectModel:
     recording ../shared/data/oni/kinect_room_12frames.oni (docs/sensor-model.md).
     """
 
-    fb: float = 43.5                   # IR focal length (px) × projector baseline (m)
-    disp_step: float = 0.125           # disparity quantisation (px)
-    sigma_disp: float = 0.030          # px, per-pixel temporal disparity noise (calibrated)
-    sigma_disp_field: float = 0.012    # px, per-frame low-frequency disparity noise (calibrated)
-    projector_x_m: float = 0.040       # projector relative to the colour camera (+x): effective value (calibrated;
-                                       # physically ≈ 0.05 m = 7.5 cm from the IR camera, which is 2.5 cm left of colour)
-    ir_camera_x_m: float = -0.018      # IR camera relative to the colour camera: effective value (calibrated;
-                                       # the physical 2.5 cm, less the cracks OpenNI's registration fills)
+    fb: float = 43.5  # IR focal length (px) × projector baseline (m)
+    disp_step: float = 0.125  # disparity quantisation (px)
+    sigma_disp: float = 0.030  # px, per-pixel temporal disparity noise (calibrated)
+    sigma_disp_field: float = 0.012  # px, per-frame low-frequency disparity noise (calibrated)
+    projector_x_m: float = 0.040  # projector relative to the colour camera (+x): effective value (calibrated;
+    # physically ≈ 0.05 m = 7.5 cm from the IR camera, which is 2.5 cm left of colour)
+    ir_camera_x_m: float = -0.018  # IR camera relative to the colour camera: effective value (calibrated;
+    # the physical 2.5 cm, less the cracks OpenNI's registration fills)
     near_m: float = 0.5
     far_m: float = 4.5
-    shadow_grow_px: int = 1            # matching also fails this far beside a projector shadow (calibrated)
-    shadow_grow_p: float = 0.5         # loss probability right beside the shadow, falling linearly (calibrated)
-    edge_rel: float = 0.04             # |Δz|/z that counts as a depth discontinuity
-    edge_fatten: float = 0.45          # calibrated
-    edge_hole: float = 0.30            # calibrated
-    grazing_cos: float = 0.10          # below: no depth
-    grazing_soft_cos: float = 0.22     # below: depth lost with rising probability
-    ir_ok: float = 0.6                 # IR reflectance at/above which no depth is lost
-    outlier_p: float = 0.003           # share of pixels in matching-outlier patches (calibrated, bench/sim_vs_real.py)
-    outlier_steps: int = 2             # their disparity error, in quanta of disp_step (sign random per patch)
-    outlier_cell: int = 3              # patch size (px): the correlation window mislocks over a small block
+    shadow_grow_px: int = 1  # matching also fails this far beside a projector shadow (calibrated)
+    shadow_grow_p: float = 0.5  # loss probability right beside the shadow, falling linearly (calibrated)
+    edge_rel: float = 0.04  # |Δz|/z that counts as a depth discontinuity
+    edge_fatten: float = 0.45  # calibrated
+    edge_hole: float = 0.30  # calibrated
+    grazing_cos: float = 0.10  # below: no depth
+    grazing_soft_cos: float = 0.22  # below: depth lost with rising probability
+    ir_ok: float = 0.6  # IR reflectance at/above which no depth is lost
+    outlier_p: float = 0.003  # share of pixels in matching-outlier patches (calibrated, bench/sim_vs_real.py)
+    outlier_steps: int = 2  # their disparity error, in quanta of disp_step (sign random per patch)
+    outlier_cell: int = 3  # patch size (px): the correlation window mislocks over a small block
     registration_window: tuple[int, int, int, int] = (15, 600, 41, 477)  # u0, u1, v0, v1 (calibrated)
-    rgb_noise: float = 2.2             # 8-bit levels
-    exposure_target: float = 0.20      # mean linear intensity auto-exposure aims at
+    rgb_noise: float = 2.2  # 8-bit levels
+    exposure_target: float = 0.20  # mean linear intensity auto-exposure aims at
     exposure_tau_s: float = 0.5
     fps: float = 30.0
 
@@ -126,8 +126,9 @@ class KinectClock:
             raise LabsimError("kinect clock: latencies and jitter must be >= 0")
 
     @classmethod
-    def random(cls, rng: np.random.Generator, fps: float = 30.0, device_serial: str | None = None,
-               host: str | None = None) -> "KinectClock":
+    def random(
+        cls, rng: np.random.Generator, fps: float = 30.0, device_serial: str | None = None, host: str | None = None
+    ) -> KinectClock:
         """A realistic clock. The device offset is drawn from ``rng`` (it changes with every power-up); with
         ``device_serial`` and ``host`` the crystal drift belongs to the device and the USB/driver latency to
         the device on that host (:func:`device_host_timing`), the same for every trial of that pair — as
@@ -154,7 +155,9 @@ def device_host_timing(device_serial: str, host: str) -> tuple[float, int, int]:
     import zlib
 
     if not (isinstance(device_serial, str) and device_serial and isinstance(host, str) and host):
-        raise LabsimError(f"kinect clock: device serial and host must be non-empty strings, got {device_serial!r}, {host!r}")
+        raise LabsimError(
+            f"kinect clock: device serial and host must be non-empty strings, got {device_serial!r}, {host!r}"
+        )
     dev = np.random.default_rng([zlib.crc32(device_serial.encode()), 0x4B1])
     pair = np.random.default_rng([zlib.crc32(device_serial.encode()), zlib.crc32(host.encode()), 0x115B])
     return float(dev.uniform(-30, 30)), int(pair.uniform(10e6, 18e6)), int(pair.uniform(1e6, 4e6))
@@ -206,12 +209,41 @@ def _field(rng: np.random.Generator, H: int, W: int, cell: int = 8) -> np.ndarra
     """(H, W) float32 smooth N(0, ~1) noise (blotches of about ``cell`` px)."""
     lo = rng.standard_normal((H // cell + 2, W // cell + 2), dtype=np.float32)
     up = cv2.resize(lo, (W + 2 * cell, H + 2 * cell), interpolation=cv2.INTER_LINEAR)
-    return up[cell:cell + H, cell:cell + W] * 1.6
+    return up[cell : cell + H, cell : cell + W] * 1.6
 
 
 @nb.njit(cache=True)
-def _depth_kernel(z, mat, nrm, rays, ir, hidden, shadow, r_edge, noise, field, blot, fb, step, edge_rel, p_fat, p_hole,
-                  ir_ok, g_lo, g_hi, near, far, u0, u1, v0, v1, grow, grow_p, r_grow, outl):
+def _depth_kernel(
+    z,
+    mat,
+    nrm,
+    rays,
+    ir,
+    hidden,
+    shadow,
+    r_edge,
+    noise,
+    field,
+    blot,
+    fb,
+    step,
+    edge_rel,
+    p_fat,
+    p_hole,
+    ir_ok,
+    g_lo,
+    g_hi,
+    near,
+    far,
+    u0,
+    u1,
+    v0,
+    v1,
+    grow,
+    grow_p,
+    r_grow,
+    outl,
+):
     H, W = z.shape
     out = np.zeros((H, W), np.uint16)
     dist_r = np.empty(W, np.int64)
@@ -223,7 +255,7 @@ def _depth_kernel(z, mat, nrm, rays, ir, hidden, shadow, r_edge, noise, field, b
             if shadow[v, u]:
                 nxt = u
             dist_r[u] = nxt - u
-        prev = -10**6
+        prev = -(10**6)
         for u in range(W):
             if shadow[v, u]:
                 prev = u
@@ -273,8 +305,15 @@ def _depth_kernel(z, mat, nrm, rays, ir, hidden, shadow, r_edge, noise, field, b
     return out
 
 
-def depth_artifacts(z: np.ndarray, mat: np.ndarray, nrm: np.ndarray, rays: np.ndarray, ir: np.ndarray,
-                    model: KinectModel, rng: np.random.Generator) -> np.ndarray:
+def depth_artifacts(
+    z: np.ndarray,
+    mat: np.ndarray,
+    nrm: np.ndarray,
+    rays: np.ndarray,
+    ir: np.ndarray,
+    model: KinectModel,
+    rng: np.random.Generator,
+) -> np.ndarray:
     """Kinect depth (H, W) uint16 mm (0 = no depth) from the ideal z-buffer (steps 1–4 of the module docstring).
 
     Parameters
@@ -298,10 +337,37 @@ def depth_artifacts(z: np.ndarray, mat: np.ndarray, nrm: np.ndarray, rays: np.nd
     # frame (noise, holes, and the colour and timestamps a caller draws next) stays as it was before outliers
     outl = _outliers(np.random.Generator(rng.bit_generator.jumped()), H, W, model)
     u0, u1, v0, v1 = model.registration_window
-    return _depth_kernel(z, mat, nrm, rays, np.asarray(ir, np.float64), hidden, shadow, r_edge, noise, field, blot,
-                         model.fb, model.disp_step, model.edge_rel, model.edge_fatten, model.edge_hole, model.ir_ok,
-                         model.grazing_cos, model.grazing_soft_cos, model.near_m, model.far_m, u0, u1, v0, v1,
-                         model.shadow_grow_px, model.shadow_grow_p, r_grow, outl)
+    return _depth_kernel(
+        z,
+        mat,
+        nrm,
+        rays,
+        np.asarray(ir, np.float64),
+        hidden,
+        shadow,
+        r_edge,
+        noise,
+        field,
+        blot,
+        model.fb,
+        model.disp_step,
+        model.edge_rel,
+        model.edge_fatten,
+        model.edge_hole,
+        model.ir_ok,
+        model.grazing_cos,
+        model.grazing_soft_cos,
+        model.near_m,
+        model.far_m,
+        u0,
+        u1,
+        v0,
+        v1,
+        model.shadow_grow_px,
+        model.shadow_grow_p,
+        r_grow,
+        outl,
+    )
 
 
 def _outliers(rng: np.random.Generator, H: int, W: int, model: KinectModel) -> np.ndarray:
@@ -314,7 +380,7 @@ def _outliers(rng: np.random.Generator, H: int, W: int, model: KinectModel) -> n
     u = rng.random((gh, gw))
     s = np.where(rng.random((gh, gw)) < 0.5, -1.0, 1.0)
     blk = np.where(u < model.outlier_p, s * model.outlier_steps * model.disp_step, 0.0).astype(np.float32)
-    return np.ascontiguousarray(np.repeat(np.repeat(blk, c, 0), c, 1)[oy:oy + H, ox:ox + W])
+    return np.ascontiguousarray(np.repeat(np.repeat(blk, c, 0), c, 1)[oy : oy + H, ox : ox + W])
 
 
 @nb.njit(cache=True)
@@ -357,8 +423,9 @@ class ColourRenderer:
         lut = np.clip((np.arange(4096, dtype=np.float64) / 4095.0) ** (1 / 2.2) * 255.0 + 0.5, 0, 255)
         self.lut = lut.astype(np.uint8)
         nrng = np.random.default_rng(noise_seed)
-        self.noise_bank = [np.clip(nrng.normal(0.0, model.rgb_noise, (H, W, 3)), -127, 127).astype(np.int16)
-                           for _ in range(4)]
+        self.noise_bank = [
+            np.clip(nrng.normal(0.0, model.rgb_noise, (H, W, 3)), -127, 127).astype(np.int16) for _ in range(4)
+        ]
         self.static_rad = None
         self.static_z = None
 
@@ -377,8 +444,16 @@ class ColourRenderer:
         self.static_z = z
         self.static_rad = self.shade(mat, nrm, tex)
 
-    def frame(self, z: np.ndarray, mat: np.ndarray, nrm: np.ndarray, body_mask: np.ndarray, rng: np.random.Generator,
-              dt_s: float, hook=None) -> np.ndarray:
+    def frame(
+        self,
+        z: np.ndarray,
+        mat: np.ndarray,
+        nrm: np.ndarray,
+        body_mask: np.ndarray,
+        rng: np.random.Generator,
+        dt_s: float,
+        hook=None,
+    ) -> np.ndarray:
         """(H, W, 3) uint8 RGB of one frame; ``body_mask`` marks pixels where a moving object is the nearest
         surface; ``hook(rad, z, mat, nrm)`` may paint into the linear radiance in place."""
         if hook is not None:

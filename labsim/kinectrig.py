@@ -20,7 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from labsim import kinect, raycast, scene as scene_mod
+from labsim import kinect, raycast
+from labsim import scene as scene_mod
 from labsim.optics import Optics, RigidTransform
 
 
@@ -36,20 +37,35 @@ class KinectFrame:
     phase: str
 
     def to_dict(self) -> dict:
-        return {"frame_index": self.frame_index, "device_timestamp_us": self.device_timestamp_us,
-                "host_time_ns": self.host_time_ns, "depth": self.depth, "rgb": self.rgb, "phase": self.phase}
+        return {
+            "frame_index": self.frame_index,
+            "device_timestamp_us": self.device_timestamp_us,
+            "host_time_ns": self.host_time_ns,
+            "depth": self.depth,
+            "rgb": self.rgb,
+            "phase": self.phase,
+        }
 
     @classmethod
-    def from_dict(cls, d: dict) -> "KinectFrame":
-        return cls(int(d["frame_index"]), int(d["device_timestamp_us"]), int(d["host_time_ns"]),
-                   np.asarray(d["depth"], np.uint16), np.asarray(d["rgb"], np.uint8), str(d["phase"]))
+    def from_dict(cls, d: dict) -> KinectFrame:
+        return cls(
+            int(d["frame_index"]),
+            int(d["device_timestamp_us"]),
+            int(d["host_time_ns"]),
+            np.asarray(d["depth"], np.uint16),
+            np.asarray(d["rgb"], np.uint8),
+            str(d["phase"]),
+        )
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, KinectFrame):
             return NotImplemented
-        return (self.frame_index, self.device_timestamp_us, self.host_time_ns, self.phase) == (
-            other.frame_index, other.device_timestamp_us, other.host_time_ns, other.phase) and \
-            np.array_equal(self.depth, other.depth) and np.array_equal(self.rgb, other.rgb)
+        return (
+            (self.frame_index, self.device_timestamp_us, self.host_time_ns, self.phase)
+            == (other.frame_index, other.device_timestamp_us, other.host_time_ns, other.phase)
+            and np.array_equal(self.depth, other.depth)
+            and np.array_equal(self.rgb, other.rgb)
+        )
 
     __hash__ = None  # type: ignore[assignment]
 
@@ -62,7 +78,7 @@ def _static_texture(T_wc: RigidTransform, rays: np.ndarray, z: np.ndarray, mat: 
     tex = np.ones((H, W), np.float32)
     fl = mat == scene_mod.MAT_FLOOR
     gx, gy = P[..., 0] / 0.5, P[..., 1] / 0.5
-    checker = ((np.floor(gx) + np.floor(gy)) % 2 == 0)
+    checker = (np.floor(gx) + np.floor(gy)) % 2 == 0
     grout = (np.abs(gx - np.round(gx)) < 0.02) | (np.abs(gy - np.round(gy)) < 0.02)
     tex[fl & checker] = 0.9
     tex[fl & grout] = 0.6
@@ -71,15 +87,25 @@ def _static_texture(T_wc: RigidTransform, rays: np.ndarray, z: np.ndarray, mat: 
     g = np.random.default_rng(7).standard_normal((H // 4, W // 4)).astype(np.float32)
     g = cv2.resize(cv2.GaussianBlur(g, (0, 0), 1.5), (W, H), interpolation=cv2.INTER_LINEAR)
     grain = np.isin(mat, [scene_mod.MAT_WALL, scene_mod.MAT_WOOD, scene_mod.MAT_CABINET])
-    tex[grain] *= (1.0 + 0.05 * g[grain])
+    tex[grain] *= 1.0 + 0.05 * g[grain]
     return tex
 
 
 class KinectRig:
     """See module docstring."""
 
-    def __init__(self, optics: Optics, T_world_camera: RigidTransform, scene: scene_mod.Scene, albedo: np.ndarray,
-                 ir: np.ndarray, model: kinect.KinectModel, clock: kinect.KinectClock, seed: tuple, host_start_ns: int):
+    def __init__(
+        self,
+        optics: Optics,
+        T_world_camera: RigidTransform,
+        scene: scene_mod.Scene,
+        albedo: np.ndarray,
+        ir: np.ndarray,
+        model: kinect.KinectModel,
+        clock: kinect.KinectClock,
+        seed: tuple,
+        host_start_ns: int,
+    ):
         self.optics = optics
         self.T = T_world_camera
         self.scene = scene
@@ -89,7 +115,9 @@ class KinectRig:
         self.seed = tuple(int(s) for s in seed)
         self.host_start_ns = int(host_start_ns)
         self.rays = optics.rays()
-        self.colour = kinect.ColourRenderer(self.rays, albedo, model, noise_seed=np.random.SeedSequence(self.seed + (5,)).generate_state(1)[0])
+        self.colour = kinect.ColourRenderer(
+            self.rays, albedo, model, noise_seed=np.random.SeedSequence(self.seed + (5,)).generate_state(1)[0]
+        )
         self._static = None
         self._last_n = None
 
@@ -133,7 +161,9 @@ class KinectRig:
             self.colour.gain = None
         self._last_n = n
         rgb = self.colour.frame(z, mat, nrm, body_mask, rng, dt, colour_hook)
-        ts = self.clock.device_offset_us + int(round(n * 1e6 / self.clock.fps + rng.normal(0.0, self.clock.ts_jitter_us)))
+        ts = self.clock.device_offset_us + int(
+            round(n * 1e6 / self.clock.fps + rng.normal(0.0, self.clock.ts_jitter_us))
+        )
         lat = self.clock.latency_min_ns + rng.exponential(self.clock.latency_extra_ns)
         host = int(round(self.exposure_ns(n) + lat))
         return KinectFrame(n + 1, ts, host, depth, rgb, phase)

@@ -151,15 +151,31 @@ def _visibility(M, N, caps, ells, boxes, cams, tol, min_cos):
     return seen
 
 
-def visibility(markers: np.ndarray, normals: np.ndarray, caps: np.ndarray, ells: np.ndarray, boxes: np.ndarray,
-               cams: np.ndarray, min_cameras: int = 2, tol: float = 0.004,
-               max_angle_deg: float = 80.0) -> tuple[np.ndarray, np.ndarray]:
+def visibility(
+    markers: np.ndarray,
+    normals: np.ndarray,
+    caps: np.ndarray,
+    ells: np.ndarray,
+    boxes: np.ndarray,
+    cams: np.ndarray,
+    min_cameras: int = 2,
+    tol: float = 0.004,
+    max_angle_deg: float = 80.0,
+) -> tuple[np.ndarray, np.ndarray]:
     """(T, K) bool visible and (T, K) number of cameras that see each marker (see module docstring).
 
     normals : (T, K, 3) unit outward skin normals at the markers; a camera more than
     ``max_angle_deg`` off the normal does not see the marker (its base and the skin hide it).
     """
     f = lambda a: np.ascontiguousarray(a, dtype=np.float64)  # noqa: E731
-    seen = _visibility(f(markers), f(normals), f(caps), f(ells), f(boxes).reshape(-1, 15), f(cams), float(tol),
-                       float(np.cos(np.radians(max_angle_deg))))
+    seen = _visibility(
+        f(markers),
+        f(normals),
+        f(caps),
+        f(ells),
+        f(boxes).reshape(-1, 15),
+        f(cams),
+        float(tol),
+        float(np.cos(np.radians(max_angle_deg))),
+    )
     return seen >= min_cameras, seen

@@ -58,7 +58,7 @@ class LinkEvent:
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, d: dict) -> "LinkEvent":
+    def from_dict(cls, d: dict) -> LinkEvent:
         return cls(str(d["kind"]), int(d["host_time_ns"]), int(d["mocap_frame"]), int(d["box_time_us"]))
 
 
@@ -83,7 +83,9 @@ class MocapClock:
         if self.start_latency_ns < 0:
             raise LabsimError(f"mocap clock: start_latency_ns must be >= 0, got {self.start_latency_ns}")
         if not (abs(self.drift_ppm) < 1000 and abs(self.box_drift_ppm) < 1000):
-            raise LabsimError(f"mocap clock: drift must be within ±1000 ppm, got {self.drift_ppm}, {self.box_drift_ppm}")
+            raise LabsimError(
+                f"mocap clock: drift must be within ±1000 ppm, got {self.drift_ppm}, {self.box_drift_ppm}"
+            )
         if self.receive_latency_min_ns < 0 or self.receive_latency_mean_extra_ns < 0:
             raise LabsimError("mocap clock: receive latencies must be >= 0")
         if self.report_every < 1:
@@ -92,7 +94,7 @@ class MocapClock:
             raise LabsimError(f"mocap clock: first_frame must be >= 1, got {self.first_frame}")
 
     @classmethod
-    def random(cls, rng: np.random.Generator, rate_hz: float = 200.0) -> "MocapClock":
+    def random(cls, rng: np.random.Generator, rate_hz: float = 200.0) -> MocapClock:
         """A realistic clock: start latency 20–80 ms, |drift| 10–60 ppm, arbitrary box offset."""
         sign = 1.0 if rng.random() < 0.5 else -1.0
         return cls(

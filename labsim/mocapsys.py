@@ -47,8 +47,15 @@ class MocapNoiseModel:
     min_cameras: int = 2
 
     def __post_init__(self) -> None:
-        for k in ("noise_mm", "flicker_rate_hz", "flicker_mean_frames", "phantom_rate_hz",
-                  "phantom_mean_frames", "swap_rate_per_min", "swap_mean_frames"):
+        for k in (
+            "noise_mm",
+            "flicker_rate_hz",
+            "flicker_mean_frames",
+            "phantom_rate_hz",
+            "phantom_mean_frames",
+            "swap_rate_per_min",
+            "swap_mean_frames",
+        ):
             v = getattr(self, k)
             if not (math.isfinite(v) and v >= 0):
                 raise LabsimError(f"mocap model: {k} must be a finite number >= 0, got {v}")
@@ -56,7 +63,7 @@ class MocapNoiseModel:
             raise LabsimError(f"mocap model: min_cameras must be >= 1, got {self.min_cameras}")
 
     @classmethod
-    def clean(cls) -> "MocapNoiseModel":
+    def clean(cls) -> MocapNoiseModel:
         """No faults at all, noise only (for calibration boards and tests)."""
         return cls(flicker_rate_hz=0.0, phantom_rate_hz=0.0, swap_rate_per_min=0.0)
 
@@ -96,8 +103,14 @@ def _swap_partner(names: list[str], k: int) -> int | None:
     return None
 
 
-def observe(true_xyz: np.ndarray, visible: np.ndarray, names: list[str], model: MocapNoiseModel,
-            rng: np.random.Generator, rate_hz: float = 200.0) -> MocapObservation:
+def observe(
+    true_xyz: np.ndarray,
+    visible: np.ndarray,
+    names: list[str],
+    model: MocapNoiseModel,
+    rng: np.random.Generator,
+    rate_hz: float = 200.0,
+) -> MocapObservation:
     """Apply the MOCAP system's noise and faults to true trajectories.
 
     Parameters
@@ -126,7 +139,7 @@ def observe(true_xyz: np.ndarray, visible: np.ndarray, names: list[str], model: 
         k = int(rng.integers(K))
         i0 = int(rng.integers(T))
         n = 1 + int(rng.geometric(1.0 / max(model.flicker_mean_frames, 1.0)))
-        vis[i0:i0 + n, k] = False
+        vis[i0 : i0 + n, k] = False
         inj.append({"kind": "flicker", "marker": names[k], "frames": [i0, min(T, i0 + n)]})
 
     # swaps

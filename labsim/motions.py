@@ -66,10 +66,35 @@ MOTION_TITLES = {
 MOTION_NAMES = tuple(MOTION_TITLES)
 
 # channel layout of a semantic pose vector
-CHANNELS = (["r_sh_flex", "r_sh_abd", "r_sh_hor", "r_sh_rot", "l_sh_flex", "l_sh_abd", "l_sh_hor", "l_sh_rot",
-             "r_el", "l_el", "r_hip_elev", "r_hip_abd", "r_hip_rot", "l_hip_elev", "l_hip_abd", "l_hip_rot",
-             "r_kn", "l_kn", "spine_flex", "spine_lat", "spine_tw", "neck_flex", "neck_lat", "neck_tw",
-             "pitch", "dy", "lift"])
+CHANNELS = [
+    "r_sh_flex",
+    "r_sh_abd",
+    "r_sh_hor",
+    "r_sh_rot",
+    "l_sh_flex",
+    "l_sh_abd",
+    "l_sh_hor",
+    "l_sh_rot",
+    "r_el",
+    "l_el",
+    "r_hip_elev",
+    "r_hip_abd",
+    "r_hip_rot",
+    "l_hip_elev",
+    "l_hip_abd",
+    "l_hip_rot",
+    "r_kn",
+    "l_kn",
+    "spine_flex",
+    "spine_lat",
+    "spine_tw",
+    "neck_flex",
+    "neck_lat",
+    "neck_tw",
+    "pitch",
+    "dy",
+    "lift",
+]
 CH = {c: i for i, c in enumerate(CHANNELS)}
 INIT = dict(r_sh_abd=12.0, l_sh_abd=12.0, r_el=8.0, l_el=8.0, r_hip_abd=2.0, l_hip_abd=2.0, r_kn=2.0, l_kn=2.0)
 
@@ -95,7 +120,13 @@ class Key:
 
 
 def _arms(side: str, flex=0.0, abd=12.0, hor=0.0, rot=0.0, el=8.0) -> dict:
-    return {f"{side}_sh_flex": flex, f"{side}_sh_abd": abd, f"{side}_sh_hor": hor, f"{side}_sh_rot": rot, f"{side}_el": el}
+    return {
+        f"{side}_sh_flex": flex,
+        f"{side}_sh_abd": abd,
+        f"{side}_sh_hor": hor,
+        f"{side}_sh_rot": rot,
+        f"{side}_el": el,
+    }
 
 
 def _both(**kw) -> dict:
@@ -127,28 +158,54 @@ def _script(name: str, s: Subject) -> list[Key]:
     elif name == "M04":
         K = [Key(1.0, GUARD, 0.4)]
         for _ in range(3):
-            K += [Key(0.35, {**GUARD, **_arms("r", flex=90.0, abd=8.0, hor=12.0, el=4.0)}, 0.15), Key(0.45, GUARD, 0.25),
-                  Key(0.35, {**GUARD, **_arms("l", flex=90.0, abd=8.0, hor=12.0, el=4.0)}, 0.15), Key(0.45, GUARD, 0.25)]
+            K += [
+                Key(0.35, {**GUARD, **_arms("r", flex=90.0, abd=8.0, hor=12.0, el=4.0)}, 0.15),
+                Key(0.45, GUARD, 0.25),
+                Key(0.35, {**GUARD, **_arms("l", flex=90.0, abd=8.0, hor=12.0, el=4.0)}, 0.15),
+                Key(0.45, GUARD, 0.25),
+            ]
         K += [Key(1.0, {}, 0.3)]
     elif name == "M05":
         K = [Key(1.5, _both(flex=80.0, abd=5.0, hor=55.0, rot=15.0, el=95.0), 1.2), Key(1.5, {}, 0.5)] * 2
     elif name == "M06":
-        K = [Key(1.4, dict(spine_lat=28.0), 0.4), Key(1.4, {}, 0.2), Key(1.4, dict(spine_lat=-28.0), 0.4), Key(1.4, {}, 0.3)] * 2
+        K = [
+            Key(1.4, dict(spine_lat=28.0), 0.4),
+            Key(1.4, {}, 0.2),
+            Key(1.4, dict(spine_lat=-28.0), 0.4),
+            Key(1.4, {}, 0.3),
+        ] * 2
     elif name == "M07":
         K = [Key(1.2, HANDS_ON_HIPS, 0.3)]
-        K += [Key(1.4, {**HANDS_ON_HIPS, "spine_lat": 28.0}, 0.4), Key(1.4, HANDS_ON_HIPS, 0.2),
-              Key(1.4, {**HANDS_ON_HIPS, "spine_lat": -28.0}, 0.4), Key(1.4, HANDS_ON_HIPS, 0.2)] * 2
+        K += [
+            Key(1.4, {**HANDS_ON_HIPS, "spine_lat": 28.0}, 0.4),
+            Key(1.4, HANDS_ON_HIPS, 0.2),
+            Key(1.4, {**HANDS_ON_HIPS, "spine_lat": -28.0}, 0.4),
+            Key(1.4, HANDS_ON_HIPS, 0.2),
+        ] * 2
         K += [Key(1.2, {}, 0.3)]
     elif name == "M08":
         K = [Key(1.8, dict(pitch=55.0, spine_flex=20.0, neck_flex=10.0, dy=0.06), 0.6), Key(1.8, {}, 0.4)] * 3
     elif name == "M09":
         K = [Key(1.2, HANDS_ON_HIPS, 0.3)]
-        K += [Key(1.8, {**HANDS_ON_HIPS, "pitch": 50.0, "spine_flex": 18.0, "dy": 0.06}, 0.6), Key(1.8, HANDS_ON_HIPS, 0.3)] * 3
+        K += [
+            Key(1.8, {**HANDS_ON_HIPS, "pitch": 50.0, "spine_flex": 18.0, "dy": 0.06}, 0.6),
+            Key(1.8, HANDS_ON_HIPS, 0.3),
+        ] * 3
         K += [Key(1.2, {}, 0.3)]
     elif name == "M10":
-        K = [Key(1.0, _leg("r", 75.0, 85.0), 0.6), Key(1.0, {}, 0.3), Key(1.0, _leg("l", 75.0, 85.0), 0.6), Key(1.0, {}, 0.3)] * 2
+        K = [
+            Key(1.0, _leg("r", 75.0, 85.0), 0.6),
+            Key(1.0, {}, 0.3),
+            Key(1.0, _leg("l", 75.0, 85.0), 0.6),
+            Key(1.0, {}, 0.3),
+        ] * 2
     elif name == "M11":
-        K = [Key(0.7, _leg("r", 62.0, 3.0), 0.2), Key(0.8, {}, 0.4), Key(0.7, _leg("l", 62.0, 3.0), 0.2), Key(0.8, {}, 0.4)] * 2
+        K = [
+            Key(0.7, _leg("r", 62.0, 3.0), 0.2),
+            Key(0.8, {}, 0.4),
+            Key(0.7, _leg("l", 62.0, 3.0), 0.2),
+            Key(0.8, {}, 0.4),
+        ] * 2
     elif name == "M12":
         K = []
         for sd in ("r", "l", "r", "l"):
@@ -157,8 +214,15 @@ def _script(name: str, s: Subject) -> list[Key]:
         sq = dict(r_hip_elev=82.0, l_hip_elev=82.0, r_kn=112.0, l_kn=112.0, pitch=38.0, dy=0.10, spine_flex=8.0)
         K = [Key(1.6, sq, 0.5), Key(1.6, {}, 0.5)] * 3
     elif name == "M14":
-        crouch = dict(r_hip_elev=35.0, l_hip_elev=35.0, r_kn=65.0, l_kn=65.0, pitch=25.0, dy=0.04,
-                      **_both(flex=-25.0, abd=15.0, el=15.0))
+        crouch = dict(
+            r_hip_elev=35.0,
+            l_hip_elev=35.0,
+            r_kn=65.0,
+            l_kn=65.0,
+            pitch=25.0,
+            dy=0.04,
+            **_both(flex=-25.0, abd=15.0, el=15.0),
+        )
         air = dict(lift=0.16, r_kn=8.0, l_kn=8.0, **_both(abd=165.0, el=5.0))
         K = [Key(0.7, crouch, 0.1), Key(0.22, air, 0.06), Key(0.22, crouch, 0.15), Key(0.8, {}, 0.6)] * 3
     elif name == "M15":
@@ -170,14 +234,23 @@ def _script(name: str, s: Subject) -> list[Key]:
         stepR = {**_leg("r", 50.0, 100.0), **run_arms(-30.0, 40.0), "lift": 0.04}
         stepL = {**_leg("l", 50.0, 100.0), **run_arms(40.0, -30.0), "lift": 0.04}
         mid = {**run_arms(5.0, 5.0)}
-        K = [Key(0.6, mid, 0.1)] + [Key(0.18, stepR, 0.02), Key(0.15, mid, 0.0), Key(0.18, stepL, 0.02), Key(0.15, mid, 0.0)] * 8
+        K = [Key(0.6, mid, 0.1)] + [
+            Key(0.18, stepR, 0.02),
+            Key(0.15, mid, 0.0),
+            Key(0.18, stepL, 0.02),
+            Key(0.15, mid, 0.0),
+        ] * 8
         K += [Key(0.8, {}, 0.3)]
     elif name == "M17":
         handle = _arms("l", flex=-15.0, abd=42.0, rot=75.0, el=105.0)
         spout = _arms("r", flex=10.0, abd=75.0, hor=20.0, rot=-40.0, el=65.0)
-        K = [Key(1.2, handle, 0.5), Key(1.2, {**handle, **spout}, 0.8),
-             Key(1.6, {**handle, **spout, "spine_lat": 32.0, "neck_lat": 10.0}, 0.8), Key(1.4, {**handle, **spout}, 0.4),
-             Key(1.4, {}, 0.4)] * 2
+        K = [
+            Key(1.2, handle, 0.5),
+            Key(1.2, {**handle, **spout}, 0.8),
+            Key(1.6, {**handle, **spout, "spine_lat": 32.0, "neck_lat": 10.0}, 0.8),
+            Key(1.4, {**handle, **spout}, 0.4),
+            Key(1.4, {}, 0.4),
+        ] * 2
     elif name == "M18":
         bent = dict(r_hip_elev=12.0, l_hip_elev=12.0, r_kn=22.0, l_kn=22.0, pitch=8.0)
         G = {**GUARD, **bent}
@@ -186,10 +259,24 @@ def _script(name: str, s: Subject) -> list[Key]:
         hook = {**G, **_arms("r", flex=80.0, abd=70.0, hor=70.0, rot=10.0, el=90.0), "spine_tw": -25.0}
         dodgeL = {**G, "spine_lat": -22.0, "spine_flex": 12.0}
         dodgeR = {**G, "spine_lat": 22.0, "spine_flex": 12.0}
-        K = [Key(1.0, G, 0.4), Key(0.3, jabR, 0.1), Key(0.4, G, 0.2), Key(0.3, jabL, 0.1), Key(0.4, G, 0.2),
-             Key(0.5, dodgeL, 0.3), Key(0.5, G, 0.1), Key(0.5, dodgeR, 0.3), Key(0.5, G, 0.1),
-             Key(0.45, hook, 0.15), Key(0.5, G, 0.2), Key(0.3, jabL, 0.1), Key(0.4, G, 0.2),
-             Key(0.5, dodgeR, 0.3), Key(0.5, G, 0.2), Key(1.0, {}, 0.3)]
+        K = [
+            Key(1.0, G, 0.4),
+            Key(0.3, jabR, 0.1),
+            Key(0.4, G, 0.2),
+            Key(0.3, jabL, 0.1),
+            Key(0.4, G, 0.2),
+            Key(0.5, dodgeL, 0.3),
+            Key(0.5, G, 0.1),
+            Key(0.5, dodgeR, 0.3),
+            Key(0.5, G, 0.1),
+            Key(0.45, hook, 0.15),
+            Key(0.5, G, 0.2),
+            Key(0.3, jabL, 0.1),
+            Key(0.4, G, 0.2),
+            Key(0.5, dodgeR, 0.3),
+            Key(0.5, G, 0.2),
+            Key(1.0, {}, 0.3),
+        ]
     elif name in ("M19", "M22"):
         K = []
         for sd in ("r", "l"):
@@ -201,8 +288,12 @@ def _script(name: str, s: Subject) -> list[Key]:
         arms = _both(abd=0.0, el=0.0) if name == "M21" else {}
         K = [Key(0.8, arms, 0.3)] if arms else []
         for _ in range(2):
-            K += [Key(0.9, {**half_sit, **arms}, 0.0), Key(0.9, {**sit, **arms}, 1.5, exact=SIT_EXACT),
-                  Key(0.8, {**half_sit, **arms}, 0.0), Key(0.9, arms, 0.8)]
+            K += [
+                Key(0.9, {**half_sit, **arms}, 0.0),
+                Key(0.9, {**sit, **arms}, 1.5, exact=SIT_EXACT),
+                Key(0.8, {**half_sit, **arms}, 0.0),
+                Key(0.9, arms, 0.8),
+            ]
         K += [Key(0.8, {}, 0.3)] if arms else []
     else:  # pragma: no cover - names are validated before
         raise LabsimError(f"no script for motion {name}")
@@ -213,8 +304,14 @@ def chair_geometry(s: Subject) -> dict:
     """Chair behind the subject for M20/M21 (metres, in the subject's body frame, before
     the trial's placement offset): seat top height, seat centre y, seat size, back height."""
     seated_hip_z = s.ankle_height + s.shank * math.cos(math.radians(4.0)) + s.thigh * math.cos(math.radians(88.0))
-    return dict(seat_top=seated_hip_z - s.thigh_r - 0.005, seat_y=s.thigh * 0.97 + 0.06,
-                seat_w=0.46, seat_d=0.42, back_h=0.45, seat_t=0.04)
+    return dict(
+        seat_top=seated_hip_z - s.thigh_r - 0.005,
+        seat_y=s.thigh * 0.97 + 0.06,
+        seat_w=0.46,
+        seat_d=0.42,
+        back_h=0.45,
+        seat_t=0.04,
+    )
 
 
 def _vec(d: dict) -> np.ndarray:
@@ -301,7 +398,9 @@ class ScriptedMotion:
         return semantic_pose(self.subject, ch, self.offset + 0.0, self.yaw, sway)
 
 
-def semantic_pose(s: Subject, ch: np.ndarray, offset: np.ndarray, yaw: float, sway_x: np.ndarray | float = 0.0) -> body.Pose:
+def semantic_pose(
+    s: Subject, ch: np.ndarray, offset: np.ndarray, yaw: float, sway_x: np.ndarray | float = 0.0
+) -> body.Pose:
     """Pose from semantic channels (T, C) (see module docstring) for subject ``s``."""
     T = ch.shape[0]
     d = np.radians(ch)
@@ -318,12 +417,14 @@ def semantic_pose(s: Subject, ch: np.ndarray, offset: np.ndarray, yaw: float, sw
     A[:, I["neck"], 1] = -g("neck_lat")
     A[:, I["neck"], 2] = g("neck_tw")
     for sd, sg in (("r", 1.0), ("l", -1.0)):
-        A[:, I[f"{sd}sho"]] = np.stack([-g(f"{sd}_sh_flex"), sg * g(f"{sd}_sh_abd"), sg * g(f"{sd}_sh_hor"),
-                                        sg * g(f"{sd}_sh_rot")], -1)
+        A[:, I[f"{sd}sho"]] = np.stack(
+            [-g(f"{sd}_sh_flex"), sg * g(f"{sd}_sh_abd"), sg * g(f"{sd}_sh_hor"), sg * g(f"{sd}_sh_rot")], -1
+        )
         A[:, I[f"{sd}elb"], 0] = -g(f"{sd}_el")
         elev = g(f"{sd}_hip_elev")
-        A[:, I[f"{sd}hip"]] = np.stack([-(elev + g("pitch")), sg * g(f"{sd}_hip_abd"), sg * g(f"{sd}_hip_rot"),
-                                        np.zeros(T)], -1)
+        A[:, I[f"{sd}hip"]] = np.stack(
+            [-(elev + g("pitch")), sg * g(f"{sd}_hip_abd"), sg * g(f"{sd}_hip_rot"), np.zeros(T)], -1
+        )
         A[:, I[f"{sd}kne"], 0] = g(f"{sd}_kn")
         A[:, I[f"{sd}ank"], 0] = elev - g(f"{sd}_kn")  # foot flat
     c, sn = math.cos(yaw), math.sin(yaw)

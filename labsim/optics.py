@@ -122,7 +122,7 @@ class RigidTransform:
         """Map (..., 3) points from frame b to frame a."""
         return np.asarray(points, dtype=float) @ np.asarray(self.R).T + np.asarray(self.t)
 
-    def inverse(self) -> "RigidTransform":
+    def inverse(self) -> RigidTransform:
         R = np.asarray(self.R)
         return RigidTransform(R.T, -R.T @ np.asarray(self.t))
 
@@ -134,7 +134,9 @@ class RigidTransform:
         return M
 
 
-def look_at(eye_mm: np.ndarray, target_mm: np.ndarray, world_up: np.ndarray = np.array([0.0, 0.0, 1.0])) -> RigidTransform:
+def look_at(
+    eye_mm: np.ndarray, target_mm: np.ndarray, world_up: np.ndarray = np.array([0.0, 0.0, 1.0])
+) -> RigidTransform:
     """``T_world_camera`` of a camera at ``eye`` looking at ``target`` (camera x right, y down, z forward).
 
     World frame: the MOCAP L-frame, z up, millimetres.

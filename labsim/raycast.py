@@ -69,7 +69,12 @@ def _bbox(cx, cy, cz, R, cam, H, W):
     n = 12
     for i in range(n + 1):
         a = i / n
-        for (x, y) in ((x0 + a * (x1 - x0), y0), (x0 + a * (x1 - x0), y1), (x0, y0 + a * (y1 - y0)), (x1, y0 + a * (y1 - y0))):
+        for x, y in (
+            (x0 + a * (x1 - x0), y0),
+            (x0 + a * (x1 - x0), y1),
+            (x0, y0 + a * (y1 - y0)),
+            (x1, y0 + a * (y1 - y0)),
+        ):
             xd, yd = _distort(x, y, k1, k2, p1, p2, k3)
             u = fx * xd + ccx
             v = fy * yd + ccy
@@ -253,9 +258,21 @@ def render(rays: np.ndarray, optics, prims: CamPrims, depth: np.ndarray, mat: np
     """Z-buffer ``prims`` into depth/mat/nrm in place (see module docstring)."""
     f = lambda a: np.ascontiguousarray(a, dtype=np.float64)  # noqa: E731
     i = lambda a: np.ascontiguousarray(a, dtype=np.int32)  # noqa: E731
-    _render(rays, cam_params(optics), f(prims.caps).reshape(-1, 7), i(prims.cap_mat), f(prims.ells).reshape(-1, 15),
-            i(prims.ell_mat), f(prims.boxes).reshape(-1, 15), i(prims.box_mat), f(prims.planes).reshape(-1, 4),
-            i(prims.plane_mat), depth, mat, nrm)
+    _render(
+        rays,
+        cam_params(optics),
+        f(prims.caps).reshape(-1, 7),
+        i(prims.cap_mat),
+        f(prims.ells).reshape(-1, 15),
+        i(prims.ell_mat),
+        f(prims.boxes).reshape(-1, 15),
+        i(prims.box_mat),
+        f(prims.planes).reshape(-1, 4),
+        i(prims.plane_mat),
+        depth,
+        mat,
+        nrm,
+    )
 
 
 def render_slow(rays: np.ndarray, prims: CamPrims) -> np.ndarray:

@@ -75,9 +75,9 @@ STATIC_CHAIR = dict(seat_top=0.46, seat_w=0.46, seat_d=0.44, back_h=0.42, seat_t
 
 
 NEAR_CLUTTER = [  # objects near the Kinect, as in the real recording's room (used by bench/sim_realism.py)
-    (_box((-0.62, -1.75, 0.90), (0.16, 0.15, 0.90)), MAT_CABINET),     # tall shelf front left, ~1.2 m away
-    (_box((0.78, -1.40, 0.55), (0.22, 0.20, 0.55)), MAT_WOOD),         # cabinet front right, ~1.6 m away
-    (_box((0.80, -1.45, 1.18), (0.12, 0.10, 0.08)), MAT_CABINET),      # a box on it
+    (_box((-0.62, -1.75, 0.90), (0.16, 0.15, 0.90)), MAT_CABINET),  # tall shelf front left, ~1.2 m away
+    (_box((0.78, -1.40, 0.55), (0.22, 0.20, 0.55)), MAT_WOOD),  # cabinet front right, ~1.6 m away
+    (_box((0.80, -1.45, 1.18), (0.12, 0.10, 0.08)), MAT_CABINET),  # a box on it
 ]
 
 
@@ -85,20 +85,24 @@ def lab_scene(chair: dict | str | None = None, clutter: bool = True, near_clutte
     """The room, clutter (desk with a black screen, cabinet, window glass, poster), an optional chair,
     and optionally objects near the camera (``near_clutter``, for the static-room comparison)."""
     R = ROOM
-    planes = [((0, 0, 1.0), 0.0, MAT_FLOOR), ((0, 1.0, 0), R["back_y"], MAT_WALL),
-              ((1.0, 0, 0), R["left_x"], MAT_WALL), ((1.0, 0, 0), R["right_x"], MAT_WALL),
-              ((0, 0, 1.0), R["ceiling_z"], MAT_CEIL)]
+    planes = [
+        ((0, 0, 1.0), 0.0, MAT_FLOOR),
+        ((0, 1.0, 0), R["back_y"], MAT_WALL),
+        ((1.0, 0, 0), R["left_x"], MAT_WALL),
+        ((1.0, 0, 0), R["right_x"], MAT_WALL),
+        ((0, 0, 1.0), R["ceiling_z"], MAT_CEIL),
+    ]
     boxes: list[tuple[np.ndarray, int]] = []
     if clutter:
         boxes += [
-            (_box((1.95, 0.92, 0.95), (0.45, 0.30, 0.95)), MAT_CABINET),            # cabinet, back right
-            (_box((-1.75, 0.85, 0.735), (0.65, 0.38, 0.02)), MAT_WOOD),             # desk top
-            (_box((-2.30, 0.85, 0.36), (0.03, 0.35, 0.36)), MAT_WOOD),              # desk side panels
+            (_box((1.95, 0.92, 0.95), (0.45, 0.30, 0.95)), MAT_CABINET),  # cabinet, back right
+            (_box((-1.75, 0.85, 0.735), (0.65, 0.38, 0.02)), MAT_WOOD),  # desk top
+            (_box((-2.30, 0.85, 0.36), (0.03, 0.35, 0.36)), MAT_WOOD),  # desk side panels
             (_box((-1.15, 0.85, 0.36), (0.03, 0.35, 0.36)), MAT_WOOD),
-            (_box((-1.75, 1.05, 1.05), (0.34, 0.03, 0.22)), MAT_BLACK),             # black screen on the desk
-            (_box((-1.75, 1.10, 0.80), (0.05, 0.02, 0.05)), MAT_BLACK),             # its stand
-            (_box((2.44, -0.4, 1.55), (0.015, 0.75, 0.55)), MAT_GLASS),             # window in the right wall
-            (_box((0.3, 1.24, 1.55), (0.35, 0.01, 0.25)), MAT_POSTER),              # poster on the back wall
+            (_box((-1.75, 1.05, 1.05), (0.34, 0.03, 0.22)), MAT_BLACK),  # black screen on the desk
+            (_box((-1.75, 1.10, 0.80), (0.05, 0.02, 0.05)), MAT_BLACK),  # its stand
+            (_box((2.44, -0.4, 1.55), (0.015, 0.75, 0.55)), MAT_GLASS),  # window in the right wall
+            (_box((0.3, 1.24, 1.55), (0.35, 0.01, 0.25)), MAT_POSTER),  # poster on the back wall
         ]
     if near_clutter:
         boxes += list(NEAR_CLUTTER)
@@ -118,6 +122,7 @@ def lab_scene(chair: dict | str | None = None, clutter: bool = True, near_clutte
 
 def material_table(subject) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Linear albedo (M, 3), IR reflectance (M,), texture id (M,) for the subject's clothes + the lab."""
+
     def lin(rgb):
         return (np.asarray(rgb, float) / 255.0) ** 2.2
 
@@ -129,7 +134,7 @@ def material_table(subject) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     alb[2] = lin(subject.shirt_rgb)
     alb[3] = lin(subject.trousers_rgb)
     alb[4] = lin((25, 25, 28))
-    ir[1] = 0.35 if sum(subject.hair_rgb) < 150 else 0.7   # dark hair absorbs the IR pattern
+    ir[1] = 0.35 if sum(subject.hair_rgb) < 150 else 0.7  # dark hair absorbs the IR pattern
     ir[4] = 0.55
     alb[MAT_FLOOR], tex[MAT_FLOOR] = lin((150, 140, 125)), TEX_TILES
     alb[MAT_WALL], tex[MAT_WALL] = lin((215, 208, 190)), TEX_GRAIN

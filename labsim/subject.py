@@ -30,11 +30,45 @@ from pathlib import Path
 
 from labsim.errors import LabsimError
 
-LENGTH_FIELDS = ("ankle_height", "shank", "thigh", "hip_width", "lumbar", "thoracic", "shoulder_width",
-                 "neck", "head_centre", "upper_arm", "forearm", "hand", "foot_forward", "heel_back")
-RADIUS_FIELDS = ("head_x", "head_y", "head_z", "neck_r", "chest_x", "chest_y", "abdomen_x", "abdomen_y",
-                 "pelvis_x", "pelvis_y", "upper_arm_r", "forearm_r", "hand_r", "thigh_r", "shank_r", "foot_r",
-                 "shoulder_r", "elbow_r", "wrist_r", "knee_r", "ankle_r")
+LENGTH_FIELDS = (
+    "ankle_height",
+    "shank",
+    "thigh",
+    "hip_width",
+    "lumbar",
+    "thoracic",
+    "shoulder_width",
+    "neck",
+    "head_centre",
+    "upper_arm",
+    "forearm",
+    "hand",
+    "foot_forward",
+    "heel_back",
+)
+RADIUS_FIELDS = (
+    "head_x",
+    "head_y",
+    "head_z",
+    "neck_r",
+    "chest_x",
+    "chest_y",
+    "abdomen_x",
+    "abdomen_y",
+    "pelvis_x",
+    "pelvis_y",
+    "upper_arm_r",
+    "forearm_r",
+    "hand_r",
+    "thigh_r",
+    "shank_r",
+    "foot_r",
+    "shoulder_r",
+    "elbow_r",
+    "wrist_r",
+    "knee_r",
+    "ankle_r",
+)
 
 
 @dataclass(frozen=True)
@@ -103,8 +137,10 @@ class Subject:
             if not (isinstance(v, (int, float)) and math.isfinite(v) and 0 < v < 1.5):
                 raise LabsimError(f"subject {self.name}: {f} must be a length in metres within (0, 1.5), got {v!r}")
         if not (0.3 <= self.speed <= 3.0) or not (0.3 <= self.amplitude <= 1.5):
-            raise LabsimError(f"subject {self.name}: speed must be in [0.3, 3] and amplitude in [0.3, 1.5], "
-                              f"got {self.speed}, {self.amplitude}")
+            raise LabsimError(
+                f"subject {self.name}: speed must be in [0.3, 3] and amplitude in [0.3, 1.5], "
+                f"got {self.speed}, {self.amplitude}"
+            )
 
     @property
     def hip_height(self) -> float:
@@ -112,7 +148,7 @@ class Subject:
         return self.ankle_height + self.shank + self.thigh
 
     @classmethod
-    def from_height(cls, name: str, sex: str, height_m: float, girth: float = 1.0, **kw) -> "Subject":
+    def from_height(cls, name: str, sex: str, height_m: float, girth: float = 1.0, **kw) -> Subject:
         """Anthropometric defaults scaled by height; ``girth`` scales radii; ``kw`` overrides fields."""
         H = float(height_m)
         if not (1.2 <= H <= 2.3):
@@ -122,20 +158,47 @@ class Subject:
         f = sex == "female"
         s = H / 1.75
         g = girth * s
-        L = dict(ankle_height=0.039 * H, shank=0.246 * H, thigh=0.245 * H,
-                 hip_width=(0.105 if f else 0.097) * H, lumbar=0.075 * H, thoracic=0.213 * H - 0.0,
-                 shoulder_width=(0.19 if f else 0.205) * H, neck=0.052 * H, head_centre=0.058 * H,
-                 upper_arm=0.186 * H, forearm=0.146 * H, hand=0.105 * H, foot_forward=0.115 * H,
-                 heel_back=0.03 * H)
+        L = dict(
+            ankle_height=0.039 * H,
+            shank=0.246 * H,
+            thigh=0.245 * H,
+            hip_width=(0.105 if f else 0.097) * H,
+            lumbar=0.075 * H,
+            thoracic=0.213 * H - 0.0,
+            shoulder_width=(0.19 if f else 0.205) * H,
+            neck=0.052 * H,
+            head_centre=0.058 * H,
+            upper_arm=0.186 * H,
+            forearm=0.146 * H,
+            hand=0.105 * H,
+            foot_forward=0.115 * H,
+            heel_back=0.03 * H,
+        )
         # torso: hip centre (0.530 H) + lumbar + thoracic = shoulder level (0.818 H)
         L["thoracic"] = 0.818 * H - 0.530 * H - L["lumbar"]
-        R = dict(head_x=0.076 * s, head_y=0.095 * s, head_z=0.112 * s, neck_r=0.055 * g,
-                 chest_x=(0.150 if f else 0.165) * g, chest_y=(0.105 if f else 0.110) * g,
-                 abdomen_x=(0.135 if f else 0.140) * g, abdomen_y=0.100 * g,
-                 pelvis_x=(0.175 if f else 0.165) * g, pelvis_y=0.105 * g,
-                 upper_arm_r=(0.042 if f else 0.047) * g, forearm_r=(0.033 if f else 0.037) * g,
-                 hand_r=0.028 * g, thigh_r=(0.078 if f else 0.075) * g, shank_r=0.050 * g, foot_r=0.035 * s,
-                 shoulder_r=0.055 * g, elbow_r=0.036 * g, wrist_r=0.027 * g, knee_r=0.050 * g, ankle_r=0.034 * s)
+        R = dict(
+            head_x=0.076 * s,
+            head_y=0.095 * s,
+            head_z=0.112 * s,
+            neck_r=0.055 * g,
+            chest_x=(0.150 if f else 0.165) * g,
+            chest_y=(0.105 if f else 0.110) * g,
+            abdomen_x=(0.135 if f else 0.140) * g,
+            abdomen_y=0.100 * g,
+            pelvis_x=(0.175 if f else 0.165) * g,
+            pelvis_y=0.105 * g,
+            upper_arm_r=(0.042 if f else 0.047) * g,
+            forearm_r=(0.033 if f else 0.037) * g,
+            hand_r=0.028 * g,
+            thigh_r=(0.078 if f else 0.075) * g,
+            shank_r=0.050 * g,
+            foot_r=0.035 * s,
+            shoulder_r=0.055 * g,
+            elbow_r=0.036 * g,
+            wrist_r=0.027 * g,
+            knee_r=0.050 * g,
+            ankle_r=0.034 * s,
+        )
         args = dict(name=name, sex=sex, height=H, **L, **R)
         args.update(kw)
         return cls(**args)
@@ -145,16 +208,56 @@ class Subject:
 
 
 _DEFAULTS = {
-    "S1": dict(sex="male", height_m=1.78, girth=1.0, speed=1.0, amplitude=1.0,
-               shirt_rgb=(60, 110, 170), trousers_rgb=(40, 45, 70)),
-    "S2": dict(sex="male", height_m=1.70, girth=1.18, speed=0.88, amplitude=0.9,
-               shirt_rgb=(170, 60, 55), trousers_rgb=(30, 30, 35), skin_rgb=(180, 135, 105)),
-    "S3": dict(sex="female", height_m=1.62, girth=0.95, speed=1.1, amplitude=1.05,
-               shirt_rgb=(200, 190, 80), trousers_rgb=(50, 60, 110), hair_rgb=(90, 60, 30)),
-    "S4": dict(sex="male", height_m=1.86, girth=0.9, speed=1.0, amplitude=1.1,
-               shirt_rgb=(70, 140, 80), trousers_rgb=(90, 80, 70), skin_rgb=(120, 85, 60), hair_rgb=(20, 15, 10)),
-    "S5": dict(sex="female", height_m=1.68, girth=1.06, speed=1.05, amplitude=0.95,
-               shirt_rgb=(150, 80, 160), trousers_rgb=(25, 25, 30), hair_rgb=(160, 120, 60)),
+    "S1": dict(
+        sex="male",
+        height_m=1.78,
+        girth=1.0,
+        speed=1.0,
+        amplitude=1.0,
+        shirt_rgb=(60, 110, 170),
+        trousers_rgb=(40, 45, 70),
+    ),
+    "S2": dict(
+        sex="male",
+        height_m=1.70,
+        girth=1.18,
+        speed=0.88,
+        amplitude=0.9,
+        shirt_rgb=(170, 60, 55),
+        trousers_rgb=(30, 30, 35),
+        skin_rgb=(180, 135, 105),
+    ),
+    "S3": dict(
+        sex="female",
+        height_m=1.62,
+        girth=0.95,
+        speed=1.1,
+        amplitude=1.05,
+        shirt_rgb=(200, 190, 80),
+        trousers_rgb=(50, 60, 110),
+        hair_rgb=(90, 60, 30),
+    ),
+    "S4": dict(
+        sex="male",
+        height_m=1.86,
+        girth=0.9,
+        speed=1.0,
+        amplitude=1.1,
+        shirt_rgb=(70, 140, 80),
+        trousers_rgb=(90, 80, 70),
+        skin_rgb=(120, 85, 60),
+        hair_rgb=(20, 15, 10),
+    ),
+    "S5": dict(
+        sex="female",
+        height_m=1.68,
+        girth=1.06,
+        speed=1.05,
+        amplitude=0.95,
+        shirt_rgb=(150, 80, 160),
+        trousers_rgb=(25, 25, 30),
+        hair_rgb=(160, 120, 60),
+    ),
 }
 SUBJECT_NAMES = tuple(_DEFAULTS)
 
@@ -170,14 +273,15 @@ def _build(name: str, spec: dict) -> Subject:
     return Subject.from_height(name, sex, H, girth, **spec)
 
 
-def get_subject(subject: "str | Subject") -> Subject:
+def get_subject(subject: str | Subject) -> Subject:
     """``'S1'…'S5'`` (case-insensitive) or a Subject (returned as is)."""
     if isinstance(subject, Subject):
         return subject
     key = str(subject).upper()
     if key not in _DEFAULTS:
-        raise LabsimError(f"unknown subject {subject!r}: choose one of {', '.join(SUBJECT_NAMES)} "
-                          "or give a subject YAML file")
+        raise LabsimError(
+            f"unknown subject {subject!r}: choose one of {', '.join(SUBJECT_NAMES)} or give a subject YAML file"
+        )
     return _build(key, _DEFAULTS[key])
 
 
@@ -196,8 +300,20 @@ def load_subject_yaml(path: str | Path) -> Subject:
         raise LabsimError(f"{path}: not valid YAML ({e})") from None
     if not isinstance(doc, dict):
         raise LabsimError(f"{path}: a subject file must be a mapping with name, sex, height_m")
-    known = {"name", "sex", "height_m", "girth", "speed", "amplitude", "lengths", "radii",
-             "shirt_rgb", "trousers_rgb", "skin_rgb", "hair_rgb"}
+    known = {
+        "name",
+        "sex",
+        "height_m",
+        "girth",
+        "speed",
+        "amplitude",
+        "lengths",
+        "radii",
+        "shirt_rgb",
+        "trousers_rgb",
+        "skin_rgb",
+        "hair_rgb",
+    }
     for k in doc:
         if k not in known:
             raise LabsimError(f"{path}: unknown key {k!r} (known: {', '.join(sorted(known))})")

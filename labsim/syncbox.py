@@ -125,7 +125,7 @@ class PtySyncBox:
         except OSError:
             pass
 
-    def __enter__(self) -> "PtySyncBox":
+    def __enter__(self) -> PtySyncBox:
         return self
 
     def __exit__(self, *exc) -> None:

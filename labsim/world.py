@@ -36,8 +36,8 @@ from __future__ import annotations
 import json
 import math
 import zlib
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Iterator
 
 import numpy as np
 
@@ -88,12 +88,25 @@ def _key(s: str) -> int:
 class TrialWorld:
     """See module docstring."""
 
-    def __init__(self, subject="S1", motion="M02", trial: int = 1, seed: int = 0, seconds: float | None = None,
-                 background_seconds: float = 0.0, chair: bool | None = None, clutter: bool = True,
-                 mocap_rate_hz: float = 200.0, markerset: str = "thesis26", kinect_model: KinectModel | None = None,
-                 mocap_model: mocapsys.MocapNoiseModel | None = None, optics: Optics | None = None,
-                 T_world_camera: RigidTransform | None = None, device_serial: str = DEFAULT_DEVICE_SERIAL,
-                 host: str = DEFAULT_HOST):
+    def __init__(
+        self,
+        subject="S1",
+        motion="M02",
+        trial: int = 1,
+        seed: int = 0,
+        seconds: float | None = None,
+        background_seconds: float = 0.0,
+        chair: bool | None = None,
+        clutter: bool = True,
+        mocap_rate_hz: float = 200.0,
+        markerset: str = "thesis26",
+        kinect_model: KinectModel | None = None,
+        mocap_model: mocapsys.MocapNoiseModel | None = None,
+        optics: Optics | None = None,
+        T_world_camera: RigidTransform | None = None,
+        device_serial: str = DEFAULT_DEVICE_SERIAL,
+        host: str = DEFAULT_HOST,
+    ):
         if not (isinstance(seed, (int, np.integer)) and 0 <= seed < 2**63):
             raise LabsimError(f"seed must be an integer >= 0, got {seed!r}")
         if not (isinstance(trial, (int, np.integer)) and trial >= 1):
@@ -124,8 +137,9 @@ class TrialWorld:
         # the Kinect's drift and stamp latency belong to the device and the host, not to the trial
         self.device_serial, self.host = str(device_serial), str(host)
         try:
-            self.kinect_clock = KinectClock.random(rc, fps=self.kinect_model.fps, device_serial=self.device_serial,
-                                                   host=self.host)
+            self.kinect_clock = KinectClock.random(
+                rc, fps=self.kinect_model.fps, device_serial=self.device_serial, host=self.host
+            )
         except LabsimError as exc:
             raise LabsimError(f"device_serial/host: {exc}") from None
         self.mocap_clock = mocapclock.MocapClock.random(rc, rate_hz=self.mocap_rate_hz)
@@ -133,7 +147,9 @@ class TrialWorld:
         # virtual host clock: a seed-determined wall-clock date in March 2026 (UNIX epoch ns, the
         # magnitude of the real recorder's time.time_ns() stamps, so the stages meet the float64
         # rounding of real sessions: ~0.25 µs at 1.8e18 ns)
-        self.host_start_ns = (VIRTUAL_EPOCH_S + int(rc.integers(3_600, 30 * 86_400))) * 10**9 + int(rc.integers(0, 10**9))
+        self.host_start_ns = (VIRTUAL_EPOCH_S + int(rc.integers(3_600, 30 * 86_400))) * 10**9 + int(
+            rc.integers(0, 10**9)
+        )
         self.n_background = int(round(background_seconds * self.fps))
         self.n_trial = int(math.ceil(self.duration_s * self.fps))
         self.n_frames = self.n_background + self.n_trial
@@ -142,12 +158,22 @@ class TrialWorld:
         if want_chair:
             from labsim.motions import chair_geometry
 
-            ch = self.motion.chair or dict(chair_geometry(self.subject), centre=(0.0, chair_geometry(self.subject)["seat_y"]),
-                                           yaw=0.0)
+            ch = self.motion.chair or dict(
+                chair_geometry(self.subject), centre=(0.0, chair_geometry(self.subject)["seat_y"]), yaw=0.0
+            )
         self.scene = scene_mod.lab_scene(chair=ch, clutter=clutter)
         alb, ir, _tex = scene_mod.material_table(self.subject)
-        self.rig = KinectRig(self.optics, self.T_world_camera, self.scene, alb, ir, self.kinect_model,
-                             self.kinect_clock, base, self.host_start_ns)
+        self.rig = KinectRig(
+            self.optics,
+            self.T_world_camera,
+            self.scene,
+            alb,
+            ir,
+            self.kinect_model,
+            self.kinect_clock,
+            base,
+            self.host_start_ns,
+        )
         self.t0_motion_ns = self.rig.exposure_ns(self.n_background)
         self.trigger_ns: int | None = None
         self.stop_ns: int | None = None
@@ -157,10 +183,19 @@ class TrialWorld:
     # ------------------------------------------------------------------ public facts
     def metadata(self) -> dict:
         """Facts an operator would record (no truth): subject id, motion, trial, rates, frame count."""
-        return {"subject": self.subject.name, "sex": self.subject.sex, "motion": self.motion_name,
-                "motion_title": self.motion.title, "trial": self.trial, "kinect_fps": self.fps,
-                "mocap_rate_hz": self.mocap_rate_hz, "n_frames": self.n_frames, "n_background": self.n_background,
-                "markers": list(self.marker_names), "markerset": self.markerset.name}
+        return {
+            "subject": self.subject.name,
+            "sex": self.subject.sex,
+            "motion": self.motion_name,
+            "motion_title": self.motion.title,
+            "trial": self.trial,
+            "kinect_fps": self.fps,
+            "mocap_rate_hz": self.mocap_rate_hz,
+            "n_frames": self.n_frames,
+            "n_background": self.n_background,
+            "markers": list(self.marker_names),
+            "markerset": self.markerset.name,
+        }
 
     # ------------------------------------------------------------------ Kinect
     def _motion_time(self, t_ns: np.ndarray) -> np.ndarray:
@@ -172,8 +207,16 @@ class TrialWorld:
         bp = body.primitives(self.subject, pose)
         caps, ells = scene_mod.to_camera(self.T_world_camera, caps=bp.caps[0], ells=bp.ells[0])
         z = np.zeros(0, np.int32)
-        return raycast.CamPrims(caps, bp.cap_mat.astype(np.int32), ells, bp.ell_mat.astype(np.int32),
-                                np.zeros((0, 15)), z, np.zeros((0, 4)), z)
+        return raycast.CamPrims(
+            caps,
+            bp.cap_mat.astype(np.int32),
+            ells,
+            bp.ell_mat.astype(np.int32),
+            np.zeros((0, 15)),
+            z,
+            np.zeros((0, 4)),
+            z,
+        )
 
     def kinect_frames(self) -> Iterator[KinectFrame]:
         """All Kinect frames in order: ``n_background`` empty-room frames, then the trial."""
@@ -239,15 +282,33 @@ class TrialWorld:
         M = body.markers(self.subject, pose, self.markerset)
         J = body.joints(self.subject, pose, self.markerset)
         Nrm = body.marker_normals(self.subject, pose, self.markerset)
-        chair = np.array([b for b, _ in scene_mod.chair_boxes(self.scene.chair)]) if self.scene.chair else np.zeros((0, 15))
-        vis, nseen = mocapcams.visibility(M, Nrm, prims.caps, prims.ells, chair,
-                                          self.mocap_cameras, self.mocap_model.min_cameras)
+        chair = (
+            np.array([b for b, _ in scene_mod.chair_boxes(self.scene.chair)]) if self.scene.chair else np.zeros((0, 15))
+        )
+        vis, nseen = mocapcams.visibility(
+            M, Nrm, prims.caps, prims.ells, chair, self.mocap_cameras, self.mocap_model.min_cameras
+        )
         present = tm >= 0
         vis &= present[:, None]
-        obs = mocapsys.observe(M * 1000.0, vis, list(self.marker_names), self.mocap_model,
-                               np.random.default_rng(self._base + (3,)), self.mocap_rate_hz)
-        self._mocap = dict(frames=frames, t_ns=t_ns, tm=tm, markers=M * 1000.0, joints=J * 1000.0, visible=vis,
-                           n_seen=nseen, obs=obs, present=present)
+        obs = mocapsys.observe(
+            M * 1000.0,
+            vis,
+            list(self.marker_names),
+            self.mocap_model,
+            np.random.default_rng(self._base + (3,)),
+            self.mocap_rate_hz,
+        )
+        self._mocap = dict(
+            frames=frames,
+            t_ns=t_ns,
+            tm=tm,
+            markers=M * 1000.0,
+            joints=J * 1000.0,
+            visible=vis,
+            n_seen=nseen,
+            obs=obs,
+            present=present,
+        )
         return self._mocap
 
     def write_mocap(self, path: str | Path, fmt: str | None = None) -> Path:
@@ -277,42 +338,86 @@ class TrialWorld:
         Jk[~trial] = np.nan
         Rcw = np.asarray(self.T_world_camera.R)
         Jc = (Jk - np.asarray(self.T_world_camera.t)) @ Rcw
-        np.savez_compressed(out / "kinect_joints.npz", frame_index=n + 1, exposure_host_ns=np.round(t_exp).astype(np.int64),
-                            motion_time_s=tm, joints_world_mm=Jk, joints_camera_mm=Jc, in_trial=trial)
-        meta = {"version": 1, "units": {"positions": "mm", "times": "ns (host clock) unless *_s"},
-                "joint_order": list(body.JOINTS), "subject": self.subject.to_dict(), "motion": self.motion_name,
-                "motion_title": self.motion.title, "trial": self.trial, "seed": self.seed,
-                "duration_s": self.duration_s, "markerset": self.markerset.to_dict(),
-                "intrinsics": {"fx": self.optics.fx, "fy": self.optics.fy, "cx": self.optics.cx, "cy": self.optics.cy,
-                               "dist_k1_k2_p1_p2_k3": list(self.optics.dist), "width": self.optics.width,
-                               "height": self.optics.height},
-                "T_world_camera_mm": np.asarray(self.T_world_camera.matrix()).tolist(),
-                "kinect_clock": {"fps": self.kinect_clock.fps, "device_offset_us": self.kinect_clock.device_offset_us,
-                                 "drift_ppm": self.kinect_clock.drift_ppm, "ts_jitter_us": self.kinect_clock.ts_jitter_us,
-                                 "latency_min_ns": self.kinect_clock.latency_min_ns,
-                                 "latency_extra_mean_ns": self.kinect_clock.latency_extra_ns,
-                                 "host_start_ns": self.host_start_ns, "device_serial": self.device_serial,
-                                 "host": self.host, "motion_t0_host_ns": int(round(self.t0_motion_ns))},
-                "chair": self.scene.chair, "kinect_model": {k: getattr(self.kinect_model, k) for k in self.kinect_model.__dataclass_fields__},
-                "mocap_cameras_m": self.mocap_cameras.tolist()}
+        np.savez_compressed(
+            out / "kinect_joints.npz",
+            frame_index=n + 1,
+            exposure_host_ns=np.round(t_exp).astype(np.int64),
+            motion_time_s=tm,
+            joints_world_mm=Jk,
+            joints_camera_mm=Jc,
+            in_trial=trial,
+        )
+        meta = {
+            "version": 1,
+            "units": {"positions": "mm", "times": "ns (host clock) unless *_s"},
+            "joint_order": list(body.JOINTS),
+            "subject": self.subject.to_dict(),
+            "motion": self.motion_name,
+            "motion_title": self.motion.title,
+            "trial": self.trial,
+            "seed": self.seed,
+            "duration_s": self.duration_s,
+            "markerset": self.markerset.to_dict(),
+            "intrinsics": {
+                "fx": self.optics.fx,
+                "fy": self.optics.fy,
+                "cx": self.optics.cx,
+                "cy": self.optics.cy,
+                "dist_k1_k2_p1_p2_k3": list(self.optics.dist),
+                "width": self.optics.width,
+                "height": self.optics.height,
+            },
+            "T_world_camera_mm": np.asarray(self.T_world_camera.matrix()).tolist(),
+            "kinect_clock": {
+                "fps": self.kinect_clock.fps,
+                "device_offset_us": self.kinect_clock.device_offset_us,
+                "drift_ppm": self.kinect_clock.drift_ppm,
+                "ts_jitter_us": self.kinect_clock.ts_jitter_us,
+                "latency_min_ns": self.kinect_clock.latency_min_ns,
+                "latency_extra_mean_ns": self.kinect_clock.latency_extra_ns,
+                "host_start_ns": self.host_start_ns,
+                "device_serial": self.device_serial,
+                "host": self.host,
+                "motion_t0_host_ns": int(round(self.t0_motion_ns)),
+            },
+            "chair": self.scene.chair,
+            "kinect_model": {k: getattr(self.kinect_model, k) for k in self.kinect_model.__dataclass_fields__},
+            "mocap_cameras_m": self.mocap_cameras.tolist(),
+        }
         if hasattr(self.motion, "in_view_share"):  # a CMU path placed in the Kinect's view (labsim.asfamc)
-            meta["motion_placement"] = {"turned_deg": float(self.motion.turned_deg),
-                                        "in_view_share": float(self.motion.in_view_share)}
+            meta["motion_placement"] = {
+                "turned_deg": float(self.motion.turned_deg),
+                "in_view_share": float(self.motion.in_view_share),
+            }
         if self.trigger_ns is not None:
             d = self._mocap_data()
-            np.savez_compressed(out / "mocap_truth.npz", mocap_frame=d["frames"], exposure_host_ns=np.round(d["t_ns"]).astype(np.int64),
-                                motion_time_s=d["tm"], markers_mm=d["markers"], joints_mm=d["joints"], visible=d["visible"],
-                                n_cameras_seeing=d["n_seen"], subject_present=d["present"],
-                                exported_names=np.array(d["obs"].names), exported_xyz_mm=d["obs"].xyz)
+            np.savez_compressed(
+                out / "mocap_truth.npz",
+                mocap_frame=d["frames"],
+                exposure_host_ns=np.round(d["t_ns"]).astype(np.int64),
+                motion_time_s=d["tm"],
+                markers_mm=d["markers"],
+                joints_mm=d["joints"],
+                visible=d["visible"],
+                n_cameras_seeing=d["n_seen"],
+                subject_present=d["present"],
+                exported_names=np.array(d["obs"].names),
+                exported_xyz_mm=d["obs"].xyz,
+            )
             c = self.mocap_clock
-            meta["mocap_clock"] = {"rate_hz": c.rate_hz, "trigger_host_ns": self.trigger_ns,
-                                   "start_latency_ns": c.start_latency_ns,
-                                   "first_frame_host_ns": int(round(self.trigger_ns + c.start_latency_ns)),
-                                   "drift_ppm": c.drift_ppm, "first_frame": c.first_frame,
-                                   "box_offset_us": c.box_offset_us, "box_drift_ppm": c.box_drift_ppm,
-                                   "receive_latency_min_ns": c.receive_latency_min_ns,
-                                   "receive_latency_extra_mean_ns": c.receive_latency_mean_extra_ns,
-                                   "stop_host_ns": int(self._stop())}
+            meta["mocap_clock"] = {
+                "rate_hz": c.rate_hz,
+                "trigger_host_ns": self.trigger_ns,
+                "start_latency_ns": c.start_latency_ns,
+                "first_frame_host_ns": int(round(self.trigger_ns + c.start_latency_ns)),
+                "drift_ppm": c.drift_ppm,
+                "first_frame": c.first_frame,
+                "box_offset_us": c.box_offset_us,
+                "box_drift_ppm": c.box_drift_ppm,
+                "receive_latency_min_ns": c.receive_latency_min_ns,
+                "receive_latency_extra_mean_ns": c.receive_latency_mean_extra_ns,
+                "stop_host_ns": int(self._stop()),
+            }
             meta["mocap_injections"] = d["obs"].injections
             meta["mocap_gaps"] = _gaps(d["visible"], list(self.marker_names))
         (out / "truth.json").write_text(json.dumps(meta, indent=1, default=_json_default))

@@ -23,8 +23,15 @@ REASONS = ("outside_recording", "out_of_volume", "phantom_rejected", "occluded_l
 OUT_OF_VOLUME_SHARE = 0.75
 
 
-def joint_availability(status: np.ndarray, labels: tuple[str, ...], joint_markers: dict[str, tuple[str, ...]],
-                       fidx: np.ndarray, flags: np.ndarray, rate_hz: float, max_gap_s: float) -> dict:
+def joint_availability(
+    status: np.ndarray,
+    labels: tuple[str, ...],
+    joint_markers: dict[str, tuple[str, ...]],
+    fidx: np.ndarray,
+    flags: np.ndarray,
+    rate_hz: float,
+    max_gap_s: float,
+) -> dict:
     """Per-joint presence and reasons for the missing samples.
 
     status: (T, K) uint8 cleaned status codes (postproc.status.Status); labels (K,); joint_markers: joint →
@@ -77,19 +84,28 @@ def joint_availability(status: np.ndarray, labels: tuple[str, ...], joint_marker
                     r = "occluded"
             why[r] += 1
             total[r] += 1
-        per_joint[name] = {"present_percent": round(100.0 * float(1 - miss.mean()) if F else 0.0, 2),
-                           "missing": {k: v for k, v in why.items() if v}}
+        per_joint[name] = {
+            "present_percent": round(100.0 * float(1 - miss.mean()) if F else 0.0, 2),
+            "missing": {k: v for k, v in why.items() if v},
+        }
     n_miss = int((flags == FLAG_MISSING).sum())
-    return {"present_percent": round(100.0 * (1 - n_miss / max(flags.size, 1)), 2),
-            "missing_samples": n_miss, "missing_by_reason": {k: v for k, v in total.items() if v},
-            "per_joint": per_joint}
+    return {
+        "present_percent": round(100.0 * (1 - n_miss / max(flags.size, 1)), 2),
+        "missing_samples": n_miss,
+        "missing_by_reason": {k: v for k, v in total.items() if v},
+        "per_joint": per_joint,
+    }
 
 
 def summary_line(ja: dict) -> str:
     """One line for the CLI: present share and the reasons of the rest."""
-    why = ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in sorted(ja["missing_by_reason"].items(),
-                                                                     key=lambda kv: -kv[1]))
+    why = ", ".join(
+        f"{k.replace('_', ' ')} {v}" for k, v in sorted(ja["missing_by_reason"].items(), key=lambda kv: -kv[1])
+    )
     worst = sorted(ja["per_joint"].items(), key=lambda kv: kv[1]["present_percent"])[:3]
     w = ", ".join(f"{j} {d['present_percent']:.1f} %" for j, d in worst)
-    return (f"joint samples present {ja['present_percent']:.2f} %; missing {ja['missing_samples']}"
-            + (f" ({why})" if why else "") + f"; least present: {w}")
+    return (
+        f"joint samples present {ja['present_percent']:.2f} %; missing {ja['missing_samples']}"
+        + (f" ({why})" if why else "")
+        + f"; least present: {w}"
+    )

@@ -54,7 +54,15 @@ def load_calibration(path: str | Path) -> Calibration:
 
     c = _load(path)
     cam = c.camera
-    return Calibration(np.asarray(cam.K, dtype=np.float64), np.asarray(cam.dist, dtype=np.float64), int(cam.width),
-                       int(cam.height), np.asarray(c.R_world_camera, dtype=np.float64),
-                       np.asarray(c.t_world_camera_mm, dtype=np.float64), c.board_id, c.date, str(path),
-                       getattr(c, "kinect_latency", None))
+    return Calibration(
+        np.asarray(cam.K, dtype=np.float64),
+        np.asarray(cam.dist, dtype=np.float64),
+        int(cam.width),
+        int(cam.height),
+        np.asarray(c.R_world_camera, dtype=np.float64),
+        np.asarray(c.t_world_camera_mm, dtype=np.float64),
+        c.board_id,
+        c.date,
+        str(path),
+        getattr(c, "kinect_latency", None),
+    )

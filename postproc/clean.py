@@ -43,12 +43,12 @@ def is_unlabelled(name: str) -> bool:
 
 @dataclass(frozen=True)
 class CleanParams:
-    a_max_m_s2: float = 400.0        #: acceleration above which an isolated sample is a spike
-    spike_floor_mm: float = 12.0     #: ... but never below this deviation
-    swap_min_jump_mm: float = 25.0   #: a swap must remove at least this prediction error
-    swap_ratio: float = 0.25         #: swapped prediction error / kept prediction error below this
-    dist_tol_mm: float = 20.0        #: distance-constraint tolerance (at least)
-    dist_k: float = 8.0              #: ... or this many robust spreads
+    a_max_m_s2: float = 400.0  #: acceleration above which an isolated sample is a spike
+    spike_floor_mm: float = 12.0  #: ... but never below this deviation
+    swap_min_jump_mm: float = 25.0  #: a swap must remove at least this prediction error
+    swap_ratio: float = 0.25  #: swapped prediction error / kept prediction error below this
+    dist_tol_mm: float = 20.0  #: distance-constraint tolerance (at least)
+    dist_k: float = 8.0  #: ... or this many robust spreads
     partner_max_spread_mm: float = 6.0
     fill: FillParams = field(default_factory=FillParams)
 
@@ -76,7 +76,7 @@ class CleanResult:
 def _mirror(name: str) -> str | None:
     for a, b in (("R_", "L_"), ("L_", "R_"), ("R.", "L."), ("L.", "R."), ("R", "L"), ("L", "R")):
         if name.startswith(a):
-            return b + name[len(a):]
+            return b + name[len(a) :]
     return None
 
 
@@ -106,8 +106,8 @@ def _predict(X: np.ndarray, max_gap: int) -> np.ndarray:
     T = X.shape[0]
     ok = np.isfinite(X[:, 0])
     idx = np.where(ok, np.arange(T), -1)
-    last = np.maximum.accumulate(idx)            # last present index <= t
-    l1 = np.concatenate([[-1], last[:-1]])       # last present index < t
+    last = np.maximum.accumulate(idx)  # last present index <= t
+    l1 = np.concatenate([[-1], last[:-1]])  # last present index < t
     l2 = np.full(T, -1)
     good = l1 >= 0
     l2[good] = np.concatenate([[-1], last[:-1]])[l1[good]]  # last present index < l1
@@ -119,8 +119,9 @@ def _predict(X: np.ndarray, max_gap: int) -> np.ndarray:
     return out
 
 
-def repair_swaps(P: np.ndarray, pairs: list[tuple[int, int]], params: CleanParams,
-                 max_gap: int = 20) -> list[tuple[int, int, int, int]]:
+def repair_swaps(
+    P: np.ndarray, pairs: list[tuple[int, int]], params: CleanParams, max_gap: int = 20
+) -> list[tuple[int, int, int, int]]:
     """Find and undo label swaps in place. P (T, K, 3) mm. Returns (a, b, start, stop) per stretch.
 
     Events are found on the data as recorded: entering and leaving a swapped stretch both look
@@ -134,8 +135,8 @@ def repair_swaps(P: np.ndarray, pairs: list[tuple[int, int]], params: CleanParam
     for a, b in pairs:
         pa, pb = _predict(P[:, a], max_gap), _predict(P[:, b], max_gap)
         xa, xb = P[:, a], P[:, b]
-        ka, kb = np.linalg.norm(xa - pa, axis=1), np.linalg.norm(xb - pb, axis=1)   # keep
-        sa, sb = np.linalg.norm(xb - pa, axis=1), np.linalg.norm(xa - pb, axis=1)   # swapped
+        ka, kb = np.linalg.norm(xa - pa, axis=1), np.linalg.norm(xb - pb, axis=1)  # keep
+        sa, sb = np.linalg.norm(xb - pa, axis=1), np.linalg.norm(xa - pb, axis=1)  # swapped
         with np.errstate(invalid="ignore"):
             both = np.isfinite(ka + kb + sa + sb)
             keep = np.where(both, ka + kb, np.where(np.isfinite(kb + sb), kb, ka))
@@ -192,8 +193,9 @@ def _distance_violations(P: np.ndarray, params: CleanParams) -> np.ndarray:
         # a partner counts only if the distance stays well within tolerance in 80 % of the frames
         # (a joint that flexes now and then makes a distance constant "most of the time" only)
         with np.errstate(invalid="ignore"):
-            p90 = np.array([np.percentile(c[np.isfinite(c)], 80) if np.isfinite(c).sum() > 10 else np.inf
-                            for c in dev.T])
+            p90 = np.array(
+                [np.percentile(c[np.isfinite(c)], 80) if np.isfinite(c).sum() > 10 else np.inf for c in dev.T]
+            )
         keep = p90 <= 0.5 * tol
         if keep.sum() < 2:
             continue
@@ -232,17 +234,25 @@ def clean(d: MarkerData, ms: MarkerSet | None = None, params: CleanParams = Clea
     filled, status = fill_gaps(P, status, d.rate_hz, params.fill)
     n_meas = int(measured.sum())
     report = {
-        "frames": T, "markers": K, "phantom_columns": len(phantoms),
-        "phantom_samples": int(np.isfinite(d.positions[:, [k for k in range(d.n_markers) if k not in keep]]).all(axis=2).sum())
-        if phantoms else 0,
+        "frames": T,
+        "markers": K,
+        "phantom_columns": len(phantoms),
+        "phantom_samples": int(
+            np.isfinite(d.positions[:, [k for k in range(d.n_markers) if k not in keep]]).all(axis=2).sum()
+        )
+        if phantoms
+        else 0,
         "measured_samples": n_meas,
-        "rejected_spike": int(spikes.sum()), "rejected_distance": int(dist_bad.sum()),
+        "rejected_spike": int(spikes.sum()),
+        "rejected_distance": int(dist_bad.sum()),
         "rejected_percent": round(100.0 * float(rejected.sum()) / max(n_meas, 1), 3),
-        "swaps_repaired": len(swaps), "swapped_samples": int((measured & swapped).sum()),
+        "swaps_repaired": len(swaps),
+        "swapped_samples": int((measured & swapped).sum()),
         "filled": {Status(s).name.lower(): int((status == s).sum()) for s in FILLED},
         "left_missing": int(((status == Status.MISSING) | (status == Status.REJECTED)).sum()),
         "longest_unfilled_gap_frames": max((longest_run(~np.isfinite(filled[:, k, 0])) for k in range(K)), default=0),
     }
     out = d.with_positions(filled, labels=labels)
-    return CleanResult(out, status, rejected, phantoms,
-                       tuple((labels[a], labels[b], s, e) for a, b, s, e in swaps), report)
+    return CleanResult(
+        out, status, rejected, phantoms, tuple((labels[a], labels[b], s, e) for a, b, s, e in swaps), report
+    )

@@ -66,7 +66,7 @@ class ClockFit:
         return d
 
     @classmethod
-    def from_dict(cls, d: dict) -> "ClockFit":
+    def from_dict(cls, d: dict) -> ClockFit:
         return cls(**{k: v for k, v in d.items() if k != "slope"})
 
 
@@ -74,9 +74,11 @@ def _events(sync_events: list, source: str) -> tuple[np.ndarray, np.ndarray]:
     fr = [(e.mocap_frame, e.host_time_ns) for e in sync_events if e.kind == "frame" and e.mocap_frame >= 0]
     if not fr:
         kinds = sorted({e.kind for e in sync_events})
-        raise SyncError(f"{source}: no MOCAP frame sync events (topic /mocap/sync has "
-                        f"{len(sync_events)} events{', kinds ' + str(kinds) if kinds else ''}); the trial was "
-                        "recorded without the MOCAP link — re-record with the link connected")
+        raise SyncError(
+            f"{source}: no MOCAP frame sync events (topic /mocap/sync has "
+            f"{len(sync_events)} events{', kinds ' + str(kinds) if kinds else ''}); the trial was "
+            "recorded without the MOCAP link — re-record with the link connected"
+        )
     a = np.array(fr, dtype=np.int64)
     return a[:, 0], a[:, 1]
 
@@ -88,8 +90,13 @@ def _lower_line(x: np.ndarray, y: np.ndarray, q: float | None = None) -> tuple[f
     n = x.size
     if q is None:
         # max  n a + b Σx   s.t.  a + b x_i <= y_i
-        res = linprog(c=[-n, -xc.sum()], A_ub=np.column_stack([np.ones(n), xc]), b_ub=yc,
-                      bounds=[(None, None), (None, None)], method="highs")
+        res = linprog(
+            c=[-n, -xc.sum()],
+            A_ub=np.column_stack([np.ones(n), xc]),
+            b_ub=yc,
+            bounds=[(None, None), (None, None)],
+            method="highs",
+        )
         if not res.success:
             raise ClockFitError(f"lower-envelope fit failed: {res.message}")
         a, b = res.x
@@ -100,8 +107,9 @@ def _lower_line(x: np.ndarray, y: np.ndarray, q: float | None = None) -> tuple[f
             sel = np.linspace(0, n - 1, 400).astype(int)
             return _lower_line(x[sel], y[sel], q)
         c = np.concatenate([[0, 0], np.full(n, q), np.full(n, 1 - q)])
-        res = linprog(c=c, A_eq=A_eq, b_eq=yc, bounds=[(None, None), (None, None)] + [(0, None)] * (2 * n),
-                      method="highs")
+        res = linprog(
+            c=c, A_eq=A_eq, b_eq=yc, bounds=[(None, None), (None, None)] + [(0, None)] * (2 * n), method="highs"
+        )
         if not res.success:
             raise ClockFitError(f"quantile fit failed: {res.message}")
         a, b = res.x[:2]
@@ -125,8 +133,17 @@ def fit_clock(sync_events: list, rate_hz: float, first_frame: int, source: str =
     a, b = _lower_line(xs[inl], y[inl])
     resid = y - (a + b * xs)
     drift_ppm = (1.0 / b - 1.0) * 1e6
-    fit = ClockFit("lower-envelope", h0 + a * 1e6, drift_ppm, rate_hz, first_frame, int(frames.size), n_out,
-                   float(np.median(resid[inl])), float(np.percentile(resid[inl], 95)))
+    fit = ClockFit(
+        "lower-envelope",
+        h0 + a * 1e6,
+        drift_ppm,
+        rate_hz,
+        first_frame,
+        int(frames.size),
+        n_out,
+        float(np.median(resid[inl])),
+        float(np.percentile(resid[inl], 95)),
+    )
     check_fit(fit, source)
     return fit
 
@@ -142,15 +159,21 @@ def first_frame_fit(sync_events: list, rate_hz: float, first_frame: int, source:
 def check_fit(fit: ClockFit, source: str) -> None:
     """Refuse physically absurd fits (drift beyond ±1000 ppm, latencies beyond 1 s, too many outliers)."""
     if not np.isfinite(fit.drift_ppm) or abs(fit.drift_ppm) > MAX_DRIFT_PPM:
-        raise ClockFitError(f"{source}: clock fit gives a drift of {fit.drift_ppm:.0f} ppm (limit ±{MAX_DRIFT_PPM:.0f}); "
-                            "the sync events' frame numbers do not match the MOCAP rate "
-                            f"({fit.rate_hz:g} Hz) — check that the MOCAP file belongs to this capture")
+        raise ClockFitError(
+            f"{source}: clock fit gives a drift of {fit.drift_ppm:.0f} ppm (limit ±{MAX_DRIFT_PPM:.0f}); "
+            "the sync events' frame numbers do not match the MOCAP rate "
+            f"({fit.rate_hz:g} Hz) — check that the MOCAP file belongs to this capture"
+        )
     if fit.latency_p95_ms > 1000:
-        raise ClockFitError(f"{source}: MOCAP link latencies above the fitted clock reach {fit.latency_p95_ms:.0f} ms "
-                            "(95th percentile); the events are not a clean clock — check the link")
+        raise ClockFitError(
+            f"{source}: MOCAP link latencies above the fitted clock reach {fit.latency_p95_ms:.0f} ms "
+            "(95th percentile); the events are not a clean clock — check the link"
+        )
     if fit.n_outliers > 0.2 * fit.n_events:
-        raise ClockFitError(f"{source}: {fit.n_outliers} of {fit.n_events} sync events lie far below the fitted clock; "
-                            "their frame numbers are inconsistent — check the MOCAP link log")
+        raise ClockFitError(
+            f"{source}: {fit.n_outliers} of {fit.n_events} sync events lie far below the fitted clock; "
+            "their frame numbers are inconsistent — check the MOCAP link log"
+        )
 
 
 def box_fit(sync_events: list, rate_hz: float, first_frame: int, source: str = "capture") -> ClockFit | None:

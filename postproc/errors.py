@@ -4,7 +4,6 @@ The message must say what was wrong, where (file, frame, marker, parameter) and 
 The ``kinlab`` dispatcher prints it on one line and exits with status 2.
 """
 
-
 from capture.errors import MocapFileError, UnitsError  # noqa: F401  (raised by the shared readers)
 
 

@@ -141,8 +141,8 @@ def fill_spline(P: np.ndarray, k: int, a: int, b: int, context: int = 8) -> np.n
     """Cubic-spline estimate (n, 3) of marker ``k`` on frames [a, b); P (T, K, 3) mm. None if not possible."""
     T = P.shape[0]
     v = np.isfinite(P[:, k, 0])
-    left = np.flatnonzero(v[max(0, a - 4 * context):a])[-context:] + max(0, a - 4 * context)
-    right = np.flatnonzero(v[b:min(T, b + 4 * context)])[:context] + b
+    left = np.flatnonzero(v[max(0, a - 4 * context) : a])[-context:] + max(0, a - 4 * context)
+    right = np.flatnonzero(v[b : min(T, b + 4 * context)])[:context] + b
     if left.size < 1 or right.size < 1:
         return None
     t = np.concatenate([left, right]).astype(np.float64)
@@ -163,14 +163,14 @@ def _kabsch(src: np.ndarray, dst: np.ndarray, w: np.ndarray | None = None) -> tu
     w = np.ones(M) if w is None else np.asarray(w, dtype=np.float64)
     w = w / w.sum()
     cs = w @ src
-    cd = np.tensordot(dst, w, axes=([1], [0]))              # (N, 3) weighted centroids
-    A = (w[:, None] * (src - cs)).T                         # (3, M)
-    H = A @ (dst - cd[:, None, :])                          # (N, 3, 3) = Σ_m w_m (src_m - cs)(dst_nm - cd_n)^T
+    cd = np.tensordot(dst, w, axes=([1], [0]))  # (N, 3) weighted centroids
+    A = (w[:, None] * (src - cs)).T  # (3, M)
+    H = A @ (dst - cd[:, None, :])  # (N, 3, 3) = Σ_m w_m (src_m - cs)(dst_nm - cd_n)^T
     U, _, Vt = np.linalg.svd(H)
     d = np.sign(np.linalg.det(U @ Vt))
     V = np.swapaxes(Vt, 1, 2).copy()
-    V[:, :, 2] *= d[:, None]                                # V D, D = diag(1, 1, d)
-    R = V @ np.swapaxes(U, 1, 2)                            # V D U^T (matmul: the einsum chains were a hot spot)
+    V[:, :, 2] *= d[:, None]  # V D, D = diag(1, 1, d)
+    R = V @ np.swapaxes(U, 1, 2)  # V D U^T (matmul: the einsum chains were a hot spot)
     t = cd - R @ cs
     return R, t
 
@@ -215,20 +215,21 @@ def _refs(v: np.ndarray, a: int, b: int) -> list[int]:
 class _Context:
     """What every donor fill of one gap shares: the validation window and the ranked donors."""
 
-    a: int                 # first frame of the gap
-    refs: list[int]        # measured frames of k next to the gap (a - 1 and/or b)
-    win: np.ndarray        # (W,) frames of the validation window around the gap
-    cand: list[int]        # donors present through the gap and at the refs, most locally rigid first
+    a: int  # first frame of the gap
+    refs: list[int]  # measured frames of k next to the gap (a - 1 and/or b)
+    win: np.ndarray  # (W,) frames of the validation window around the gap
+    cand: list[int]  # donors present through the gap and at the refs, most locally rigid first
     spread: dict[int, float]  # local distance spread (mm) to k over the window's measured frames
-    n: int                 # gap length (frames)
-    m: int                 # length of the policy's pseudo-gaps (the gap's, shorter without room)
-    starts: np.ndarray     # (S,) pseudo-gap starts: window indices s with k measured on s .. s + m + 1
-    offs: np.ndarray       # (O,) offsets 1..m of the scored frames inside each pseudo-gap
+    n: int  # gap length (frames)
+    m: int  # length of the policy's pseudo-gaps (the gap's, shorter without room)
+    starts: np.ndarray  # (S,) pseudo-gap starts: window indices s with k measured on s .. s + m + 1
+    offs: np.ndarray  # (O,) offsets 1..m of the scored frames inside each pseudo-gap
     rate_hz: float
 
 
-def _context(P: np.ndarray, k: int, a: int, b: int, cand: list[int] | None, rate_hz: float,
-             params: FillParams) -> _Context | None:
+def _context(
+    P: np.ndarray, k: int, a: int, b: int, cand: list[int] | None, rate_hz: float, params: FillParams
+) -> _Context | None:
     T, K, _ = P.shape
     v = np.isfinite(P[:, :, 0])
     refs = _refs(v[:, k], a, b)
@@ -258,7 +259,9 @@ def _context(P: np.ndarray, k: int, a: int, b: int, cand: list[int] | None, rate
     return _Context(a, refs, win, ranked, {pool[i]: float(s[i]) for i in order}, n, m, starts, offs, rate_hz)
 
 
-def _fit(P: np.ndarray, ref: int, S: tuple[int, ...], w: np.ndarray, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _fit(
+    P: np.ndarray, ref: int, S: tuple[int, ...], w: np.ndarray, frames: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Motion of donor group ``S`` from its configuration at ``ref`` to each of ``frames`` (F,):
     R (F, 3, 3), t (F, 3); NaN where a donor is missing."""
     F = frames.size
@@ -294,7 +297,7 @@ def _span_errors(loc: np.ndarray, n: int) -> np.ndarray:
     s = np.arange(W - n - 1)
     lam = h / (n + 1.0)
     e = loc[s + h] - (loc[s] + lam * (loc[s + n + 1] - loc[s]))
-    return np.sum(e ** 2, axis=1)
+    return np.sum(e**2, axis=1)
 
 
 def _site_errors(loc: np.ndarray, ctx: _Context) -> np.ndarray:
@@ -307,7 +310,7 @@ def _site_errors(loc: np.ndarray, ctx: _Context) -> np.ndarray:
     Lf = loc[s[:, None] + o[None, :]]
     lam = (o / (m + 1.0))[None, :, None]
     e = Lf - (L0[:, None] + lam * (L1 - L0)[:, None])
-    return np.sum(e ** 2, axis=2)
+    return np.sum(e**2, axis=2)
 
 
 def _rms(sq: np.ndarray) -> float:
@@ -343,8 +346,9 @@ def _score(loc: np.ndarray, ctx: _Context, params: FillParams) -> float:
     return float(np.hypot(a, c))
 
 
-def _gap_residual(P: np.ndarray, ref: int, S: tuple[int, ...], w: np.ndarray, R: np.ndarray, t: np.ndarray,
-                  ctx: _Context) -> float:
+def _gap_residual(
+    P: np.ndarray, ref: int, S: tuple[int, ...], w: np.ndarray, R: np.ndarray, t: np.ndarray, ctx: _Context
+) -> float:
     """How far the donor group itself departs from a rigid motion *during* the gap (mm): the weighted RMS
     distance of each donor from where the group's fitted motion puts it, over the gap's frames."""
     i0 = int(np.searchsorted(ctx.win, ctx.a))
@@ -356,11 +360,12 @@ def _gap_residual(P: np.ndarray, ref: int, S: tuple[int, ...], w: np.ndarray, R:
     return float(np.sqrt(np.mean(r2 @ wn)))
 
 
-def _donor_fill(P: np.ndarray, k: int, a: int, b: int, ctx: _Context, sizes: tuple[int, ...],
-                params: FillParams, method: str) -> tuple[GapFill, np.ndarray] | None:
+def _donor_fill(
+    P: np.ndarray, k: int, a: int, b: int, ctx: _Context, sizes: tuple[int, ...], params: FillParams, method: str
+) -> tuple[GapFill, np.ndarray] | None:
     """Best donor group of the given sizes by :func:`_score`, and its fill; also returns the marker's
     coordinates (W, 3) in that group's frame over the window (for the policy's comparison with the spline)."""
-    top = ctx.cand[:params.n_candidates]
+    top = ctx.cand[: params.n_candidates]
     ref = ctx.refs[0]
     best = None
     firm = {j for j in top if ctx.spread[j] <= params.donor_max_spread_mm}
@@ -373,9 +378,9 @@ def _donor_fill(P: np.ndarray, k: int, a: int, b: int, ctx: _Context, sizes: tup
                 sv = np.linalg.svd(src - src.mean(axis=0), compute_uv=False)
                 if (n == 2 and sv[0] < params.min_extent_mm) or (n >= 3 and sv[1] < params.min_extent_mm):
                     continue
-            w = np.array([1.0 / (ctx.spread[j] ** 2 + params.noise_mm ** 2) for j in S])
+            w = np.array([1.0 / (ctx.spread[j] ** 2 + params.noise_mm**2) for j in S])
             R, t = _fit(P, ref, S, w, ctx.win)
-            if not np.isfinite(R[np.searchsorted(ctx.win, np.r_[ctx.refs, ctx.a:ctx.a + ctx.n]), 0, 0]).all():
+            if not np.isfinite(R[np.searchsorted(ctx.win, np.r_[ctx.refs, ctx.a : ctx.a + ctx.n]), 0, 0]).all():
                 continue  # the group's fit declined at a gap edge or in the gap (a pair turned ~180°)
             loc = _local(P, k, R, t, ctx.win)
             e = _score(loc, ctx, params)
@@ -405,8 +410,15 @@ def _donor_fill(P: np.ndarray, k: int, a: int, b: int, ctx: _Context, sizes: tup
     return GapFill(est, method, tuple(int(j) for j in S), n_rigid, e), loc_win
 
 
-def fill_rigid(P: np.ndarray, k: int, a: int, b: int, cand: list[int] | None = None,
-               params: FillParams = FillParams(), rate_hz: float = 100.0) -> GapFill | None:
+def fill_rigid(
+    P: np.ndarray,
+    k: int,
+    a: int,
+    b: int,
+    cand: list[int] | None = None,
+    params: FillParams = FillParams(),
+    rate_hz: float = 100.0,
+) -> GapFill | None:
     """Rigid-body fill of marker ``k`` on [a, b) (see module docstring); P (T, K, 3) mm.
 
     ``cand`` restricts the donors (None: every other marker). None when fewer than 2 donors are
@@ -419,8 +431,15 @@ def fill_rigid(P: np.ndarray, k: int, a: int, b: int, cand: list[int] | None = N
     return None if r is None else r[0]
 
 
-def fill_pattern(P: np.ndarray, k: int, a: int, b: int, cand: list[int] | None = None,
-                 params: FillParams = FillParams(), rate_hz: float = 100.0) -> GapFill | None:
+def fill_pattern(
+    P: np.ndarray,
+    k: int,
+    a: int,
+    b: int,
+    cand: list[int] | None = None,
+    params: FillParams = FillParams(),
+    rate_hz: float = 100.0,
+) -> GapFill | None:
     """Pattern fill of marker ``k`` on [a, b): follows the one donor whose offset to the marker is best
     interpolated linearly on the pseudo-gaps, with the offset interpolated between the gap edges."""
     ctx = _context(P, k, a, b, cand, rate_hz, params)
@@ -438,15 +457,16 @@ def pca_basis(X: np.ndarray, w: np.ndarray, var: float, max_rank: int) -> tuple[
     """
     mu = X.mean(axis=0)
     Xc = (X - mu) * w
-    e, V = np.linalg.eigh(Xc.T @ Xc)         # the (D, D) scatter matrix: cheaper than an SVD of the rows
+    e, V = np.linalg.eigh(Xc.T @ Xc)  # the (D, D) scatter matrix: cheaper than an SVD of the rows
     e, Vt = np.clip(e[::-1], 0.0, None), V[:, ::-1].T
     tot = e.sum()
     r = int(np.searchsorted(np.cumsum(e) / tot, var) + 1) if tot > 0 else 1
-    return mu, Vt[:max(1, min(r, max_rank, Vt.shape[0]))]
+    return mu, Vt[: max(1, min(r, max_rank, Vt.shape[0]))]
 
 
-def pca_reconstruct(O: np.ndarray, Y: np.ndarray, train: np.ndarray, w: np.ndarray, var: float,
-                    max_rank: int, leverage: bool = False):  # type: ignore[no-untyped-def]
+def pca_reconstruct(
+    O: np.ndarray, Y: np.ndarray, train: np.ndarray, w: np.ndarray, var: float, max_rank: int, leverage: bool = False
+):  # type: ignore[no-untyped-def]
     """Low-rank reconstruction of Y from O (Federolf 2013; weights as Gløersen & Federolf 2016).
 
     O : (W, Do) observed coordinates per frame (NaN rows = incomplete); Y : (W, Dy) the gapped marker's
@@ -461,7 +481,7 @@ def pca_reconstruct(O: np.ndarray, Y: np.ndarray, train: np.ndarray, w: np.ndarr
     mu, Vt = pca_basis(O[train], w, var, max_rank)
     Z = np.ones((O.shape[0], Vt.shape[0] + 1))
     Z[ok, 1:] = ((O[ok] - mu) * w) @ Vt.T
-    beta, *_ = np.linalg.lstsq(Z[train], Y[train], rcond=None)   # (r + 1, Dy)
+    beta, *_ = np.linalg.lstsq(Z[train], Y[train], rcond=None)  # (r + 1, Dy)
     out = np.full((O.shape[0], Y.shape[1]), np.nan)
     out[ok] = Z[ok] @ beta
     if not leverage:
@@ -472,8 +492,9 @@ def pca_reconstruct(O: np.ndarray, Y: np.ndarray, train: np.ndarray, w: np.ndarr
     return out, lev
 
 
-def _pca_window(P: np.ndarray, k: int, ctx: _Context, params: FillParams,
-                hide: np.ndarray | None = None) -> tuple[list[int], np.ndarray, np.ndarray, np.ndarray] | None:
+def _pca_window(
+    P: np.ndarray, k: int, ctx: _Context, params: FillParams, hide: np.ndarray | None = None
+) -> tuple[list[int], np.ndarray, np.ndarray, np.ndarray] | None:
     """Low-rank reconstruction of marker ``k`` over the window ``ctx.win`` from the markers present through
     the gap: (used markers, estimate (W, 3) mm, NaN where a used marker is missing, leverage (W,) of
     :func:`pca_reconstruct`, training frames (W,) bool) or None.
@@ -487,8 +508,8 @@ def _pca_window(P: np.ndarray, k: int, ctx: _Context, params: FillParams,
     added back. ``hide`` (W,) bool: window frames where ``k`` is treated as missing (practice gaps).
     """
     win = ctx.win
-    Pw = P[win[0]:win[-1] + 1]                               # (W, K, 3) view: the window is contiguous
-    vw = np.isfinite(Pw[:, ctx.cand, 0])                     # (W, C)
+    Pw = P[win[0] : win[-1] + 1]  # (W, K, 3) view: the window is contiguous
+    vw = np.isfinite(Pw[:, ctx.cand, 0])  # (W, C)
     kf = np.isfinite(Pw[:, k, 0])
     kv = kf if hide is None else kf & ~hide
     if len(ctx.cand) < 2 or kv.sum() < params.pca_min_frames:
@@ -504,10 +525,10 @@ def _pca_window(P: np.ndarray, k: int, ctx: _Context, params: FillParams,
             rows = r2
     if len(used) < 2:
         return None
-    Q = Pw[:, used]                                          # (W, M, 3)
-    c = Q.mean(axis=1)                                       # (W, 3) per-frame mean of the used markers
-    O = (Q - c[:, None]).reshape(win.size, -1)               # (W, 3M)
-    Y = Pw[:, k] - c                                         # (W, 3)
+    Q = Pw[:, used]  # (W, M, 3)
+    c = Q.mean(axis=1)  # (W, 3) per-frame mean of the used markers
+    O = (Q - c[:, None]).reshape(win.size, -1)  # (W, 3M)
+    Y = Pw[:, k] - c  # (W, 3)
     d = np.median(np.linalg.norm(Q[rows] - Pw[rows, k][:, None], axis=2), axis=0)  # (M,)
     w = np.repeat(np.exp(-d / max(params.pca_weight_scale * float(np.median(d)), 1e-9)), 3)
     max_rank = max(1, min(O.shape[1], int(rows.sum()) // 4))
@@ -516,8 +537,9 @@ def _pca_window(P: np.ndarray, k: int, ctx: _Context, params: FillParams,
     return used, est + c, lev, rows
 
 
-def _pca_fill(P: np.ndarray, k: int, a: int, b: int, ctx: _Context,
-              params: FillParams) -> tuple[GapFill, np.ndarray, float] | None:
+def _pca_fill(
+    P: np.ndarray, k: int, a: int, b: int, ctx: _Context, params: FillParams
+) -> tuple[GapFill, np.ndarray, float] | None:
     """PCA fill of gap [a, b): the reconstruction, plus the offset to the measured marker at the gap edges
     interpolated linearly across the gap (so the fill meets the measured ends). Also returns the residual
     (W, 3) measured - reconstruction over the window, the quantity whose linear bridging the fill relies on
@@ -531,7 +553,7 @@ def _pca_fill(P: np.ndarray, k: int, a: int, b: int, ctx: _Context,
     i = np.searchsorted(ctx.win, np.array(ctx.refs))
     off = res[i]
     ia = int(np.searchsorted(ctx.win, a))
-    g = est[ia:ia + (b - a)]
+    g = est[ia : ia + (b - a)]
     if not (np.isfinite(off).all() and np.isfinite(g).all()):
         return None
     frames = np.arange(a, b)
@@ -544,12 +566,13 @@ def _pca_fill(P: np.ndarray, k: int, a: int, b: int, ctx: _Context,
     # by the score, still compared with the spline on practice gaps)
     e = _score(res, ctx, params)
     # the gap's poses beyond all those the model was fitted on (> 1: extrapolation)
-    ext = float(np.nanmax(lev[ia:ia + (b - a)]) / max(float(np.nanmax(lev[train])), 1e-12))
+    ext = float(np.nanmax(lev[ia : ia + (b - a)]) / max(float(np.nanmax(lev[train])), 1e-12))
     return GapFill(g + o, "pca", tuple(int(j) for j in used), 0, e), res, ext
 
 
-def fill_pca(P: np.ndarray, k: int, a: int, b: int, params: FillParams = FillParams(),
-             rate_hz: float = 100.0) -> GapFill | None:
+def fill_pca(
+    P: np.ndarray, k: int, a: int, b: int, params: FillParams = FillParams(), rate_hz: float = 100.0
+) -> GapFill | None:
     """Low-rank (PCA) reconstruction fill of marker ``k`` on [a, b) from the other markers present through
     the gap (:func:`_pca_window`, :func:`_pca_fill`); P (T, K, 3) mm. None without enough complete frames."""
     ctx = _context(P, k, a, b, None, rate_hz, params)
@@ -560,8 +583,7 @@ def fill_pca(P: np.ndarray, k: int, a: int, b: int, params: FillParams = FillPar
 
 
 #: per-sample provenance code of each method
-METHODS = {"spline": Status.SPLINE, "rigid": Status.RIGID, "pattern": Status.PATTERN,
-           "pca": Status.PCA}
+METHODS = {"spline": Status.SPLINE, "rigid": Status.RIGID, "pattern": Status.PATTERN, "pca": Status.PCA}
 
 
 def _spline(P: np.ndarray, k: int, a: int, b: int, params: FillParams) -> GapFill | None:
@@ -574,7 +596,7 @@ def _spline(P: np.ndarray, k: int, a: int, b: int, params: FillParams) -> GapFil
 def _spline_site_errors(P: np.ndarray, k: int, ctx: _Context, sites: np.ndarray, params: FillParams) -> np.ndarray:
     """(len(sites),) squared error (mm²) of the spline at the scored offsets of the pseudo-gaps ``sites``
     (indices into ctx.starts), averaged over the offsets."""
-    Pk = P[:, k:k + 1].copy()
+    Pk = P[:, k : k + 1].copy()
     out = np.full(sites.size, np.nan)
     for i, si in enumerate(sites):
         a0 = int(ctx.win[ctx.starts[si]]) + 1
@@ -588,15 +610,20 @@ def _spline_site_errors(P: np.ndarray, k: int, ctx: _Context, sites: np.ndarray,
     return out
 
 
-def fill_all(P: np.ndarray, k: int, a: int, b: int, rate_hz: float,
-             params: FillParams = FillParams(), all_methods: bool = True) -> dict[str, GapFill | None]:
+def fill_all(
+    P: np.ndarray, k: int, a: int, b: int, rate_hz: float, params: FillParams = FillParams(), all_methods: bool = True
+) -> dict[str, GapFill | None]:
     """Every method on gap [a, b) of marker ``k``: {'spline', 'rigid', 'pattern', 'pca', 'auto'} -> fill or None.
 
     'auto' is the cleaning policy (:func:`fill_policy`), sharing the donor search with the others.
     ``all_methods`` False: pca only when the policy uses it (``pca_in_policy``), else None.
     """
-    out: dict[str, GapFill | None] = {"spline": _spline(P, k, a, b, params), "rigid": None, "pattern": None,
-                                      "pca": None}
+    out: dict[str, GapFill | None] = {
+        "spline": _spline(P, k, a, b, params),
+        "rigid": None,
+        "pattern": None,
+        "pca": None,
+    }
     ctx = _context(P, k, a, b, None, rate_hz, params)
     errs: dict[str, np.ndarray] = {}  # method -> marker in its donor frame / PCA residual over the window (W, 3)
     if ctx is not None:
@@ -613,8 +640,17 @@ def fill_all(P: np.ndarray, k: int, a: int, b: int, rate_hz: float,
     return out
 
 
-def _choose(P: np.ndarray, k: int, a: int, b: int, fills: dict[str, GapFill | None], errs: dict[str, np.ndarray],
-            ctx: _Context | None, rate_hz: float, params: FillParams) -> GapFill | None:
+def _choose(
+    P: np.ndarray,
+    k: int,
+    a: int,
+    b: int,
+    fills: dict[str, GapFill | None],
+    errs: dict[str, np.ndarray],
+    ctx: _Context | None,
+    rate_hz: float,
+    params: FillParams,
+) -> GapFill | None:
     n = b - a
     if n > int(round(params.max_gap_s * rate_hz)):
         return None
@@ -623,8 +659,14 @@ def _choose(P: np.ndarray, k: int, a: int, b: int, fills: dict[str, GapFill | No
     cands = [min(rp, key=lambda g: g.cv_mm)] if rp else []
     # pca competes only on practice gaps of the gap's own length (no extrapolated error growth for it)
     # ... and where the gap's poses lie within those the model was fitted on (no extrapolation)
-    if (params.pca_in_policy and fills["pca"] is not None and ctx is not None and ctx.starts.size
-            and ctx.m == n and float(errs["pca_ext"]) <= 1.0):
+    if (
+        params.pca_in_policy
+        and fills["pca"] is not None
+        and ctx is not None
+        and ctx.starts.size
+        and ctx.m == n
+        and float(errs["pca_ext"]) <= 1.0
+    ):
         cands.append(fills["pca"])
     if n <= int(round(params.spline_max_s * rate_hz)) or not cands:
         return spl if spl is not None else (min(cands, key=lambda g: g.cv_mm) if cands else None)
@@ -644,8 +686,9 @@ def _choose(P: np.ndarray, k: int, a: int, b: int, fills: dict[str, GapFill | No
     return spl if n <= int(round(params.spline_medium_s * rate_hz)) else min(cands, key=lambda g: g.cv_mm)
 
 
-def _check_grown(P: np.ndarray, k: int, ctx: _Context, loc: np.ndarray, params: FillParams, pca: bool,
-                 n: int) -> tuple[float, float]:
+def _check_grown(
+    P: np.ndarray, k: int, ctx: _Context, loc: np.ndarray, params: FillParams, pca: bool, n: int
+) -> tuple[float, float]:
     """:func:`_check` on the policy's pseudo-gaps; where they are shorter than the gap (``n`` frames), each
     method's error extrapolated to the gap's length with its own growth from m/2 to m (the spline's error
     grows faster with the length than a donor's)."""
@@ -668,7 +711,7 @@ def _pca_site_errors(P: np.ndarray, k: int, ctx: _Context, sites: np.ndarray, pa
     for i, si in enumerate(sites):
         s0 = int(ctx.starts[si])
         hide = np.zeros(ctx.win.size, dtype=bool)
-        hide[s0 + 1:s0 + ctx.m + 1] = True
+        hide[s0 + 1 : s0 + ctx.m + 1] = True
         r = _pca_window(P, k, ctx, params, hide)
         if r is None:
             continue
@@ -686,8 +729,9 @@ def _grow(e: float, e_half: float, ratio: float) -> float:
     return e * ratio ** float(np.clip(np.log2(e / e_half), 0.0, 3.0))
 
 
-def _check(P: np.ndarray, k: int, ctx: _Context, loc: np.ndarray, params: FillParams,
-           pca: bool = False) -> tuple[float, float]:
+def _check(
+    P: np.ndarray, k: int, ctx: _Context, loc: np.ndarray, params: FillParams, pca: bool = False
+) -> tuple[float, float]:
     """(donor, spline) RMS error (mm) on up to ``n_check`` of the policy's pseudo-gaps, chosen where the
     donors are present; donor NaN where they never are, spline NaN without ``min_sites`` fills.
     ``pca``: ``loc`` is the PCA residual over the window (it picks the sites), the errors are those of
@@ -710,8 +754,9 @@ def _check(P: np.ndarray, k: int, ctx: _Context, loc: np.ndarray, params: FillPa
     return e_don, e_spl
 
 
-def fill_one(P: np.ndarray, k: int, a: int, b: int, method: str, params: FillParams = FillParams(),
-             rate_hz: float = 100.0) -> GapFill | None:
+def fill_one(
+    P: np.ndarray, k: int, a: int, b: int, method: str, params: FillParams = FillParams(), rate_hz: float = 100.0
+) -> GapFill | None:
     """Fill gap [a, b) of marker ``k`` by ``method`` ('spline' | 'rigid' | 'pattern' | 'pca' | 'auto' = the
     cleaning policy); None if impossible."""
     if method == "spline":
@@ -727,8 +772,9 @@ def fill_one(P: np.ndarray, k: int, a: int, b: int, method: str, params: FillPar
     raise ValueError(f"unknown fill method {method!r}")
 
 
-def fill_policy(P: np.ndarray, k: int, a: int, b: int, rate_hz: float,
-                params: FillParams = FillParams()) -> GapFill | None:
+def fill_policy(
+    P: np.ndarray, k: int, a: int, b: int, rate_hz: float, params: FillParams = FillParams()
+) -> GapFill | None:
     """The policy of :func:`fill_gaps` for one gap [a, b) of marker ``k``; None = not filled.
 
     Gaps up to ``spline_max_s``: spline (else the donor fill). Longer gaps up to ``max_gap_s``: of rigid
@@ -753,8 +799,9 @@ def fill_policy(P: np.ndarray, k: int, a: int, b: int, rate_hz: float,
     return fill_all(P, k, a, b, rate_hz, params, all_methods=False)["auto"]
 
 
-def fill_gaps(P: np.ndarray, status: np.ndarray, rate_hz: float,
-              params: FillParams = FillParams()) -> tuple[np.ndarray, np.ndarray]:
+def fill_gaps(
+    P: np.ndarray, status: np.ndarray, rate_hz: float, params: FillParams = FillParams()
+) -> tuple[np.ndarray, np.ndarray]:
     """Fill every gap of every marker by the policy (:func:`fill_policy`); return (positions, status).
 
     P : (T, K, 3) mm, NaN where missing or rejected (only finite samples are used as sources).

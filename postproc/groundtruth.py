@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 import sys
 import time
 from dataclasses import dataclass
@@ -22,11 +21,10 @@ from pathlib import Path
 
 import numpy as np
 
-from capture.jsonsafe import json_safe  # noqa: F401  (re-exported: postproc.cli and tests use it here)
-
 from capture import sessionfiles, topics
 from capture.errors import MocapFileError
-from postproc.errors import CoverageError, PostprocError, SyncError
+from capture.jsonsafe import json_safe  # noqa: F401  (re-exported: postproc.cli and tests use it here)
+from postproc.errors import CoverageError, PostprocError
 
 GT_FILE = sessionfiles.GROUNDTRUTH
 TOPIC_MARKERS = topics.GT_MARKERS
@@ -85,7 +83,9 @@ def run(session: Path, opt: Options) -> dict:
     session = Path(session)
     sdir = session.parent if session.is_file() else session
     if (sdir / GT_FILE).exists() and not opt.force:
-        raise PostprocError(f"{sdir / GT_FILE} already exists; pass --force to replace it (the capture is never touched)")
+        raise PostprocError(
+            f"{sdir / GT_FILE} already exists; pass --force to replace it (the capture is never touched)"
+        )
     if opt.calibration is None:
         raise PostprocError("no calibration: pass --calibration calibration.yaml (from `kinlab calibrate`)")
     from capture.atomic import atomic_output
@@ -99,11 +99,15 @@ def run(session: Path, opt: Options) -> dict:
             return _run(reader, sdir, opt, gt_tmp, incomplete)
 
 
-def _run(reader, sdir: Path, opt: Options, gt_tmp: Path | None = None,  # type: ignore[no-untyped-def]
-         incomplete: dict | None = None) -> dict:
+def _run(
+    reader,
+    sdir: Path,
+    opt: Options,
+    gt_tmp: Path | None = None,  # type: ignore[no-untyped-def]
+    incomplete: dict | None = None,
+) -> dict:
     from capture import topics
     from capture.session import SessionWriter
-
     from postproc.calib_io import load_calibration
     from postproc.clean import clean
     from postproc.clock import box_fit, first_frame_fit, fit_clock
@@ -170,16 +174,27 @@ def _run(reader, sdir: Path, opt: Options, gt_tmp: Path | None = None,  # type: 
         if -20.0 < gap_ms <= 0.5:  # the envelope sits above the true clock by the link's minimum latency
             fit = box
         else:
-            _warn(warnings, f"{cap_path}: the sync box's clock ({gap_ms:+.2f} ms from the lower envelope) is not "
-                            "consistent with the link's receive times; using the lower envelope")
+            _warn(
+                warnings,
+                f"{cap_path}: the sync box's clock ({gap_ms:+.2f} ms from the lower envelope) is not "
+                "consistent with the link's receive times; using the lower envelope",
+            )
     if abs(fit.offset_ns - ff.offset_ns) > 0.5e9:
-        _warn(warnings, f"{cap_path}: the first-frame and lower-envelope clock fits differ by "
-                        f"{(ff.offset_ns - fit.offset_ns) / 1e6:.1f} ms; check the MOCAP link log")
+        _warn(
+            warnings,
+            f"{cap_path}: the first-frame and lower-envelope clock fits differ by "
+            f"{(ff.offset_ns - fit.offset_ns) / 1e6:.1f} ms; check the MOCAP link log",
+        )
     ev_frames = np.array([e.mocap_frame for e in events if e.kind == "frame" and e.mocap_frame >= 0])
     last_file_frame = d.first_frame + T - 1
-    if ev_frames.size and (ev_frames.max() > last_file_frame + 2 * d.rate_hz or ev_frames.min() < d.first_frame - 2 * d.rate_hz):
-        _warn(warnings, f"{mocap_path}: the link reported MOCAP frames {ev_frames.min()}..{ev_frames.max()}, "
-                        f"the file holds {d.first_frame}..{last_file_frame}; is it the file of this trial?")
+    if ev_frames.size and (
+        ev_frames.max() > last_file_frame + 2 * d.rate_hz or ev_frames.min() < d.first_frame - 2 * d.rate_hz
+    ):
+        _warn(
+            warnings,
+            f"{mocap_path}: the link reported MOCAP frames {ev_frames.min()}..{ev_frames.max()}, "
+            f"the file holds {d.first_frame}..{last_file_frame}; is it the file of this trial?",
+        )
     timings["clock_s"] = time.perf_counter() - t
 
     # 3. calibration
@@ -187,13 +202,19 @@ def _run(reader, sdir: Path, opt: Options, gt_tmp: Path | None = None,  # type: 
     meta = reader.metadata
     sess_meta = meta.get("session", {}) if isinstance(meta, dict) else {}
     if calib.board_id and sess_meta.get("board_id") and calib.board_id != sess_meta.get("board_id"):
-        _warn(warnings, f"{opt.calibration}: calibration board '{calib.board_id}' differs from the session's "
-                        f"board '{sess_meta.get('board_id')}'; is this the calibration of this set-up?")
+        _warn(
+            warnings,
+            f"{opt.calibration}: calibration board '{calib.board_id}' differs from the session's "
+            f"board '{sess_meta.get('board_id')}'; is this the calibration of this set-up?",
+        )
     started = str(sess_meta.get("started_at", ""))[:10]
     virtual_clock = str(sess_meta.get("clock", "")).startswith("virtual")  # the virtual lab's epoch is arbitrary
     if calib.date and started and not virtual_clock and calib.date[:10] != started:
-        _warn(warnings, f"{opt.calibration}: calibration from {calib.date[:10]}, the session was recorded on "
-                        f"{started}; recalibrate if the Kinect or MOCAP cameras moved")
+        _warn(
+            warnings,
+            f"{opt.calibration}: calibration from {calib.date[:10]}, the session was recorded on "
+            f"{started}; recalibrate if the Kinect or MOCAP cameras moved",
+        )
 
     # 4. refinement on the kept depth frames
     t = time.perf_counter()
@@ -218,8 +239,16 @@ def _run(reader, sdir: Path, opt: Options, gt_tmp: Path | None = None,  # type: 
             fi = fit.mocap_frame(np.array([st_ns]))[0] - d.first_frame
             if 0 <= fi <= T - 1:
                 use.append((st_ns, img))
-        ref = refine_offset(M_meas, d.first_frame, fit, calib, _progress(iter(use), len(use), "refining clock", opt),
-                            np.random.default_rng(opt.seed), search_s=opt.search_s, subsample=SUBSAMPLE)
+        ref = refine_offset(
+            M_meas,
+            d.first_frame,
+            fit,
+            calib,
+            _progress(iter(use), len(use), "refining clock", opt),
+            np.random.default_rng(opt.seed),
+            search_s=opt.search_s,
+            subsample=SUBSAMPLE,
+        )
         del use, kept
         apply, notes = refinement_verdict(ref, opt, str(cap_path))
     else:
@@ -231,26 +260,43 @@ def _run(reader, sdir: Path, opt: Options, gt_tmp: Path | None = None,  # type: 
         lat_notes.append(m)
         print(f"kinlab: note: {m}", file=sys.stderr)
 
-    lat, lat_chosen = choose(getattr(calib, "kinect_latency", None), opt.latency, sess_meta, str(opt.calibration),
-                             lambda m: _warn(warnings, m))
+    lat, lat_chosen = choose(
+        getattr(calib, "kinect_latency", None),
+        opt.latency,
+        sess_meta,
+        str(opt.calibration),
+        lambda m: _warn(warnings, m),
+    )
     dec = reconcile(lat, ref, apply, notes, opt, str(cap_path), fit.method, lambda m: _warn(warnings, m), _note)
     if dec.source != "none":
         fit = dataclasses.replace(fit, refinement_ns=float(dec.offset_ns), refinement_sigma_ns=float(dec.sigma_ns))
-    latency_report = {"applied_ms": dec.offset_ns / 1e6, "sigma_ms": dec.sigma_ns / 1e6, "source": dec.source,
-                      **dec.report, "chosen": lat_chosen, "stamps": stamp_info, "notes": lat_notes}
+    latency_report = {
+        "applied_ms": dec.offset_ns / 1e6,
+        "sigma_ms": dec.sigma_ns / 1e6,
+        "source": dec.source,
+        **dec.report,
+        "chosen": lat_chosen,
+        "stamps": stamp_info,
+        "notes": lat_notes,
+    }
     timings["refine_s"] = time.perf_counter() - t
 
     # 5. coverage
     fidx = fit.mocap_frame(k_stamp) - d.first_frame
     inside = (fidx >= 0) & (fidx <= T - 1)
     if not inside.any():
-        raise CoverageError(f"{mocap_path}: the MOCAP recording (frames {d.first_frame}..{last_file_frame}) does not "
-                            f"overlap the Kinect trial in {cap_path} at all; is it the file of this trial?")
+        raise CoverageError(
+            f"{mocap_path}: the MOCAP recording (frames {d.first_frame}..{last_file_frame}) does not "
+            f"overlap the Kinect trial in {cap_path} at all; is it the file of this trial?"
+        )
     if not inside.all():
         out_k = k_index[~inside]
-        _warn(warnings, f"{mocap_path}: MOCAP recording ({d.duration_s:.2f} s) is shorter than the Kinect trial: "
-                        f"{out_k.size} Kinect frames (index {out_k.min()}..{out_k.max()}) lie outside it and get no "
-                        "ground truth (flagged missing)")
+        _warn(
+            warnings,
+            f"{mocap_path}: MOCAP recording ({d.duration_s:.2f} s) is shorter than the Kinect trial: "
+            f"{out_k.size} Kinect frames (index {out_k.min()}..{out_k.max()}) lie outside it and get no "
+            "ground truth (flagged missing)",
+        )
 
     if incomplete:  # how much of the trial the capture lost, measured against the MOCAP recording
         past_s = (float(fit.host_ns(np.array([last_file_frame]))[0]) - float(k_stamp.max())) / 1e9
@@ -259,9 +305,12 @@ def _run(reader, sdir: Path, opt: Options, gt_tmp: Path | None = None,  # type: 
         except ValueError:
             fps = 30.0
         if past_s > 2.0 / fps:
-            _warn(warnings, f"{cap_path} is incomplete and the MOCAP recording {mocap_path.name} runs {past_s:.2f} s past "
-                            f"its last readable depth frame: about {int(round(past_s * fps))} Kinect frames of the trial "
-                            f"are missing ({k_index.size} readable); the ground truth covers only the readable part")
+            _warn(
+                warnings,
+                f"{cap_path} is incomplete and the MOCAP recording {mocap_path.name} runs {past_s:.2f} s past "
+                f"its last readable depth frame: about {int(round(past_s * fps))} Kinect frames of the trial "
+                f"are missing ({k_index.size} readable); the ground truth covers only the readable part",
+            )
 
     # 6. joints at Kinect times, camera frame
     t = time.perf_counter()
@@ -275,18 +324,31 @@ def _run(reader, sdir: Path, opt: Options, gt_tmp: Path | None = None,  # type: 
 
     # 7. subject model
     subj = sess_meta.get("subject", "") or "unknown"
-    doc = subject_doc(subj, bone_lengths(Jw, Jmeas), depth_suppression(d.positions, measured, d.labels, ms),
-                      {"mocap": str(mocap_path), "capture": str(cap_path), "markerset": ms.name})
+    doc = subject_doc(
+        subj,
+        bone_lengths(Jw, Jmeas),
+        depth_suppression(d.positions, measured, d.labels, ms),
+        {"mocap": str(mocap_path), "capture": str(cap_path), "markerset": ms.name},
+    )
     write_subject(sdir / sessionfiles.SUBJECT, doc)
 
     # 8. groundtruth.mcap
     t = time.perf_counter()
     host_mocap = fit.host_ns(d.first_frame + np.arange(T)).astype(np.int64)
     with SessionWriter(gt_tmp, compression="zstd", fsync=False) as w:
-        w.add_metadata("postproc", {
-            "mocap_file": str(mocap_path), "capture": str(cap_path), "calibration": str(opt.calibration),
-            "markerset": ms.name, "clock": json.dumps(fit.to_dict()), "first_frame_clock": json.dumps(ff.to_dict()),
-            "frames": str(int(k_index.size)), "incomplete_inputs": json.dumps(incomplete, sort_keys=True)})
+        w.add_metadata(
+            "postproc",
+            {
+                "mocap_file": str(mocap_path),
+                "capture": str(cap_path),
+                "calibration": str(opt.calibration),
+                "markerset": ms.name,
+                "clock": json.dumps(fit.to_dict()),
+                "first_frame_clock": json.dumps(ff.to_dict()),
+                "frames": str(int(k_index.size)),
+                "incomplete_inputs": json.dumps(incomplete, sort_keys=True),
+            },
+        )
         _write_markers(w, d, cr.status, host_mocap)
         # JointSet.stamp_ns stays the capture's own frame stamp (what the tracker matches frames by)
         _write_joints(w, Jc, flags, k_index, k_stamp_rec, fidx + d.first_frame)
@@ -294,9 +356,8 @@ def _run(reader, sdir: Path, opt: Options, gt_tmp: Path | None = None,  # type: 
 
     # 9. report
     t = time.perf_counter()
-    from postproc.quality import plot_availability, quality_report
-
     from capture.atomic import oserror_names
+    from postproc.quality import plot_availability, quality_report
 
     rep_dir = sdir / "report"
     with oserror_names(rep_dir):
@@ -313,35 +374,73 @@ def _run(reader, sdir: Path, opt: Options, gt_tmp: Path | None = None,  # type: 
     if opt.progress:
         print(f"kinlab: {summary_line(ja)}", file=sys.stderr)
     report = {
-        "session": str(sdir), "mocap_file": str(mocap_path), "calibration": str(opt.calibration),
-        "markerset": ms.name, "mocap": {"frames": T, "rate_hz": d.rate_hz, "first_frame": d.first_frame,
-                                         "markers": d.n_markers, "notes": list(raw.notes)},
-        "cleaning": cr.report, "quality": q, "latency": latency_report,
-        "joint_availability": ja, "long_fill": long_fill_report,
-        "swaps": [list(s) for s in cr.swaps], "phantom_columns": list(cr.phantom_columns),
-        "clock": {"base": fit.method, "final": fit.to_dict(), "lower_envelope": env.to_dict(),
-                  "box_anchored": None if box is None else box.to_dict(), "first_frame": ff.to_dict(),
-                  "first_frame_minus_final_ms": (ff.offset_ns - fit.offset_ns - fit.refinement_ns) / 1e6,
-                  # host time of the file's first MOCAP frame by each method (refined = as aligned to the
-                  # Kinect frame stamps, which is what the ground truth uses)
-                  "first_frame_host_ns": fit.offset_ns, "first_frame_host_ns_envelope": env.offset_ns,
-                  "first_frame_host_ns_box": None if box is None else box.offset_ns,
-                  "first_frame_host_ns_firstframe": ff.offset_ns,
-                  "first_frame_host_ns_refined": fit.offset_ns + fit.refinement_ns,
-                  "drift_ppm": fit.drift_ppm,
-                  "kinect_stamp_offset_ms": (fit.refinement_ns / 1e6) if (box is not None and fit is not env
-                                                                           and fit.refinement_ns) else None},
-        "refinement": None if ref is None else {
-            "offset_ms": ref.offset_ns / 1e6, "sigma_ms": ref.sigma_ns / 1e6, "frames": ref.n_frames,
-            "samples": ref.n_samples, "cost_at_zero_mm2": ref.cost_at_zero, "cost_at_best_mm2": ref.cost_at_best,
-            "at_edge": ref.at_edge, "applied": fit.refinement_ns != 0.0,
-            "sigma_boot_ms": ref.sigma_boot_ns / 1e6, "halves_ms": [h / 1e6 for h in ref.halves_offset_ns],
-            "depth_only_ms": ref.depth_only_offset_ns / 1e6, "markers": ref.n_markers},
-        "kinect": {"frames": int(k_index.size), "outside_mocap": int((~inside).sum()),
-                   "joint_flags": {"measured": int((jf == 0).sum()), "spans_filled_gap": int((jf == 1).sum()),
-                                   "missing": int((jf == FLAG_MISSING).sum())}},
-        "subject_file": str(sdir / sessionfiles.SUBJECT), "groundtruth": str(out_path),
-        "availability_png": str(png), "warnings": warnings, "incomplete_inputs": incomplete,
+        "session": str(sdir),
+        "mocap_file": str(mocap_path),
+        "calibration": str(opt.calibration),
+        "markerset": ms.name,
+        "mocap": {
+            "frames": T,
+            "rate_hz": d.rate_hz,
+            "first_frame": d.first_frame,
+            "markers": d.n_markers,
+            "notes": list(raw.notes),
+        },
+        "cleaning": cr.report,
+        "quality": q,
+        "latency": latency_report,
+        "joint_availability": ja,
+        "long_fill": long_fill_report,
+        "swaps": [list(s) for s in cr.swaps],
+        "phantom_columns": list(cr.phantom_columns),
+        "clock": {
+            "base": fit.method,
+            "final": fit.to_dict(),
+            "lower_envelope": env.to_dict(),
+            "box_anchored": None if box is None else box.to_dict(),
+            "first_frame": ff.to_dict(),
+            "first_frame_minus_final_ms": (ff.offset_ns - fit.offset_ns - fit.refinement_ns) / 1e6,
+            # host time of the file's first MOCAP frame by each method (refined = as aligned to the
+            # Kinect frame stamps, which is what the ground truth uses)
+            "first_frame_host_ns": fit.offset_ns,
+            "first_frame_host_ns_envelope": env.offset_ns,
+            "first_frame_host_ns_box": None if box is None else box.offset_ns,
+            "first_frame_host_ns_firstframe": ff.offset_ns,
+            "first_frame_host_ns_refined": fit.offset_ns + fit.refinement_ns,
+            "drift_ppm": fit.drift_ppm,
+            "kinect_stamp_offset_ms": (fit.refinement_ns / 1e6)
+            if (box is not None and fit is not env and fit.refinement_ns)
+            else None,
+        },
+        "refinement": None
+        if ref is None
+        else {
+            "offset_ms": ref.offset_ns / 1e6,
+            "sigma_ms": ref.sigma_ns / 1e6,
+            "frames": ref.n_frames,
+            "samples": ref.n_samples,
+            "cost_at_zero_mm2": ref.cost_at_zero,
+            "cost_at_best_mm2": ref.cost_at_best,
+            "at_edge": ref.at_edge,
+            "applied": fit.refinement_ns != 0.0,
+            "sigma_boot_ms": ref.sigma_boot_ns / 1e6,
+            "halves_ms": [h / 1e6 for h in ref.halves_offset_ns],
+            "depth_only_ms": ref.depth_only_offset_ns / 1e6,
+            "markers": ref.n_markers,
+        },
+        "kinect": {
+            "frames": int(k_index.size),
+            "outside_mocap": int((~inside).sum()),
+            "joint_flags": {
+                "measured": int((jf == 0).sum()),
+                "spans_filled_gap": int((jf == 1).sum()),
+                "missing": int((jf == FLAG_MISSING).sum()),
+            },
+        },
+        "subject_file": str(sdir / sessionfiles.SUBJECT),
+        "groundtruth": str(out_path),
+        "availability_png": str(png),
+        "warnings": warnings,
+        "incomplete_inputs": incomplete,
     }
     timings["report_s"] = time.perf_counter() - t
     timings["total_s"] = time.perf_counter() - t_start
@@ -349,13 +448,16 @@ def _run(reader, sdir: Path, opt: Options, gt_tmp: Path | None = None,  # type: 
     # strict JSON: a non-finite number (an undetermined σ, a check without a V) is written as null
     from capture.atomic import write_text
 
-    write_text(rep_dir / "quality.json", json.dumps(json_safe(report), indent=2, allow_nan=False,
-                                                    default=_json_default))
+    write_text(
+        rep_dir / "quality.json", json.dumps(json_safe(report), indent=2, allow_nan=False, default=_json_default)
+    )
     return report
 
 
-_UNREFINED = ("the clock is the sync-event fit alone, which leaves the Kinect stamps' USB latency (typically "
-              "10–20 ms) in the alignment")
+_UNREFINED = (
+    "the clock is the sync-event fit alone, which leaves the Kinect stamps' USB latency (typically "
+    "10–20 ms) in the alignment"
+)
 
 
 def refinement_verdict(ref, opt: Options, where: str) -> tuple[bool, list[str]]:  # type: ignore[no-untyped-def]
@@ -365,38 +467,50 @@ def refinement_verdict(ref, opt: Options, where: str) -> tuple[bool, list[str]]:
     from postproc.refine import MIN_HALF_FRAMES
 
     if ref.n_frames == 0 or not np.isfinite(ref.offset_ns):
-        return False, [f"{where}: no depth frame overlaps the MOCAP recording with usable markers; "
-                       "the clock is left unrefined"]
+        return False, [
+            f"{where}: no depth frame overlaps the MOCAP recording with usable markers; the clock is left unrefined"
+        ]
     if ref.n_frames < 2 * MIN_HALF_FRAMES:
-        return False, [f"{where}: only {ref.n_frames} Kinect frames overlap the MOCAP recording (the depth-consistency "
-                       f"refinement needs ≥ 2×{MIN_HALF_FRAMES} = {2 * MIN_HALF_FRAMES} to check the two halves of the "
-                       f"trial against each other); not applied — {_UNREFINED}; record a longer trial, or make sure the "
-                       "MOCAP recording covers the Kinect trial"]
+        return False, [
+            f"{where}: only {ref.n_frames} Kinect frames overlap the MOCAP recording (the depth-consistency "
+            f"refinement needs ≥ 2×{MIN_HALF_FRAMES} = {2 * MIN_HALF_FRAMES} to check the two halves of the "
+            f"trial against each other); not applied — {_UNREFINED}; record a longer trial, or make sure the "
+            "MOCAP recording covers the Kinect trial"
+        ]
     if ref.at_edge:
-        return False, [f"{where}: depth-consistency refinement found no minimum inside ±{opt.search_s:g} s "
-                       f"(best {ref.offset_ns / 1e6:.1f} ms); the clock is left unrefined"]
+        return False, [
+            f"{where}: depth-consistency refinement found no minimum inside ±{opt.search_s:g} s "
+            f"(best {ref.offset_ns / 1e6:.1f} ms); the clock is left unrefined"
+        ]
     if ref.n_samples < 100:
         return False, [f"{where}: only {ref.n_samples} marker samples with depth; refinement not applied"]
     if not (ref.sigma_ns <= opt.refine_max_sigma_ms * 1e6):
-        return False, [f"{where}: depth-consistency refinement is not determined ({_sigma_parts(ref)} "
-                       f"> {opt.refine_max_sigma_ms:g} ms: the subject hardly moves, or the two halves of the "
-                       f"trial disagree); not applied — {_UNREFINED}"]
+        return False, [
+            f"{where}: depth-consistency refinement is not determined ({_sigma_parts(ref)} "
+            f"> {opt.refine_max_sigma_ms:g} ms: the subject hardly moves, or the two halves of the "
+            f"trial disagree); not applied — {_UNREFINED}"
+        ]
     out = []
     if ref.sigma_ns > opt.refine_warn_sigma_ms * 1e6:
-        out.append(f"{where}: depth-consistency refinement {ref.offset_ns / 1e6:+.1f} ms applied, but "
-                   f"uncertain ({_sigma_parts(ref)}); the alignment is good to about ±{ref.sigma_ns / 1e6:.0f} ms")
+        out.append(
+            f"{where}: depth-consistency refinement {ref.offset_ns / 1e6:+.1f} ms applied, but "
+            f"uncertain ({_sigma_parts(ref)}); the alignment is good to about ±{ref.sigma_ns / 1e6:.0f} ms"
+        )
     if not np.isfinite(ref.depth_only_offset_ns):
-        out.append(f"{where}: depth-consistency refinement {ref.offset_ns / 1e6:+.1f} ms applied, but the depth-only "
-                   "check (the search on depth values alone, holes left out) found no minimum; σ lacks that check")
+        out.append(
+            f"{where}: depth-consistency refinement {ref.offset_ns / 1e6:+.1f} ms applied, but the depth-only "
+            "check (the search on depth values alone, holes left out) found no minimum; σ lacks that check"
+        )
     return True, out
-
 
 
 def _sigma_parts(ref) -> str:  # type: ignore[no-untyped-def]
     """The refinement's σ and what it is made of, for a warning."""
     h = ", ".join(f"{x / 1e6:+.1f}" for x in ref.halves_offset_ns)
-    return (f"σ {ref.sigma_ns / 1e6:.1f} ms: bootstrap {ref.sigma_boot_ns / 1e6:.1f} ms, halves {h} ms, "
-            f"depth-only {ref.depth_only_offset_ns / 1e6:+.1f} ms")
+    return (
+        f"σ {ref.sigma_ns / 1e6:.1f} ms: bootstrap {ref.sigma_boot_ns / 1e6:.1f} ms, halves {h} ms, "
+        f"depth-only {ref.depth_only_offset_ns / 1e6:+.1f} ms"
+    )
 
 
 SUBSAMPLE = 1  #: depth frames kept for the refinement at this subsampling (2 halves memory but costs accuracy)
@@ -467,8 +581,15 @@ def _progress(it, total: int | None, what: str, opt: Options):  # type: ignore[n
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
-    with Progress(TextColumn(what), BarColumn(), MofNCompleteColumn(), _FpsColumn().col, TimeRemainingColumn(),
-                  console=Console(stderr=True), transient=True) as p:
+    with Progress(
+        TextColumn(what),
+        BarColumn(),
+        MofNCompleteColumn(),
+        _FpsColumn().col,
+        TimeRemainingColumn(),
+        console=Console(stderr=True),
+        transient=True,
+    ) as p:
         task = p.add_task(what, total=total)
         for x in it:
             yield x
@@ -482,46 +603,92 @@ def _write_markers(w, d, status: np.ndarray, host_ns: np.ndarray) -> None:  # ty
     P = d.positions / 1000.0
     names = list(d.labels)
     for i in range(d.n_frames):
-        m = C(mocap_frame=int(d.first_frame + i), stamp_ns=int(host_ns[i]), frame_id="world", names=names,
-              x=np.ascontiguousarray(P[i, :, 0]), y=np.ascontiguousarray(P[i, :, 1]),
-              z=np.ascontiguousarray(P[i, :, 2]), status=np.ascontiguousarray(status[i], dtype=np.uint8))
-        w.write(TOPIC_MARKERS, "kinlab_msgs/msg/MarkerFrame", m, log_time_ns=int(host_ns[i]),
-                sequence=int(d.first_frame + i))
+        m = C(
+            mocap_frame=int(d.first_frame + i),
+            stamp_ns=int(host_ns[i]),
+            frame_id="world",
+            names=names,
+            x=np.ascontiguousarray(P[i, :, 0]),
+            y=np.ascontiguousarray(P[i, :, 1]),
+            z=np.ascontiguousarray(P[i, :, 2]),
+            status=np.ascontiguousarray(status[i], dtype=np.uint8),
+        )
+        w.write(
+            TOPIC_MARKERS,
+            "kinlab_msgs/msg/MarkerFrame",
+            m,
+            log_time_ns=int(host_ns[i]),
+            sequence=int(d.first_frame + i),
+        )
 
 
 _COLORS = {0: (0.1, 0.9, 0.2, 1.0), 1: (1.0, 0.7, 0.0, 1.0)}
 
 
-def _write_joints(w, Jc_mm: np.ndarray, flags: np.ndarray, k_index: np.ndarray, k_stamp: np.ndarray,  # type: ignore[no-untyped-def]
-                  mocap_frame: np.ndarray) -> None:
+def _write_joints(
+    w,
+    Jc_mm: np.ndarray,
+    flags: np.ndarray,
+    k_index: np.ndarray,
+    k_stamp: np.ndarray,  # type: ignore[no-untyped-def]
+    mocap_frame: np.ndarray,
+) -> None:
     """JointSet (own type) and a visualization_msgs/MarkerArray (joint spheres coloured by flag, bones)."""
     from dataclasses import replace
 
     from capture import msgs, topics
-
     from postproc.markerset import BONES, JOINTS
 
     ts = msgs.typestore().types
     JS = ts["kinlab_msgs/msg/JointSet"]
-    Pt, Col, Hdr, Time = (ts["geometry_msgs/msg/Point"], ts["std_msgs/msg/ColorRGBA"], ts["std_msgs/msg/Header"],
-                          ts["builtin_interfaces/msg/Time"])
+    Pt, Col, Hdr, Time = (
+        ts["geometry_msgs/msg/Point"],
+        ts["std_msgs/msg/ColorRGBA"],
+        ts["std_msgs/msg/Header"],
+        ts["builtin_interfaces/msg/Time"],
+    )
     MA = ts["visualization_msgs/msg/MarkerArray"]
-    sphere = msgs.build("visualization_msgs/msg/Marker", {
-        "ns": "joints", "id": 0, "type": 7, "action": 0, "pose": {"orientation": {"w": 1.0}},
-        "scale": {"x": 0.04, "y": 0.04, "z": 0.04}, "color": {"r": 0.1, "g": 0.9, "b": 0.2, "a": 1.0}})
-    lines_t = msgs.build("visualization_msgs/msg/Marker", {
-        "ns": "bones", "id": 1, "type": 5, "action": 0, "pose": {"orientation": {"w": 1.0}},
-        "scale": {"x": 0.01}, "color": {"r": 0.9, "g": 0.9, "b": 0.9, "a": 1.0}})
+    sphere = msgs.build(
+        "visualization_msgs/msg/Marker",
+        {
+            "ns": "joints",
+            "id": 0,
+            "type": 7,
+            "action": 0,
+            "pose": {"orientation": {"w": 1.0}},
+            "scale": {"x": 0.04, "y": 0.04, "z": 0.04},
+            "color": {"r": 0.1, "g": 0.9, "b": 0.2, "a": 1.0},
+        },
+    )
+    lines_t = msgs.build(
+        "visualization_msgs/msg/Marker",
+        {
+            "ns": "bones",
+            "id": 1,
+            "type": 5,
+            "action": 0,
+            "pose": {"orientation": {"w": 1.0}},
+            "scale": {"x": 0.01},
+            "color": {"r": 0.9, "g": 0.9, "b": 0.9, "a": 1.0},
+        },
+    )
     cols = {k: Col(r=v[0], g=v[1], b=v[2], a=v[3]) for k, v in _COLORS.items()}
     J = {n: i for i, n in enumerate(JOINTS)}
     Jm = Jc_mm / 1000.0
     names = list(JOINTS)
     for f in range(Jm.shape[0]):
         st = int(k_stamp[f])
-        js = JS(stamp_ns=st, kinect_frame=int(k_index[f]), mocap_frame=float(mocap_frame[f]),
-                frame_id=topics.COLOR_FRAME, names=names, x=np.ascontiguousarray(Jm[f, :, 0]),
-                y=np.ascontiguousarray(Jm[f, :, 1]), z=np.ascontiguousarray(Jm[f, :, 2]),
-                flags=np.ascontiguousarray(flags[f], dtype=np.uint8))
+        js = JS(
+            stamp_ns=st,
+            kinect_frame=int(k_index[f]),
+            mocap_frame=float(mocap_frame[f]),
+            frame_id=topics.COLOR_FRAME,
+            names=names,
+            x=np.ascontiguousarray(Jm[f, :, 0]),
+            y=np.ascontiguousarray(Jm[f, :, 1]),
+            z=np.ascontiguousarray(Jm[f, :, 2]),
+            flags=np.ascontiguousarray(flags[f], dtype=np.uint8),
+        )
         w.write(TOPIC_JOINTS, "kinlab_msgs/msg/JointSet", js, log_time_ns=st, sequence=int(k_index[f]))
         hdr = Hdr(stamp=Time(sec=st // 1_000_000_000, nanosec=st % 1_000_000_000), frame_id=topics.COLOR_FRAME)
         ok = [j for j in range(len(JOINTS)) if flags[f, j] != 2]
@@ -533,7 +700,11 @@ def _write_joints(w, Jc_mm: np.ndarray, flags: np.ndarray, k_index: np.ndarray, 
             pa = P if a == "P" else Jm[f, J[a]]
             pb = Jm[f, J[b]]
             if np.isfinite(pa).all() and np.isfinite(pb).all():
-                lines += [Pt(x=float(pa[0]), y=float(pa[1]), z=float(pa[2])),
-                          Pt(x=float(pb[0]), y=float(pb[1]), z=float(pb[2]))]
-        arr = MA(markers=[replace(sphere, header=hdr, points=pts, colors=pc), replace(lines_t, header=hdr, points=lines)])
+                lines += [
+                    Pt(x=float(pa[0]), y=float(pa[1]), z=float(pa[2])),
+                    Pt(x=float(pb[0]), y=float(pb[1]), z=float(pb[2])),
+                ]
+        arr = MA(
+            markers=[replace(sphere, header=hdr, points=pts, colors=pc), replace(lines_t, header=hdr, points=lines)]
+        )
         w.write(TOPIC_VIZ, "visualization_msgs/msg/MarkerArray", arr, log_time_ns=st, sequence=int(k_index[f]))

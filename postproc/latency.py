@@ -59,13 +59,21 @@ def restamp(k_index: np.ndarray, k_stamp: np.ndarray, fstamps: list, where: str)
         return np.asarray(k_stamp, np.int64), {"method": f"recorder (running minimum; device clock fit refused: {exc})"}
     new = fit.stamp_ns([trial[int(i) & 0xFFFFFFFF] for i in k_index])
     d = (new - np.asarray(k_stamp, np.int64)) / 1e6
-    return new, {"method": "device clock, lower envelope of the whole recording", "drift_ppm": fit.drift_ppm,
-                 "frames": fit.n, "minus_recorder_ms": {"min": float(d.min()), "median": float(np.median(d)),
-                                                        "max": float(d.max())}}
+    return new, {
+        "method": "device clock, lower envelope of the whole recording",
+        "drift_ppm": fit.drift_ppm,
+        "frames": fit.n,
+        "minus_recorder_ms": {"min": float(d.min()), "median": float(np.median(d)), "max": float(d.max())},
+    }
 
 
-def choose(calib_latency: dict | None, latency_file, sess_meta: dict, calib_source: str,  # type: ignore[no-untyped-def]
-           warn) -> tuple[object | None, dict]:
+def choose(
+    calib_latency: dict | None,
+    latency_file,
+    sess_meta: dict,
+    calib_source: str,  # type: ignore[no-untyped-def]
+    warn,
+) -> tuple[object | None, dict]:
     """The latency to apply (calibration.latency.KinectLatency) or None, and a report. ``warn(msg)`` is
     called for each problem (no latency, not determined, another device or host)."""
     from calibration.latency import KinectLatency, load_latency
@@ -75,31 +83,48 @@ def choose(calib_latency: dict | None, latency_file, sess_meta: dict, calib_sour
     elif calib_latency is not None:
         lat, src = KinectLatency.from_dict(calib_latency, calib_source), calib_source
     else:
-        warn(f"{calib_source} has no Kinect latency (an older calibration.yaml): the per-trial estimate is used "
-             "(it can alias on periodic motions) — re-run `kinlab calibrate extrinsics` on a board run recorded "
-             "with the MOCAP link, or measure a sync gesture (`kinlab calibrate latency`) and pass --latency")
+        warn(
+            f"{calib_source} has no Kinect latency (an older calibration.yaml): the per-trial estimate is used "
+            "(it can alias on periodic motions) — re-run `kinlab calibrate extrinsics` on a board run recorded "
+            "with the MOCAP link, or measure a sync gesture (`kinlab calibrate latency`) and pass --latency"
+        )
         return None, {"source": None, "reason": "no kinect_latency in the calibration"}
     rep = {"file": src, **lat.to_dict()}
     if not lat.determined:
-        warn(f"{src}: the Kinect latency was not determined at calibration ({lat.reason}); the per-trial "
-             "estimate is used")
+        warn(
+            f"{src}: the Kinect latency was not determined at calibration ({lat.reason}); the per-trial "
+            "estimate is used"
+        )
         return None, rep
     dev, host = str(sess_meta.get("device_serial", "")), str(sess_meta.get("host", ""))
     if lat.device_serial and dev and lat.device_serial != dev:
-        warn(f"{src}: the Kinect latency was measured on device {lat.device_serial}, this trial was recorded with "
-             f"device {dev}; a latency belongs to its device, so the per-trial estimate is used — measure this "
-             "device's latency (`kinlab calibrate latency` on a sync gesture)")
+        warn(
+            f"{src}: the Kinect latency was measured on device {lat.device_serial}, this trial was recorded with "
+            f"device {dev}; a latency belongs to its device, so the per-trial estimate is used — measure this "
+            "device's latency (`kinlab calibrate latency` on a sync gesture)"
+        )
         return None, {**rep, "rejected": f"device {lat.device_serial} != {dev}"}
     if lat.host and host and lat.host != host:
-        warn(f"{src}: the Kinect latency was measured on host {lat.host}, this trial was recorded on host {host}; "
-             "the USB/driver latency belongs to the host too, so the per-trial estimate is used — measure it on "
-             "this host (`kinlab calibrate latency`)")
+        warn(
+            f"{src}: the Kinect latency was measured on host {lat.host}, this trial was recorded on host {host}; "
+            "the USB/driver latency belongs to the host too, so the per-trial estimate is used — measure it on "
+            "this host (`kinlab calibrate latency`)"
+        )
         return None, {**rep, "rejected": f"host {lat.host} != {host}"}
     return lat, rep
 
 
-def reconcile(lat, ref, trial_ok: bool, trial_notes: list[str], opt, where: str, base: str,  # type: ignore[no-untyped-def]
-              warn, note) -> Decision:
+def reconcile(
+    lat,
+    ref,
+    trial_ok: bool,
+    trial_notes: list[str],
+    opt,
+    where: str,
+    base: str,  # type: ignore[no-untyped-def]
+    warn,
+    note,
+) -> Decision:
     """Combine the chosen latency ``lat`` (None: none applicable) with the trial's refinement ``ref``
     (postproc.refine.Refinement or None when not run) whose gate verdict is ``trial_ok`` / ``trial_notes``."""
     trial = None
@@ -109,34 +134,42 @@ def reconcile(lat, ref, trial_ok: bool, trial_notes: list[str], opt, where: str,
         for m in trial_notes:
             warn(m)
         if ref is not None and trial_ok:
-            return Decision(float(ref.offset_ns), float(ref.sigma_ns), "trial", {"trial": trial, "verdict": "trial only"})
+            return Decision(
+                float(ref.offset_ns), float(ref.sigma_ns), "trial", {"trial": trial, "verdict": "trial only"}
+            )
         return Decision(0.0, float("nan"), "none", {"trial": trial, "verdict": "none applied"})
     L, sL = lat.value_ms * 1e6, lat.sigma_ms * 1e6
     rep: dict = {"calibration_ms": lat.value_ms, "calibration_sigma_ms": lat.sigma_ms, "trial": trial}
     if base != "box-anchored" and lat.clock == "box-anchored":
-        warn(f"{where}: the MOCAP clock of this trial is the lower envelope (no sync-box times), the latency was "
-             "measured against the sync box's clock: the link's minimum latency (≈ 0.5–2 ms) stays in the alignment")
+        warn(
+            f"{where}: the MOCAP clock of this trial is the lower envelope (no sync-box times), the latency was "
+            "measured against the sync box's clock: the link's minimum latency (≈ 0.5–2 ms) stays in the alignment"
+        )
     if ref is None:
         return Decision(L, sL, "calibration", {**rep, "verdict": "calibration (per-trial check not run)"})
     if not trial_ok:
         h = ", ".join(f"{x / 1e6:+.1f}" for x in ref.halves_offset_ns)
-        note(f"{where}: per-trial latency check not determined ({ref.offset_ns / 1e6:+.1f} ms, σ "
-             f"{ref.sigma_ns / 1e6:.1f} ms, halves {h} ms — periodic or slow motion); the calibration's "
-             f"{lat.value_ms:.2f} ± {lat.sigma_ms:.2f} ms is applied")
+        note(
+            f"{where}: per-trial latency check not determined ({ref.offset_ns / 1e6:+.1f} ms, σ "
+            f"{ref.sigma_ns / 1e6:.1f} ms, halves {h} ms — periodic or slow motion); the calibration's "
+            f"{lat.value_ms:.2f} ± {lat.sigma_ms:.2f} ms is applied"
+        )
         return Decision(L, sL, "calibration", {**rep, "verdict": "check not determined; calibration applied"})
     dt, st = float(ref.offset_ns), float(ref.sigma_ns)
     comb = math.hypot(st, sL)
     rep.update({"difference_ms": (dt - L) / 1e6, "combined_sigma_ms": comb / 1e6})
     if abs(dt - L) > AGREE_K * comb:
-        warn(f"{where}: this trial's own latency estimate {dt / 1e6:+.2f} ± {st / 1e6:.2f} ms disagrees with the "
-             f"calibration's {lat.value_ms:.2f} ± {lat.sigma_ms:.2f} ms by {(dt - L) / 1e6:+.2f} ms (more than "
-             f"{AGREE_K:g}× the combined σ {comb / 1e6:.2f} ms); the calibration's is applied — trust it (a moving "
-             "board does not alias; a trial's estimate can lock onto a repeat of a periodic motion) unless the "
-             "Kinect, its USB port or the host changed since the calibration: then re-measure (`kinlab calibrate "
-             "latency`)")
+        warn(
+            f"{where}: this trial's own latency estimate {dt / 1e6:+.2f} ± {st / 1e6:.2f} ms disagrees with the "
+            f"calibration's {lat.value_ms:.2f} ± {lat.sigma_ms:.2f} ms by {(dt - L) / 1e6:+.2f} ms (more than "
+            f"{AGREE_K:g}× the combined σ {comb / 1e6:.2f} ms); the calibration's is applied — trust it (a moving "
+            "board does not alias; a trial's estimate can lock onto a repeat of a periodic motion) unless the "
+            "Kinect, its USB port or the host changed since the calibration: then re-measure (`kinlab calibrate "
+            "latency`)"
+        )
         return Decision(L, sL, "calibration", {**rep, "verdict": "disagrees; calibration applied"})
     if st <= opt.refine_warn_sigma_ms * 1e6:
-        w1, w2 = 1 / sL ** 2, 1 / st ** 2
+        w1, w2 = 1 / sL**2, 1 / st**2
         v = (w1 * L + w2 * dt) / (w1 + w2)
         return Decision(v, (w1 + w2) ** -0.5, "calibration+trial", {**rep, "verdict": "agrees; refined by the trial"})
     return Decision(L, sL, "calibration", {**rep, "verdict": "agrees (trial less certain); calibration applied"})

@@ -58,8 +58,13 @@ def _fill_one(P: np.ndarray, k: int, a: int, b: int, rate_hz: float, fp):  # typ
     return g.est, ext
 
 
-def fill_long_gaps(cr, markers: tuple[str, ...], params: LongFillParams = LongFillParams(),  # type: ignore[no-untyped-def]
-                   fill_params=None, rng: np.random.Generator | None = None):
+def fill_long_gaps(
+    cr,
+    markers: tuple[str, ...],
+    params: LongFillParams = LongFillParams(),  # type: ignore[no-untyped-def]
+    fill_params=None,
+    rng: np.random.Generator | None = None,
+):
     """``cr`` (postproc.clean.CleanResult) with the long gaps of ``markers`` filled where checked (module
     docstring); returns (new CleanResult, report {"gaps", "filled", "declined": {reason: n}, "frames_filled"})."""
     from postproc.gapfill import FillParams

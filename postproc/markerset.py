@@ -25,16 +25,40 @@ import numpy as np
 from capture.jointset import JOINTS
 from postproc.errors import MarkerSetError
 
-_PAIRS = {"H": ("HEADF", "HEADB"), "RS": ("RSHOF", "RSHOB"), "LS": ("LSHOF", "LSHOB"),
-          "RE": ("RELBM", "RELBL"), "LE": ("LELBM", "LELBL"), "RW": ("RWRIM", "RWRIL"), "LW": ("LWRIM", "LWRIL"),
-          "RH": ("RHIPF", "RHIPB"), "LH": ("LHIPF", "LHIPB"), "RK": ("RKNEM", "RKNEL"), "LK": ("LKNEM", "LKNEL"),
-          "RA": ("RANKM", "RANKL"), "LA": ("LANKM", "LANKL")}
+_PAIRS = {
+    "H": ("HEADF", "HEADB"),
+    "RS": ("RSHOF", "RSHOB"),
+    "LS": ("LSHOF", "LSHOB"),
+    "RE": ("RELBM", "RELBL"),
+    "LE": ("LELBM", "LELBL"),
+    "RW": ("RWRIM", "RWRIL"),
+    "LW": ("LWRIM", "LWRIL"),
+    "RH": ("RHIPF", "RHIPB"),
+    "LH": ("LHIPF", "LHIPB"),
+    "RK": ("RKNEM", "RKNEL"),
+    "LK": ("LKNEM", "LKNEL"),
+    "RA": ("RANKM", "RANKL"),
+    "LA": ("LANKM", "LANKL"),
+}
 
 #: Bones of the simplified skeleton (thesis §6.2) between the 14 joints; "P" is the pelvis
 #: centre (mid-point of RH and LH, the skeleton's root).
-BONES = (("P", "RH"), ("P", "LH"), ("P", "N"), ("N", "H"), ("N", "RS"), ("N", "LS"),
-         ("RS", "RE"), ("RE", "RW"), ("LS", "LE"), ("LE", "LW"),
-         ("RH", "RK"), ("RK", "RA"), ("LH", "LK"), ("LK", "LA"))
+BONES = (
+    ("P", "RH"),
+    ("P", "LH"),
+    ("P", "N"),
+    ("N", "H"),
+    ("N", "RS"),
+    ("N", "LS"),
+    ("RS", "RE"),
+    ("RE", "RW"),
+    ("LS", "LE"),
+    ("LE", "LW"),
+    ("RH", "RK"),
+    ("RK", "RA"),
+    ("LH", "LK"),
+    ("LK", "LA"),
+)
 
 
 @dataclass(frozen=True)
@@ -67,8 +91,11 @@ class MarkerSet:
         return [m for m in self.markers if m not in have]
 
     def to_dict(self) -> dict:
-        return {"name": self.name, "joints": {j: list(m) for j, m in self.joints},
-                "neck": self.neck if isinstance(self.neck, str) else list(self.neck)}
+        return {
+            "name": self.name,
+            "joints": {j: list(m) for j, m in self.joints},
+            "neck": self.neck if isinstance(self.neck, str) else list(self.neck),
+        }
 
 
 THESIS26 = MarkerSet("thesis26", tuple((j, _PAIRS[j]) for j in JOINTS if j != "N"), "shoulders")
@@ -103,12 +130,16 @@ def load_markerset(path: str | Path) -> MarkerSet:
         raise MarkerSetError(f"{path}: unknown joints {unknown}; kinlab's joints are {list(JOINTS)}")
     if neck != "shoulders" and not (isinstance(neck, list) and neck):
         raise MarkerSetError(f"{path}: 'neck' must be 'shoulders' or a list of markers, got {neck!r}")
-    return MarkerSet(str(doc.get("name", path.stem)), tuple(joints),
-                     "shoulders" if neck == "shoulders" else tuple(str(m) for m in neck))
+    return MarkerSet(
+        str(doc.get("name", path.stem)),
+        tuple(joints),
+        "shoulders" if neck == "shoulders" else tuple(str(m) for m in neck),
+    )
 
 
-def choose_markerset(labels: tuple[str, ...] | list[str], source: str = "",
-                     markerset: MarkerSet | None = None) -> MarkerSet:
+def choose_markerset(
+    labels: tuple[str, ...] | list[str], source: str = "", markerset: MarkerSet | None = None
+) -> MarkerSet:
     """The marker set to use for ``labels``: the given one, else the first built-in that fits.
 
     Raises :class:`MarkerSetError` naming the missing markers.
@@ -122,7 +153,8 @@ def choose_markerset(labels: tuple[str, ...] | list[str], source: str = "",
     where = f"{source}: " if source else ""
     raise MarkerSetError(
         f"{where}the marker set lacks {len(miss)} of the joint markers of '{ms.name}': {', '.join(miss)}; "
-        f"rename them in the MOCAP software or pass --markerset FILE mapping joints to your marker names")
+        f"rename them in the MOCAP software or pass --markerset FILE mapping joints to your marker names"
+    )
 
 
 def joint_centres(positions: np.ndarray, labels: tuple[str, ...], ms: MarkerSet) -> np.ndarray:

@@ -38,7 +38,6 @@ import numpy as np
 from postproc.calib_io import Calibration
 from postproc.clock import ClockFit
 
-
 #: residual (mm) recorded for a marker whose pixel has no depth. "No depth" is a state of its own,
 #: far from every real residual: a marker on IR-dark hair or a grazing surface sits on a hole in
 #: every frame at the right δ (a timing signal as strong as a stable depth), for other markers
@@ -63,23 +62,30 @@ MODEL_SIGMA_MS = 1.0
 
 @dataclass(frozen=True)
 class Refinement:
-    offset_ns: float      #: residual offset to add to the clock's offset (= minus the best δ)
-    sigma_ns: float       #: uncertainty: block bootstrap, halves and depth-only checks combined (inf: undetermined)
+    offset_ns: float  #: residual offset to add to the clock's offset (= minus the best δ)
+    sigma_ns: float  #: uncertainty: block bootstrap, halves and depth-only checks combined (inf: undetermined)
     n_frames: int
     n_samples: int
     cost_at_zero: float
     cost_at_best: float
-    grid_ns: np.ndarray   #: (G,) offsets evaluated
-    cost: np.ndarray      #: (G,) mean truncated cost (mm²)
-    at_edge: bool         #: the minimum lies on the edge of the search range, or no V was found (unreliable)
+    grid_ns: np.ndarray  #: (G,) offsets evaluated
+    cost: np.ndarray  #: (G,) mean truncated cost (mm²)
+    at_edge: bool  #: the minimum lies on the edge of the search range, or no V was found (unreliable)
     sigma_boot_ns: float = float("nan")  #: block-bootstrap part of ``sigma_ns``
     halves_offset_ns: tuple[float, float] = (float("nan"), float("nan"))  #: each half of the trial on its own
     depth_only_offset_ns: float = float("nan")  #: the search on depth values alone (holes left out)
-    n_markers: int = 0    #: markers used (stable at some offset)
+    n_markers: int = 0  #: markers used (stable at some offset)
 
 
-def residuals(markers: np.ndarray, first_frame: int, clock: ClockFit, calib: Calibration,
-              frames, grid_ns: np.ndarray, subsample: int = 1) -> np.ndarray:  # type: ignore[no-untyped-def]
+def residuals(
+    markers: np.ndarray,
+    first_frame: int,
+    clock: ClockFit,
+    calib: Calibration,
+    frames,
+    grid_ns: np.ndarray,
+    subsample: int = 1,
+) -> np.ndarray:  # type: ignore[no-untyped-def]
     """Depth residuals ``D(u, v) - z`` of every marker, frame and candidate offset.
 
     markers : (T, K, 3) world mm, NaN where not measured; frames : iterable of (stamp_ns, depth (H, W) uint16 mm),
@@ -153,8 +159,9 @@ def _pair_cost_columns(X: np.ndarray, c: float) -> tuple[np.ndarray, np.ndarray]
     return out, dens
 
 
-def pair_costs(r: np.ndarray, trunc_mm: float, use: np.ndarray | None = None
-               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def pair_costs(
+    r: np.ndarray, trunc_mm: float, use: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per-frame pairwise consistency of each marker's residual with its residual in the other frames.
 
     At the right offset a marker's residual is the same in every frame (its depth bias does not depend
@@ -181,8 +188,9 @@ def pair_costs(r: np.ndarray, trunc_mm: float, use: np.ndarray | None = None
     return np.where(valid, P, 0.0).sum(axis=2), valid.sum(axis=2).astype(np.float64), np.asarray(use, bool)
 
 
-def v_tips(grid: np.ndarray, cost: np.ndarray, half_ms: float = V_HALF_MS, search_ms: float = 20.0,
-           step_ms: float = 0.25) -> np.ndarray:
+def v_tips(
+    grid: np.ndarray, cost: np.ndarray, half_ms: float = V_HALF_MS, search_ms: float = 20.0, step_ms: float = 0.25
+) -> np.ndarray:
     """Tip of the cost's V: centre ``c`` of the symmetric fit ``a + b·|δ - c|`` (b > 0, least squares over
     ``|δ - c| ≤ half_ms``), searched within ``search_ms`` of the lowest point of the lightly smoothed cost.
 
@@ -242,8 +250,14 @@ def v_tips(grid: np.ndarray, cost: np.ndarray, half_ms: float = V_HALF_MS, searc
     return out
 
 
-def estimate(S: np.ndarray, N: np.ndarray, grid: np.ndarray, rng: np.random.Generator, n_boot: int = 200,
-             block: int | None = None) -> tuple[np.ndarray, float, float]:
+def estimate(
+    S: np.ndarray,
+    N: np.ndarray,
+    grid: np.ndarray,
+    rng: np.random.Generator,
+    n_boot: int = 200,
+    block: int | None = None,
+) -> tuple[np.ndarray, float, float]:
     """Cost curve, tip of its V and the block-bootstrap σ from per-frame costs.
 
     S, N : (F, G) per-frame cost sums and counts (:func:`pair_costs`), frames in time order;
@@ -261,7 +275,9 @@ def estimate(S: np.ndarray, N: np.ndarray, grid: np.ndarray, rng: np.random.Gene
     if F >= 5 and np.isfinite(best) and n_boot > 0:
         L = int(block) if block else max(3, min(30, F // 10))
         nb_ = -(-F // L)
-        idx = ((rng.integers(0, F, (n_boot, nb_))[:, :, None] + np.arange(L)[None, None]) % F).reshape(n_boot, -1)[:, :F]
+        idx = ((rng.integers(0, F, (n_boot, nb_))[:, :, None] + np.arange(L)[None, None]) % F).reshape(n_boot, -1)[
+            :, :F
+        ]
         w = np.zeros((n_boot, F))
         np.add.at(w, (np.repeat(np.arange(n_boot), F), idx.ravel()), 1.0)  # (B, F) times each frame is drawn
         Sb = w @ S  # (B, G)
@@ -280,9 +296,18 @@ def offset_grid(search_s: float = 0.2) -> np.ndarray:
     return np.arange(-half, half + 1e-9, GRID_STEP_MS) * 1e6
 
 
-def refine_offset(markers: np.ndarray, first_frame: int, clock: ClockFit, calib: Calibration, frames,
-                  rng: np.random.Generator, search_s: float = 0.2, n_boot: int = 200,
-                  trunc_mm: float = 15.0, subsample: int = 1) -> Refinement:  # type: ignore[no-untyped-def]
+def refine_offset(
+    markers: np.ndarray,
+    first_frame: int,
+    clock: ClockFit,
+    calib: Calibration,
+    frames,
+    rng: np.random.Generator,
+    search_s: float = 0.2,
+    n_boot: int = 200,
+    trunc_mm: float = 15.0,
+    subsample: int = 1,
+) -> Refinement:  # type: ignore[no-untyped-def]
     """Search the residual offset (see module docstring). ``markers`` must hold measured samples only.
 
     :func:`residuals` on :func:`offset_grid` then :func:`refine_from_residuals`.
@@ -292,8 +317,14 @@ def refine_offset(markers: np.ndarray, first_frame: int, clock: ClockFit, calib:
     return refine_from_residuals(r, grid, rng, search_s=search_s, n_boot=n_boot, trunc_mm=trunc_mm)
 
 
-def refine_from_residuals(r: np.ndarray, grid: np.ndarray, rng: np.random.Generator, search_s: float = 0.2,
-                          n_boot: int = 200, trunc_mm: float = 15.0) -> Refinement:
+def refine_from_residuals(
+    r: np.ndarray,
+    grid: np.ndarray,
+    rng: np.random.Generator,
+    search_s: float = 0.2,
+    n_boot: int = 200,
+    trunc_mm: float = 15.0,
+) -> Refinement:
     """The offset, its σ and checks from a residual cube r (F, G, K) mm (:func:`residuals`) on grid (G,) ns
     (:func:`offset_grid` of ``search_s``; another step raises ValueError).
 
@@ -306,18 +337,22 @@ def refine_from_residuals(r: np.ndarray, grid: np.ndarray, rng: np.random.Genera
     """
     grid = np.asarray(grid, dtype=np.float64)
     if grid.size < 2 or not np.allclose(np.diff(grid), GRID_STEP_MS * 1e6, rtol=0, atol=1.0):
-        raise ValueError(f"refine_from_residuals: the offset grid must be uniform with step {GRID_STEP_MS:g} ms "
-                         "(v_tips counts grid points); use offset_grid()")
+        raise ValueError(
+            f"refine_from_residuals: the offset grid must be uniform with step {GRID_STEP_MS:g} ms "
+            "(v_tips counts grid points); use offset_grid()"
+        )
     r = np.asarray(r)
     if r.ndim != 3 or r.shape[1] != grid.size:
-        raise ValueError(f"refine_from_residuals: residuals of shape {r.shape} do not match a grid of {grid.size} offsets")
+        raise ValueError(
+            f"refine_from_residuals: residuals of shape {r.shape} do not match a grid of {grid.size} offsets"
+        )
     F = r.shape[0]
     S, N, use = pair_costs(r, trunc_mm)
     cost, best, sigma_boot = estimate(S, N, grid, rng, n_boot=n_boot)
     halves = (float("nan"), float("nan"))
     if F >= 2 * MIN_HALF_FRAMES:
         hs = []
-        for part in (r[: F // 2], r[F // 2:]):
+        for part in (r[: F // 2], r[F // 2 :]):
             Sh, Nh, _ = pair_costs(part, trunc_mm, use)
             with np.errstate(invalid="ignore", divide="ignore"):
                 hs.append(float(v_tips(grid, Sh.sum(axis=0) / Nh.sum(axis=0))[0]))
@@ -334,8 +369,9 @@ def refine_from_residuals(r: np.ndarray, grid: np.ndarray, rng: np.random.Genera
     if np.isfinite(halves[0]) and np.isfinite(halves[1]) and np.isfinite(sigma_boot):
         # no V from depth alone: no check (the caller warns: depth_only_offset_ns is NaN)
         cue = 0.5 * (best - depth_only) if np.isfinite(depth_only) else 0.0
-        sigma = float(np.sqrt(sigma_boot ** 2 + (0.5 * (halves[0] - halves[1])) ** 2 + cue ** 2
-                              + (MODEL_SIGMA_MS * 1e6) ** 2))
+        sigma = float(
+            np.sqrt(sigma_boot**2 + (0.5 * (halves[0] - halves[1])) ** 2 + cue**2 + (MODEL_SIGMA_MS * 1e6) ** 2)
+        )
     else:  # too few frames for the halves, a half without a V, or no bootstrap: undetermined
         sigma = float("inf")
     at_edge = False
@@ -347,7 +383,18 @@ def refine_from_residuals(r: np.ndarray, grid: np.ndarray, rng: np.random.Genera
     j0 = int(np.argmin(np.abs(grid)))
     # δ* matches Kinect frame k with the MOCAP sample at host time stamp_k + δ*, so the clock's
     # host time of every MOCAP frame moves by -δ*
-    return Refinement(-best, sigma, F, int(N[:, j0].sum()) if F else 0, float(cost[j0]) if F else float("nan"),
-                      float(np.nanmin(cost)) if F and np.isfinite(cost).any() else float("nan"), grid, cost, at_edge,
-                      sigma_boot_ns=sigma_boot, halves_offset_ns=(-halves[0], -halves[1]),
-                      depth_only_offset_ns=-depth_only, n_markers=int(use.sum()))
+    return Refinement(
+        -best,
+        sigma,
+        F,
+        int(N[:, j0].sum()) if F else 0,
+        float(cost[j0]) if F else float("nan"),
+        float(np.nanmin(cost)) if F and np.isfinite(cost).any() else float("nan"),
+        grid,
+        cost,
+        at_edge,
+        sigma_boot_ns=sigma_boot,
+        halves_offset_ns=(-halves[0], -halves[1]),
+        depth_only_offset_ns=-depth_only,
+        n_markers=int(use.sum()),
+    )

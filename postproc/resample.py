@@ -13,9 +13,9 @@ from __future__ import annotations
 
 import numpy as np
 
-FLAG_MEASURED = 0   #: both bracketing samples measured
-FLAG_FILLED = 1     #: a bracketing sample was gap-filled
-FLAG_MISSING = 2    #: NaN: a bracketing sample is missing or the time is outside the recording
+FLAG_MEASURED = 0  #: both bracketing samples measured
+FLAG_FILLED = 1  #: a bracketing sample was gap-filled
+FLAG_MISSING = 2  #: NaN: a bracketing sample is missing or the time is outside the recording
 
 
 def interpolate(traj: np.ndarray, measured: np.ndarray, fidx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -73,8 +73,9 @@ def donors(stats: DistanceStats, k: int, max_spread_mm: float = 8.0, min_count: 
     return [int(i) for i in idx[np.argsort(s[idx])]]
 
 
-def local_spread(positions: np.ndarray, k: int, cand: np.ndarray, frames: np.ndarray,
-                 min_frames: int = 3) -> np.ndarray:
+def local_spread(
+    positions: np.ndarray, k: int, cand: np.ndarray, frames: np.ndarray, min_frames: int = 3
+) -> np.ndarray:
     """Spread (mm) of the distance marker ``k`` – marker ``cand[i]`` over ``frames``: the 10–90 %
     inter-quantile range / 2.563 (the standard deviation for normal scatter; a few mislabelled samples
     do not inflate it, but a joint that moves in more than a tenth of the frames does — a median-based

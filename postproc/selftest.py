@@ -56,14 +56,14 @@ class SelftestRow:
     gap_s: float
     gap_frames: int
     method: str
-    n_gaps: int          # gaps cut
-    n_accepted: int      # gaps this method filled
-    n_common: int        # gaps every method filled (the comparison set, the same for all methods)
-    rmse_mm: float       # over the common set
-    spline_mm: float     # the spline's RMSE over the same common set
-    gain_pct: float      # 100 * (1 - rmse / spline) on the common set
-    rmse_own_mm: float   # over every gap this method filled
-    kinds: str = ""      # which fills it used, e.g. "rigid3+ 31 rigid2+1 6"
+    n_gaps: int  # gaps cut
+    n_accepted: int  # gaps this method filled
+    n_common: int  # gaps every method filled (the comparison set, the same for all methods)
+    rmse_mm: float  # over the common set
+    spline_mm: float  # the spline's RMSE over the same common set
+    gain_pct: float  # 100 * (1 - rmse / spline) on the common set
+    rmse_own_mm: float  # over every gap this method filled
+    kinds: str = ""  # which fills it used, e.g. "rigid3+ 31 rigid2+1 6"
 
     @property
     def coverage(self) -> float:
@@ -82,9 +82,9 @@ def _cut_sites(valid: np.ndarray, n: int, ctx: int, n_gaps: int, rng: np.random.
         if T - n - 2 * ctx <= 0:
             break
         a = int(rng.integers(ctx, T - n - ctx))
-        if valid[a - ctx:a + n + ctx, k].all() and not taken[a - ctx:a + n + ctx, k].any():
+        if valid[a - ctx : a + n + ctx, k].all() and not taken[a - ctx : a + n + ctx, k].any():
             ok.append((k, a))
-            taken[a - ctx:a + n + ctx, k] = True
+            taken[a - ctx : a + n + ctx, k] = True
     return ok
 
 
@@ -110,14 +110,21 @@ def summarize(gaps: list[GapResult]) -> list[SelftestRow]:
                 kinds = Counter()
             ks = " ".join(f"{k} {v}" for k, v in sorted(kinds.items(), key=lambda kv: -kv[1]))
             gain = 100.0 * (1.0 - rm / sp) if common and sp > 0 else float("nan")
-            rows.append(SelftestRow(g, rs[0].gap_frames, m, len(rs), len(own), len(common), rm, sp, gain,
-                                    _pooled(own), ks))
+            rows.append(
+                SelftestRow(g, rs[0].gap_frames, m, len(rs), len(own), len(common), rm, sp, gain, _pooled(own), ks)
+            )
     return rows
 
 
-def selftest_gaps(d: MarkerData, rng: np.random.Generator, gaps_s: tuple[float, ...] = DEFAULT_GAPS_S,
-                  n_gaps: int = 40, params: FillParams = FillParams(), markers: list[str] | None = None,
-                  progress=None) -> list[GapResult]:  # type: ignore[no-untyped-def]
+def selftest_gaps(
+    d: MarkerData,
+    rng: np.random.Generator,
+    gaps_s: tuple[float, ...] = DEFAULT_GAPS_S,
+    n_gaps: int = 40,
+    params: FillParams = FillParams(),
+    markers: list[str] | None = None,
+    progress=None,
+) -> list[GapResult]:  # type: ignore[no-untyped-def]
     """Cut, fill and score every gap; see the module docstring. ``markers`` restricts the cut markers."""
     if n_gaps < 1:
         raise PostprocError(f"{d.source}: --gaps {n_gaps}: the number of gaps cut per length must be at least 1")
@@ -135,25 +142,44 @@ def selftest_gaps(d: MarkerData, rng: np.random.Generator, gaps_s: tuple[float, 
         sites = _cut_sites(valid, n, params.context, n_gaps, rng)
         P = P0.copy()
         for k, a in sites:
-            P[a:a + n, k] = np.nan
+            P[a : a + n, k] = np.nan
         for k, a in sites:
-            truth = P0[a:a + n, k]
+            truth = P0[a : a + n, k]
             rm, kinds = {}, {}
             fills = fill_all(P, k, a, a + n, d.rate_hz, params)
             for m in METHODS:
                 f = fills[m]
                 rm[m] = float("nan") if f is None else float(np.sqrt(np.mean(np.sum((f.est - truth) ** 2, axis=1))))
                 kinds[m] = "" if f is None else f.kind
-            out.append(GapResult(g, n, d.labels[k], a, rm["spline"], rm["rigid"], rm["pattern"], rm["auto"],
-                                 kinds["rigid"], kinds["auto"], rm["pca"]))
+            out.append(
+                GapResult(
+                    g,
+                    n,
+                    d.labels[k],
+                    a,
+                    rm["spline"],
+                    rm["rigid"],
+                    rm["pattern"],
+                    rm["auto"],
+                    kinds["rigid"],
+                    kinds["auto"],
+                    rm["pca"],
+                )
+            )
             if progress is not None:
                 progress()
     return out
 
 
-def selftest(d: MarkerData, rng: np.random.Generator, gaps_s: tuple[float, ...] = DEFAULT_GAPS_S,
-             n_gaps: int = 40, params: FillParams = FillParams(), markers: list[str] | None = None,
-             progress=None) -> list[SelftestRow]:  # type: ignore[no-untyped-def]
+def selftest(
+    d: MarkerData,
+    rng: np.random.Generator,
+    gaps_s: tuple[float, ...] = DEFAULT_GAPS_S,
+    n_gaps: int = 40,
+    params: FillParams = FillParams(),
+    markers: list[str] | None = None,
+    progress=None,
+) -> list[SelftestRow]:  # type: ignore[no-untyped-def]
     """:func:`selftest_gaps` summarised per gap length and method (:func:`summarize`)."""
     return summarize(selftest_gaps(d, rng, gaps_s, n_gaps, params, markers, progress))
 
@@ -169,14 +195,19 @@ def format_table(rows: list[SelftestRow], title: str = "") -> str:
     for r in rows:
         by.setdefault(r.gap_s, {})[r.method] = r
     lines = [title] if title else []
-    hdr = (f"{'gap s':>5} {'fr':>3} {'cut':>4} {'comm':>4} | " + " ".join(f"{m:>14}" for m in METHODS) +
-           " | gain% vs spline r/p/pca/a | rigid fills; auto chose")
+    hdr = (
+        f"{'gap s':>5} {'fr':>3} {'cut':>4} {'comm':>4} | "
+        + " ".join(f"{m:>14}" for m in METHODS)
+        + " | gain% vs spline r/p/pca/a | rigid fills; auto chose"
+    )
     lines += [hdr, f"{'':>5} {'':>3} {'':>4} {'':>4} | " + " ".join(f"{'RMSE  accept':>14}" for _ in METHODS) + " |"]
     for g in sorted(by):
         m = by[g]
         s = m["spline"]
         cells = " ".join(f"{m[x].rmse_mm:7.2f} {100 * m[x].coverage:5.0f}%" for x in METHODS)
         gains = "/".join(f"{m[x].gain_pct:.0f}" for x in ("rigid", "pattern", "pca", "auto"))
-        lines.append(f"{g:5.2f} {s.gap_frames:3d} {s.n_gaps:4d} {s.n_common:4d} | {cells} | {gains:>25} | "
-                     f"{m['rigid'].kinds}; {m['auto'].kinds}")
+        lines.append(
+            f"{g:5.2f} {s.gap_frames:3d} {s.n_gaps:4d} {s.n_common:4d} | {cells} | {gains:>25} | "
+            f"{m['rigid'].kinds}; {m['auto'].kinds}"
+        )
     return "\n".join(lines)

@@ -61,8 +61,13 @@ def bone_lengths(joints: np.ndarray, joint_measured: np.ndarray) -> dict[str, di
     return out
 
 
-def depth_suppression(positions: np.ndarray, measured: np.ndarray, labels: tuple[str, ...], ms: MarkerSet,
-                      marker_radius_mm: float = MARKER_RADIUS_MM) -> dict[str, dict]:
+def depth_suppression(
+    positions: np.ndarray,
+    measured: np.ndarray,
+    labels: tuple[str, ...],
+    ms: MarkerSet,
+    marker_radius_mm: float = MARKER_RADIUS_MM,
+) -> dict[str, dict]:
     """Per-joint depth suppression (mm). positions (T, K, 3) mm; measured (T, K) bool."""
     idx = {n: i for i, n in enumerate(labels)}
     pairs = ms.pairs()
@@ -80,15 +85,25 @@ def depth_suppression(positions: np.ndarray, measured: np.ndarray, labels: tuple
         # neck from the shoulders: the trunk's front-back half depth at the shoulders
         rs, ls = out["RS"], out["LS"]
         if rs["value"] is not None and ls["value"] is not None:
-            out["N"] = {"value": round(0.5 * (rs["value"] + ls["value"]), 2),
-                        "spread": round(0.5 * (rs["spread"] + ls["spread"]), 2),
-                        "n": min(rs["n"], ls["n"]), "note": "mean of RS and LS (neck derived from the shoulders)"}
+            out["N"] = {
+                "value": round(0.5 * (rs["value"] + ls["value"]), 2),
+                "spread": round(0.5 * (rs["spread"] + ls["spread"]), 2),
+                "n": min(rs["n"], ls["n"]),
+                "note": "mean of RS and LS (neck derived from the shoulders)",
+            }
     return out
 
 
 def subject_doc(subject: str, bones: dict, suppression: dict, source: dict) -> dict:
-    return {"kinlab_subject": 1, "subject": subject, "units": "mm", "joints": list(JOINTS),
-            "bones": bones, "depth_suppression": suppression, "source": source}
+    return {
+        "kinlab_subject": 1,
+        "subject": subject,
+        "units": "mm",
+        "joints": list(JOINTS),
+        "bones": bones,
+        "depth_suppression": suppression,
+        "source": source,
+    }
 
 
 def write_subject(path: str | Path, doc: dict) -> None:

@@ -57,7 +57,7 @@ class Keys:
         self.fd = self.stream.fileno()
         self._old = None
 
-    def __enter__(self) -> "Keys":
+    def __enter__(self) -> Keys:
         if os.isatty(self.fd):
             import termios
             import tty
@@ -104,9 +104,16 @@ class Recording:
         env = dict(os.environ)
         root = str(Path(__file__).resolve().parents[1])
         env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
-        self.proc = subprocess.Popen([sys.executable, "-m", "kinlab", "record", *argv], stdin=subprocess.DEVNULL,
-                                     stdout=slave, stderr=slave, env=env, preexec_fn=_pdeathsig,
-                                     start_new_session=True, close_fds=True)
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "kinlab", "record", *argv],
+            stdin=subprocess.DEVNULL,
+            stdout=slave,
+            stderr=slave,
+            env=env,
+            preexec_fn=_pdeathsig,
+            start_new_session=True,
+            close_fds=True,
+        )
         os.close(slave)
         self._master = master
         self.status = ""
@@ -156,8 +163,15 @@ class Recording:
 
 
 class Station:
-    def __init__(self, proto: Protocol, *, run_checks: bool = True, out=None, keys: Keys | None = None,
-                 check_window_s: float = 1.0) -> None:
+    def __init__(
+        self,
+        proto: Protocol,
+        *,
+        run_checks: bool = True,
+        out=None,
+        keys: Keys | None = None,
+        check_window_s: float = 1.0,
+    ) -> None:
         from rich.console import Console
 
         self.p = proto
@@ -202,8 +216,10 @@ class Station:
                 t.qc = "interrupted: the station stopped while recording"
                 self.journal.append("interrupted", session=t.session, qc=t.qc)
                 write_take_file(self.root, t)
-                self.message = (f"resumed: take {t.session} was interrupted (kept, marked interrupted);"
-                                " that trial is recorded again")
+                self.message = (
+                    f"resumed: take {t.session} was interrupted (kept, marked interrupted);"
+                    " that trial is recorded again"
+                )
         if st.takes and not self.message:
             self.message = f"resumed: {sum(x.status == 'accepted' for x in st.takes)} trials done before"
 
@@ -217,17 +233,23 @@ class Station:
         bar_w = 30
         fill = int(bar_w * (done + skipped) / n) if n else bar_w
         c.print(f"[bold]kinlab station[/]  subject [bold]{self.p.subject}[/]  protocol {Path(self.p.source).name}")
-        c.print(f"output {self.root}" + (f"   live preview ws://{self.p.preview} (while recording)"
-                                           if self.p.preview else ""))
-        c.print(f"[{'#' * fill}{'.' * (bar_w - fill)}] {done}/{n} done, {skipped} skipped,"
-                f" {sum(t.status in ('redo', 'interrupted') for t in st.takes)} takes redone", markup=False)
+        c.print(
+            f"output {self.root}"
+            + (f"   live preview ws://{self.p.preview} (while recording)" if self.p.preview else "")
+        )
+        c.print(
+            f"[{'#' * fill}{'.' * (bar_w - fill)}] {done}/{n} done, {skipped} skipped,"
+            f" {sum(t.status in ('redo', 'interrupted') for t in st.takes)} takes redone",
+            markup=False,
+        )
         c.print("-" * 78)
 
     def show_trial(self, t: TrialPlan, name: str, take: int) -> None:
         c = self.console
         length = f"{t.duration_s:g} s (stops by itself)" if t.duration_s else "until you press space"
-        c.print(f"NEXT  [bold]{t.motion}[/] trial {t.trial}" + (f" (take {take})" if take > 1 else "")
-                + f"   -> {name}")
+        c.print(
+            f"NEXT  [bold]{t.motion}[/] trial {t.trial}" + (f" (take {take})" if take > 1 else "") + f"   -> {name}"
+        )
         import textwrap
 
         c.print(textwrap.fill(t.instruction, 78, initial_indent="      ", subsequent_indent="      "), markup=False)
@@ -238,8 +260,11 @@ class Station:
         c.print("-" * 78)
         if self.check_lines:
             tags = [ln.split()[0] for ln in self.check_lines]
-            c.print(f"checks: {tags.count('PASS')} pass, {tags.count('WARN')} warn, {tags.count('FAIL')} fail"
-                    + ("" if "FAIL" in tags else " (c: details)"), markup=False)
+            c.print(
+                f"checks: {tags.count('PASS')} pass, {tags.count('WARN')} warn, {tags.count('FAIL')} fail"
+                + ("" if "FAIL" in tags else " (c: details)"),
+                markup=False,
+            )
             for ln in self.check_lines:
                 if not ln.startswith("PASS") and (self.show_all_checks or ln.startswith("FAIL")):
                     c.print(ln, markup=False)
@@ -260,10 +285,15 @@ class Station:
         self.console.print("running pre-trial checks (sensor, MOCAP link, disk, calibration, subject) ...")
         env = dict(os.environ)
         env["PYTHONPATH"] = str(Path(__file__).resolve().parents[1]) + (
-            os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
-        r = subprocess.run([sys.executable, "-m", "kinlab", "check", self.p.source, "--json",
-                            "--window", str(self.check_window_s)], capture_output=True, text=True, env=env,
-                           preexec_fn=_pdeathsig)
+            os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else ""
+        )
+        r = subprocess.run(
+            [sys.executable, "-m", "kinlab", "check", self.p.source, "--json", "--window", str(self.check_window_s)],
+            capture_output=True,
+            text=True,
+            env=env,
+            preexec_fn=_pdeathsig,
+        )
         try:
             rows = json.loads(r.stdout)["checks"]
         except (ValueError, KeyError):
@@ -292,8 +322,21 @@ class Station:
     # ------------------------------------------------------------------ one take
     def record_argv(self, t: TrialPlan, name: str) -> list[str]:
         p = self.p
-        argv = [str(self.root / name), "--device", p.device_for(t), "--subject", p.subject, "--motion", t.motion,
-                "--trial", str(t.trial), "--mocap", p.mocap or "none", "--background", f"{p.background_s:g}"]
+        argv = [
+            str(self.root / name),
+            "--device",
+            p.device_for(t),
+            "--subject",
+            p.subject,
+            "--motion",
+            t.motion,
+            "--trial",
+            str(t.trial),
+            "--mocap",
+            p.mocap or "none",
+            "--background",
+            f"{p.background_s:g}",
+        ]
         if p.operator:
             argv += ["--operator", p.operator]
         if t.duration_s:
@@ -312,8 +355,9 @@ class Station:
         while rec.proc.poll() is None:
             self.header(st)
             self.show_trial(t, name, k)
-            self.console.print(f"[bold red]RECORDING[/] {time.monotonic() - t0:5.1f} s  "
-                               f"{rec.status or 'starting the recorder ...'}")
+            self.console.print(
+                f"[bold red]RECORDING[/] {time.monotonic() - t0:5.1f} s  {rec.status or 'starting the recorder ...'}"
+            )
             self.footer("[space] stop the trial" if not t.duration_s else "(fixed length; [space] stops early)")
             key = self.keys.get(0.5)
             if key == " " and rec.started and not stop_sent:
@@ -326,8 +370,10 @@ class Station:
             take.status = "failed"
             take.error = rec.error or f"kinlab record exited with status {rc}"
             self.journal.append("recorded", session=name, rc=rc, created=False, error=take.error)
-            self.message = (f"NOT RECORDED: {take.error}\n  Check the sensor and the sync box"
-                            " (nothing was lost); press [space] to try again.")
+            self.message = (
+                f"NOT RECORDED: {take.error}\n  Check the sensor and the sync box"
+                " (nothing was lost); press [space] to try again."
+            )
             return None
         from station.qc import quick_qc, write_report
 
@@ -368,7 +414,9 @@ class Station:
             if key == "r":
                 self.journal.append("redo", session=take.session)
                 self._mark(take.session, "redo")
-                self.message = f"{take.session} kept and marked 'redo'; recording {take.motion} trial {take.trial} again"
+                self.message = (
+                    f"{take.session} kept and marked 'redo'; recording {take.motion} trial {take.trial} again"
+                )
                 return
             if key == "n":
                 self.note(take.session)
@@ -457,12 +505,15 @@ class Station:
             self.footer("[c] check again   [i] ignore and go on   [q] quit")
             key = self.keys.get(None)
             if key == "c":
-                if (self.fast_checks() if fast else self.full_checks()):
+                if self.fast_checks() if fast else self.full_checks():
                     return True
             elif key == "i":
                 self.message = "check failure ignored by the operator"
-                self.journal.append("note", text="pre-trial check failure ignored: " + " | ".join(
-                    ln for ln in self.check_lines if ln.startswith("FAIL")))
+                self.journal.append(
+                    "note",
+                    text="pre-trial check failure ignored: "
+                    + " | ".join(ln for ln in self.check_lines if ln.startswith("FAIL")),
+                )
                 return True
             elif key == "q":
                 self.quit = True
@@ -471,8 +522,10 @@ class Station:
     def finish(self, st: State) -> int:
         self.header(st)
         acc = [t for t in st.takes if t.status == "accepted"]
-        self.console.print(f"PROTOCOL COMPLETE: {len(acc)} trials accepted, {len(st.skipped)} skipped,"
-                           f" {sum(t.status == 'redo' for t in st.takes)} redo takes,"
-                           f" {sum(t.status == 'interrupted' for t in st.takes)} interrupted takes kept")
+        self.console.print(
+            f"PROTOCOL COMPLETE: {len(acc)} trials accepted, {len(st.skipped)} skipped,"
+            f" {sum(t.status == 'redo' for t in st.takes)} redo takes,"
+            f" {sum(t.status == 'interrupted' for t in st.takes)} interrupted takes kept"
+        )
         self.console.print(f"sessions in {self.root}; list them with: kinlab ls {self.root}")
         return 0

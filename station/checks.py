@@ -54,7 +54,7 @@ class CheckResult:
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> "CheckResult":
+    def from_dict(cls, d: dict[str, Any]) -> CheckResult:
         return cls(**d)
 
 
@@ -71,8 +71,9 @@ def _fail(name, detail, fix, value=None):
 
 
 # ---------------------------------------------------------------------------- device checks
-def check_device(proto: Protocol, device: str | None = None, window_s: float = 1.0, timeout_s: float = 10.0
-                 ) -> list[CheckResult]:
+def check_device(
+    proto: Protocol, device: str | None = None, window_s: float = 1.0, timeout_s: float = 10.0
+) -> list[CheckResult]:
     """Open the sensor, read ``window_s`` of frames; returns [sensor, registration] results."""
     from capture.devices import open_device
     from capture.devices.base import DeviceStopped
@@ -83,9 +84,15 @@ def check_device(proto: Protocol, device: str | None = None, window_s: float = 1
         dev = open_device(spec)
         info = dev.open()
     except CaptureError as exc:
-        return [_fail("sensor", f"{spec}: {exc}", "plug the sensor in (USB and power), check `lsusb` and the"
-                      " protocol's device:, then run the check again"),
-                _fail("registration", "not checked: no sensor", "fix the sensor first")]
+        return [
+            _fail(
+                "sensor",
+                f"{spec}: {exc}",
+                "plug the sensor in (USB and power), check `lsusb` and the"
+                " protocol's device:, then run the check again",
+            ),
+            _fail("registration", "not checked: no sensor", "fix the sensor first"),
+        ]
     out: list[CheckResult] = []
     try:
         dev.start()
@@ -116,19 +123,33 @@ def check_device(proto: Protocol, device: str | None = None, window_s: float = 1
         name = f"{info.name} {info.serial}".strip()
         if len(times) < 2:
             why = f"the device stopped ({stopped})" if stopped else f"no frame in {timeout_s:g} s"
-            out.append(_fail("sensor", f"{name} ({spec}) opens but does not stream: {why}",
-                             "unplug and replug the sensor (USB and power); close other programs using it"))
+            out.append(
+                _fail(
+                    "sensor",
+                    f"{name} ({spec}) opens but does not stream: {why}",
+                    "unplug and replug the sensor (USB and power); close other programs using it",
+                )
+            )
         else:
             # the rate on the device clock: frames the device skips (USB bandwidth) lower it; arrival
             # times are bunched by the driver's queue over a short window
             span_s = (stamps[-1] - stamps[0]) / 1e6
             rate = (len(stamps) - 1) / span_s if span_s > 0 else float("inf")
-            detail = f"{name}: depth at {rate:.1f} fps over {span_s:.1f} s (device clock)" + (
-                ", virtual clock" if virtual else "") + (f", {gaps} frames skipped by the device" if gaps else "")
+            detail = (
+                f"{name}: depth at {rate:.1f} fps over {span_s:.1f} s (device clock)"
+                + (", virtual clock" if virtual else "")
+                + (f", {gaps} frames skipped by the device" if gaps else "")
+            )
             if abs(rate - proto.fps) > RATE_TOLERANCE * proto.fps:
-                out.append(_fail("sensor", f"{detail}; nominal {proto.fps:g} fps",
-                                 "the sensor is not at its nominal rate: use a USB 2 port of its own (no hub),"
-                                 " close other programs, check the protocol's fps:", rate))
+                out.append(
+                    _fail(
+                        "sensor",
+                        f"{detail}; nominal {proto.fps:g} fps",
+                        "the sensor is not at its nominal rate: use a USB 2 port of its own (no hub),"
+                        " close other programs, check the protocol's fps:",
+                        rate,
+                    )
+                )
             else:
                 out.append(_ok("sensor", f"{detail} (nominal {proto.fps:g})", rate))
         reg = dict(info.notes).get("depth_registration", "")
@@ -138,10 +159,15 @@ def check_device(proto: Protocol, device: str | None = None, window_s: float = 1
         elif norm.startswith("depth-to-colour"):
             out.append(_ok("registration", f"depth registered to colour ({reg})"))
         else:
-            out.append(_fail("registration", f"depth registration is '{reg or 'not reported by the device'}',"
-                             " the protocol needs depth-to-colour (thesis §6.4.1)",
-                             "use a device that registers depth to colour (OpenNI2 PS1080 / freenect driver),"
-                             " not a playback file; or set registration: any in the protocol"))
+            out.append(
+                _fail(
+                    "registration",
+                    f"depth registration is '{reg or 'not reported by the device'}',"
+                    " the protocol needs depth-to-colour (thesis §6.4.1)",
+                    "use a device that registers depth to colour (OpenNI2 PS1080 / freenect driver),"
+                    " not a playback file; or set registration: any in the protocol",
+                )
+            )
     finally:
         try:
             dev.stop()
@@ -179,19 +205,30 @@ def check_mocap(proto: Protocol, window_s: float = 0.5) -> CheckResult:
     if bad:
         return _fail("mocap", f"{spec}: {bad[0].kind}: {bad[0].text}", "check the sync box cable and power")
     if trig.kind != "trigger":
-        return _fail("mocap", f"{spec}: the trigger was not acknowledged ({trig.kind} {trig.text})",
-                     "check the trigger cable between the sync box and the MOCAP system")
+        return _fail(
+            "mocap",
+            f"{spec}: the trigger was not acknowledged ({trig.kind} {trig.text})",
+            "check the trigger cable between the sync box and the MOCAP system",
+        )
     if len(frames) < 2:
-        return _fail("mocap", f"{spec}: the sync box answers but reported {len(frames)} MOCAP frames in"
-                     f" {window_s:g} s after the trigger (expected ≈ {proto.mocap_rate_hz * window_s:.0f})",
-                     "the MOCAP system is not running or not armed for an external trigger: start it in the"
-                     " MOCAP software, then check again", 0.0)
+        return _fail(
+            "mocap",
+            f"{spec}: the sync box answers but reported {len(frames)} MOCAP frames in"
+            f" {window_s:g} s after the trigger (expected ≈ {proto.mocap_rate_hz * window_s:.0f})",
+            "the MOCAP system is not running or not armed for an external trigger: start it in the"
+            " MOCAP software, then check again",
+            0.0,
+        )
     span = (frames[-1].host_time_ns - frames[0].host_time_ns) / 1e9
     rate = (len(frames) - 1) / span if span > 0 else float("inf")
     detail = f"{spec}: trigger acknowledged, {len(frames)} MOCAP frames at {rate:.0f} Hz"
     if abs(rate - proto.mocap_rate_hz) > RATE_TOLERANCE * proto.mocap_rate_hz:
-        return _fail("mocap", f"{detail}; the protocol expects {proto.mocap_rate_hz:g} Hz",
-                     "set the MOCAP system's frame rate (or mocap_rate_hz: in the protocol)", rate)
+        return _fail(
+            "mocap",
+            f"{detail}; the protocol expects {proto.mocap_rate_hz:g} Hz",
+            "set the MOCAP system's frame rate (or mocap_rate_hz: in the protocol)",
+            rate,
+        )
     return _ok("mocap", detail + " (test trigger: discard that take in the MOCAP software)", rate)
 
 
@@ -236,8 +273,11 @@ def check_output(proto: Protocol) -> CheckResult:
         return _fail("output", f"{root} is a file", "name a folder as output: in the protocol")
     parent = _existing_parent(root)
     if not os.access(parent, os.W_OK):
-        return _fail("output", f"cannot write to {parent}", f"give the operator write access to {parent}"
-                     " or choose another output: folder")
+        return _fail(
+            "output",
+            f"cannot write to {parent}",
+            f"give the operator write access to {parent} or choose another output: folder",
+        )
     return _ok("output", f"{root}" + ("" if root.exists() else " (will be created)"))
 
 
@@ -250,11 +290,18 @@ def check_disk(proto: Protocol) -> CheckResult:
     per_trial = bps * trial_s
     fits = free / per_trial if per_trial > 0 else float("inf")
     src = f"measured on the last {n} sessions" if n else "nominal estimate"
-    detail = (f"{free / 1e9:.1f} GB free = {fits:.0f} trials of {trial_s:.0f} s at {bps / 1e6:.1f} MB/s ({src});"
-              f" need {proto.disk_trials}")
+    detail = (
+        f"{free / 1e9:.1f} GB free = {fits:.0f} trials of {trial_s:.0f} s at {bps / 1e6:.1f} MB/s ({src});"
+        f" need {proto.disk_trials}"
+    )
     if fits < proto.disk_trials:
-        return _fail("disk", detail, f"free at least {(proto.disk_trials * per_trial - free) / 1e9:.1f} GB on"
-                     f" {_existing_parent(root)} (move finished sessions to the archive)", fits)
+        return _fail(
+            "disk",
+            detail,
+            f"free at least {(proto.disk_trials * per_trial - free) / 1e9:.1f} GB on"
+            f" {_existing_parent(root)} (move finished sessions to the archive)",
+            fits,
+        )
     return _ok("disk", detail, fits)
 
 
@@ -263,14 +310,20 @@ def check_calibration(proto: Protocol, today: _dt.date | None = None) -> CheckRe
     from calibration.errors import CalibrationError
 
     if not proto.calibration:
-        return _warn("calibration", "no calibration named in the protocol",
-                     "calibrate (kinlab calibrate ...) and set calibration: in the protocol")
+        return _warn(
+            "calibration",
+            "no calibration named in the protocol",
+            "calibrate (kinlab calibrate ...) and set calibration: in the protocol",
+        )
     p = Path(proto.calibration)
     if p.is_dir():
         p = p / sessionfiles.CALIBRATION_YAML
     if not p.is_file():
-        return _fail("calibration", f"{p} not found", "run the calibration first (docs/calibration.md) or fix the"
-                     " protocol's calibration: path")
+        return _fail(
+            "calibration",
+            f"{p} not found",
+            "run the calibration first (docs/calibration.md) or fix the protocol's calibration: path",
+        )
     try:
         cal = load_calibration(p)
     except CalibrationError as exc:
@@ -286,8 +339,12 @@ def check_calibration(proto: Protocol, today: _dt.date | None = None) -> CheckRe
     age = (today - day).days
     detail = f"{p} from {day.isoformat()} (marker RMS {cal.marker_rms_mm:.1f} mm)"
     if age > 0:
-        return _warn("calibration", f"{detail}: {age} day(s) old",
-                     "calibrate again today unless the Kinect and the MOCAP cameras have not moved", float(age))
+        return _warn(
+            "calibration",
+            f"{detail}: {age} day(s) old",
+            "calibrate again today unless the Kinect and the MOCAP cameras have not moved",
+            float(age),
+        )
     return _ok("calibration", detail + ", today", 0.0)
 
 
@@ -295,12 +352,16 @@ def check_subject(proto: Protocol) -> CheckResult:
     import yaml
 
     if not proto.subject_file:
-        return _warn("subject", f"no subject file named for {proto.subject}",
-                     "write the subject's data sheet (height, sex, ...) and set subject_file: in the protocol")
+        return _warn(
+            "subject",
+            f"no subject file named for {proto.subject}",
+            "write the subject's data sheet (height, sex, ...) and set subject_file: in the protocol",
+        )
     p = Path(proto.subject_file)
     if not p.is_file():
-        return _fail("subject", f"subject file {p} not found", f"write {p} (the subject's data sheet) before the"
-                     " first trial")
+        return _fail(
+            "subject", f"subject file {p} not found", f"write {p} (the subject's data sheet) before the first trial"
+        )
     try:
         d = yaml.safe_load(p.read_text())
     except (yaml.YAMLError, OSError, UnicodeDecodeError) as exc:
@@ -315,11 +376,20 @@ def fast_checks(proto: Protocol) -> list[CheckResult]:
     return [check_output(proto), check_disk(proto), check_calibration(proto), check_subject(proto)]
 
 
-def all_checks(proto: Protocol, *, device: str | None = None, window_s: float = 1.0, timeout_s: float = 10.0,
-               mocap_window_s: float = 0.5) -> list[CheckResult]:
+def all_checks(
+    proto: Protocol,
+    *,
+    device: str | None = None,
+    window_s: float = 1.0,
+    timeout_s: float = 10.0,
+    mocap_window_s: float = 0.5,
+) -> list[CheckResult]:
     """Every check, in the order of the table."""
-    return [*check_device(proto, device=device, window_s=window_s, timeout_s=timeout_s),
-            check_mocap(proto, mocap_window_s), *fast_checks(proto)]
+    return [
+        *check_device(proto, device=device, window_s=window_s, timeout_s=timeout_s),
+        check_mocap(proto, mocap_window_s),
+        *fast_checks(proto),
+    ]
 
 
 def render_table(results: list[CheckResult], title: str = "pre-trial checks"):

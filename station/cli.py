@@ -7,12 +7,11 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
-from typing import Optional
 
 import typer
 
 
-def _protocol(path: Optional[Path]):
+def _protocol(path: Path | None):
     from station.protocol import default_protocol, load_protocol
 
     return load_protocol(path) if path is not None else default_protocol()
@@ -21,8 +20,10 @@ def _protocol(path: Optional[Path]):
 def register(app: typer.Typer) -> None:
     @app.command("check")
     def check_cmd(
-        protocol: Optional[Path] = typer.Argument(None, help="Protocol file (default: the thesis protocol, device openni)."),
-        device: Optional[str] = typer.Option(None, "--device", "-d", help="Check this device instead of the protocol's."),
+        protocol: Path | None = typer.Argument(
+            None, help="Protocol file (default: the thesis protocol, device openni)."
+        ),
+        device: str | None = typer.Option(None, "--device", "-d", help="Check this device instead of the protocol's."),
         fast: bool = typer.Option(False, "--fast", help="Only the file checks (output, disk, calibration, subject)."),
         window: float = typer.Option(1.0, "--window", help="Seconds of frames to measure the sensor's rate on."),
         timeout: float = typer.Option(10.0, "--timeout", help="No frame for this long = the sensor does not stream."),
@@ -55,7 +56,9 @@ def register(app: typer.Typer) -> None:
     def qc_cmd(
         session: Path = typer.Argument(..., help="Session folder (or its capture.mcap)."),
         as_json: bool = typer.Option(False, "--json", help="Machine-readable output."),
-        mocap_rate: Optional[float] = typer.Option(None, "--mocap-rate", help="MOCAP rate, Hz (default: from the session)."),
+        mocap_rate: float | None = typer.Option(
+            None, "--mocap-rate", help="MOCAP rate, Hz (default: from the session)."
+        ),
         write: bool = typer.Option(True, "--write/--no-write", help="Write qc.json beside the capture."),
     ) -> None:
         """Quick QC of a recorded trial (seconds): frames, MOCAP reports, person in view, verdict."""
@@ -113,8 +116,7 @@ def register(app: typer.Typer) -> None:
         """Validate a protocol file and list its trials in recording order."""
         p = _protocol(path)
         plan = p.plan()
-        print(f"{path}: subject {p.subject}, {len(plan)} trials, output {p.output}, device {p.device},"
-              f" mocap {p.mocap}")
+        print(f"{path}: subject {p.subject}, {len(plan)} trials, output {p.output}, device {p.device}, mocap {p.mocap}")
         for t in plan:
             print(f"  {t.session_name(p.subject):<14} {t.instruction[:60]}")
 

@@ -116,8 +116,19 @@ def write_take_file(root: Path, t: Take, extra: dict[str, Any] | None = None) ->
     folder = root / t.session
     if not folder.is_dir():
         return
-    d = {"kinlab_station": 1, "session": t.session, "motion": t.motion, "trial": t.trial, "take": t.take,
-         "status": t.status, "qc": t.qc, "verdict": t.verdict, "notes": t.notes, "updated": _now(), **(extra or {})}
+    d = {
+        "kinlab_station": 1,
+        "session": t.session,
+        "motion": t.motion,
+        "trial": t.trial,
+        "take": t.take,
+        "status": t.status,
+        "qc": t.qc,
+        "verdict": t.verdict,
+        "notes": t.notes,
+        "updated": _now(),
+        **(extra or {}),
+    }
     tmp = folder / (TAKE_FILE + ".tmp")
     tmp.write_text(json.dumps(d, indent=1))
     tmp.replace(folder / TAKE_FILE)

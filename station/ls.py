@@ -9,8 +9,7 @@ from typing import Any
 from capture import sessionfiles as sf
 from station.errors import StationError
 
-STAGES = ((sf.GROUNDTRUTH, "gt"), (sf.TRACKING, "track"), (sf.CALIBRATION_YAML, "calib"),
-          (sf.REPORT_DIR, "report"))
+STAGES = ((sf.GROUNDTRUTH, "gt"), (sf.TRACKING, "track"), (sf.CALIBRATION_YAML, "calib"), (sf.REPORT_DIR, "report"))
 
 
 @dataclass(frozen=True)
@@ -32,7 +31,7 @@ class SessionRow:
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> "SessionRow":
+    def from_dict(cls, d: dict[str, Any]) -> SessionRow:
         return cls(**{**d, "stages": tuple(d["stages"])})
 
 
@@ -50,7 +49,7 @@ def _row(folder: Path) -> SessionRow:
             meta = r.metadata if complete else {}
     except (CaptureError, OSError):
         pass
-    sess, rec, dev = meta.get("session", {}), meta.get("recording", {}), {}
+    sess, rec = meta.get("session", {}), meta.get("recording", {})
     written = expected = None
     for k in ("depth.written", "depth.delivered"):
         if k in rec:
@@ -58,8 +57,9 @@ def _row(folder: Path) -> SessionRow:
             break
     if "depth.expected" in rec:
         expected = int(rec["depth.expected"])
-    dropped = sum(int(rec.get(f"depth.n_{k}", 0)) for k in ("device_gap", "buffer_full", "write_failed")) \
-        if rec else None
+    dropped = (
+        sum(int(rec.get(f"depth.n_{k}", 0)) for k in ("device_gap", "buffer_full", "write_failed")) if rec else None
+    )
     rep = read_report(folder)
     take = read_take_file(folder) or {}
     started = sess.get("started_at", "")
@@ -69,10 +69,18 @@ def _row(folder: Path) -> SessionRow:
         started = _dt.datetime.fromtimestamp((folder / sf.CAPTURE).stat().st_mtime, _dt.timezone.utc).isoformat()
     dur = float(rec["duration_s"]) if rec.get("duration_s") else None
     return SessionRow(
-        name=folder.name, started_at=started, subject=sess.get("subject", ""), motion=sess.get("motion", ""),
-        trial=sess.get("trial", ""), duration_s=dur, depth_frames=written if written is not None else expected,
-        dropped=dropped, complete=complete, qc="" if rep is None else ("OK" if rep.verdict == "ok" else "REDO"),
-        take=str(take.get("status", "")), stages=tuple(lab for f, lab in STAGES if (folder / f).exists()),
+        name=folder.name,
+        started_at=started,
+        subject=sess.get("subject", ""),
+        motion=sess.get("motion", ""),
+        trial=sess.get("trial", ""),
+        duration_s=dur,
+        depth_frames=written if written is not None else expected,
+        dropped=dropped,
+        complete=complete,
+        qc="" if rep is None else ("OK" if rep.verdict == "ok" else "REDO"),
+        take=str(take.get("status", "")),
+        stages=tuple(lab for f, lab in STAGES if (folder / f).exists()),
     )
 
 
@@ -88,13 +96,32 @@ def render(rows: list[SessionRow], title: str):
     from rich.table import Table
 
     t = Table(title=f"{title}: {len(rows)} sessions, newest first")
-    for col in ("session", "started (UTC)", "subject", "motion", "trial", "s", "frames", "drops", "QC", "take",
-                "stages"):
+    for col in (
+        "session",
+        "started (UTC)",
+        "subject",
+        "motion",
+        "trial",
+        "s",
+        "frames",
+        "drops",
+        "QC",
+        "take",
+        "stages",
+    ):
         t.add_column(col)
     for r in rows:
-        t.add_row(r.name + ("" if r.complete else " (crashed)"), r.started_at[:19].replace("T", " "), r.subject,
-                  r.motion, r.trial, "" if r.duration_s is None else f"{r.duration_s:.1f}",
-                  "" if r.depth_frames is None else str(r.depth_frames), "" if r.dropped is None else str(r.dropped),
-                  {"OK": "[green]OK[/]", "REDO": "[red]REDO[/]"}.get(r.qc, "-"), r.take or "-",
-                  " ".join(r.stages) or "-")
+        t.add_row(
+            r.name + ("" if r.complete else " (crashed)"),
+            r.started_at[:19].replace("T", " "),
+            r.subject,
+            r.motion,
+            r.trial,
+            "" if r.duration_s is None else f"{r.duration_s:.1f}",
+            "" if r.depth_frames is None else str(r.depth_frames),
+            "" if r.dropped is None else str(r.dropped),
+            {"OK": "[green]OK[/]", "REDO": "[red]REDO[/]"}.get(r.qc, "-"),
+            r.take or "-",
+            " ".join(r.stages) or "-",
+        )
     return t

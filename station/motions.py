@@ -33,8 +33,10 @@ THESIS_MOTIONS = {
 }
 CHAIR_MOTIONS = ("M20", "M21")
 # §6.4.2: every motion starts from the initial pose of the skeleton model (Fig. 6.5)
-INITIAL_POSE = ("Start and end in the initial pose: stand upright facing the Kinect, legs straight and hip-width"
-                " apart, arms hanging at the sides slightly away from the body.")
+INITIAL_POSE = (
+    "Start and end in the initial pose: stand upright facing the Kinect, legs straight and hip-width"
+    " apart, arms hanging at the sides slightly away from the body."
+)
 
 
 def normalise_motion(name: object) -> str | None:

@@ -40,9 +40,26 @@ from station.errors import ProtocolError
 from station.motions import THESIS_MOTIONS, instruction, normalise_motion
 
 VERSION = 1
-TOP_KEYS = ("kinlab_protocol", "subject", "subject_file", "operator", "output", "device", "mocap", "mocap_rate_hz",
-            "fps", "registration", "calibration", "background_s", "duration_s", "trials", "disk_trials",
-            "trial_s_estimate", "preview", "motions")
+TOP_KEYS = (
+    "kinlab_protocol",
+    "subject",
+    "subject_file",
+    "operator",
+    "output",
+    "device",
+    "mocap",
+    "mocap_rate_hz",
+    "fps",
+    "registration",
+    "calibration",
+    "background_s",
+    "duration_s",
+    "trials",
+    "disk_trials",
+    "trial_s_estimate",
+    "preview",
+    "motions",
+)
 MOTION_KEYS = ("motion", "trials", "duration_s", "instruction")
 REGISTRATIONS = ("depth-to-colour", "any")
 _SUBJECT_RE = re.compile(r"^[A-Za-z0-9-]+$")
@@ -95,8 +112,11 @@ class Protocol:
 
     def plan(self) -> list[TrialPlan]:
         """Trials in recording order: motion by motion, trial by trial."""
-        return [TrialPlan(m.motion, t, m.instruction, m.duration_s if m.duration_s is not None else self.duration_s)
-                for m in self.motions for t in m.trials]
+        return [
+            TrialPlan(m.motion, t, m.instruction, m.duration_s if m.duration_s is not None else self.duration_s)
+            for m in self.motions
+            for t in m.trials
+        ]
 
     def device_for(self, t: TrialPlan) -> str:
         return self.device.format(subject=self.subject, motion=t.motion, trial=t.trial)
@@ -107,7 +127,7 @@ class Protocol:
         return d
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> "Protocol":
+    def from_dict(cls, d: dict[str, Any]) -> Protocol:
         d = dict(d)
         d["motions"] = tuple(MotionSpec(**{**m, "trials": tuple(m["trials"])}) for m in d["motions"])
         return cls(**d)
@@ -124,8 +144,10 @@ def _plain(node, path: str, src: str):
         for k, v in node.value:
             key = k.value if isinstance(k, yaml.ScalarNode) else str(k.value)
             if key in out:
-                raise ProtocolError(f"{src}:{k.start_mark.line + 1}: key '{path}{key}' appears twice"
-                                    f" (first at line {lines[key]}); keep one")
+                raise ProtocolError(
+                    f"{src}:{k.start_mark.line + 1}: key '{path}{key}' appears twice"
+                    f" (first at line {lines[key]}); keep one"
+                )
             out[key] = _plain(v, f"{path}{key}.", src)
             lines[key] = k.start_mark.line + 1
         return _Map(out, lines, node.start_mark.line + 1)
@@ -155,8 +177,17 @@ class _Ctx:
         return ProtocolError(f"{self.src}:{line}: key '{key}': {what}")
 
 
-def _num(ctx: _Ctx, m: _Map, key: str, default, *, lo: float | None = None, integer: bool = False,
-         none_ok: bool = False, path: str = ""):
+def _num(
+    ctx: _Ctx,
+    m: _Map,
+    key: str,
+    default,
+    *,
+    lo: float | None = None,
+    integer: bool = False,
+    none_ok: bool = False,
+    path: str = "",
+):
     if key not in m:
         return default
     v, line = m[key], m.lines[key]
@@ -219,12 +250,16 @@ def protocol_from_mapping(m: _Map, src: str, base: Path) -> Protocol:
     _unknown_keys(ctx, m, TOP_KEYS)
     ver = m.get("kinlab_protocol", VERSION)
     if ver != VERSION:
-        raise ctx.fail(m.lines["kinlab_protocol"], "kinlab_protocol", f"version {ver!r}: this kinlab reads version {VERSION}")
+        raise ctx.fail(
+            m.lines["kinlab_protocol"], "kinlab_protocol", f"version {ver!r}: this kinlab reads version {VERSION}"
+        )
     if "subject" not in m:
         raise ProtocolError(f"{src}: key 'subject' is missing: name the subject (e.g. subject: S1)")
     subject = _str(ctx, m, "subject", "")
     if not _SUBJECT_RE.match(subject):
-        raise ctx.fail(m.lines["subject"], "subject", f"{subject!r}: use letters, digits and '-' only (it names the sessions)")
+        raise ctx.fail(
+            m.lines["subject"], "subject", f"{subject!r}: use letters, digits and '-' only (it names the sessions)"
+        )
 
     def path(key: str) -> str:
         v = _str(ctx, m, key, "")
@@ -237,8 +272,11 @@ def protocol_from_mapping(m: _Map, src: str, base: Path) -> Protocol:
         raise ctx.fail(m.lines.get("device", m.line), "device", f"{device!r}: {exc}") from None
     bad = names - {"subject", "motion", "trial"}
     if bad:
-        raise ctx.fail(m.lines["device"], "device", f"unknown placeholder {{{sorted(bad)[0]}}}; use {{subject}},"
-                       " {motion} or {trial}")
+        raise ctx.fail(
+            m.lines["device"],
+            "device",
+            f"unknown placeholder {{{sorted(bad)[0]}}}; use {{subject}}, {{motion}} or {{trial}}",
+        )
     registration = _str(ctx, m, "registration", "depth-to-colour")
     if registration not in REGISTRATIONS:
         raise ctx.fail(m.lines["registration"], "registration", f"{registration!r}: use {' or '.join(REGISTRATIONS)}")
@@ -260,8 +298,11 @@ def protocol_from_mapping(m: _Map, src: str, base: Path) -> Protocol:
             if "motion" not in item:
                 raise ctx.fail(line, key, "a mapping needs 'motion: Mxx'")
             raw, mline = item["motion"], item.lines["motion"]
-            trials = _trials(ctx, item["trials"], item.lines["trials"], key + ".trials") if "trials" in item \
+            trials = (
+                _trials(ctx, item["trials"], item.lines["trials"], key + ".trials")
+                if "trials" in item
                 else default_trials
+            )
             dur = _num(ctx, item, "duration_s", None, lo=0, none_ok=True, path=key + ".")
             text = _str(ctx, item, "instruction", "", key + ".")
         elif isinstance(item, (str, int)) and not isinstance(item, bool):
@@ -270,23 +311,40 @@ def protocol_from_mapping(m: _Map, src: str, base: Path) -> Protocol:
             raise ctx.fail(line, key, f"{item!r}: give a motion id (M02) or a mapping {{motion: M02, trials: 2}}")
         mid = normalise_motion(raw)
         if mid is None:
-            raise ctx.fail(mline, key + ".motion" if isinstance(item, _Map) else key,
-                           f"unknown motion {raw!r}; the thesis motions are M01 ... M22 ({len(THESIS_MOTIONS)})")
+            raise ctx.fail(
+                mline,
+                key + ".motion" if isinstance(item, _Map) else key,
+                f"unknown motion {raw!r}; the thesis motions are M01 ... M22 ({len(THESIS_MOTIONS)})",
+            )
         for t in trials:
             if (mid, t) in seen:
-                raise ctx.fail(mline, key, f"duplicate trial: {mid} trial {t} is already planned at line"
-                               f" {seen[(mid, t)]}; list each motion once or give disjoint trial numbers")
+                raise ctx.fail(
+                    mline,
+                    key,
+                    f"duplicate trial: {mid} trial {t} is already planned at line"
+                    f" {seen[(mid, t)]}; list each motion once or give disjoint trial numbers",
+                )
             seen[(mid, t)] = mline
         specs.append(MotionSpec(mid, trials, text or instruction(mid), dur, mline))
     out = path("output") or str((base / "sessions").resolve())
     return Protocol(
-        subject=subject, output=out, device=device, motions=tuple(specs), subject_file=path("subject_file"),
-        operator=_str(ctx, m, "operator", ""), mocap=_str(ctx, m, "mocap", "none"),
-        mocap_rate_hz=_num(ctx, m, "mocap_rate_hz", 200.0, lo=0), fps=_num(ctx, m, "fps", 30.0, lo=0),
-        registration=registration, calibration=path("calibration"),
-        background_s=_num(ctx, m, "background_s", 2.0, lo=-1e-12), duration_s=duration,
+        subject=subject,
+        output=out,
+        device=device,
+        motions=tuple(specs),
+        subject_file=path("subject_file"),
+        operator=_str(ctx, m, "operator", ""),
+        mocap=_str(ctx, m, "mocap", "none"),
+        mocap_rate_hz=_num(ctx, m, "mocap_rate_hz", 200.0, lo=0),
+        fps=_num(ctx, m, "fps", 30.0, lo=0),
+        registration=registration,
+        calibration=path("calibration"),
+        background_s=_num(ctx, m, "background_s", 2.0, lo=-1e-12),
+        duration_s=duration,
         disk_trials=_num(ctx, m, "disk_trials", 10, lo=-1, integer=True),
-        trial_s_estimate=_num(ctx, m, "trial_s_estimate", 60.0, lo=0), preview=_preview(ctx, m), source=src,
+        trial_s_estimate=_num(ctx, m, "trial_s_estimate", 60.0, lo=0),
+        preview=_preview(ctx, m),
+        source=src,
     )
 
 
@@ -329,8 +387,9 @@ def load_protocol(path: str | Path) -> Protocol:
     return parse_protocol(text, str(p), p.resolve().parent)
 
 
-def default_protocol_text(subject: str = "S1", device: str = "openni", mocap: str = "none",
-                          output: str = "sessions") -> str:
+def default_protocol_text(
+    subject: str = "S1", device: str = "openni", mocap: str = "none", output: str = "sessions"
+) -> str:
     """The thesis protocol (§6.4.3: 22 motions, three trials each) as a commented YAML file."""
     lines = [
         "# kinlab station protocol (docs/recording.md). Relative paths are relative to this file.",

@@ -85,7 +85,7 @@ class QCReport:
         return d
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> "QCReport":
+    def from_dict(cls, d: dict[str, Any]) -> QCReport:
         d = {k: v for k, v in d.items() if k != "line"}
         d["reasons"], d["notes"] = tuple(d["reasons"]), tuple(d.get("notes", ()))
         return cls(**d)
@@ -113,11 +113,11 @@ def _edges(mask: np.ndarray, fov: tuple[int, int, int, int], px: int) -> list[st
     out = []
     if mask[: r0 + px].any():
         out.append("top")
-    if mask[r1 - px + 1:].any():
+    if mask[r1 - px + 1 :].any():
         out.append("bottom")
     if mask[:, : c0 + px].any():
         out.append("left")
-    if mask[:, c1 - px + 1:].any():
+    if mask[:, c1 - px + 1 :].any():
         out.append("right")
     return out
 
@@ -214,13 +214,17 @@ def quick_qc(session: str | Path, limits: QCLimits = QCLimits(), mocap_rate_hz: 
     if configured:
         if not rate and len(frames) > 10 and frames[-1].host_time_ns > frames[0].host_time_ns:
             # not given: the reports' own frame numbers over their receive times
-            rate = (frames[-1].mocap_frame - frames[0].mocap_frame) / ((frames[-1].host_time_ns
-                                                                         - frames[0].host_time_ns) / 1e9)
+            rate = (frames[-1].mocap_frame - frames[0].mocap_frame) / (
+                (frames[-1].host_time_ns - frames[0].host_time_ns) / 1e9
+            )
             notes.append(f"MOCAP rate not given: {rate:.0f} Hz from the frame reports (kinlab qc --mocap-rate)")
         if rate and frames:
             # from the first report (the MOCAP clock starts a little after the trigger) to the stop
-            t_end = end.host_time_ns if end is not None and end.host_time_ns > frames[0].host_time_ns \
+            t_end = (
+                end.host_time_ns
+                if end is not None and end.host_time_ns > frames[0].host_time_ns
                 else frames[-1].host_time_ns
+            )
             sync_expected = 1 + int(rate * (t_end - frames[0].host_time_ns) / 1e9)
         if frames:
             nums = sorted({e.mocap_frame for e in frames})
@@ -247,11 +251,18 @@ def quick_qc(session: str | Path, limits: QCLimits = QCLimits(), mocap_rate_hz: 
             longest = max(longest, run)
         absent = longest * period
         if border_share > limits.max_border_share:
-            what = {"top": "head or hands above the image", "bottom": "feet below the image",
-                    "left": "a hand or the body out at the left", "right": "a hand or the body out at the right"}
+            what = {
+                "top": "head or hands above the image",
+                "bottom": "feet below the image",
+                "left": "a hand or the body out at the left",
+                "right": "a hand or the body out at the right",
+            }
             order = sorted(edges.items(), key=lambda kv: -kv[1])
-            reasons.append(f"the person touches the image border in {100 * border_share:.0f} % of frames ("
-                           + ", ".join(f"{what[k]}: {v}" for k, v in order) + ")")
+            reasons.append(
+                f"the person touches the image border in {100 * border_share:.0f} % of frames ("
+                + ", ".join(f"{what[k]}: {v}" for k, v in order)
+                + ")"
+            )
         if absent > limits.max_absent_s:
             reasons.append(f"no person in view for {absent:.1f} s")
     elif written:
@@ -271,12 +282,29 @@ def quick_qc(session: str | Path, limits: QCLimits = QCLimits(), mocap_rate_hz: 
         except CaptureError as exc:
             notes.append(f"MOCAP file {vendor.name} not readable: {exc}")
     return QCReport(
-        session=str(folder), complete=complete, stop_reason=stop, duration_s=duration, depth_written=written,
-        depth_expected=expected, dropped=dropped, late=late, mocap_configured=configured, sync_frames=len(frames),
-        sync_expected=sync_expected, sync_missing=missing, mocap_lost=lost.text if lost is not None else "",
-        frames_checked=checked, border_share=border_share, border_edges=edges, person_share=person_share,
-        absent_max_s=absent, mocap_coverage=coverage, verdict="redo" if reasons else "ok", reasons=tuple(reasons),
-        notes=tuple(notes), qc_seconds=time.monotonic() - t0,
+        session=str(folder),
+        complete=complete,
+        stop_reason=stop,
+        duration_s=duration,
+        depth_written=written,
+        depth_expected=expected,
+        dropped=dropped,
+        late=late,
+        mocap_configured=configured,
+        sync_frames=len(frames),
+        sync_expected=sync_expected,
+        sync_missing=missing,
+        mocap_lost=lost.text if lost is not None else "",
+        frames_checked=checked,
+        border_share=border_share,
+        border_edges=edges,
+        person_share=person_share,
+        absent_max_s=absent,
+        mocap_coverage=coverage,
+        verdict="redo" if reasons else "ok",
+        reasons=tuple(reasons),
+        notes=tuple(notes),
+        qc_seconds=time.monotonic() - t0,
     )
 
 
@@ -299,17 +327,23 @@ def read_report(folder: str | Path) -> QCReport | None:
 
 
 def format_report(rep: QCReport) -> str:
-    lines = [f"{rep.session}: {rep.line}",
-             f"  frames: {rep.depth_written} depth of {rep.depth_expected} expected, {rep.dropped} dropped,"
-             f" {rep.late} late; {rep.duration_s:.1f} s; stop: {rep.stop_reason}"]
+    lines = [
+        f"{rep.session}: {rep.line}",
+        f"  frames: {rep.depth_written} depth of {rep.depth_expected} expected, {rep.dropped} dropped,"
+        f" {rep.late} late; {rep.duration_s:.1f} s; stop: {rep.stop_reason}",
+    ]
     if rep.mocap_configured:
-        lines.append(f"  MOCAP: {rep.sync_frames} frame reports (expected ≈{rep.sync_expected}),"
-                     f" {rep.sync_missing} missing" + (f"; link lost: {rep.mocap_lost}" if rep.mocap_lost else ""))
+        lines.append(
+            f"  MOCAP: {rep.sync_frames} frame reports (expected ≈{rep.sync_expected}),"
+            f" {rep.sync_missing} missing" + (f"; link lost: {rep.mocap_lost}" if rep.mocap_lost else "")
+        )
     if rep.border_share is not None:
-        lines.append(f"  person: in view in {100 * rep.person_share:.0f} % of {rep.frames_checked} checked frames,"
-                     f" touching the border in {100 * rep.border_share:.0f} %"
-                     + (f" ({', '.join(f'{k} {v}' for k, v in rep.border_edges.items())})" if rep.border_edges else "")
-                     + f"; longest stretch without a person {rep.absent_max_s:.1f} s")
+        lines.append(
+            f"  person: in view in {100 * rep.person_share:.0f} % of {rep.frames_checked} checked frames,"
+            f" touching the border in {100 * rep.border_share:.0f} %"
+            + (f" ({', '.join(f'{k} {v}' for k, v in rep.border_edges.items())})" if rep.border_edges else "")
+            + f"; longest stretch without a person {rep.absent_max_s:.1f} s"
+        )
     if rep.mocap_coverage is not None:
         lines.append(f"  MOCAP file: {100 * rep.mocap_coverage:.1f} % of marker samples present")
     for n in rep.notes:

@@ -44,8 +44,9 @@ def _shared_data_required() -> bool:
 
 
 def _missing_shared(path: Path, why: str) -> None:
-    msg = (f"not carried in tests/data ({why}) and {path} is absent "
-           "(set KINLAB_SHARED_DATA to the lab's real data folder)")
+    msg = (
+        f"not carried in tests/data ({why}) and {path} is absent (set KINLAB_SHARED_DATA to the lab's real data folder)"
+    )
     if _shared_data_required():
         pytest.fail(f"CI expects the real data folder {_shared_data_dir()}: {msg}", pytrace=False)
     pytest.skip(msg)
@@ -65,8 +66,10 @@ def shared_file():
     def get(rel: str) -> Path:
         why = next((w for k, w in UNCARRIED.items() if rel == k or (k.endswith("/") and rel.startswith(k))), None)
         if why is None:
-            raise AssertionError(f"{rel}: not listed in tests/conftest.py UNCARRIED; carry it in tests/data "
-                                 "if its licence allows (tests/data/SOURCES.md), else list it with the reason")
+            raise AssertionError(
+                f"{rel}: not listed in tests/conftest.py UNCARRIED; carry it in tests/data "
+                "if its licence allows (tests/data/SOURCES.md), else list it with the reason"
+            )
         p = _shared_data_dir() / rel
         if not p.exists():
             _missing_shared(p, why)

@@ -19,11 +19,14 @@ def test_help_lists_the_rooms_commands():
         assert cmd in r.stdout
 
 
-@pytest.mark.parametrize("args, needle", [
-    (["no-such-command"], "No such command"),
-    (["sim", "trial"], "Missing argument"),
-    (["sim", "trial", "/tmp/x", "--seconds", "abc"], "--seconds"),
-])
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["no-such-command"], "No such command"),
+        (["sim", "trial"], "Missing argument"),
+        (["sim", "trial", "/tmp/x", "--seconds", "abc"], "--seconds"),
+    ],
+)
 def test_usage_errors_exit_2_without_traceback(args, needle):
     r = kinlab(*args)
     assert r.returncode == 2 and needle in r.stderr and "Traceback" not in r.stderr

@@ -40,15 +40,26 @@ def kinlab(args: list, fsize: int | None = None, timeout: float = 300) -> subpro
             signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
             resource.setrlimit(resource.RLIMIT_FSIZE, (fsize, fsize))
 
-    return subprocess.run([sys.executable, "-m", "kinlab", *map(str, args)], env=_env(), capture_output=True,
-                          text=True, timeout=timeout, preexec_fn=limit if fsize is not None else None)
+    return subprocess.run(
+        [sys.executable, "-m", "kinlab", *map(str, args)],
+        env=_env(),
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        preexec_fn=limit if fsize is not None else None,
+    )
 
 
 def killed(args: list, delay_s: float, after: Path | None = None) -> tuple[int | None, str]:
     """Start ``kinlab ARGS``, SIGKILL it ``delay_s`` after it starts (or after ``after`` appears) if it still
     runs; returns (exit code, or None when killed; stderr)."""
-    p = subprocess.Popen([sys.executable, "-m", "kinlab", *map(str, args)], env=_env(), stdout=subprocess.DEVNULL,
-                         stderr=subprocess.PIPE, text=True)
+    p = subprocess.Popen(
+        [sys.executable, "-m", "kinlab", *map(str, args)],
+        env=_env(),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     if after is not None:
         t0 = time.perf_counter()
         while not after.exists() and p.poll() is None and time.perf_counter() - t0 < 120:
@@ -125,11 +136,19 @@ def trial(tmp_path_factory) -> dict:
     t = json.loads((d / "truth" / "truth.json").read_text())
     i = t["intrinsics"]
     cal = root / "calibration.yaml"
-    cal.write_text(yaml.safe_dump({
-        "camera_info": {"image_width": i["width"], "image_height": i["height"],
-                        "camera_matrix": {"data": [i["fx"], 0, i["cx"], 0, i["fy"], i["cy"], 0, 0, 1]},
-                        "distortion_coefficients": {"data": i["dist_k1_k2_p1_p2_k3"]}},
-        "T_world_camera": {"matrix": np.array(t["T_world_camera_mm"]).tolist()}}))
+    cal.write_text(
+        yaml.safe_dump(
+            {
+                "camera_info": {
+                    "image_width": i["width"],
+                    "image_height": i["height"],
+                    "camera_matrix": {"data": [i["fx"], 0, i["cx"], 0, i["fy"], i["cy"], 0, 0, 1]},
+                    "distortion_coefficients": {"data": i["dist_k1_k2_p1_p2_k3"]},
+                },
+                "T_world_camera": {"matrix": np.array(t["T_world_camera_mm"]).tolist()},
+            }
+        )
+    )
     done = link_session(d, root / "done", ["capture.mcap", "mocap.trc"])
     t0 = time.perf_counter()
     cp = kinlab(["postproc", done, "--calibration", cal, "--no-refine"])
@@ -147,8 +166,11 @@ def test_record_sigkill_and_disk_full(tmp_path: Path) -> None:
     # SIGKILL at a random point of the recording: what is on disk is the capture up to its last complete
     # chunk; info calls it NOT complete and a later stage warns (never treats it as the whole trial)
     out = tmp_path / "killed"
-    rc, _ = killed(["record", out, "--device", "sim:seconds=1.5,background=0", "--no-status",
-                    "--compression", "lz4"], float(RNG.uniform(0.0, 1.5)), after=out / "capture.mcap")
+    rc, _ = killed(
+        ["record", out, "--device", "sim:seconds=1.5,background=0", "--no-status", "--compression", "lz4"],
+        float(RNG.uniform(0.0, 1.5)),
+        after=out / "capture.mcap",
+    )
     left = listing(out) if out.exists() else []
     if rc is None and (out / "capture.mcap").exists():
         cp = kinlab(["info", out, "--json"])
@@ -163,15 +185,28 @@ def test_record_sigkill_and_disk_full(tmp_path: Path) -> None:
     record("record SIGKILL", left, nxt)
     # disk full: a clean error, the capture readable up to its last complete chunk
     with small_disk(tmp_path / "small", "3072k") as fsize:
-        cp = kinlab(["record", tmp_path / "small" / "R", "--device", "sim:seconds=2,background=0", "--no-status",
-                     "--compression", "none"], fsize=fsize)
+        cp = kinlab(
+            [
+                "record",
+                tmp_path / "small" / "R",
+                "--device",
+                "sim:seconds=2,background=0",
+                "--no-status",
+                "--compression",
+                "none",
+            ],
+            fsize=fsize,
+        )
         assert cp.returncode == 2 and "kinlab: error:" in cp.stderr and "Traceback" not in cp.stderr, cp.stderr[-800:]
         assert "disk full" in cp.stderr or "File too large" in cp.stderr, cp.stderr[-800:]
         left = listing(tmp_path / "small")
         info = kinlab(["info", tmp_path / "small" / "R", "--json"])
     assert info.returncode == 0 and json.loads(info.stdout)["complete"] is False
-    record("record disk full" + (" (RLIMIT_FSIZE)" if fsize else " (tmpfs 3 MB)"), left,
-           "info: NOT complete; readable up to the last complete chunk")
+    record(
+        "record disk full" + (" (RLIMIT_FSIZE)" if fsize else " (tmpfs 3 MB)"),
+        left,
+        "info: NOT complete; readable up to the last complete chunk",
+    )
 
 
 def test_postproc_faults(trial: dict, tmp_path: Path) -> None:
@@ -179,8 +214,9 @@ def test_postproc_faults(trial: dict, tmp_path: Path) -> None:
     gt_tmp = ".groundtruth.mcap."
     # SIGKILL at a random point: no groundtruth.mcap (or a complete one if it finished); track refuses
     s = link_session(raw, tmp_path / "killed", ["capture.mcap", "mocap.trc"])
-    rc, _ = killed(["postproc", s, "--calibration", cal, "--no-refine"],
-                   float(RNG.uniform(0.5, max(1.0, trial["postproc_s"]))))
+    rc, _ = killed(
+        ["postproc", s, "--calibration", cal, "--no-refine"], float(RNG.uniform(0.5, max(1.0, trial["postproc_s"])))
+    )
     left = listing(s)
     if rc is None:
         assert "groundtruth.mcap" not in left or (s / "groundtruth.mcap").stat().st_size > 0
@@ -209,8 +245,11 @@ def test_postproc_faults(trial: dict, tmp_path: Path) -> None:
         left = listing(s)
     assert cp.returncode == 2 and "kinlab: error:" in cp.stderr and "Traceback" not in cp.stderr, cp.stderr[-1500:]
     assert "groundtruth.mcap" not in left and not [q for q in left if q.endswith(".tmp")], left
-    record("postproc disk full" + (" (RLIMIT_FSIZE)" if fsize else " (tmpfs 96 kB)"), left,
-           "clean error naming the file; track would refuse (no groundtruth.mcap)")
+    record(
+        "postproc disk full" + (" (RLIMIT_FSIZE)" if fsize else " (tmpfs 96 kB)"),
+        left,
+        "clean error naming the file; track would refuse (no groundtruth.mcap)",
+    )
 
     # read-only session folder: refused before any work, nothing written
     with small_disk(tmp_path / "ro", "1024k"):
@@ -238,7 +277,9 @@ def test_track_faults(trial: dict, tmp_path: Path) -> None:
     names = ["capture.mcap", "groundtruth.mcap", "subject.yaml"]
     # SIGKILL at a random point: no tracking.mcap (it is renamed last); evaluate refuses
     s = link_session(d, tmp_path / "killed", names)
-    rc, _ = killed(["track", s, "--calibration", cal, "--no-video"], float(RNG.uniform(0.5, max(1.0, trial["postproc_s"]))))
+    rc, _ = killed(
+        ["track", s, "--calibration", cal, "--no-video"], float(RNG.uniform(0.5, max(1.0, trial["postproc_s"])))
+    )
     left = listing(s)
     cp = kinlab(["evaluate", s])
     if "tracking.mcap" not in left:
@@ -256,8 +297,11 @@ def test_track_faults(trial: dict, tmp_path: Path) -> None:
         left = listing(s)
     assert cp.returncode == 2 and "kinlab: error:" in cp.stderr and "Traceback" not in cp.stderr, cp.stderr[-1500:]
     assert "tracking.mcap" not in left and not [q for q in left if q.endswith(".tmp")], left
-    record("track disk full" + (" (RLIMIT_FSIZE)" if fsize else " (tmpfs 24 kB)"), left,
-           "clean error naming the file; evaluate would refuse (no tracking.mcap)")
+    record(
+        "track disk full" + (" (RLIMIT_FSIZE)" if fsize else " (tmpfs 24 kB)"),
+        left,
+        "clean error naming the file; evaluate would refuse (no tracking.mcap)",
+    )
 
     # read-only session folder
     with small_disk(tmp_path / "ro", "1024k"):
@@ -305,6 +349,11 @@ def test_incomplete_inputs_are_loud(trial: dict, tmp_path: Path) -> None:
     assert "WARNING" in cp.stderr and str(g / "groundtruth.mcap") in cp.stderr and "Traceback" not in cp.stderr
     assert " of " in cp.stderr and "/groundtruth/joints" in cp.stderr, cp.stderr
     if cp.returncode == 0:
-        assert str(g / "groundtruth.mcap") in json.loads((g / "report" / "metrics.json").read_text())["incomplete_inputs"]
-    record("crashed capture -> postproc, track", listing(s), "loud warnings naming the file and the loss; recorded in "
-           "quality.json, groundtruth.mcap metadata, metrics.json")
+        assert (
+            str(g / "groundtruth.mcap") in json.loads((g / "report" / "metrics.json").read_text())["incomplete_inputs"]
+        )
+    record(
+        "crashed capture -> postproc, track",
+        listing(s),
+        "loud warnings naming the file and the loss; recorded in quality.json, groundtruth.mcap metadata, metrics.json",
+    )

@@ -25,8 +25,9 @@ def _pattern_seeds(root: Path) -> list[Path]:
     """A small capture of the pattern device (8 frames, lz4): cheap seeds for the suite's subset."""
     d = root / "pattern"
     if not (d / "capture.mcap").is_file():
-        cp = fuzz._kinlab(["record", d, "--device", "pattern:frames=8", "--no-status", "--compression", "lz4"],
-                          check=False)
+        cp = fuzz._kinlab(
+            ["record", d, "--device", "pattern:frames=8", "--no-status", "--compression", "lz4"], check=False
+        )
         assert cp.returncode == 0, cp.stderr[-2000:]
     return [d / "capture.mcap"]
 

@@ -28,8 +28,16 @@ from tracker import skeleton as sk
 from tracker.errors import TrackerError
 
 #: bone groups whose length scale the fit estimates (left and right share one)
-GROUPS = (("P-RH", "P-LH"), ("P-N",), ("N-H",), ("N-RS", "N-LS"), ("RS-RE", "LS-LE"), ("RE-RW", "LE-LW"),
-          ("RH-RK", "LH-LK"), ("RK-RA", "LK-LA"))
+GROUPS = (
+    ("P-RH", "P-LH"),
+    ("P-N",),
+    ("N-H",),
+    ("N-RS", "N-LS"),
+    ("RS-RE", "LS-LE"),
+    ("RE-RW", "LE-LW"),
+    ("RH-RK", "LH-LK"),
+    ("RK-RA", "LK-LA"),
+)
 PRIOR = 0.02  # residual metres per unit of log-scale: ±15 % costs about one body point's 2 cm miss
 
 
@@ -55,8 +63,14 @@ def _scaled(base: sk.BodyDims, logs: np.ndarray) -> sk.BodyDims:
     return sk.BodyDims(tuple(L), base.suppression, base.subject, base.source, base.notes)
 
 
-def fit(frames: list[np.ndarray], K: np.ndarray, dist: np.ndarray | None = None, background: np.ndarray | None = None,
-        subject: str = "", source: str = "depth") -> sk.BodyDims:
+def fit(
+    frames: list[np.ndarray],
+    K: np.ndarray,
+    dist: np.ndarray | None = None,
+    background: np.ndarray | None = None,
+    subject: str = "",
+    source: str = "depth",
+) -> sk.BodyDims:
     """Body dimensions from depth frames of a standing subject (module docstring)."""
     from scipy.optimize import least_squares
 
@@ -70,16 +84,27 @@ def fit(frames: list[np.ndarray], K: np.ndarray, dist: np.ndarray | None = None,
         if mask.sum() < 500:
             continue
         heights.append(stature(mask, d, K))
-        o = cues.Observation(d.astype(np.float32) / 1000.0, np.zeros((1, 1), np.float32), 4, np.full((5, 3), np.nan),
-                             K, dist, cues.cloud_points(d, K, dist, 150))
+        o = cues.Observation(
+            d.astype(np.float32) / 1000.0,
+            np.zeros((1, 1), np.float32),
+            4,
+            np.full((5, 3), np.nan),
+            K,
+            dist,
+            cues.cloud_points(d, K, dist, 150),
+        )
         obs.append((o, rf._silhouette_distance(o.depth), mask, d))
     if len(obs) < 2:
-        raise BodyFitError(f"{source}: fewer than 2 of the first {len(frames)} depth frames show a body; bone lengths "
-                           "from depth need the subject standing in view at the start (or pass --subject FILE)")
+        raise BodyFitError(
+            f"{source}: fewer than 2 of the first {len(frames)} depth frames show a body; bone lengths "
+            "from depth need the subject standing in view at the start (or pass --subject FILE)"
+        )
     h = float(np.median(heights))
     if not (1.0 <= h <= 2.3):
-        raise BodyFitError(f"{source}: the silhouette is {h:.2f} m tall in the first frames, no standing adult; bone "
-                           "lengths from depth need the subject standing fully in view at the start")
+        raise BodyFitError(
+            f"{source}: the silhouette is {h:.2f} m tall in the first frames, no standing adult; bone "
+            "lengths from depth need the subject standing fully in view at the start"
+        )
     base = sk.default_dims(h)
     base = sk.BodyDims(base.lengths, base.suppression, subject, f"{source} (stature {h * 1000:.0f} mm)")
     x0 = initpose.from_depth_only(obs[0][2], obs[0][3], base, K, dist)
@@ -92,20 +117,28 @@ def fit(frames: list[np.ndarray], K: np.ndarray, dist: np.ndarray | None = None,
 
     def res(z):
         x = x0.copy()
-        x[act] = z[:act.size]
-        dims = _scaled(base, z[act.size:])
+        x[act] = z[: act.size]
+        dims = _scaled(base, z[act.size :])
         parts = [rf._residuals(x[None], dims, samples, o, dt, x, np.zeros(act.size), 0.15)[0] for o, dt, _, _ in obs]
-        return np.concatenate(parts + [PRIOR * z[act.size:]])
+        return np.concatenate(parts + [PRIOR * z[act.size :]])
 
     r = least_squares(res, z0, bounds=(lo, hi), max_nfev=60, diff_step=1e-3)
-    dims = _scaled(base, r.x[act.size:])
-    return sk.BodyDims(dims.lengths, dims.suppression, subject, f"{source} (stature {h * 1000:.0f} mm, fitted)",
-                       (f"bone lengths from depth alone: stature {h * 1000:.0f} mm from the silhouette, "
-                        f"{len(GROUPS)} length scales fitted to {len(obs)} standing frames",))
+    dims = _scaled(base, r.x[act.size :])
+    return sk.BodyDims(
+        dims.lengths,
+        dims.suppression,
+        subject,
+        f"{source} (stature {h * 1000:.0f} mm, fitted)",
+        (
+            f"bone lengths from depth alone: stature {h * 1000:.0f} mm from the silhouette, "
+            f"{len(GROUPS)} length scales fitted to {len(obs)} standing frames",
+        ),
+    )
 
 
-def dims_from_session(session: Path, K: np.ndarray, dist: np.ndarray | None, subject: str = "", n_frames: int = 10
-                      ) -> sk.BodyDims:
+def dims_from_session(
+    session: Path, K: np.ndarray, dist: np.ndarray | None, subject: str = "", n_frames: int = 10
+) -> sk.BodyDims:
     """:func:`fit` on the first ``n_frames`` depth frames of a session (and its background clip)."""
     from capture import topics
     from capture.session import SessionReader

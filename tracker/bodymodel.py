@@ -46,8 +46,9 @@ def bone_lengths_from_reference(J: np.ndarray) -> dict[str, float]:
     return out
 
 
-def suppression_from_reference(J: np.ndarray, depths: list[np.ndarray], K: np.ndarray, frames: list[int],
-                               radius_px: int = 1) -> dict[str, float]:
+def suppression_from_reference(
+    J: np.ndarray, depths: list[np.ndarray], K: np.ndarray, frames: list[int], radius_px: int = 1
+) -> dict[str, float]:
     """Depth suppression (mm) per evaluation joint: the median over the given frames of the joint's
     depth minus the body surface's depth at its pixel (the median of the valid pixels within
     ``radius_px``). J (T, 14, 3); depths: images of ``frames`` (indices into J). Joints that
@@ -63,7 +64,7 @@ def suppression_from_reference(J: np.ndarray, depths: list[np.ndarray], K: np.nd
             v = int(round(K[1, 1] * X[1] / X[2] + K[1, 2]))
             if not (radius_px <= u < W - radius_px and radius_px <= v < H - radius_px):
                 continue
-            patch = img[v - radius_px:v + radius_px + 1, u - radius_px:u + radius_px + 1].astype(float)
+            patch = img[v - radius_px : v + radius_px + 1, u - radius_px : u + radius_px + 1].astype(float)
             patch = patch[patch > 0]
             if patch.size:
                 vals[j].append(X[2] * 1000.0 - float(np.median(patch)))
@@ -74,8 +75,14 @@ def suppression_from_reference(J: np.ndarray, depths: list[np.ndarray], K: np.nd
     return out
 
 
-def dims_from_reference(J: np.ndarray, depths: list[np.ndarray], frames: list[int], K: np.ndarray,
-                        subject: str = "", source: str = "reference skeleton") -> sk.BodyDims:
+def dims_from_reference(
+    J: np.ndarray,
+    depths: list[np.ndarray],
+    frames: list[int],
+    K: np.ndarray,
+    subject: str = "",
+    source: str = "reference skeleton",
+) -> sk.BodyDims:
     """:class:`BodyDims` from a reference skeleton J (T, 14, 3) and some of its depth images."""
     if not np.isfinite(J).any():
         raise BodyModelError(f"{source}: no known reference joint in any frame; no body model can be measured")

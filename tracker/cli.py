@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import List, Optional
 
 import typer
 
@@ -16,8 +15,9 @@ def _particles(s: str | None):
     try:
         v = tuple(int(x) for x in s.split(","))
     except ValueError:
-        raise TrackerError(f"--particles {s!r}: give 9 comma-separated integers or one (the torso count; "
-                           "the others scale with it)") from None
+        raise TrackerError(
+            f"--particles {s!r}: give 9 comma-separated integers or one (the torso count; the others scale with it)"
+        ) from None
     if len(v) == 1:
         from tracker.pf import PFConfig
 
@@ -26,30 +26,73 @@ def _particles(s: str | None):
     return v
 
 
-def track_cmd(session: Path = typer.Argument(..., help="Session folder (capture.mcap; subject.yaml and groundtruth.mcap from `kinlab postproc`)."),
-              calibration: Optional[Path] = typer.Option(None, "--calibration", help="calibration.yaml (default: the one postproc used)."),
-              subject: Optional[Path] = typer.Option(None, "--subject", help="Subject file (default: SESSION/subject.yaml)."),
-              subject_from: str = typer.Option("auto", "--subject-from", help="Body model: file (subject.yaml), reference (bone lengths from the reference skeleton of an imported session), depth (from depth alone), auto (the file, else an imported session's reference)."),
-              particles: Optional[str] = typer.Option(None, "--particles", help="9 comma-separated counts (torso, r/l upper arm, r/l forearm, r/l thigh, r/l calf) or one torso count."),
-              seed: int = typer.Option(0, "--seed", help="Seed of the filter's random numbers."),
-              runs: int = typer.Option(1, "--runs", help="Repeat with seeds SEED..SEED+RUNS-1; metrics report the spread."),
-              init: str = typer.Option("truth", "--init", help="truth (thesis: first frame's ground truth) or auto (from detections)."),
-              thesis: bool = typer.Option(False, "--thesis", help="The thesis' filter configuration (zero-order dynamics, the thesis' three cues only: no coverage cue, no local refinement, no IK, no re-initialisation); the detector stays kinlab's (docs/tracker.md, Detection)."),
-              ik: bool = typer.Option(False, "--ik", help="IK proposals from detected hands/feet + reach-gated identification (beyond the thesis; helps fast motions, off by default)."),
-              velocity: bool = typer.Option(False, "--velocity", help="First-order (velocity) dynamics."),
-              no_reinit: bool = typer.Option(False, "--no-reinit", help="Never re-initialise after a collapse."),
-              elbow: bool = typer.Option(False, "--elbow", help="A hand detection may be the elbow (explicit cue; default: a hand only, as in the thesis)."),
-              max_frames: Optional[int] = typer.Option(None, "--max-frames", help="Track only the first N depth frames."),
-              video: bool = typer.Option(True, "--video/--no-video", help="Write report/overlay.mp4."),
-              force: bool = typer.Option(False, "--force", help="Replace an existing tracking.mcap."),
-              as_json: bool = typer.Option(False, "--json", help="Print metrics as JSON.")) -> None:
+def track_cmd(
+    session: Path = typer.Argument(
+        ..., help="Session folder (capture.mcap; subject.yaml and groundtruth.mcap from `kinlab postproc`)."
+    ),
+    calibration: Path | None = typer.Option(
+        None, "--calibration", help="calibration.yaml (default: the one postproc used)."
+    ),
+    subject: Path | None = typer.Option(None, "--subject", help="Subject file (default: SESSION/subject.yaml)."),
+    subject_from: str = typer.Option(
+        "auto",
+        "--subject-from",
+        help="Body model: file (subject.yaml), reference (bone lengths from the reference skeleton of an imported session), depth (from depth alone), auto (the file, else an imported session's reference).",
+    ),
+    particles: str | None = typer.Option(
+        None,
+        "--particles",
+        help="9 comma-separated counts (torso, r/l upper arm, r/l forearm, r/l thigh, r/l calf) or one torso count.",
+    ),
+    seed: int = typer.Option(0, "--seed", help="Seed of the filter's random numbers."),
+    runs: int = typer.Option(1, "--runs", help="Repeat with seeds SEED..SEED+RUNS-1; metrics report the spread."),
+    init: str = typer.Option(
+        "truth", "--init", help="truth (thesis: first frame's ground truth) or auto (from detections)."
+    ),
+    thesis: bool = typer.Option(
+        False,
+        "--thesis",
+        help="The thesis' filter configuration (zero-order dynamics, the thesis' three cues only: no coverage cue, no local refinement, no IK, no re-initialisation); the detector stays kinlab's (docs/tracker.md, Detection).",
+    ),
+    ik: bool = typer.Option(
+        False,
+        "--ik",
+        help="IK proposals from detected hands/feet + reach-gated identification (beyond the thesis; helps fast motions, off by default).",
+    ),
+    velocity: bool = typer.Option(False, "--velocity", help="First-order (velocity) dynamics."),
+    no_reinit: bool = typer.Option(False, "--no-reinit", help="Never re-initialise after a collapse."),
+    elbow: bool = typer.Option(
+        False,
+        "--elbow",
+        help="A hand detection may be the elbow (explicit cue; default: a hand only, as in the thesis).",
+    ),
+    max_frames: int | None = typer.Option(None, "--max-frames", help="Track only the first N depth frames."),
+    video: bool = typer.Option(True, "--video/--no-video", help="Write report/overlay.mp4."),
+    force: bool = typer.Option(False, "--force", help="Replace an existing tracking.mcap."),
+    as_json: bool = typer.Option(False, "--json", help="Print metrics as JSON."),
+) -> None:
     """Track the subject's full-body pose from depth (thesis ch. 6) and score it against ground truth."""
     from tracker import track_session
 
-    doc = track_session.run(session, calibration=calibration, subject=subject, particles=_particles(particles),
-                            seed=seed, runs=runs, init=init, thesis=thesis, ik=ik, velocity=velocity,
-                            no_reinit=no_reinit, elbow=elbow, max_frames=max_frames, video=video, progress=not as_json,
-                            force=force, subject_from=subject_from)
+    doc = track_session.run(
+        session,
+        calibration=calibration,
+        subject=subject,
+        particles=_particles(particles),
+        seed=seed,
+        runs=runs,
+        init=init,
+        thesis=thesis,
+        ik=ik,
+        velocity=velocity,
+        no_reinit=no_reinit,
+        elbow=elbow,
+        max_frames=max_frames,
+        video=video,
+        progress=not as_json,
+        force=force,
+        subject_from=subject_from,
+    )
     if as_json:
         import json
 
@@ -58,8 +101,10 @@ def track_cmd(session: Path = typer.Argument(..., help="Session folder (capture.
     typer.echo(track_session.summary(doc))
 
 
-def evaluate_cmd(sessions: List[Path] = typer.Argument(..., help="Tracked session folders (or a dataset folder holding them)."),
-                 as_json: bool = typer.Option(False, "--json", help="Print the table as JSON.")) -> None:
+def evaluate_cmd(
+    sessions: list[Path] = typer.Argument(..., help="Tracked session folders (or a dataset folder holding them)."),
+    as_json: bool = typer.Option(False, "--json", help="Print the table as JSON."),
+) -> None:
     """OAE of tracked sessions against ground truth, in the thesis' Table 6.3 layout (motions × subjects)."""
     from tracker import evaluate
 

@@ -89,8 +89,14 @@ def implicit_cue(pts: np.ndarray, samples: sk.BoneSamples, low: np.ndarray, obs:
     return _per_bone_mean(d, samples.bone)
 
 
-def explicit_cue(P: np.ndarray, which: tuple[int, ...], obs: Observation, suppression: np.ndarray,
-                 alt: dict[int, int] | None = None, alt_m1_max: float = 0.85) -> np.ndarray | None:
+def explicit_cue(
+    P: np.ndarray,
+    which: tuple[int, ...],
+    obs: Observation,
+    suppression: np.ndarray,
+    alt: dict[int, int] | None = None,
+    alt_m1_max: float = 0.85,
+) -> np.ndarray | None:
     """Explicit distance cue (§6.3): Σ ‖predicted − detected‖ over the detected endpoints in ``which``.
 
     P : (N, 19, 3) model points. which : indices into ENDPOINTS. suppression : (19,) metres;
@@ -127,25 +133,60 @@ def explicit_cue(P: np.ndarray, which: tuple[int, ...], obs: Observation, suppre
     return d.sum(axis=1)
 
 
-def bone_cues(pts: np.ndarray, samples: sk.BoneSamples, low: np.ndarray, obs: Observation, cap: float = 0.3,
-              want_depth: bool = True, want_implicit: bool = True) -> tuple[np.ndarray, np.ndarray]:
+def bone_cues(
+    pts: np.ndarray,
+    samples: sk.BoneSamples,
+    low: np.ndarray,
+    obs: Observation,
+    cap: float = 0.3,
+    want_depth: bool = True,
+    want_implicit: bool = True,
+) -> tuple[np.ndarray, np.ndarray]:
     """:func:`depth_cue` and :func:`implicit_cue` in one compiled pass (tracker.kernels). (N,), (N,)."""
     from tracker.kernels import bone_cues as _k
 
     _, slot = np.unique(samples.bone, return_inverse=True)
     dist = np.zeros(5) if obs.dist is None else np.asarray(obs.dist, float)[:5]
-    return _k(np.ascontiguousarray(pts), np.ascontiguousarray(obs.K, float), np.ascontiguousarray(dist),
-              obs.depth, obs.m1, int(obs.step), np.ascontiguousarray(samples.suppression, float),
-              slot.astype(np.int64), int(slot.max()) + 1, np.ascontiguousarray(low, bool), float(cap),
-              bool(want_depth), bool(want_implicit))
+    return _k(
+        np.ascontiguousarray(pts),
+        np.ascontiguousarray(obs.K, float),
+        np.ascontiguousarray(dist),
+        obs.depth,
+        obs.m1,
+        int(obs.step),
+        np.ascontiguousarray(samples.suppression, float),
+        slot.astype(np.int64),
+        int(slot.max()) + 1,
+        np.ascontiguousarray(low, bool),
+        float(cap),
+        bool(want_depth),
+        bool(want_implicit),
+    )
 
 
 #: Capsule radius (m) of each bone in :data:`tracker.skeleton.BONES` order for the coverage
 #: cue: the body's half-thickness around the bone line (torso wide, limbs thin). A fixed adult
 #: approximation; the cue only asks that observed points lie inside some capsule.
-BONE_RADIUS = {"P-RH": 0.10, "P-LH": 0.10, "P-N": 0.15, "N-H": 0.09, "N-RS": 0.08, "N-LS": 0.08,
-               "RS-RE": 0.06, "RE-RW": 0.05, "RW-RHd": 0.06, "LS-LE": 0.06, "LE-LW": 0.05, "LW-LHd": 0.06,
-               "RH-RK": 0.08, "RK-RA": 0.06, "RA-RFt": 0.06, "LH-LK": 0.08, "LK-LA": 0.06, "LA-LFt": 0.06}
+BONE_RADIUS = {
+    "P-RH": 0.10,
+    "P-LH": 0.10,
+    "P-N": 0.15,
+    "N-H": 0.09,
+    "N-RS": 0.08,
+    "N-LS": 0.08,
+    "RS-RE": 0.06,
+    "RE-RW": 0.05,
+    "RW-RHd": 0.06,
+    "LS-LE": 0.06,
+    "LE-LW": 0.05,
+    "LW-LHd": 0.06,
+    "RH-RK": 0.08,
+    "RK-RA": 0.06,
+    "RA-RFt": 0.06,
+    "LH-LK": 0.08,
+    "LK-LA": 0.06,
+    "LA-LFt": 0.06,
+}
 _RADIUS = np.array([BONE_RADIUS[b] for b in sk.BONE_NAMES])
 _PAR = np.array([sk.PT[b[1]] for b in sk.BONES], np.int64)
 _CHI = np.array([sk.PT[b[2]] for b in sk.BONES], np.int64)
@@ -173,8 +214,9 @@ def bone_distance(P: np.ndarray, bones: np.ndarray, cloud: np.ndarray) -> np.nda
     if bones.size == 0 or cloud.shape[0] == 0:
         return np.full(cloud.shape[0], np.inf)
     b = np.asarray(bones, np.int64)
-    return capsule_residuals(np.ascontiguousarray(P, float)[None], _PAR[b], _CHI[b], _RADIUS[b],
-                             np.ascontiguousarray(cloud, float), np.inf)[0]
+    return capsule_residuals(
+        np.ascontiguousarray(P, float)[None], _PAR[b], _CHI[b], _RADIUS[b], np.ascontiguousarray(cloud, float), np.inf
+    )[0]
 
 
 def bone_distance_slow(P: np.ndarray, bones: np.ndarray, cloud: np.ndarray) -> np.ndarray:
@@ -188,8 +230,9 @@ def bone_distance_slow(P: np.ndarray, bones: np.ndarray, cloud: np.ndarray) -> n
     return np.maximum(np.linalg.norm(e, axis=2) - _RADIUS[bones][None], 0.0).min(axis=1)
 
 
-def coverage_cue(P: np.ndarray, bones: np.ndarray, obs: Observation, base: np.ndarray | None, cap: float = 0.15
-                 ) -> np.ndarray:
+def coverage_cue(
+    P: np.ndarray, bones: np.ndarray, obs: Observation, base: np.ndarray | None, cap: float = 0.15
+) -> np.ndarray:
     """Coverage cue (beyond the thesis): the model must explain the observed body — the mean
     over the foreground points of their truncated distance to the nearest bone capsule.
 
@@ -207,12 +250,14 @@ def coverage_cue(P: np.ndarray, bones: np.ndarray, obs: Observation, base: np.nd
         return np.zeros(P.shape[0])
     b = np.asarray(bones, np.int64)
     bs = np.full(cloud.shape[0], np.inf) if base is None else np.ascontiguousarray(base, float)
-    return _k(np.ascontiguousarray(P, float), _PAR[b], _CHI[b], _RADIUS[b], np.ascontiguousarray(cloud, float), bs,
-              float(cap))
+    return _k(
+        np.ascontiguousarray(P, float), _PAR[b], _CHI[b], _RADIUS[b], np.ascontiguousarray(cloud, float), bs, float(cap)
+    )
 
 
-def coverage_slow(P: np.ndarray, bones: np.ndarray, cloud: np.ndarray, base: np.ndarray | None, cap: float
-                  ) -> np.ndarray:
+def coverage_slow(
+    P: np.ndarray, bones: np.ndarray, cloud: np.ndarray, base: np.ndarray | None, cap: float
+) -> np.ndarray:
     """Pure-NumPy reference of :func:`coverage_cue` (test oracle). (N,)."""
     out = np.zeros(P.shape[0])
     for n in range(P.shape[0]):

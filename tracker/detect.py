@@ -148,8 +148,9 @@ def _fg(d: np.ndarray, bg: np.ndarray | None, cfg: DetectConfig) -> np.ndarray:
     return fg
 
 
-def foreground(depth: np.ndarray, background: np.ndarray | None, cfg: DetectConfig = DetectConfig()
-               ) -> tuple[np.ndarray, np.ndarray]:
+def foreground(
+    depth: np.ndarray, background: np.ndarray | None, cfg: DetectConfig = DetectConfig()
+) -> tuple[np.ndarray, np.ndarray]:
     """Body foreground of one depth frame (§5.2.4, §6.1).
 
     depth : (H, W) uint16 mm. background : (H, W) uint16 mm or None (depth gate only).
@@ -207,12 +208,20 @@ def m_maps(depth_fg: np.ndarray, fx: float, cfg: DetectConfig = DetectConfig()):
     """Dense (m1, m2, m3, opening runs) maps of a foreground depth image; see :func:`tracker.kernels.m_maps`."""
     from tracker.kernels import m_maps as _k
 
-    return _k(np.ascontiguousarray(depth_fg, dtype=np.uint16), float(fx), int(cfg.step), int(cfg.n_dir),
-              float(cfg.range_mm), float(cfg.jump_mm), bool(cfg.with_m23))
+    return _k(
+        np.ascontiguousarray(depth_fg, dtype=np.uint16),
+        float(fx),
+        int(cfg.step),
+        int(cfg.n_dir),
+        float(cfg.range_mm),
+        float(cfg.jump_mm),
+        bool(cfg.with_m23),
+    )
 
 
-def backproject(u: np.ndarray, v: np.ndarray, z_m: np.ndarray, K: np.ndarray, dist: np.ndarray | None = None
-                ) -> np.ndarray:
+def backproject(
+    u: np.ndarray, v: np.ndarray, z_m: np.ndarray, K: np.ndarray, dist: np.ndarray | None = None
+) -> np.ndarray:
     """Pixels (u, v) at depth z (metres) → (..., 3) camera-frame points.
 
     ``dist`` (5,) plumb-bob k1 k2 p1 p2 k3: the depth image is registered to the colour image,
@@ -255,9 +264,16 @@ def cluster(points: np.ndarray, precision: float, min_points: int = 1) -> list[n
     return [c for c in out if c.size >= min_points]
 
 
-def tier2(m1: np.ndarray, depth_fg: np.ndarray, K: np.ndarray, cfg: DetectConfig = DetectConfig(),
-          runs: np.ndarray | None = None, dist: np.ndarray | None = None,
-          exclude: np.ndarray | None = None, exclude_m: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+def tier2(
+    m1: np.ndarray,
+    depth_fg: np.ndarray,
+    K: np.ndarray,
+    cfg: DetectConfig = DetectConfig(),
+    runs: np.ndarray | None = None,
+    dist: np.ndarray | None = None,
+    exclude: np.ndarray | None = None,
+    exclude_m: float = 0.0,
+) -> tuple[np.ndarray, np.ndarray]:
     """Tier-1 points (m1 ≥ t_end; with ``runs``, one opening only) clustered into Tier-2 points.
 
     m1, runs : (Hg, Wg) grid maps. Returns ((M, 3) metres, (M, 2) pixels).
@@ -302,9 +318,16 @@ def tier2(m1: np.ndarray, depth_fg: np.ndarray, K: np.ndarray, cfg: DetectConfig
 
         # reference pixel of each cluster: its member nearest to the centre (on the body)
         ref = np.array([c[np.argmin((u[c] - p[0]) ** 2 + (v[c] - p[1]) ** 2)] for c, p in zip(cl, px)])
-        nb, widest = branch_counts(np.ascontiguousarray(depth_fg, dtype=np.uint16), float(K[0, 0]),
-                                   u[ref].astype(np.int64), v[ref].astype(np.int64), float(cfg.branch_radius_mm),
-                                   float(cfg.branch_step_mm), float(cfg.branch_min_exit_mm), int(cfg.branch_link_px))
+        nb, widest = branch_counts(
+            np.ascontiguousarray(depth_fg, dtype=np.uint16),
+            float(K[0, 0]),
+            u[ref].astype(np.int64),
+            v[ref].astype(np.int64),
+            float(cfg.branch_radius_mm),
+            float(cfg.branch_step_mm),
+            float(cfg.branch_min_exit_mm),
+            int(cfg.branch_link_px),
+        )
         keep = (nb <= 1) & (widest <= cfg.branch_max_width_mm)
         px, zc = px[keep], zc[keep]
     C = backproject(px[:, 0], px[:, 1], zc, K, dist)
@@ -323,8 +346,14 @@ def grid_step(depth_fg: np.ndarray, mask: np.ndarray, fx: float, cfg: DetectConf
     return int(np.clip(round(cfg.cell_mm * fx / max(z, 1.0)), 1, 16))
 
 
-def geodesic_parts(depth_fg: np.ndarray, K: np.ndarray, step: int, cfg: DetectConfig = DetectConfig(),
-                   dist: np.ndarray | None = None, m1: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def geodesic_parts(
+    depth_fg: np.ndarray,
+    K: np.ndarray,
+    step: int,
+    cfg: DetectConfig = DetectConfig(),
+    dist: np.ndarray | None = None,
+    m1: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Endpoint candidates from the geodesic extrema of the body surface (:mod:`tracker.geodesic`).
 
     depth_fg : (H, W) uint16 mm, 0 off the body. Returns ((M, 3) metres, (M, 2) pixels, (M,) class
@@ -360,9 +389,17 @@ def geodesic_parts(depth_fg: np.ndarray, K: np.ndarray, step: int, cfg: DetectCo
         return none
     centre = P[comp].mean(axis=0)
     area = (P[..., 2] * step / K[0, 0]) * (P[..., 2] * step / K[1, 1])
-    pxr, zr, thin = geo.part_stats(P, valid, pix.astype(np.float64), idx, jump,
-                                   np.array([cfg.part_radius_m, cfg.foot_radius_m, cfg.head_radius_m]), cfg.thin_radius_m,
-                                   cfg.depth_quantile, area)
+    pxr, zr, thin = geo.part_stats(
+        P,
+        valid,
+        pix.astype(np.float64),
+        idx,
+        jump,
+        np.array([cfg.part_radius_m, cfg.foot_radius_m, cfg.head_radius_m]),
+        cfg.thin_radius_m,
+        cfg.depth_quantile,
+        area,
+    )
     px, zc = pxr[:, 0], zr[:, 0]
     C = backproject(px[:, 0], px[:, 1], zc, K, dist).reshape(-1, 3)
     dx, dy = C[:, 0] - centre[0], C[:, 1] - centre[1]
@@ -383,8 +420,13 @@ def geodesic_parts(depth_fg: np.ndarray, K: np.ndarray, step: int, cfg: DetectCo
     feet = np.flatnonzero((dy >= cfg.foot_below_m) & (cls < 0))
     distinct(feet[np.argsort(-C[feet, 1])], 2, 2)
     m1_tip = np.ones(len(C)) if m1 is None else m1[gi0:gi1, gj0:gj1].ravel()[idx]
-    hands = np.flatnonzero((cls < 0) & (dy < cfg.foot_below_m) & (sep >= cfg.hand_min_sep_m)
-                           & (thin <= cfg.hand_thin_max) & (m1_tip >= cfg.t_end))
+    hands = np.flatnonzero(
+        (cls < 0)
+        & (dy < cfg.foot_below_m)
+        & (sep >= cfg.hand_min_sep_m)
+        & (thin <= cfg.hand_thin_max)
+        & (m1_tip >= cfg.t_end)
+    )
     if cfg.hand_branch_test and cfg.branch_radius_mm > 0 and hands.size:
         # the terminal-point test of :func:`tier2` (an elbow has two branches, a shoulder corner
         # or an elbow on the hip one wider than a limb) at each hand candidate's part
@@ -392,9 +434,16 @@ def geodesic_parts(depth_fg: np.ndarray, K: np.ndarray, step: int, cfg: DetectCo
 
         uv = np.rint(px[hands]).astype(np.int64)
         ok = depth_fg[uv[:, 1], uv[:, 0]] > 0
-        nb, widest = branch_counts(np.ascontiguousarray(depth_fg, dtype=np.uint16), float(K[0, 0]),
-                                   uv[:, 0].copy(), uv[:, 1].copy(), float(cfg.branch_radius_mm),
-                                   float(cfg.branch_step_mm), float(cfg.branch_min_exit_mm), int(cfg.branch_link_px))
+        nb, widest = branch_counts(
+            np.ascontiguousarray(depth_fg, dtype=np.uint16),
+            float(K[0, 0]),
+            uv[:, 0].copy(),
+            uv[:, 1].copy(),
+            float(cfg.branch_radius_mm),
+            float(cfg.branch_step_mm),
+            float(cfg.branch_min_exit_mm),
+            int(cfg.branch_link_px),
+        )
         hands = hands[~ok | ((nb <= 1) & (widest <= cfg.branch_max_width_mm))]
     distinct(hands[np.argsort(-sep[hands])], 2, 1)
     for c, r in ((2, 1), (0, 2)):  # feet and head: their own, wider part around the tip
@@ -406,9 +455,15 @@ def geodesic_parts(depth_fg: np.ndarray, K: np.ndarray, step: int, cfg: DetectCo
     return C[keep], px[keep], cls[keep], centre
 
 
-def identify_classes(cands: np.ndarray, cls: np.ndarray, prev: np.ndarray, centre: np.ndarray,
-                     cfg: DetectConfig = DetectConfig(), roots: np.ndarray | None = None,
-                     reach: np.ndarray | None = None) -> np.ndarray:
+def identify_classes(
+    cands: np.ndarray,
+    cls: np.ndarray,
+    prev: np.ndarray,
+    centre: np.ndarray,
+    cfg: DetectConfig = DetectConfig(),
+    roots: np.ndarray | None = None,
+    reach: np.ndarray | None = None,
+) -> np.ndarray:
     """Identities of classified candidates (head, hands, feet). Returns (5,) candidate index or −1.
 
     cands : (M, 3) metres; cls : (M,) 0 head / 1 hand / 2 foot; prev : (5, 3) previous endpoint
@@ -434,8 +489,11 @@ def identify_classes(cands: np.ndarray, cls: np.ndarray, prev: np.ndarray, centr
         left = [j for j in cj if j not in set(src.tolist())]
         free = [k for k in slots if src[k] < 0]
         if roots is not None and reach is not None:
-            ok = {(k, j): bool(np.all(np.isfinite(roots[k])) and np.linalg.norm(cands[j] - roots[k]) <= reach[k])
-                  for k in free for j in left}
+            ok = {
+                (k, j): bool(np.all(np.isfinite(roots[k])) and np.linalg.norm(cands[j] - roots[k]) <= reach[k])
+                for k in free
+                for j in left
+            }
         else:
             ok = {(k, j): True for k in free for j in left}
         if not left or not free:
@@ -470,8 +528,14 @@ def initial_layout(dims: sk.BodyDims | None = None) -> np.ndarray:
     return P - P.mean(axis=0)
 
 
-def identify(cands: np.ndarray, prev: np.ndarray, layout: np.ndarray, cfg: DetectConfig = DetectConfig(),
-             roots: np.ndarray | None = None, reach: np.ndarray | None = None) -> np.ndarray:
+def identify(
+    cands: np.ndarray,
+    prev: np.ndarray,
+    layout: np.ndarray,
+    cfg: DetectConfig = DetectConfig(),
+    roots: np.ndarray | None = None,
+    reach: np.ndarray | None = None,
+) -> np.ndarray:
     """Identities of Tier-2 points (§6.1.4). Returns (5,) candidate index per endpoint or −1.
 
     cands : (M, 3) metres. prev : (5, 3) previous positions of the endpoints (tracked or
@@ -526,10 +590,17 @@ def identify(cands: np.ndarray, prev: np.ndarray, layout: np.ndarray, cfg: Detec
     return src
 
 
-def detect(depth: np.ndarray, K: np.ndarray, background: np.ndarray | None, prev: np.ndarray | None = None,
-           layout: np.ndarray | None = None, cfg: DetectConfig = DetectConfig(),
-           dist: np.ndarray | None = None, roots: np.ndarray | None = None,
-           reach: np.ndarray | None = None) -> Detections:
+def detect(
+    depth: np.ndarray,
+    K: np.ndarray,
+    background: np.ndarray | None,
+    prev: np.ndarray | None = None,
+    layout: np.ndarray | None = None,
+    cfg: DetectConfig = DetectConfig(),
+    dist: np.ndarray | None = None,
+    roots: np.ndarray | None = None,
+    reach: np.ndarray | None = None,
+) -> Detections:
     """Full detection of one frame (module docstring). depth (H, W) uint16 mm; K (3, 3); dist (5,) or None.
 
     roots, reach : see :func:`identify` (reach gating of left-over candidates).
@@ -542,8 +613,18 @@ def detect(depth: np.ndarray, K: np.ndarray, background: np.ndarray | None, prev
     nan5 = np.full((5, 3), np.nan)
     if not mask.any():
         Hg, Wg = -(-depth.shape[0] // cfg.step), -(-depth.shape[1] // cfg.step)
-        return Detections(mask, dfg, np.full((Hg, Wg), -1.0, np.float32), np.zeros((0, 3)), np.zeros((0, 2)),
-                          nan5, np.full((5, 2), np.nan), np.full(5, -1), cfg.step, empty=True)
+        return Detections(
+            mask,
+            dfg,
+            np.full((Hg, Wg), -1.0, np.float32),
+            np.zeros((0, 3)),
+            np.zeros((0, 2)),
+            nan5,
+            np.full((5, 2), np.nan),
+            np.full(5, -1),
+            cfg.step,
+            empty=True,
+        )
     step = grid_step(dfg, mask, K[0, 0], cfg)
     if step != cfg.step:
         cfg = replace(cfg, step=step)
@@ -560,8 +641,9 @@ def detect(depth: np.ndarray, K: np.ndarray, background: np.ndarray | None, prev
             for c2, p2 in zip(C2[near], px2[near]):
                 if np.sum(cls == 1) >= 2:
                     break
-                if c2[1] - centre[1] >= cfg.foot_below_m or (len(C) and np.min(np.linalg.norm(C - c2, axis=1))
-                                                             < cfg.same_part_m):
+                if c2[1] - centre[1] >= cfg.foot_below_m or (
+                    len(C) and np.min(np.linalg.norm(C - c2, axis=1)) < cfg.same_part_m
+                ):
                     continue
                 C, px, cls = np.vstack([C, c2]), np.vstack([px, p2]), np.append(cls, 1)
         src = identify_classes(C, cls, prev, centre, cfg, roots, reach)
@@ -570,5 +652,18 @@ def detect(depth: np.ndarray, K: np.ndarray, background: np.ndarray | None, prev
         src = identify(C, prev, initial_layout() if layout is None else layout, cfg, roots, reach)
     ep = np.where((src >= 0)[:, None], C[np.maximum(src, 0)] if len(C) else nan5, np.nan)
     epx = np.where((src >= 0)[:, None], px[np.maximum(src, 0)] if len(C) else np.full((5, 2), np.nan), np.nan)
-    return Detections(mask, dfg, m1, C, px, ep, epx, src, cfg.step, False,
-                      m2 if cfg.with_m23 else None, m3 if cfg.with_m23 else None, cls)
+    return Detections(
+        mask,
+        dfg,
+        m1,
+        C,
+        px,
+        ep,
+        epx,
+        src,
+        cfg.step,
+        False,
+        m2 if cfg.with_m23 else None,
+        m3 if cfg.with_m23 else None,
+        cls,
+    )

@@ -56,9 +56,18 @@ def score_session(session: Path) -> dict:
             G[i] = gt[int(k)]
     s = metrics.score(J, G)
     subj, mot = session_facts(session)
-    return {"session": str(session), "subject": subj, "motion": mot, "oae": s.oae, "oae_std": s.oae_std,
-            "within_10cm": s.within_10cm, "n_scored": s.n_scored, "n_gt_missing": s.n_gt_missing,
-            "n_untracked": s.n_untracked, **metrics.baselines(J, G)}
+    return {
+        "session": str(session),
+        "subject": subj,
+        "motion": mot,
+        "oae": s.oae,
+        "oae_std": s.oae_std,
+        "within_10cm": s.within_10cm,
+        "n_scored": s.n_scored,
+        "n_gt_missing": s.n_gt_missing,
+        "n_untracked": s.n_untracked,
+        **metrics.baselines(J, G),
+    }
 
 
 def evaluate(paths: list[Path]) -> dict:
@@ -71,14 +80,18 @@ def evaluate(paths: list[Path]) -> dict:
             still.setdefault(r["motion"], {}).setdefault(r["subject"], []).append(r["oae_still"])
     oaes = np.array([r["oae"] for r in rows if np.isfinite(r["oae"])])
     st = [r for r in rows if r.get("oae_still") is not None and np.isfinite(r["oae"])]
-    return {"sessions": rows,
-            "table_cm": {m: {s: float(np.mean(v) * 100) for s, v in d.items()} for m, d in cells.items()},
-            "still_cm": {m: {s: float(np.mean(v) * 100) for s, v in d.items()} for m, d in still.items()},
-            "mean_still_cm": float(np.mean([r["oae_still"] for r in st]) * 100) if st else None,
-            "beats_still": sum(r["oae"] < r["oae_still"] for r in st), "n_with_still": len(st),
-            "mean_oae_cm": float(oaes.mean() * 100) if oaes.size else None,
-            "std_oae_cm": float(oaes.std() * 100) if oaes.size else None,
-            "thesis_mean_cm": thesis.OAE_MEAN_CM, "thesis_std_cm": thesis.OAE_STD_CM}
+    return {
+        "sessions": rows,
+        "table_cm": {m: {s: float(np.mean(v) * 100) for s, v in d.items()} for m, d in cells.items()},
+        "still_cm": {m: {s: float(np.mean(v) * 100) for s, v in d.items()} for m, d in still.items()},
+        "mean_still_cm": float(np.mean([r["oae_still"] for r in st]) * 100) if st else None,
+        "beats_still": sum(r["oae"] < r["oae_still"] for r in st),
+        "n_with_still": len(st),
+        "mean_oae_cm": float(oaes.mean() * 100) if oaes.size else None,
+        "std_oae_cm": float(oaes.std() * 100) if oaes.size else None,
+        "thesis_mean_cm": thesis.OAE_MEAN_CM,
+        "thesis_std_cm": thesis.OAE_STD_CM,
+    }
 
 
 def format_table(t: dict) -> str:
@@ -91,7 +104,11 @@ def format_table(t: dict) -> str:
         cells = []
         for s in subjects:
             v = row.get(s)
-            th = thesis.TABLE_6_3.get(m, (None,) * 5)[thesis.SUBJECTS.index(s)] if s in thesis.SUBJECTS and m in thesis.TABLE_6_3 else None
+            th = (
+                thesis.TABLE_6_3.get(m, (None,) * 5)[thesis.SUBJECTS.index(s)]
+                if s in thesis.SUBJECTS and m in thesis.TABLE_6_3
+                else None
+            )
             cells.append(f"{'' if v is None else f'{v:.1f}':>6}/{'' if th is None else f'{th:.1f}':<5}")
         mean = np.mean(list(row.values()))
         th = f"{thesis.motion_mean(m):.1f}" if m in thesis.TABLE_6_3 else ""
@@ -99,10 +116,14 @@ def format_table(t: dict) -> str:
         still = f"   still pose {np.mean(list(srow.values())):.1f}" if srow else ""
         lines.append(f"{m:<8}" + " ".join(cells) + f" {mean:7.1f} {th:>7}{still}")
     if t["mean_oae_cm"] is not None:
-        lines.append(f"all {len(t['sessions'])} sessions: mean OAE {t['mean_oae_cm']:.1f} cm (std {t['std_oae_cm']:.1f}); "
-                     f"thesis (110 real videos): {t['thesis_mean_cm']} cm (std {t['thesis_std_cm']})")
+        lines.append(
+            f"all {len(t['sessions'])} sessions: mean OAE {t['mean_oae_cm']:.1f} cm (std {t['std_oae_cm']:.1f}); "
+            f"thesis (110 real videos): {t['thesis_mean_cm']} cm (std {t['thesis_std_cm']})"
+        )
     if t.get("mean_still_cm") is not None:
-        lines.append(f"still-pose baseline (each session's own first-frame estimate held): mean "
-                     f"{t['mean_still_cm']:.1f} cm; the tracker beats it on {t['beats_still']} of "
-                     f"{t['n_with_still']} sessions")
+        lines.append(
+            f"still-pose baseline (each session's own first-frame estimate held): mean "
+            f"{t['mean_still_cm']:.1f} cm; the tracker beats it on {t['beats_still']} of "
+            f"{t['n_with_still']} sessions"
+        )
     return "\n".join(lines)

@@ -27,8 +27,9 @@ _DJ = np.array([-1, 0, 1, -1, 1, -1, 0, 1], np.int64)
 
 
 @numba.njit(cache=True)
-def relax(P: np.ndarray, valid: np.ndarray, dist: np.ndarray, seeds: np.ndarray, jump: float,
-          limit: float, wz: float = 1.0) -> int:
+def relax(
+    P: np.ndarray, valid: np.ndarray, dist: np.ndarray, seeds: np.ndarray, jump: float, limit: float, wz: float = 1.0
+) -> int:
     """Dijkstra from ``seeds`` into ``dist`` (in place): dist[n] = min(dist[n], geodesic to a seed).
 
     P : (Hg, Wg, 3) float64 node positions, metres. valid : (Hg, Wg) bool nodes on the body.
@@ -145,8 +146,15 @@ def components(P: np.ndarray, valid: np.ndarray, jump: float) -> tuple[np.ndarra
     return lab, n
 
 
-def surface_grid(depth_fg: np.ndarray, K: np.ndarray, step: int, gi0: int = 0, gi1: int | None = None,
-                 gj0: int = 0, gj1: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def surface_grid(
+    depth_fg: np.ndarray,
+    K: np.ndarray,
+    step: int,
+    gi0: int = 0,
+    gi1: int | None = None,
+    gj0: int = 0,
+    gj1: int | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Nodes of the surface graph: every ``step``-th pixel of the foreground depth (mm, 0 off).
 
     Grid rows/columns are those of ``m_maps`` (pixel = index × step), optionally only rows
@@ -154,8 +162,13 @@ def surface_grid(depth_fg: np.ndarray, K: np.ndarray, step: int, gi0: int = 0, g
     metres — pinhole back-projection, no distortion: the graph only needs local distances —,
     valid (Hg, Wg) bool, pixel (Hg, Wg, 2) int (u, v) of each node).
     """
-    Z = depth_fg[gi0 * step:None if gi1 is None else gi1 * step:step,
-                 gj0 * step:None if gj1 is None else gj1 * step:step].astype(np.float64) / 1000.0
+    Z = (
+        depth_fg[
+            gi0 * step : None if gi1 is None else gi1 * step : step,
+            gj0 * step : None if gj1 is None else gj1 * step : step,
+        ].astype(np.float64)
+        / 1000.0
+    )
     Hg, Wg = Z.shape
     v = ((gi0 + np.arange(Hg)) * step)[:, None].astype(np.float64)
     u = ((gj0 + np.arange(Wg)) * step)[None, :].astype(np.float64)
@@ -186,8 +199,9 @@ def centre_seed(P: np.ndarray, valid: np.ndarray, jump: float) -> tuple[int, np.
     return int(ii[k] * valid.shape[1] + jj[k]), comp
 
 
-def extrema(P: np.ndarray, valid: np.ndarray, seed: int, jump: float, n_max: int, min_sep: float,
-            wz: float = 1.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def extrema(
+    P: np.ndarray, valid: np.ndarray, seed: int, jump: float, n_max: int, min_sep: float, wz: float = 1.0
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Accumulative geodesic extrema from ``seed`` (Plagemann et al. 2010).
 
     Repeatedly takes the node farthest (geodesically) from the seed and the extrema found so
@@ -230,9 +244,17 @@ def _quantile_sorted(a: np.ndarray, q: float) -> float:
 
 
 @numba.njit(cache=True)
-def part_stats(P: np.ndarray, valid: np.ndarray, pix: np.ndarray, tips: np.ndarray, jump: float,
-               radii: np.ndarray, thin_radius: float, quantile: float, cell_area: np.ndarray
-               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def part_stats(
+    P: np.ndarray,
+    valid: np.ndarray,
+    pix: np.ndarray,
+    tips: np.ndarray,
+    jump: float,
+    radii: np.ndarray,
+    thin_radius: float,
+    quantile: float,
+    cell_area: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The surface around each tip: mean pixel and depth quantile within each radius, thinness.
 
     P, valid as :func:`relax`; pix (Hg, Wg, 2) node pixels; tips (E,) flat node indices;

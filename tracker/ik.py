@@ -40,8 +40,16 @@ def euler_zyx(R: np.ndarray) -> np.ndarray:
     return np.stack([x, y, z], axis=1)
 
 
-def limb_ik(X: np.ndarray, limb: str, target: np.ndarray, dims: sk.BodyDims, rng: np.random.Generator,
-            swivel_sigma: float = 0.3, n_swivel: int = 8, uniform_share: float = 0.0) -> np.ndarray:
+def limb_ik(
+    X: np.ndarray,
+    limb: str,
+    target: np.ndarray,
+    dims: sk.BodyDims,
+    rng: np.random.Generator,
+    swivel_sigma: float = 0.3,
+    n_swivel: int = 8,
+    uniform_share: float = 0.0,
+) -> np.ndarray:
     """States whose ``limb`` end point (wrist/ankle) reaches ``target`` (3,), one per particle.
 
     X : (N, 28); only the limb's 3 root angles and its bend angle change. Returns (N, 28).
@@ -81,7 +89,7 @@ def limb_ik(X: np.ndarray, limb: str, target: np.ndarray, dims: sk.BodyDims, rng
         u = rng.random(N) < uniform_share
         phi0[u] = rng.uniform(-np.pi, np.pi, int(u.sum()))
     W = S + d[:, None] * n
-    lim = sk.LIMITS[i0:i0 + 3]
+    lim = sk.LIMITS[i0 : i0 + 3]
     offsets = sorted(np.linspace(-np.pi, np.pi, n_swivel, endpoint=False), key=abs)
     best_ang = np.zeros((N, 3))
     best_bend = np.zeros(N)
@@ -107,7 +115,9 @@ def limb_ik(X: np.ndarray, limb: str, target: np.ndarray, dims: sk.BodyDims, rng
         z1[flip] *= -1
         ang = euler_zyx(np.stack([x1, ul, z1], axis=2))
         # the same rotation as (x + π, π − y, z + π): keep the decomposition nearer the limits
-        alt = (np.stack([ang[:, 0] + np.pi, np.pi - ang[:, 1], ang[:, 2] + np.pi], axis=1) + np.pi) % (2 * np.pi) - np.pi
+        alt = (np.stack([ang[:, 0] + np.pi, np.pi - ang[:, 1], ang[:, 2] + np.pi], axis=1) + np.pi) % (
+            2 * np.pi
+        ) - np.pi
         ex1 = (np.maximum(lim[:, 0] - ang, 0) + np.maximum(ang - lim[:, 1], 0)).sum(axis=1)
         ex2 = (np.maximum(lim[:, 0] - alt, 0) + np.maximum(alt - lim[:, 1], 0)).sum(axis=1)
         ang = np.where((ex2 < ex1)[:, None], alt, ang)
@@ -117,9 +127,9 @@ def limb_ik(X: np.ndarray, limb: str, target: np.ndarray, dims: sk.BodyDims, rng
         if np.all(best_ex <= 0):
             break
     out = X.copy()
-    out[:, i0:i0 + 3] = best_ang
+    out[:, i0 : i0 + 3] = best_ang
     out[:, ib] = sign * best_bend
-    idx = np.r_[i0:i0 + 3, ib]
+    idx = np.r_[i0 : i0 + 3, ib]
     out[:, idx] = sk.reflect(out[:, idx], sk.LIMITS, idx)
     return out
 
@@ -144,8 +154,15 @@ def end_target(limb: str, detected: np.ndarray, X: np.ndarray, dims: sk.BodyDims
     return c - Lb * (Rr @ sk._FOOT_DIR)
 
 
-def fit_state(targets: np.ndarray, points: np.ndarray, x0: np.ndarray, dims: sk.BodyDims,
-              active: np.ndarray | None = None, prior: float = 0.05, max_nfev: int = 200) -> np.ndarray:
+def fit_state(
+    targets: np.ndarray,
+    points: np.ndarray,
+    x0: np.ndarray,
+    dims: sk.BodyDims,
+    active: np.ndarray | None = None,
+    prior: float = 0.05,
+    max_nfev: int = 200,
+) -> np.ndarray:
     """Least-squares pose: states whose model ``points`` best match ``targets``.
 
     targets : (J, 3) metres, NaN rows ignored. points : (J,) indices into POINTS.

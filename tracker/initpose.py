@@ -49,8 +49,15 @@ def _pelvis_surface(mask: np.ndarray, depth: np.ndarray, K: np.ndarray, dist: np
     return np.median(backproject(uu[band].astype(float), vv[band].astype(float), z, K, dist), axis=0)
 
 
-def from_depth_only(mask: np.ndarray, depth: np.ndarray, dims: sk.BodyDims, K: np.ndarray,
-                    dist: np.ndarray | None = None, obs=None, iters: int = 15) -> np.ndarray | None:
+def from_depth_only(
+    mask: np.ndarray,
+    depth: np.ndarray,
+    dims: sk.BodyDims,
+    K: np.ndarray,
+    dist: np.ndarray | None = None,
+    obs=None,
+    iters: int = 15,
+) -> np.ndarray | None:
     """State (28,) without detections: the default upright pose (arms slightly out) with its pelvis
     behind the silhouette's hip row, then — when ``obs`` (a :class:`tracker.cues.Observation`
     with its cloud) is given — refined against the depth (:mod:`tracker.refine`)."""
@@ -86,8 +93,9 @@ def auto(det: Detections, dims: sk.BodyDims, K: np.ndarray, dist: np.ndarray | N
     return min(cands, key=lambda x: fit_cost(x, dims, obs, samples))
 
 
-def from_detections(det: Detections, dims: sk.BodyDims, K: np.ndarray, dist: np.ndarray | None = None
-                    ) -> np.ndarray | None:
+def from_detections(
+    det: Detections, dims: sk.BodyDims, K: np.ndarray, dist: np.ndarray | None = None
+) -> np.ndarray | None:
     """State (28,) from one frame's detections: needs the head and ≥ 3 of the hands and feet.
 
     The pelvis target is the body surface at the hip row (0.47 of the way from the top of the

@@ -77,8 +77,10 @@ def find_calibration(session: Path, calibration: Path | None) -> Path:
     for c in (Path(session) / sessionfiles.CALIBRATION_YAML, Path(session).parent / sessionfiles.CALIBRATION_YAML):
         if c.is_file():
             return c
-    raise InputError(f"{session}: no calibration found (none given, none recorded by postproc, no calibration.yaml "
-                     "beside the session); pass --calibration calibration.yaml (from `kinlab calibrate extrinsics`)")
+    raise InputError(
+        f"{session}: no calibration found (none given, none recorded by postproc, no calibration.yaml "
+        "beside the session); pass --calibration calibration.yaml (from `kinlab calibrate extrinsics`)"
+    )
 
 
 def read_ground_truth(session: Path) -> dict[int, np.ndarray] | None:
@@ -112,7 +114,7 @@ def capture_camera(session: Path) -> tuple[np.ndarray, np.ndarray] | None:
                     K = np.asarray(ci.k, float).reshape(3, 3)
                     D = np.zeros(5)
                     d = np.asarray(ci.d, float)[:5]
-                    D[:d.size] = d
+                    D[: d.size] = d
                     if np.all(np.isfinite(K)) and K[0, 0] > 0 and K[1, 1] > 0:
                         return K, D
     return None
@@ -140,8 +142,13 @@ def reference_source(session: Path) -> str | None:
 SUBJECT_SOURCES = ("auto", "file", "reference", "depth")
 
 
-def load(session: Path, calibration: Path | None = None, subject: Path | None = None, need_gt: bool = False,
-         subject_from: str = "auto") -> Inputs:
+def load(
+    session: Path,
+    calibration: Path | None = None,
+    subject: Path | None = None,
+    need_gt: bool = False,
+    subject_from: str = "auto",
+) -> Inputs:
     """Check and load a session's inputs (module docstring). Raises :class:`InputError`.
 
     Camera: the calibration (given, post-processing's, or beside the session); an imported
@@ -156,8 +163,10 @@ def load(session: Path, calibration: Path | None = None, subject: Path | None = 
         raise InputError(f"--subject-from {subject_from!r}: use one of {', '.join(SUBJECT_SOURCES)}")
     n = depth_count(session)
     if n == 0:
-        raise InputError(f"{session}/capture.mcap has no depth frames on {topics.DEPTH}; the tracker works on depth "
-                         "— record the trial with the depth stream enabled")
+        raise InputError(
+            f"{session}/capture.mcap has no depth frames on {topics.DEPTH}; the tracker works on depth "
+            "— record the trial with the depth stream enabled"
+        )
     facts = session_facts(session)
     imported = str(facts.get("source", "")).startswith("import:")
     segmented = str(facts.get("segmented", "false")).lower() == "true"
@@ -180,8 +189,10 @@ def load(session: Path, calibration: Path | None = None, subject: Path | None = 
     else:
         cam = capture_camera(session)
         if cam is None:
-            raise InputError(f"{session}: imported session without a calibration and without a usable CameraInfo; "
-                             "re-import it with the intrinsics (--intrinsics) or pass --calibration")
+            raise InputError(
+                f"{session}: imported session without a calibration and without a usable CameraInfo; "
+                "re-import it with the intrinsics (--intrinsics) or pass --calibration"
+            )
         K, dist = cam
         camera = f"{session / sessionfiles.CAPTURE} CameraInfo (imported session)"
     gt = read_ground_truth(session)
@@ -189,18 +200,24 @@ def load(session: Path, calibration: Path | None = None, subject: Path | None = 
     spath = Path(subject) if subject is not None else session / SUBJECT_FILE
     how = subject_from
     if how == "auto":
-        how = "file" if (subject is not None or spath.is_file()) else ("reference" if (gt and ref != "mocap") else "file")
+        how = (
+            "file" if (subject is not None or spath.is_file()) else ("reference" if (gt and ref != "mocap") else "file")
+        )
     if how == "file":
         if not spath.is_file():
-            hint = (f"run `kinlab postproc {session} --calibration {cpath}` first, or pass --subject FILE"
-                    if not imported else "pass --subject FILE, or --subject-from reference|depth")
+            hint = (
+                f"run `kinlab postproc {session} --calibration {cpath}` first, or pass --subject FILE"
+                if not imported
+                else "pass --subject FILE, or --subject-from reference|depth"
+            )
             raise InputError(f"{session}: no subject file {spath.name} (bone lengths, depth suppression); {hint}")
         dims = sk.BodyDims.from_yaml(spath)
         subject_file = str(spath)
     elif how == "reference":
         if not gt:
-            raise InputError(f"{session}: --subject-from reference needs a reference skeleton ({GT_FILE}); "
-                             "use --subject-from depth")
+            raise InputError(
+                f"{session}: --subject-from reference needs a reference skeleton ({GT_FILE}); use --subject-from depth"
+            )
         dims = _dims_from_reference(session, gt, K, facts.get("subject", ""), ref or "reference")
         subject_file = f"{session / GT_FILE} ({ref} skeleton: median bone lengths)"
     else:
@@ -209,8 +226,10 @@ def load(session: Path, calibration: Path | None = None, subject: Path | None = 
         dims = bodyfit.dims_from_session(session, K, dist, facts.get("subject", ""))
         subject_file = f"{session / sessionfiles.CAPTURE} (bone lengths from depth alone)"
     if need_gt and not gt:
-        raise InputError(f"{session}: --init truth needs ground truth ({GT_FILE}); run `kinlab postproc {session} "
-                         f"--calibration {cpath}` first, or use --init auto")
+        raise InputError(
+            f"{session}: --init truth needs ground truth ({GT_FILE}); run `kinlab postproc {session} "
+            f"--calibration {cpath}` first, or use --init auto"
+        )
     bg = None
     with _reader(session) as r:
         if topics.BG_DEPTH in r.topics:
@@ -219,12 +238,14 @@ def load(session: Path, calibration: Path | None = None, subject: Path | None = 
             frames = [f.image for f in r.iter_frames(topics.BG_DEPTH)]
             if frames:
                 bg = background_model(np.stack(frames))
-    return Inputs(session, np.asarray(K, float), np.asarray(dist, float), dims, bg, gt, n, camera, subject_file,
-                  segmented)
+    return Inputs(
+        session, np.asarray(K, float), np.asarray(dist, float), dims, bg, gt, n, camera, subject_file, segmented
+    )
 
 
-def _dims_from_reference(session: Path, gt: dict[int, np.ndarray], K: np.ndarray, subject: str, source: str
-                         ) -> sk.BodyDims:
+def _dims_from_reference(
+    session: Path, gt: dict[int, np.ndarray], K: np.ndarray, subject: str, source: str
+) -> sk.BodyDims:
     """Body model from the reference skeleton of ``gt`` and up to 30 of the session's depth frames."""
     from tracker import bodymodel
 

@@ -11,8 +11,9 @@ import numpy as np
 
 
 @numba.njit(cache=True, fastmath=False)
-def m_maps(depth: np.ndarray, fx: float, step: int, n_dir: int, range_mm: float, jump_mm: float,
-           with_m23: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def m_maps(
+    depth: np.ndarray, fx: float, step: int, n_dir: int, range_mm: float, jump_mm: float, with_m23: bool
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Dense m1 (and m2, m3) maps on a grid sub-sampled every ``step`` pixels (§6.1.1–6.1.2).
 
     depth : (H, W) uint16 foreground depth, mm, 0 outside the foreground.
@@ -83,8 +84,9 @@ def m_maps(depth: np.ndarray, fx: float, step: int, n_dir: int, range_mm: float,
 
 
 @numba.njit(cache=True, fastmath=False)
-def lsc_rings(depth: np.ndarray, fx: float, u: np.ndarray, v: np.ndarray, n_dir: int, range_mm: float,
-              jump_mm: float) -> np.ndarray:
+def lsc_rings(
+    depth: np.ndarray, fx: float, u: np.ndarray, v: np.ndarray, n_dir: int, range_mm: float, jump_mm: float
+) -> np.ndarray:
     """LSC features of reference points (§5.2.1): distance to the nearest edge along each direction.
 
     depth : (H, W) uint16 foreground depth, mm, 0 outside. u, v : (M,) int pixel coordinates of
@@ -131,8 +133,16 @@ def lsc_rings(depth: np.ndarray, fx: float, u: np.ndarray, v: np.ndarray, n_dir:
 
 
 @numba.njit(cache=True)
-def branch_counts(depth: np.ndarray, fx: float, u: np.ndarray, v: np.ndarray, radius_mm: float, step_mm: float,
-                  min_exit_mm: float, link: int) -> tuple[np.ndarray, np.ndarray]:
+def branch_counts(
+    depth: np.ndarray,
+    fx: float,
+    u: np.ndarray,
+    v: np.ndarray,
+    radius_mm: float,
+    step_mm: float,
+    min_exit_mm: float,
+    link: int,
+) -> tuple[np.ndarray, np.ndarray]:
     """How many body branches leave each reference point at ``radius_mm`` (an endpoint has one).
 
     depth : (H, W) uint16 foreground depth, mm, 0 outside. u, v : (M,) int reference pixels.
@@ -236,8 +246,16 @@ def branch_counts(depth: np.ndarray, fx: float, u: np.ndarray, v: np.ndarray, ra
 
 
 @numba.njit(cache=True)
-def forward_kinematics(X: np.ndarray, lengths: np.ndarray, gather: np.ndarray, parent: np.ndarray,
-                       child: np.ndarray, key: np.ndarray, u: np.ndarray, n_points: int) -> np.ndarray:
+def forward_kinematics(
+    X: np.ndarray,
+    lengths: np.ndarray,
+    gather: np.ndarray,
+    parent: np.ndarray,
+    child: np.ndarray,
+    key: np.ndarray,
+    u: np.ndarray,
+    n_points: int,
+) -> np.ndarray:
     """Compiled forward kinematics (same maths as ``tracker.skeleton.forward_kinematics``).
 
     X (N, 28); gather (K, 3) state index per joint axis (−1: absent); parent, child, key (B,)
@@ -283,14 +301,28 @@ def forward_kinematics(X: np.ndarray, lengths: np.ndarray, gather: np.ndarray, p
                             acc += F[ip, i, m] * Rj[kk, m, j]
                         F[ic, i, j] = acc
             for i in range(3):
-                P[n, ic, i] = P[n, ip, i] + lengths[b] * (F[ic, i, 0] * u[b, 0] + F[ic, i, 1] * u[b, 1] + F[ic, i, 2] * u[b, 2])
+                P[n, ic, i] = P[n, ip, i] + lengths[b] * (
+                    F[ic, i, 0] * u[b, 0] + F[ic, i, 1] * u[b, 1] + F[ic, i, 2] * u[b, 2]
+                )
     return P
 
 
 @numba.njit(cache=True)
-def bone_cues(pts: np.ndarray, K: np.ndarray, dist: np.ndarray, depth: np.ndarray, m1: np.ndarray, step: int,
-              suppression: np.ndarray, bone_slot: np.ndarray, n_slots: int, low: np.ndarray, cap: float,
-              want_depth: bool, want_implicit: bool) -> tuple[np.ndarray, np.ndarray]:
+def bone_cues(
+    pts: np.ndarray,
+    K: np.ndarray,
+    dist: np.ndarray,
+    depth: np.ndarray,
+    m1: np.ndarray,
+    step: int,
+    suppression: np.ndarray,
+    bone_slot: np.ndarray,
+    n_slots: int,
+    low: np.ndarray,
+    cap: float,
+    want_depth: bool,
+    want_implicit: bool,
+) -> tuple[np.ndarray, np.ndarray]:
     """Depth cue and implicit distance cue of N particles in one pass (same maths as ``tracker.cues``).
 
     pts (N, S, 3) sample points; K (3, 3); dist (5,); depth (H, W) float32 metres (0 off the
@@ -356,8 +388,15 @@ def bone_cues(pts: np.ndarray, K: np.ndarray, dist: np.ndarray, depth: np.ndarra
 
 
 @numba.njit(cache=True)
-def capsule_distances(P: np.ndarray, parent: np.ndarray, child: np.ndarray, radius: np.ndarray,
-                      cloud: np.ndarray, base: np.ndarray, cap: float) -> np.ndarray:
+def capsule_distances(
+    P: np.ndarray,
+    parent: np.ndarray,
+    child: np.ndarray,
+    radius: np.ndarray,
+    cloud: np.ndarray,
+    base: np.ndarray,
+    cap: float,
+) -> np.ndarray:
     """(N, M) distance of each cloud point to its nearest capsule among the B given bones of each
     of N poses, ``max(‖q − segment‖ − r, 0)``, no more than ``base[m]`` (the point's distance to
     bones not given) and truncated at ``cap``.
@@ -410,8 +449,15 @@ def capsule_distances(P: np.ndarray, parent: np.ndarray, child: np.ndarray, radi
 
 
 @numba.njit(cache=True)
-def coverage(P: np.ndarray, parent: np.ndarray, child: np.ndarray, radius: np.ndarray, cloud: np.ndarray,
-             base: np.ndarray, cap: float) -> np.ndarray:
+def coverage(
+    P: np.ndarray,
+    parent: np.ndarray,
+    child: np.ndarray,
+    radius: np.ndarray,
+    cloud: np.ndarray,
+    base: np.ndarray,
+    cap: float,
+) -> np.ndarray:
     """Data-to-model distance of N particles, (N,): the mean over the cloud of
     :func:`capsule_distances` — how well each pose explains the observed body. ``base`` (M,):
     each point's distance to the bones not tested (+inf when all are). The pure-NumPy
@@ -427,15 +473,23 @@ def coverage(P: np.ndarray, parent: np.ndarray, child: np.ndarray, radius: np.nd
 
 
 @numba.njit(cache=True)
-def capsule_residuals(P: np.ndarray, parent: np.ndarray, child: np.ndarray, radius: np.ndarray,
-                      cloud: np.ndarray, cap: float) -> np.ndarray:
+def capsule_residuals(
+    P: np.ndarray, parent: np.ndarray, child: np.ndarray, radius: np.ndarray, cloud: np.ndarray, cap: float
+) -> np.ndarray:
     """:func:`capsule_distances` over the given bones alone (no base): (N, M)."""
     return capsule_distances(P, parent, child, radius, cloud, np.full(cloud.shape[0], np.inf), cap)
 
 
 @numba.njit(cache=True)
-def sample_residuals(pts: np.ndarray, K: np.ndarray, dist: np.ndarray, depth: np.ndarray, dt_px: np.ndarray,
-                     suppression: np.ndarray, cap: float) -> np.ndarray:
+def sample_residuals(
+    pts: np.ndarray,
+    K: np.ndarray,
+    dist: np.ndarray,
+    depth: np.ndarray,
+    dt_px: np.ndarray,
+    suppression: np.ndarray,
+    cap: float,
+) -> np.ndarray:
     """Model → data residuals of bone samples (tracker.refine): (N, S) metres.
 
     pts (N, S, 3) sample points; K (3, 3); dist (5,) plumb-bob; depth (H, W) float32 metres (0

@@ -44,7 +44,7 @@ class Scores:
         return {k: (list(v) if isinstance(v, tuple) else v) for k, v in d.items()}
 
     @classmethod
-    def from_dict(cls, d: dict) -> "Scores":
+    def from_dict(cls, d: dict) -> Scores:
         return cls(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in d.items()})
 
 
@@ -76,8 +76,17 @@ def score(est: np.ndarray, gt: np.ndarray) -> Scores:
     n = int(scored.sum())
     oae, oae_std = _nanstats(e) if n else (np.nan, np.nan)
     within = float(np.mean(e[scored] < 0.10)) if n else float("nan")
-    return Scores(tuple(float(v) for v in ae), tuple(float(v) for v in jae), tuple(float(v) for v in jae_std),
-                  float(oae), float(oae_std), within, n, int((~gt_ok).sum()), int((gt_ok & ~est_ok).sum()))
+    return Scores(
+        tuple(float(v) for v in ae),
+        tuple(float(v) for v in jae),
+        tuple(float(v) for v in jae_std),
+        float(oae),
+        float(oae_std),
+        within,
+        n,
+        int((~gt_ok).sum()),
+        int((gt_ok & ~est_ok).sum()),
+    )
 
 
 def plot_jae(s: Scores, path: str | Path, title: str = "") -> Path:
@@ -115,8 +124,15 @@ def plot_ae(s: Scores, path: str | Path, title: str = "", marks: np.ndarray | No
     ae = np.array(s.ae) * 100
     ax.plot(np.arange(ae.size), ae, lw=1.2, color="#c44e52")
     if marks is not None and np.any(marks):
-        ax.fill_between(np.arange(ae.size), 0, 1, where=marks, transform=ax.get_xaxis_transform(),
-                        color="0.85", label="no body / out of view / not tracked")
+        ax.fill_between(
+            np.arange(ae.size),
+            0,
+            1,
+            where=marks,
+            transform=ax.get_xaxis_transform(),
+            color="0.85",
+            label="no body / out of view / not tracked",
+        )
         ax.legend(loc="upper right")
     ax.set_xlabel("frame")
     ax.set_ylabel("AE [cm]")
@@ -188,6 +204,11 @@ def baselines(est: np.ndarray, gt: np.ndarray) -> dict:
             s = score(a, gt)
         return float(s.oae) if s.n_scored else None
 
-    return {"oae_still": oae(still), "oae_ref_still": oae(ref),
-            "moving_joints": [j for j, m in zip(EVAL_JOINTS, mv) if m],
-            "oae_moving": oae(est, mv), "oae_still_moving": oae(still, mv), "oae_ref_still_moving": oae(ref, mv)}
+    return {
+        "oae_still": oae(still),
+        "oae_ref_still": oae(ref),
+        "moving_joints": [j for j, m in zip(EVAL_JOINTS, mv) if m],
+        "oae_moving": oae(est, mv),
+        "oae_still_moving": oae(still, mv),
+        "oae_ref_still_moving": oae(ref, mv),
+    }

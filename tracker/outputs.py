@@ -41,54 +41,109 @@ def write_tracking(path: Path, res, meta: dict) -> Path:
         for i, (k, st) in enumerate(zip(res.frames, res.stamps)):
             st, k = int(st), int(k)
             ok = np.all(np.isfinite(J[i]), axis=1)
-            w.write(T_JOINTS, "kinlab_msgs/msg/JointSet",
-                    JS(stamp_ns=st, kinect_frame=k, mocap_frame=float("nan"), frame_id=topics.COLOR_FRAME, names=names,
-                       x=np.ascontiguousarray(J[i, :, 0]), y=np.ascontiguousarray(J[i, :, 1]),
-                       z=np.ascontiguousarray(J[i, :, 2]), flags=np.where(ok, 0, 2).astype(np.uint8)),
-                    log_time_ns=st, sequence=k)
+            w.write(
+                T_JOINTS,
+                "kinlab_msgs/msg/JointSet",
+                JS(
+                    stamp_ns=st,
+                    kinect_frame=k,
+                    mocap_frame=float("nan"),
+                    frame_id=topics.COLOR_FRAME,
+                    names=names,
+                    x=np.ascontiguousarray(J[i, :, 0]),
+                    y=np.ascontiguousarray(J[i, :, 1]),
+                    z=np.ascontiguousarray(J[i, :, 2]),
+                    flags=np.where(ok, 0, 2).astype(np.uint8),
+                ),
+                log_time_ns=st,
+                sequence=k,
+            )
             C, px, E = res.candidates[i], res.candidates_px[i], res.endpoints[i]
             src = np.full(5, -1, np.int32)
             for e in range(5):
                 if np.all(np.isfinite(E[e])) and len(C):
                     src[e] = int(np.argmin(np.linalg.norm(C - E[e], axis=1)))
-            w.write(T_DET, "kinlab_msgs/msg/Detections",
-                    DET(stamp_ns=st, kinect_frame=k, frame_id=topics.COLOR_FRAME, empty=bool(res.status[i] == 1),
-                        cand_x=np.ascontiguousarray(C[:, 0], float), cand_y=np.ascontiguousarray(C[:, 1], float),
-                        cand_z=np.ascontiguousarray(C[:, 2], float),
-                        cand_u=np.ascontiguousarray(px[:, 0], np.float32), cand_v=np.ascontiguousarray(px[:, 1], np.float32),
-                        names=list(sk.ENDPOINTS), x=np.ascontiguousarray(E[:, 0]), y=np.ascontiguousarray(E[:, 1]),
-                        z=np.ascontiguousarray(E[:, 2]), source=src),
-                    log_time_ns=st, sequence=k)
-            w.write(T_VIZ, "visualization_msgs/msg/MarkerArray", _skeleton_markers(res.points[i], st), log_time_ns=st,
-                    sequence=k)
+            w.write(
+                T_DET,
+                "kinlab_msgs/msg/Detections",
+                DET(
+                    stamp_ns=st,
+                    kinect_frame=k,
+                    frame_id=topics.COLOR_FRAME,
+                    empty=bool(res.status[i] == 1),
+                    cand_x=np.ascontiguousarray(C[:, 0], float),
+                    cand_y=np.ascontiguousarray(C[:, 1], float),
+                    cand_z=np.ascontiguousarray(C[:, 2], float),
+                    cand_u=np.ascontiguousarray(px[:, 0], np.float32),
+                    cand_v=np.ascontiguousarray(px[:, 1], np.float32),
+                    names=list(sk.ENDPOINTS),
+                    x=np.ascontiguousarray(E[:, 0]),
+                    y=np.ascontiguousarray(E[:, 1]),
+                    z=np.ascontiguousarray(E[:, 2]),
+                    source=src,
+                ),
+                log_time_ns=st,
+                sequence=k,
+            )
+            w.write(
+                T_VIZ,
+                "visualization_msgs/msg/MarkerArray",
+                _skeleton_markers(res.points[i], st),
+                log_time_ns=st,
+                sequence=k,
+            )
     return path
 
 
 def _skeleton_markers(P: np.ndarray, stamp_ns: int) -> dict:
     from capture import topics
 
-    hdr = {"stamp": {"sec": stamp_ns // 1_000_000_000, "nanosec": stamp_ns % 1_000_000_000},
-           "frame_id": topics.COLOR_FRAME}
+    hdr = {
+        "stamp": {"sec": stamp_ns // 1_000_000_000, "nanosec": stamp_ns % 1_000_000_000},
+        "frame_id": topics.COLOR_FRAME,
+    }
     ok = np.all(np.isfinite(P), axis=1)
     joints = [{"x": float(p[0]), "y": float(p[1]), "z": float(p[2])} for p in P[ok]]
     lines = []
     for _, a, c, _, _ in sk.BONES:
         pa, pc = P[sk.PT[a]], P[sk.PT[c]]
         if np.all(np.isfinite(pa)) and np.all(np.isfinite(pc)):
-            lines += [{"x": float(pa[0]), "y": float(pa[1]), "z": float(pa[2])},
-                      {"x": float(pc[0]), "y": float(pc[1]), "z": float(pc[2])}]
-    return {"markers": [
-        {"header": hdr, "ns": "tracker_joints", "id": 0, "type": 7, "action": 0, "pose": {"orientation": {"w": 1.0}},
-         "scale": {"x": 0.04, "y": 0.04, "z": 0.04}, "color": {"r": 0.2, "g": 0.5, "b": 1.0, "a": 1.0}, "points": joints},
-        {"header": hdr, "ns": "tracker_bones", "id": 1, "type": 5, "action": 0, "pose": {"orientation": {"w": 1.0}},
-         "scale": {"x": 0.015}, "color": {"r": 0.2, "g": 0.6, "b": 1.0, "a": 1.0}, "points": lines}]}
+            lines += [
+                {"x": float(pa[0]), "y": float(pa[1]), "z": float(pa[2])},
+                {"x": float(pc[0]), "y": float(pc[1]), "z": float(pc[2])},
+            ]
+    return {
+        "markers": [
+            {
+                "header": hdr,
+                "ns": "tracker_joints",
+                "id": 0,
+                "type": 7,
+                "action": 0,
+                "pose": {"orientation": {"w": 1.0}},
+                "scale": {"x": 0.04, "y": 0.04, "z": 0.04},
+                "color": {"r": 0.2, "g": 0.5, "b": 1.0, "a": 1.0},
+                "points": joints,
+            },
+            {
+                "header": hdr,
+                "ns": "tracker_bones",
+                "id": 1,
+                "type": 5,
+                "action": 0,
+                "pose": {"orientation": {"w": 1.0}},
+                "scale": {"x": 0.015},
+                "color": {"r": 0.2, "g": 0.6, "b": 1.0, "a": 1.0},
+                "points": lines,
+            },
+        ]
+    }
 
 
 def read_tracked_joints(session: Path) -> tuple[np.ndarray, np.ndarray]:
     """(frames (T,), joints (T, 14, 3) metres, NaN where untracked) from a session's tracking.mcap."""
-    from capture.session import SessionReader
-
     from capture.integrity import integrity_of, warn
+    from capture.session import SessionReader
     from tracker.errors import TrackerError
 
     frames, J = [], []
@@ -100,9 +155,11 @@ def read_tracked_joints(session: Path) -> tuple[np.ndarray, np.ndarray]:
             js = m.msg
             n = {len(js.x), len(js.y), len(js.z), len(js.flags)}
             if n != {14}:
-                raise TrackerError(f"{r.path}: frame {js.kinect_frame} on {T_JOINTS} holds {sorted(n)} joint values, "
-                                   "not 14; the file is damaged or not a kinlab tracking file — run `kinlab track "
-                                   "--force` again")
+                raise TrackerError(
+                    f"{r.path}: frame {js.kinect_frame} on {T_JOINTS} holds {sorted(n)} joint values, "
+                    "not 14; the file is damaged or not a kinlab tracking file — run `kinlab track "
+                    "--force` again"
+                )
             P = np.stack([np.asarray(js.x, float), np.asarray(js.y, float), np.asarray(js.z, float)], axis=1)
             P[np.asarray(js.flags) == 2] = np.nan
             frames.append(int(js.kinect_frame))
@@ -151,8 +208,9 @@ class Overlay:
         cv2.putText(img, STATUS[status], (10, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.7, (255, 255, 255), 2)
         if self._w is None:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._w = cv2.VideoWriter(str(self.path), cv2.VideoWriter_fourcc(*"mp4v"), self.fps,
-                                      (img.shape[1], img.shape[0]))
+            self._w = cv2.VideoWriter(
+                str(self.path), cv2.VideoWriter_fourcc(*"mp4v"), self.fps, (img.shape[1], img.shape[0])
+            )
         self._w.write(img)
         self.last = img
 

@@ -32,8 +32,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from tracker import cues
-from tracker import ik
+from tracker import cues, ik
 from tracker import resample as rs
 from tracker import skeleton as sk
 from tracker.errors import TrackerError
@@ -41,7 +40,6 @@ from tracker.errors import TrackerError
 _B = {n: i for i, n in enumerate(sk.BONE_NAMES)}
 _E = {n: i for i, n in enumerate(sk.ENDPOINTS)}
 _TORSO_BONES = ("P-RH", "P-LH", "P-N", "N-RS", "N-LS")
-
 
 
 @dataclass(frozen=True)
@@ -56,14 +54,17 @@ class Partition:
 
 
 def _p(name, dofs, bones, eps=(), limb=None):
-    return Partition(name, tuple(sk.DOF[d] for d in dofs), tuple(_B[b] for b in bones),
-                     tuple(_E[e] for e in eps), limb)
+    return Partition(name, tuple(sk.DOF[d] for d in dofs), tuple(_B[b] for b in bones), tuple(_E[e] for e in eps), limb)
 
 
 #: Table 6.1: 25 DOF in 9 partitions.
 PARTITIONS = (
-    _p("torso", ("tx", "ty", "tz", "root_rx", "root_ry", "root_rz", "back_z", "head_x", "head_z"),
-       ("P-RH", "P-LH", "P-N", "N-H", "N-RS", "N-LS"), ("H",)),
+    _p(
+        "torso",
+        ("tx", "ty", "tz", "root_rx", "root_ry", "root_rz", "back_z", "head_x", "head_z"),
+        ("P-RH", "P-LH", "P-N", "N-H", "N-RS", "N-LS"),
+        ("H",),
+    ),
     _p("r_upper_arm", ("rsho_x", "rsho_y", "rsho_z"), ("RS-RE",), (), "rarm"),
     _p("l_upper_arm", ("lsho_x", "lsho_y", "lsho_z"), ("LS-LE",), (), "larm"),
     _p("r_forearm", ("relb_x",), ("RE-RW", "RW-RHd"), ("RHd",)),
@@ -73,6 +74,8 @@ PARTITIONS = (
     _p("r_calf", ("rknee_x",), ("RK-RA", "RA-RFt"), ("RFt",)),
     _p("l_calf", ("lknee_x",), ("LK-LA", "LA-LFt"), ("LFt",)),
 )
+
+
 def _moved_bones(part: Partition) -> np.ndarray:
     """Bones a partition's coverage cue tests: its own and every bone below them — for the torso
     only the torso's own bones and the head: the limbs it carries still hold the last frame's
@@ -83,13 +86,13 @@ def _moved_bones(part: Partition) -> np.ndarray:
         return np.array(sorted(sk.BONE_NAMES.index(n) for n in names), np.int64)
     own = {sk.BONE_NAMES[b] for b in part.bones}
     moved = set()
-    for name, parent, child, *_ in sk.BONES:
+    for name, *_ in sk.BONES:
         if name in own:
             moved.add(name)
     grew = True
     while grew:
         grew = False
-        for name, parent, child, *_ in sk.BONES:
+        for name, parent, _child, *_ in sk.BONES:
             if name not in moved and any(sk.BONES[sk.BONE_NAMES.index(m)][2] == parent for m in moved):
                 moved.add(name)
                 grew = True
@@ -193,8 +196,10 @@ class PFConfig:
 
     def __post_init__(self) -> None:
         if len(self.particles) != len(PARTITIONS) or min(self.particles) < 1:
-            raise TrackerError(f"--particles needs {len(PARTITIONS)} positive counts "
-                               f"({', '.join(p.name for p in PARTITIONS)}), got {self.particles}")
+            raise TrackerError(
+                f"--particles needs {len(PARTITIONS)} positive counts "
+                f"({', '.join(p.name for p in PARTITIONS)}), got {self.particles}"
+            )
         if len(self.sigma) != sk.D:
             raise TrackerError(f"sigma needs {sk.D} values")
         if not (0.0 <= self.ik_share <= 1.0):
@@ -202,11 +207,19 @@ class PFConfig:
         if self.A <= 1.0:
             raise TrackerError(f"A must be > 1, got {self.A}")
 
-    def thesis(self) -> "PFConfig":
+    def thesis(self) -> PFConfig:
         """The thesis configuration: zero-order dynamics, the thesis' cues only (no coverage cue, no
         refinement), no IK proposals, no re-initialisation."""
-        return replace(self, velocity=False, ik_share=0.0, reinit_after=0, elbow_alt=False, alpha_coverage=0.0,
-                       refine_iters=0, recheck_every=0)
+        return replace(
+            self,
+            velocity=False,
+            ik_share=0.0,
+            reinit_after=0,
+            elbow_alt=False,
+            alpha_coverage=0.0,
+            refine_iters=0,
+            recheck_every=0,
+        )
 
 
 @dataclass(frozen=True)
@@ -267,8 +280,9 @@ class ParticleFilter:
         self.velocity = np.zeros(sk.D)
         self.collapsed_run = 0
 
-    def _weigh(self, X, samples, low, endpoints, obs, moved: np.ndarray | None = None, coverage: bool = True
-               ) -> np.ndarray:
+    def _weigh(
+        self, X, samples, low, endpoints, obs, moved: np.ndarray | None = None, coverage: bool = True
+    ) -> np.ndarray:
         P = sk.forward_kinematics(X, self.dims)
         pts = sk.sample_points(P, samples)
         terms = []
@@ -286,15 +300,17 @@ class ParticleFilter:
                 base = base[keep]
             dc = cues.coverage_cue(P, bones, cover_obs, base, self.cfg.coverage_cap)
             terms.append((self.cfg.alpha_coverage, cues.rescale(dc)))
-        dd, di = cues.bone_cues(pts, samples, low, obs, self.cfg.depth_cap,
-                                self.cfg.alpha_depth > 0, self.cfg.alpha_implicit > 0)
+        dd, di = cues.bone_cues(
+            pts, samples, low, obs, self.cfg.depth_cap, self.cfg.alpha_depth > 0, self.cfg.alpha_implicit > 0
+        )
         if self.cfg.alpha_depth > 0:
             terms.append((self.cfg.alpha_depth, cues.rescale(dd)))
         if self.cfg.alpha_implicit > 0:
             terms.append((self.cfg.alpha_implicit, cues.rescale(di)))
         if self.cfg.alpha_explicit > 0 and endpoints:
-            d = cues.explicit_cue(P, endpoints, obs, self._sup, _ELBOW_ALT if self.cfg.elbow_alt else None,
-                                  self.cfg.elbow_alt_m1)
+            d = cues.explicit_cue(
+                P, endpoints, obs, self._sup, _ELBOW_ALT if self.cfg.elbow_alt else None, self.cfg.elbow_alt_m1
+            )
             if d is not None:
                 terms.append((self.cfg.alpha_explicit, cues.rescale(d)))
         return cues.log_weight(terms, self.cfg.A) if terms else np.zeros(len(X))
@@ -338,8 +354,7 @@ class ParticleFilter:
         self.collapsed_run = self.collapsed_run + 1 if collapsed else 0
         return StepResult(est, P[0], rs.ess(W), on, collapsed)
 
-    def recheck(self, obs: cues.Observation, hypotheses: list[np.ndarray], margin: float = 0.15
-                ) -> np.ndarray | None:
+    def recheck(self, obs: cues.Observation, hypotheses: list[np.ndarray], margin: float = 0.15) -> np.ndarray | None:
         """Re-initialisation without detections (beyond the thesis): refine each hypothesis
         state (28,) against the frame (:func:`tracker.refine.refine_cost`) and compare with the
         estimate's own fit; when one explains the depth better by more than ``margin`` (share of
@@ -354,16 +369,23 @@ class ParticleFilter:
         c0 = fit_cost(self.estimate, self.dims, obs, self._all, dt_px=dt_px)
         best, cbest = None, c0 * (1.0 - margin)
         for h in hypotheses:
-            x, c = refine_cost(sk.reflect(np.asarray(h, float)[None])[0], self.dims, obs, self._all,
-                               iters=self.cfg.recheck_iters, dt_px=dt_px)
+            x, c = refine_cost(
+                sk.reflect(np.asarray(h, float)[None])[0],
+                self.dims,
+                obs,
+                self._all,
+                iters=self.cfg.recheck_iters,
+                dt_px=dt_px,
+            )
             if c < cbest:
                 best, cbest = x, c
         if best is not None:
             self.initialise(best, spread=0.3)
         return best
 
-    def limb_hypotheses(self, obs: cues.Observation, unexplained_m: float = 0.08, min_points: int = 5
-                        ) -> list[np.ndarray]:
+    def limb_hypotheses(
+        self, obs: cues.Observation, unexplained_m: float = 0.08, min_points: int = 5
+    ) -> list[np.ndarray]:
         """States (28,) for :meth:`recheck` that send an arm to body points the estimate leaves
         unexplained (farther than ``unexplained_m`` from every bone capsule): for each arm, the
         unexplained point farthest from its shoulder within the arm's reach becomes the hand,
@@ -420,10 +442,17 @@ class ParticleFilter:
             return X
         pick = self.rng.choice(len(X), size=n, replace=False)
         target = ik.end_target(part.limb, det, X[pick], self.dims)
-        Y = ik.limb_ik(X[pick], part.limb, target, self.dims, self.rng, self.cfg.ik_swivel_sigma,
-                        uniform_share=self.cfg.ik_swivel_uniform)
+        Y = ik.limb_ik(
+            X[pick],
+            part.limb,
+            target,
+            self.dims,
+            self.rng,
+            self.cfg.ik_swivel_sigma,
+            uniform_share=self.cfg.ik_swivel_uniform,
+        )
         a = ik.LIMBS[part.limb]
-        idx = np.r_[a[3]:a[3] + 3, a[4]]
+        idx = np.r_[a[3] : a[3] + 3, a[4]]
         Y[:, idx] += self.rng.normal(0.0, self.cfg.ik_sigma, (n, idx.size))
         Y[:, idx] = sk.reflect(Y[:, idx], sk.LIMITS, idx)
         X = X.copy()

@@ -31,8 +31,15 @@ _H = 1e-3
 _TORSO_ANG = np.isin(_ACT, [sk.DOF[n] for n in ("root_rx", "root_ry", "root_rz", "back_z", "head_x", "head_z")])
 
 
-def _sample_residuals_np(pts: np.ndarray, K: np.ndarray, dist: np.ndarray | None, depth: np.ndarray,
-                         dt_px: np.ndarray, suppression: np.ndarray, cap: float) -> np.ndarray:
+def _sample_residuals_np(
+    pts: np.ndarray,
+    K: np.ndarray,
+    dist: np.ndarray | None,
+    depth: np.ndarray,
+    dt_px: np.ndarray,
+    suppression: np.ndarray,
+    cap: float,
+) -> np.ndarray:
     """NumPy reference of ``tracker.kernels.sample_residuals`` (test oracle). (N, S)."""
     from tracker.detect import project
 
@@ -57,26 +64,51 @@ def _silhouette_distance(depth_m: np.ndarray) -> np.ndarray:
     return cv2.distanceTransform(off, cv2.DIST_L2, 3)
 
 
-def _residuals(X: np.ndarray, dims: sk.BodyDims, samples: sk.BoneSamples, obs: cues.Observation,
-               dt_px: np.ndarray, x_prior: np.ndarray, w_prior: np.ndarray, cap: float) -> np.ndarray:
+def _residuals(
+    X: np.ndarray,
+    dims: sk.BodyDims,
+    samples: sk.BoneSamples,
+    obs: cues.Observation,
+    dt_px: np.ndarray,
+    x_prior: np.ndarray,
+    w_prior: np.ndarray,
+    cap: float,
+) -> np.ndarray:
     """(B, R) residual vectors of B states X (B, 28)."""
     from tracker.kernels import capsule_residuals, sample_residuals
 
     P = sk.forward_kinematics(X, dims)
     cloud = obs.cloud
-    rc = capsule_residuals(np.ascontiguousarray(P), cues._PAR, cues._CHI, cues._RADIUS,
-                           np.ascontiguousarray(cloud, float), cap) / np.sqrt(cloud.shape[0])
+    rc = capsule_residuals(
+        np.ascontiguousarray(P), cues._PAR, cues._CHI, cues._RADIUS, np.ascontiguousarray(cloud, float), cap
+    ) / np.sqrt(cloud.shape[0])
     pts = sk.sample_points(P, samples)
     dist = np.zeros(5) if obs.dist is None else np.asarray(obs.dist, float)[:5]
-    rs = sample_residuals(np.ascontiguousarray(pts), np.ascontiguousarray(obs.K, float), dist, obs.depth, dt_px,
-                          np.ascontiguousarray(samples.suppression, float), cap) / np.sqrt(pts.shape[1])
+    rs = sample_residuals(
+        np.ascontiguousarray(pts),
+        np.ascontiguousarray(obs.K, float),
+        dist,
+        obs.depth,
+        dt_px,
+        np.ascontiguousarray(samples.suppression, float),
+        cap,
+    ) / np.sqrt(pts.shape[1])
     rp = (X[:, _ACT] - x_prior[_ACT][None]) * w_prior[None]
     return np.concatenate([rc, rs, rp], axis=1)
 
 
-def refine(x0: np.ndarray, dims: sk.BodyDims, obs: cues.Observation, samples: sk.BoneSamples,
-           iters: int = 3, cap: float = 0.15, w_angle: float = 0.05, w_trans: float = 0.3,
-           dt_px: np.ndarray | None = None, w_torso: float | None = None) -> np.ndarray:
+def refine(
+    x0: np.ndarray,
+    dims: sk.BodyDims,
+    obs: cues.Observation,
+    samples: sk.BoneSamples,
+    iters: int = 3,
+    cap: float = 0.15,
+    w_angle: float = 0.05,
+    w_trans: float = 0.3,
+    dt_px: np.ndarray | None = None,
+    w_torso: float | None = None,
+) -> np.ndarray:
     """Refined state (28,) from the filter's estimate x0 (28,); see the module docstring.
 
     ``obs.cloud`` (M, 3) must hold the foreground points; without them x0 is returned.
@@ -86,8 +118,14 @@ def refine(x0: np.ndarray, dims: sk.BodyDims, obs: cues.Observation, samples: sk
     return refine_cost(x0, dims, obs, samples, iters, cap, w_angle, w_trans, dt_px, w_torso)[0]
 
 
-def fit_cost(x: np.ndarray, dims: sk.BodyDims, obs: cues.Observation, samples: sk.BoneSamples,
-             cap: float = 0.15, dt_px: np.ndarray | None = None) -> float:
+def fit_cost(
+    x: np.ndarray,
+    dims: sk.BodyDims,
+    obs: cues.Observation,
+    samples: sk.BoneSamples,
+    cap: float = 0.15,
+    dt_px: np.ndarray | None = None,
+) -> float:
     """How badly pose x (28,) explains the frame: the data part of the refinement's squared
     residual (data → model and model → data, no prior; inf without a cloud)."""
     if obs.cloud is None or obs.cloud.shape[0] < 10:
@@ -97,9 +135,18 @@ def fit_cost(x: np.ndarray, dims: sk.BodyDims, obs: cues.Observation, samples: s
     return float(r @ r)
 
 
-def refine_cost(x0: np.ndarray, dims: sk.BodyDims, obs: cues.Observation, samples: sk.BoneSamples,
-                iters: int = 3, cap: float = 0.15, w_angle: float = 0.05, w_trans: float = 0.3,
-                dt_px: np.ndarray | None = None, w_torso: float | None = None) -> tuple[np.ndarray, float]:
+def refine_cost(
+    x0: np.ndarray,
+    dims: sk.BodyDims,
+    obs: cues.Observation,
+    samples: sk.BoneSamples,
+    iters: int = 3,
+    cap: float = 0.15,
+    w_angle: float = 0.05,
+    w_trans: float = 0.3,
+    dt_px: np.ndarray | None = None,
+    w_torso: float | None = None,
+) -> tuple[np.ndarray, float]:
     """:func:`refine` and the refined state's :func:`fit_cost`. ``w_torso``: the prior weight of
     the torso's and head's angles (default ``w_angle``): a stiffer torso lets an arm the
     filter left behind pull the arm, not twist the trunk after it."""

@@ -17,8 +17,8 @@ filter's extrapolation, not seen).
 from __future__ import annotations
 
 import time
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
-from typing import Callable, Iterable
 
 import numpy as np
 
@@ -50,14 +50,15 @@ def border_pixels(depth: np.ndarray, window: tuple[int, int, int, int] | None = 
     d = np.asarray(depth) > 0
     r0, r1, c0, c1 = window or (0, d.shape[0] - 1, 0, d.shape[1] - 1)
     inner = np.zeros_like(d)
-    inner[r0 + band:r1 - band + 1, c0 + band:c1 - band + 1] = True
+    inner[r0 + band : r1 - band + 1, c0 + band : c1 - band + 1] = True
     win = np.zeros_like(d)
-    win[r0:r1 + 1, c0:c1 + 1] = True
+    win[r0 : r1 + 1, c0 : c1 + 1] = True
     return int(np.count_nonzero(d & win & ~inner))
 
 
-def outside_image(P: np.ndarray, K: np.ndarray, shape: tuple[int, int],
-                  window: tuple[int, int, int, int] | None = None) -> np.ndarray:
+def outside_image(
+    P: np.ndarray, K: np.ndarray, shape: tuple[int, int], window: tuple[int, int, int, int] | None = None
+) -> np.ndarray:
     """(J,) bool: points P (J, 3) (camera frame, m) behind the camera or projecting outside an
     image of ``shape`` (H, W), or outside ``window`` (:func:`view_window`) within it. Pinhole
     without distortion: the polynomial distortion folds far outside points back into the
@@ -137,8 +138,12 @@ class TrackResult:
         return len(self.frames) / t if t > 0 else float("nan")
 
 
-def track(inp: Inputs, frames: Iterable, opts: TrackOptions,
-          on_frame: Callable[[object, dt.Detections, np.ndarray, int], None] | None = None) -> TrackResult:
+def track(
+    inp: Inputs,
+    frames: Iterable,
+    opts: TrackOptions,
+    on_frame: Callable[[object, dt.Detections, np.ndarray, int], None] | None = None,
+) -> TrackResult:
     """Run the tracker over ``frames`` (capture ``Frame`` records: sequence, stamp_ns, image)."""
     rng = np.random.default_rng(opts.seed)
     filt = pfm.ParticleFilter(inp.dims, opts.pf, rng)
@@ -169,8 +174,17 @@ def track(inp: Inputs, frames: Iterable, opts: TrackOptions,
                 roots = Pe[_ROOTS]
         else:
             prev = prev_det
-        det = dt.detect(f.image, inp.K, inp.background, prev, layout, opts.detect, inp.dist, roots,
-                        reach if roots is not None else None)
+        det = dt.detect(
+            f.image,
+            inp.K,
+            inp.background,
+            prev,
+            layout,
+            opts.detect,
+            inp.dist,
+            roots,
+            reach if roots is not None else None,
+        )
         t1 = time.perf_counter()
         st, P, x = 0, nan_pts, np.full(sk.D, np.nan)
         collapsed = at_border = False
@@ -185,19 +199,39 @@ def track(inp: Inputs, frames: Iterable, opts: TrackOptions,
                     x0 = None if g is None else initpose.from_truth(g, inp.dims)
                 else:
                     cloud0 = cues.cloud_points(det.depth, inp.K, inp.dist, opts.pf.coverage_points)
-                    obs0 = cues.Observation(det.depth.astype(np.float32) * np.float32(0.001), det.m1, det.step,
-                                            det.endpoints, inp.K, inp.dist, cloud0)
-                    x0 = (initpose.auto(det, inp.dims, inp.K, inp.dist, obs0) if opts.pf.refine_iters > 0
-                          else initpose.from_detections(det, inp.dims, inp.K, inp.dist))
+                    obs0 = cues.Observation(
+                        det.depth.astype(np.float32) * np.float32(0.001),
+                        det.m1,
+                        det.step,
+                        det.endpoints,
+                        inp.K,
+                        inp.dist,
+                        cloud0,
+                    )
+                    x0 = (
+                        initpose.auto(det, inp.dims, inp.K, inp.dist, obs0)
+                        if opts.pf.refine_iters > 0
+                        else initpose.from_detections(det, inp.dims, inp.K, inp.dist)
+                    )
                 if x0 is not None:
                     filt.initialise(x0, spread=0.0 if opts.init == "truth" else 0.5)
             if not filt.initialised:
                 st = 2
             else:
-                cloud = cues.cloud_points(det.depth, inp.K, inp.dist, opts.pf.coverage_points) \
-                    if opts.pf.alpha_coverage > 0 else None
-                obs = cues.Observation(det.depth.astype(np.float32) * np.float32(0.001), det.m1, det.step,
-                                       det.endpoints, inp.K, inp.dist, cloud)
+                cloud = (
+                    cues.cloud_points(det.depth, inp.K, inp.dist, opts.pf.coverage_points)
+                    if opts.pf.alpha_coverage > 0
+                    else None
+                )
+                obs = cues.Observation(
+                    det.depth.astype(np.float32) * np.float32(0.001),
+                    det.m1,
+                    det.step,
+                    det.endpoints,
+                    inp.K,
+                    inp.dist,
+                    cloud,
+                )
                 r = filt.step(obs)
                 P, x = r.joints, r.state
                 collapsed = bool(r.collapsed)
@@ -250,11 +284,21 @@ def track(inp: Inputs, frames: Iterable, opts: TrackOptions,
         tpf.append(t2 - t1)
         if on_frame is not None:
             on_frame(f, det, P, st)
-    return TrackResult(np.array(out_f, np.int64), np.array(out_s, np.int64),
-                       np.array(pts).reshape(-1, len(sk.POINTS), 3), np.array(sts).reshape(-1, sk.D),
-                       np.array(status, np.uint8), np.array(eps).reshape(-1, 5, 3), cands, cpx,
-                       np.array(tdet), np.array(tpf), np.array(tcpu),
-                       np.array(oov, bool).reshape(-1, len(sk.EVAL_JOINTS)), np.array(coll, bool))
+    return TrackResult(
+        np.array(out_f, np.int64),
+        np.array(out_s, np.int64),
+        np.array(pts).reshape(-1, len(sk.POINTS), 3),
+        np.array(sts).reshape(-1, sk.D),
+        np.array(status, np.uint8),
+        np.array(eps).reshape(-1, 5, 3),
+        cands,
+        cpx,
+        np.array(tdet),
+        np.array(tpf),
+        np.array(tcpu),
+        np.array(oov, bool).reshape(-1, len(sk.EVAL_JOINTS)),
+        np.array(coll, bool),
+    )
 
 
 def gt_array(inp: Inputs, frames: np.ndarray) -> np.ndarray:

@@ -38,17 +38,58 @@ from tracker.errors import TrackerError
 
 D = 28
 DOF_NAMES = (
-    "tx", "ty", "tz", "root_rx", "root_ry", "root_rz",
-    "back_x", "back_y", "back_z", "head_x", "head_y", "head_z",
-    "rsho_x", "rsho_y", "rsho_z", "relb_x",
-    "lsho_x", "lsho_y", "lsho_z", "lelb_x",
-    "rhip_x", "rhip_y", "rhip_z", "rknee_x",
-    "lhip_x", "lhip_y", "lhip_z", "lknee_x",
+    "tx",
+    "ty",
+    "tz",
+    "root_rx",
+    "root_ry",
+    "root_rz",
+    "back_x",
+    "back_y",
+    "back_z",
+    "head_x",
+    "head_y",
+    "head_z",
+    "rsho_x",
+    "rsho_y",
+    "rsho_z",
+    "relb_x",
+    "lsho_x",
+    "lsho_y",
+    "lsho_z",
+    "lelb_x",
+    "rhip_x",
+    "rhip_y",
+    "rhip_z",
+    "rknee_x",
+    "lhip_x",
+    "lhip_y",
+    "lhip_z",
+    "lknee_x",
 )
 DOF = {n: i for i, n in enumerate(DOF_NAMES)}
 
-POINTS = ("P", "RH", "LH", "N", "H", "RS", "LS", "RE", "RW", "RHd", "LE", "LW", "LHd",
-          "RK", "RA", "RFt", "LK", "LA", "LFt")
+POINTS = (
+    "P",
+    "RH",
+    "LH",
+    "N",
+    "H",
+    "RS",
+    "LS",
+    "RE",
+    "RW",
+    "RHd",
+    "LE",
+    "LW",
+    "LHd",
+    "RK",
+    "RA",
+    "RFt",
+    "LK",
+    "LA",
+    "LFt",
+)
 PT = {n: i for i, n in enumerate(POINTS)}
 EVAL_JOINTS = JOINTS  # the session format's 14 joints and their order (capture/jointset.py)
 EVAL_INDEX = np.array([PT[j] for j in EVAL_JOINTS])
@@ -56,7 +97,9 @@ ENDPOINTS = ("H", "RHd", "LHd", "RFt", "LFt")  # order of the detector's identit
 ENDPOINT_INDEX = np.array([PT[j] for j in ENDPOINTS])
 
 _X, _Y = np.array([1.0, 0, 0]), np.array([0, 1.0, 0])
-_FOOT_DIR = np.array([0.0, 0.45, -0.89]) / np.hypot(0.45, 0.89)  # unit, from the ankle down and forward (toward the camera)
+_FOOT_DIR = np.array([0.0, 0.45, -0.89]) / np.hypot(
+    0.45, 0.89
+)  # unit, from the ankle down and forward (toward the camera)
 
 #: Bones: (name, parent point, child point, rotation key, unit direction at zero angles).
 #: The rotation key names the joint whose rotation the bone's frame adds to its parent's
@@ -84,32 +127,76 @@ BONES = (
 BONE_NAMES = tuple(b[0] for b in BONES)
 NB = len(BONES)  # 18
 # first DOF index of each rotation key and how many of (x, y, z) it has
-_ROT = {"root": (3, 3), "back": (6, 3), "head": (9, 3), "rsho": (12, 3), "relb": (15, 1),
-        "lsho": (16, 3), "lelb": (19, 1), "rhip": (20, 3), "rknee": (23, 1), "lhip": (24, 3), "lknee": (27, 1)}
+_ROT = {
+    "root": (3, 3),
+    "back": (6, 3),
+    "head": (9, 3),
+    "rsho": (12, 3),
+    "relb": (15, 1),
+    "lsho": (16, 3),
+    "lelb": (19, 1),
+    "rhip": (20, 3),
+    "rknee": (23, 1),
+    "lhip": (24, 3),
+    "lknee": (27, 1),
+}
 
 _PI = np.pi
 #: Ergonomic limits (radians; metres for translation), Table of §4.3.1 style; mirrored for left/right.
-LIMITS = np.array([
-    (-5.0, 5.0), (-5.0, 5.0), (0.3, 10.0),              # tx ty tz
-    (-1.2, 1.2), (-_PI / 2, _PI / 2), (-0.8, 0.8),       # root rx ry rz
-    (-0.5, 1.4), (-0.8, 0.8), (-0.7, 0.7),               # back x (forward bend +) y z
-    (-0.8, 0.8), (-1.2, 1.2), (-0.7, 0.7),               # head
-    (-_PI, 1.0), (-1.6, 1.6), (-0.6, _PI),               # right shoulder (x<0 flexion, z>0 abduction)
-    (-2.7, 0.0),                                         # right elbow (flexion toward the camera)
-    (-_PI, 1.0), (-1.6, 1.6), (-_PI, 0.6),               # left shoulder
-    (-2.7, 0.0),                                         # left elbow
-    (-2.3, 0.6), (-0.9, 0.9), (-0.5, 1.0),               # right hip (x<0 flexion, z>0 abduction)
-    (0.0, 2.6),                                          # right knee (flexion backward)
-    (-2.3, 0.6), (-0.9, 0.9), (-1.0, 0.5),               # left hip
-    (0.0, 2.6),                                          # left knee
-])
+LIMITS = np.array(
+    [
+        (-5.0, 5.0),
+        (-5.0, 5.0),
+        (0.3, 10.0),  # tx ty tz
+        (-1.2, 1.2),
+        (-_PI / 2, _PI / 2),
+        (-0.8, 0.8),  # root rx ry rz
+        (-0.5, 1.4),
+        (-0.8, 0.8),
+        (-0.7, 0.7),  # back x (forward bend +) y z
+        (-0.8, 0.8),
+        (-1.2, 1.2),
+        (-0.7, 0.7),  # head
+        (-_PI, 1.0),
+        (-1.6, 1.6),
+        (-0.6, _PI),  # right shoulder (x<0 flexion, z>0 abduction)
+        (-2.7, 0.0),  # right elbow (flexion toward the camera)
+        (-_PI, 1.0),
+        (-1.6, 1.6),
+        (-_PI, 0.6),  # left shoulder
+        (-2.7, 0.0),  # left elbow
+        (-2.3, 0.6),
+        (-0.9, 0.9),
+        (-0.5, 1.0),  # right hip (x<0 flexion, z>0 abduction)
+        (0.0, 2.6),  # right knee (flexion backward)
+        (-2.3, 0.6),
+        (-0.9, 0.9),
+        (-1.0, 0.5),  # left hip
+        (0.0, 2.6),  # left knee
+    ]
+)
 
 # plausible ranges of bone lengths (metres) for the bad-input check
-_LENGTH_RANGE = {"P-RH": (0.04, 0.25), "P-LH": (0.04, 0.25), "P-N": (0.25, 0.80), "N-H": (0.10, 0.40),
-                 "N-RS": (0.08, 0.35), "N-LS": (0.08, 0.35), "RS-RE": (0.18, 0.45), "LS-LE": (0.18, 0.45),
-                 "RE-RW": (0.15, 0.40), "LE-LW": (0.15, 0.40), "RH-RK": (0.25, 0.65), "LH-LK": (0.25, 0.65),
-                 "RK-RA": (0.25, 0.60), "LK-LA": (0.25, 0.60), "RW-RHd": (0.03, 0.15), "LW-LHd": (0.03, 0.15),
-                 "RA-RFt": (0.03, 0.20), "LA-LFt": (0.03, 0.20)}
+_LENGTH_RANGE = {
+    "P-RH": (0.04, 0.25),
+    "P-LH": (0.04, 0.25),
+    "P-N": (0.25, 0.80),
+    "N-H": (0.10, 0.40),
+    "N-RS": (0.08, 0.35),
+    "N-LS": (0.08, 0.35),
+    "RS-RE": (0.18, 0.45),
+    "LS-LE": (0.18, 0.45),
+    "RE-RW": (0.15, 0.40),
+    "LE-LW": (0.15, 0.40),
+    "RH-RK": (0.25, 0.65),
+    "LH-LK": (0.25, 0.65),
+    "RK-RA": (0.25, 0.60),
+    "LK-LA": (0.25, 0.60),
+    "RW-RHd": (0.03, 0.15),
+    "LW-LHd": (0.03, 0.15),
+    "RA-RFt": (0.03, 0.20),
+    "LA-LFt": (0.03, 0.20),
+}
 #: a bone length below this share of its usual range's low end, or above this multiple of its
 #: high end, is no human bone (a unit typed wrong): refused; inside, outside the usual range: warned
 _ABSURD = (0.5, 1.6)
@@ -119,10 +206,34 @@ DEFAULT_EXTRA = {"RW-RHd": 0.08, "LW-LHd": 0.08, "RA-RFt": 0.09, "LA-LFt": 0.09}
 DEFAULT_END_SUPPRESSION = {"RHd": 0.025, "LHd": 0.025, "RFt": 0.04, "LFt": 0.04, "P": 0.10}
 
 
-_DEFAULT_JOINT_SUPPRESSION_MM = {"H": 90.0, "N": 60.0, "RS": 50.0, "LS": 50.0, "RE": 35.0, "LE": 35.0, "RW": 25.0,
-                                 "LW": 25.0, "RH": 70.0, "LH": 70.0, "RK": 50.0, "LK": 50.0, "RA": 35.0, "LA": 35.0}
-_MIRROR = {a: b for pair in (("N-RS", "N-LS"), ("P-RH", "P-LH"), ("RS-RE", "LS-LE"), ("RE-RW", "LE-LW"),
-                              ("RH-RK", "LH-LK"), ("RK-RA", "LK-LA")) for a, b in (pair, pair[::-1])}
+_DEFAULT_JOINT_SUPPRESSION_MM = {
+    "H": 90.0,
+    "N": 60.0,
+    "RS": 50.0,
+    "LS": 50.0,
+    "RE": 35.0,
+    "LE": 35.0,
+    "RW": 25.0,
+    "LW": 25.0,
+    "RH": 70.0,
+    "LH": 70.0,
+    "RK": 50.0,
+    "LK": 50.0,
+    "RA": 35.0,
+    "LA": 35.0,
+}
+_MIRROR = {
+    a: b
+    for pair in (
+        ("N-RS", "N-LS"),
+        ("P-RH", "P-LH"),
+        ("RS-RE", "LS-LE"),
+        ("RE-RW", "LE-LW"),
+        ("RH-RK", "LH-LK"),
+        ("RK-RA", "LK-LA"),
+    )
+    for a, b in (pair, pair[::-1])
+}
 
 
 class SubjectFileError(TrackerError):
@@ -157,11 +268,13 @@ class BodyDims:
                 raise SubjectFileError(
                     f"{where}: bone {name} length {L * 1000:.0f} mm is no human bone (outside "
                     f"{a * 1000:.0f}-{b * 1000:.0f} mm, half the least to 1.6 times the most usual); re-run "
-                    "`kinlab postproc` for this subject or correct the file")
+                    "`kinlab postproc` for this subject or correct the file"
+                )
         for name, s in zip(POINTS, self.suppression):
             if not (np.isfinite(s) and 0.0 <= s <= 0.25):
-                raise SubjectFileError(f"{where}: depth suppression of {name} = {s * 1000:.0f} mm "
-                                       "is outside 0-250 mm; correct the file")
+                raise SubjectFileError(
+                    f"{where}: depth suppression of {name} = {s * 1000:.0f} mm is outside 0-250 mm; correct the file"
+                )
 
     @property
     def warnings(self) -> tuple[str, ...]:
@@ -172,8 +285,10 @@ class BodyDims:
         for name, L in zip(BONE_NAMES, self.lengths):
             lo, hi = _LENGTH_RANGE[name]
             if not (lo <= L <= hi):
-                out.append(f"bone {name} length {L * 1000:.0f} mm is outside the usual "
-                           f"{lo * 1000:.0f}-{hi * 1000:.0f} mm — check the subject file if that is not this person")
+                out.append(
+                    f"bone {name} length {L * 1000:.0f} mm is outside the usual "
+                    f"{lo * 1000:.0f}-{hi * 1000:.0f} mm — check the subject file if that is not this person"
+                )
         return tuple(out)
 
     @property
@@ -181,8 +296,13 @@ class BodyDims:
         return dict(zip(BONE_NAMES, self.lengths))
 
     @classmethod
-    def from_mm(cls, bones_mm: dict[str, float], suppression_mm: dict[str, float] | None = None,
-                subject: str = "", source: str = "") -> "BodyDims":
+    def from_mm(
+        cls,
+        bones_mm: dict[str, float],
+        suppression_mm: dict[str, float] | None = None,
+        subject: str = "",
+        source: str = "",
+    ) -> BodyDims:
         """From lengths in mm keyed like the subject file (``"P-RH"``, ``"RS-RE"`` …)."""
         lengths = []
         notes = []
@@ -200,7 +320,8 @@ class BodyDims:
                 raise SubjectFileError(
                     f"{where}: bone {name} has no length (post-processing could not measure it, its markers "
                     f"were missing{'' if not mirror else f', and so was {mirror}'}); pass --subject with a "
-                    "subject file of this subject from a trial where they were seen")
+                    "subject file of this subject from a trial where they were seen"
+                )
         sup = []
         suppression_mm = suppression_mm or {}
         for p in POINTS:
@@ -219,7 +340,7 @@ class BodyDims:
         return cls(tuple(lengths), tuple(sup), subject, source, tuple(notes))
 
     @classmethod
-    def from_yaml(cls, path: str | Path) -> "BodyDims":
+    def from_yaml(cls, path: str | Path) -> BodyDims:
         """Read the subject file written by post-processing (``kinlab_subject: 1``, units mm).
 
         Expected fields: ``subject``, ``bones: {"P-RH": {length: mm}, …}`` for the 14 bones
@@ -231,13 +352,15 @@ class BodyDims:
 
         path = Path(path)
         if not path.is_file():
-            raise SubjectFileError(f"subject file {path} not found; run `kinlab postproc` on the trial first "
-                                   "(it writes the subject file)")
+            raise SubjectFileError(
+                f"subject file {path} not found; run `kinlab postproc` on the trial first (it writes the subject file)"
+            )
         try:
             doc = yaml.safe_load(path.read_bytes().decode("utf-8"))
         except UnicodeDecodeError as exc:
-            raise SubjectFileError(f"subject file {path} is not UTF-8 text (byte {exc.start}); restore it or re-run "
-                                   "`kinlab postproc`") from None
+            raise SubjectFileError(
+                f"subject file {path} is not UTF-8 text (byte {exc.start}); restore it or re-run `kinlab postproc`"
+            ) from None
         except yaml.YAMLError as exc:
             raise SubjectFileError(f"subject file {path} is not valid YAML: {exc}") from None
         if not isinstance(doc, dict) or "bones" not in doc:
@@ -256,8 +379,10 @@ class BodyDims:
                 v = float("nan")
             lo = 0 if group == "bones" else -10_000
             if not (lo <= v <= 10_000):  # mm; also NaN
-                raise SubjectFileError(f"subject file {path}: {group}.{name}.{key} is {d!r}, not a length in mm "
-                                       f"({lo}..10000); restore the file or re-run `kinlab postproc`")
+                raise SubjectFileError(
+                    f"subject file {path}: {group}.{name}.{key} is {d!r}, not a length in mm "
+                    f"({lo}..10000); restore the file or re-run `kinlab postproc`"
+                )
             return v
 
         for group in ("bones", "depth_suppression"):
@@ -265,24 +390,40 @@ class BodyDims:
                 raise SubjectFileError(f"subject file {path}: '{group}' must be a mapping; re-run `kinlab postproc`")
         bones = {k: val(v, "length", "bones", k) for k, v in (doc.get("bones") or {}).items()}
         sup = {k: val(v, "value", "depth_suppression", k) for k, v in (doc.get("depth_suppression") or {}).items()}
-        return cls.from_mm(bones, {k: v for k, v in sup.items() if v is not None}, str(doc.get("subject", "")),
-                           str(path))
+        return cls.from_mm(
+            bones, {k: v for k, v in sup.items() if v is not None}, str(doc.get("subject", "")), str(path)
+        )
 
     def to_yaml_doc(self) -> dict:
         """The subject-file form (mm) that :meth:`from_yaml` reads back."""
-        return {"kinlab_subject": 1, "subject": self.subject, "units": "mm",
-                "bones": {n: {"length": round(L * 1000, 4)} for n, L in zip(BONE_NAMES, self.lengths)},
-                "depth_suppression": {p: {"value": round(s * 1000, 4)} for p, s in zip(POINTS, self.suppression)}}
+        return {
+            "kinlab_subject": 1,
+            "subject": self.subject,
+            "units": "mm",
+            "bones": {n: {"length": round(L * 1000, 4)} for n, L in zip(BONE_NAMES, self.lengths)},
+            "depth_suppression": {p: {"value": round(s * 1000, 4)} for p, s in zip(POINTS, self.suppression)},
+        }
 
 
 def default_dims(height: float = 1.75) -> BodyDims:
     """Average adult proportions (fractions of height, Winter Table 4.1), for tests and auto-init."""
     h = height
-    mm = {"P-RH": 0.054 * h * 1000, "P-LH": 0.054 * h * 1000,
-          "P-N": 0.288 * h * 1000, "N-H": 0.13 * h * 1000, "N-RS": 0.105 * h * 1000, "N-LS": 0.105 * h * 1000,
-          "RS-RE": 0.186 * h * 1000, "LS-LE": 0.186 * h * 1000, "RE-RW": 0.146 * h * 1000,
-          "LE-LW": 0.146 * h * 1000, "RH-RK": 0.245 * h * 1000, "LH-LK": 0.245 * h * 1000,
-          "RK-RA": 0.246 * h * 1000, "LK-LA": 0.246 * h * 1000}
+    mm = {
+        "P-RH": 0.054 * h * 1000,
+        "P-LH": 0.054 * h * 1000,
+        "P-N": 0.288 * h * 1000,
+        "N-H": 0.13 * h * 1000,
+        "N-RS": 0.105 * h * 1000,
+        "N-LS": 0.105 * h * 1000,
+        "RS-RE": 0.186 * h * 1000,
+        "LS-LE": 0.186 * h * 1000,
+        "RE-RW": 0.146 * h * 1000,
+        "LE-LW": 0.146 * h * 1000,
+        "RH-RK": 0.245 * h * 1000,
+        "LH-LK": 0.245 * h * 1000,
+        "RK-RA": 0.246 * h * 1000,
+        "LK-LA": 0.246 * h * 1000,
+    }
     return BodyDims.from_mm(mm, dict(_DEFAULT_JOINT_SUPPRESSION_MM), subject="default")
 
 
@@ -341,8 +482,10 @@ _KEYS = tuple(_ROT)
 _KEY_INDEX = {k: i for i, k in enumerate(_KEYS)}
 # (N, 28) → (N, 11, 3) angle gather: index into the state, or D (a zero column) for absent axes
 _GATHER = np.array([[i0 + a if a < n else D for a in range(3)] for i0, n in (_ROT[k] for k in _KEYS)])
-_PLAN = tuple((PT[parent], PT[child], None if key is None else _KEY_INDEX[key], key == "root", u)
-              for (_, parent, child, key, u) in BONES)
+_PLAN = tuple(
+    (PT[parent], PT[child], None if key is None else _KEY_INDEX[key], key == "root", u)
+    for (_, parent, child, key, u) in BONES
+)
 
 
 _NB_GATHER = np.where(_GATHER == D, -1, _GATHER).astype(np.int64)
@@ -397,6 +540,7 @@ def forward_kinematics_slow(x: np.ndarray, dims: BodyDims) -> np.ndarray:
 
     x : (28,). Returns (19, 3).
     """
+
     def rx(a):
         c, s = np.cos(a), np.sin(a)
         return np.array([[1, 0, 0, 0], [0, c, -s, 0], [0, s, c, 0], [0, 0, 0, 1.0]])
@@ -424,7 +568,7 @@ def forward_kinematics_slow(x: np.ndarray, dims: BodyDims) -> np.ndarray:
 
     M = {"P": trans(x[0:3]) @ joint("root")}
     out = {"P": M["P"][:3, 3]}
-    for b, (name, parent, child, key, u) in enumerate(BONES):
+    for b, (_name, parent, child, key, u) in enumerate(BONES):
         Mc = M[parent] @ (np.eye(4) if key == "root" else joint(key))
         p = Mc @ np.append(dims.lengths[b] * u, 1.0)
         out[child] = p[:3]

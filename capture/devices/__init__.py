@@ -15,7 +15,8 @@ Other rooms' adapters add prefixes with :func:`register_device`.
 from __future__ import annotations
 
 import importlib
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 from capture.errors import CaptureError
 
@@ -58,7 +59,5 @@ def open_device(spec: str, **opts: Any):
                 ) from None
             raise
     if prefix not in _REGISTRY:
-        raise CaptureError(
-            f"unknown device '{spec}': use one of {', '.join(p + '[:...]' for p in known_prefixes())}"
-        )
+        raise CaptureError(f"unknown device '{spec}': use one of {', '.join(p + '[:...]' for p in known_prefixes())}")
     return _REGISTRY[prefix](rest, **opts)

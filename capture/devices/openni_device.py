@@ -148,18 +148,28 @@ def probe_recording(path: Path) -> None:
     root = str(Path(__file__).resolve().parents[2])
     env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
     try:
-        cp = subprocess.run([sys.executable, "-c", code, str(path)], env=env, capture_output=True, text=True,
-                            errors="replace", timeout=PROBE_TIMEOUT_S)
+        cp = subprocess.run(
+            [sys.executable, "-c", code, str(path)],
+            env=env,
+            capture_output=True,
+            text=True,
+            errors="replace",
+            timeout=PROBE_TIMEOUT_S,
+        )
     except subprocess.TimeoutExpired:
-        raise DeviceError(f"recording {path}: the OpenNI2 runtime did not finish reading it within "
-                          f"{PROBE_TIMEOUT_S:.0f} s (it hangs on this file): the file is damaged") from None
+        raise DeviceError(
+            f"recording {path}: the OpenNI2 runtime did not finish reading it within "
+            f"{PROBE_TIMEOUT_S:.0f} s (it hangs on this file): the file is damaged"
+        ) from None
     if cp.returncode < 0:
         try:
             sig = signal.Signals(-cp.returncode).name
         except ValueError:
             sig = f"signal {-cp.returncode}"
-        raise DeviceError(f"recording {path}: the OpenNI2 runtime crashed ({sig}) reading it — the file is damaged "
-                          "or truncated; nothing was recorded. Re-export or copy the recording again")
+        raise DeviceError(
+            f"recording {path}: the OpenNI2 runtime crashed ({sig}) reading it — the file is damaged "
+            "or truncated; nothing was recorded. Re-export or copy the recording again"
+        )
     # exit 0: read to the end; any other code: this process opens it and reports the runtime's own error
 
 
@@ -249,8 +259,11 @@ class OpenNIDevice:
                 ) from None
         else:
             # the runtime keeps playback files it has opened in its device list: skip them
-            uris = [u for u in (b.decode(errors="replace") for b in openni2.Device.enumerate_uris())
-                    if not (u.lower().endswith(".oni") or Path(u).is_file())]
+            uris = [
+                u
+                for u in (b.decode(errors="replace") for b in openni2.Device.enumerate_uris())
+                if not (u.lower().endswith(".oni") or Path(u).is_file())
+            ]
             if self.target and self.target not in uris:
                 raise DeviceNotFoundError(
                     f"device '{self._spec()}': unknown URI '{self.target}'; the runtime lists"
@@ -272,7 +285,9 @@ class OpenNIDevice:
                 ) from None
         dev = self._dev
         if not (dev.has_sensor(openni2.SENSOR_DEPTH) and dev.has_sensor(openni2.SENSOR_COLOR)):
-            have = [n for n, s in (("depth", openni2.SENSOR_DEPTH), ("color", openni2.SENSOR_COLOR)) if dev.has_sensor(s)]
+            have = [
+                n for n, s in (("depth", openni2.SENSOR_DEPTH), ("color", openni2.SENSOR_COLOR)) if dev.has_sensor(s)
+            ]
             self.close()
             raise DeviceError(
                 f"device '{self._spec()}' has streams {have or 'none'}; kinlab needs both depth and colour"
@@ -289,7 +304,9 @@ class OpenNIDevice:
         for stream, name, fmt in ((ds, "depth", "DEPTH_1_MM"), (cs, "color", "RGB888")):
             m = stream.get_video_mode()
             if _fmt(m.pixelFormat) != fmt:
-                raise DeviceError(f"device '{self._spec()}': {name} stream is {_fmt(m.pixelFormat)}, kinlab needs {fmt}")
+                raise DeviceError(
+                    f"device '{self._spec()}': {name} stream is {_fmt(m.pixelFormat)}, kinlab needs {fmt}"
+                )
             notes.append((f"{name}_mode", f"{m.resolutionX}x{m.resolutionY}@{m.fps} {_fmt(m.pixelFormat)}"))
         reg = openni2.IMAGE_REGISTRATION_DEPTH_TO_COLOR
         if dev.is_image_registration_mode_supported(reg):

@@ -86,8 +86,7 @@ class ReplayDevice:
         self._t0_wall = time.monotonic()
 
     def _frames(self):
-        for m in self._reader.iter_messages([topics.DEPTH, topics.COLOR]):
-            yield m
+        yield from self._reader.iter_messages([topics.DEPTH, topics.COLOR])
 
     def read(self, timeout_s: float) -> list[DeviceFrame]:
         from capture.session import image_array
@@ -112,8 +111,11 @@ class ReplayDevice:
         ts = self._dev_ts.get((stream, m.sequence))
         if ts is None:  # a session without frame stamps: fall back to the header stamp
             ts = (m.publish_time_ns - self._t0_log) // 1000
-        return [DeviceFrame(stream, int(m.sequence), int(ts), image_array(m.msg),
-                            int(m.log_time_ns) if self.virtual_clock else None)]
+        return [
+            DeviceFrame(
+                stream, int(m.sequence), int(ts), image_array(m.msg), int(m.log_time_ns) if self.virtual_clock else None
+            )
+        ]
 
     def begin_trial(self) -> str | None:
         return None

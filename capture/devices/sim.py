@@ -37,8 +37,16 @@ from capture.records import SyncEvent
 NOMINAL_K = ((525.0, 0.0, 319.5), (0.0, 525.0, 239.5), (0.0, 0.0, 1.0))
 NOMINAL_D = (0.0, 0.0, 0.0, 0.0, 0.0)
 
-_KEYS = {"subject": str, "motion": str, "trial": int, "seed": int, "seconds": float, "background": float,
-         "chair": int, "clutter": int}
+_KEYS = {
+    "subject": str,
+    "motion": str,
+    "trial": int,
+    "seed": int,
+    "seconds": float,
+    "background": float,
+    "chair": int,
+    "clutter": int,
+}
 
 
 def parse_spec(rest: str) -> dict[str, Any]:
@@ -87,17 +95,25 @@ class SimDevice:
         self._has_background = getattr(world, "n_background", 0) > 0
         self.last_host_ns: int | None = None
         self.delivered = 0
-        self.total = int(getattr(world, "n_frames"))
+        self.total = int(world.n_frames)
         #: the virtual lab's recording host (session metadata ``host``; the Kinect's latency depends on it)
         self.host_id = str(getattr(world, "host", "") or "")
 
     def open(self) -> DeviceInfo:
         w = self.world
-        notes = (("depth_registration", "depth-to-colour (virtual lab)"), ("frame_sync", "on"),
-                 ("virtual_lab", "yes"))
-        return DeviceInfo(uri=self.label, vendor="kinlab virtual lab", name="Kinect v1 (simulated)",
-                          serial=str(getattr(w, "device_serial", "") or f"SIM-{getattr(w, 'seed', 0)}"), width=640, height=480,
-                          fps=float(getattr(w, "fps", 30.0)), K=NOMINAL_K, D=NOMINAL_D, notes=notes)
+        notes = (("depth_registration", "depth-to-colour (virtual lab)"), ("frame_sync", "on"), ("virtual_lab", "yes"))
+        return DeviceInfo(
+            uri=self.label,
+            vendor="kinlab virtual lab",
+            name="Kinect v1 (simulated)",
+            serial=str(getattr(w, "device_serial", "") or f"SIM-{getattr(w, 'seed', 0)}"),
+            width=640,
+            height=480,
+            fps=float(getattr(w, "fps", 30.0)),
+            K=NOMINAL_K,
+            D=NOMINAL_D,
+            notes=notes,
+        )
 
     def start(self) -> None:
         self._frames = iter(self.world.kinect_frames())
@@ -152,7 +168,7 @@ class SimMocapLink:
     def trigger(self) -> SyncEvent:
         t = self.device.last_host_ns
         if t is None:  # triggered at the start of the recording, before any frame arrived
-            t = int(getattr(self.world, "host_start_ns"))
+            t = int(self.world.host_start_ns)
         t += 2_000_000  # the host sends START 2 ms after handling the frame / starting
         self.world.trigger(t)
         self._polled_to = t

@@ -48,7 +48,8 @@ def check_depth_mm(depth: np.ndarray, where: str, *, scale_hint: str = "") -> np
             raise ImportInputError(
                 f"{where}: depth is floating point ({d.dtype}, non-zero values {_range(nz)}); that looks like metres"
                 f" (or another non-integer unit). kinlab takes depth as integer millimetres: convert with"
-                f" round(depth_m * 1000) to uint16{fix}")
+                f" round(depth_m * 1000) to uint16{fix}"
+            )
         d = np.where(np.isfinite(d), d, 0)
     nz = d[d > 0]
     if nz.size == 0:
@@ -60,18 +61,21 @@ def check_depth_mm(depth: np.ndarray, where: str, *, scale_hint: str = "") -> np
         raise ImportInputError(
             f"{where}: values {_range(nz)} with {np.count_nonzero(nz == RAW_DISPARITY_INVALID)} pixels at 2047 look like"
             " the Kinect's 11-bit raw disparity, not millimetres. Export registered depth in millimetres (OpenNI"
-            " PIXEL_FORMAT_DEPTH_1_MM, libfreenect FREENECT_DEPTH_MM) and import that")
+            " PIXEL_FORMAT_DEPTH_1_MM, libfreenect FREENECT_DEPTH_MM) and import that"
+        )
     med = float(np.median(nz))
     if med < MIN_MEDIAN_MM:
         raise ImportInputError(
             f"{where}: median non-zero depth {med:g} is nearer than any Kinect measures if it were millimetres"
             f" (values {_range(nz)}): the unit looks like centimetres, metres or disparity. Convert to uint16"
-            f" millimetres{fix}")
+            f" millimetres{fix}"
+        )
     if med > MAX_MEDIAN_MM:
         raise ImportInputError(
             f"{where}: median non-zero depth {med:g} is farther than a Kinect v1 measures if it were millimetres"
             f" (values {_range(nz)}): the file uses another scale (e.g. TUM RGB-D: 5000 units per metre)."
-            f" Convert to millimetres{fix}")
+            f" Convert to millimetres{fix}"
+        )
     if hi > 65535:
         raise ImportInputError(f"{where}: depth values up to {hi} do not fit uint16 millimetres")
     return d.astype(np.uint16, copy=False)

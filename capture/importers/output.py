@@ -18,16 +18,18 @@ from __future__ import annotations
 import json
 import os
 import shutil
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterator, Sequence
+from typing import Any
 
 import numpy as np
 
 from capture.importers.errors import ImportInputError
 from capture.importers.reference import JOINTS14, ReferenceSkeleton
 from capture.sessionfiles import GROUNDTRUTH as GT_FILE
+
 DATASET_INDEX = "import.json"  # written at the top of a dataset folder made by one import
 
 
@@ -64,8 +66,9 @@ class ImportedSession:
         return len(self.depth)
 
 
-def write_session(seq: ImportedSession, out_dir: Path, *, compression: str = "zstd",
-                  on_frame: Callable[[int], None] | None = None) -> dict[str, Any]:
+def write_session(
+    seq: ImportedSession, out_dir: Path, *, compression: str = "zstd", on_frame: Callable[[int], None] | None = None
+) -> dict[str, Any]:
     """Write ``seq`` into the (new or empty) folder ``out_dir``; returns a summary dict."""
     from capture import topics
     from capture.session import CAPTURE_FILE, SessionWriter
@@ -82,40 +85,73 @@ def write_session(seq: ImportedSession, out_dir: Path, *, compression: str = "zs
         raise ImportInputError(f"{seq.name}: {T} frames but {st.size} timestamps")
     K = np.asarray(seq.K, float).reshape(3, 3)
     D = np.zeros(5) if seq.D is None else np.asarray(seq.D, float).reshape(-1)
-    session = {**seq.session, "segmented": "true" if seq.segmented else "false",
-               "software_version": version()}
-    device = {**seq.device, "width": str(seq.width), "height": str(seq.height),
-              "K": " ".join(repr(float(v)) for v in K.reshape(-1)), "D": " ".join(repr(float(v)) for v in D)}
+    session = {**seq.session, "segmented": "true" if seq.segmented else "false", "software_version": version()}
+    device = {
+        **seq.device,
+        "width": str(seq.width),
+        "height": str(seq.height),
+        "K": " ".join(repr(float(v)) for v in K.reshape(-1)),
+        "D": " ".join(repr(float(v)) for v in D),
+    }
     with SessionWriter(out_dir / CAPTURE_FILE, compression=compression) as w:
         w.add_metadata("device", device)
         w.add_metadata("session", session)
         w.add_metadata("provenance", seq.provenance)
         for t in (topics.COLOR_INFO, topics.DEPTH_INFO):  # depth is the camera (registered to itself)
-            w.write_camera_info(t, K=K, D=D, width=seq.width, height=seq.height, stamp_ns=int(st[0]),
-                                log_time_ns=int(st[0]))
+            w.write_camera_info(
+                t, K=K, D=D, width=seq.width, height=seq.height, stamp_ns=int(st[0]), log_time_ns=int(st[0])
+            )
         for i in range(T):
             img = seq.depth[i]
             if img.shape != (seq.height, seq.width) or img.dtype != np.uint16:
-                raise ImportInputError(f"{seq.name}: depth frame {i} is {img.shape} {img.dtype}, expected"
-                                       f" ({seq.height}, {seq.width}) uint16 like the first frame")
-            w.write_image(topics.DEPTH, img, encoding="16UC1", stamp_ns=int(st[i]), log_time_ns=int(st[i]),
-                          sequence=i)
-            w.write_frame_stamp(stream="depth", frame_index=i, device_timestamp_us=int(dev[i]), stamp_ns=int(st[i]),
-                                host_receive_ns=int(st[i]))
+                raise ImportInputError(
+                    f"{seq.name}: depth frame {i} is {img.shape} {img.dtype}, expected"
+                    f" ({seq.height}, {seq.width}) uint16 like the first frame"
+                )
+            w.write_image(topics.DEPTH, img, encoding="16UC1", stamp_ns=int(st[i]), log_time_ns=int(st[i]), sequence=i)
+            w.write_frame_stamp(
+                stream="depth",
+                frame_index=i,
+                device_timestamp_us=int(dev[i]),
+                stamp_ns=int(st[i]),
+                host_receive_ns=int(st[i]),
+            )
             if seq.colour is not None:
-                w.write_image(topics.COLOR, seq.colour[i], encoding="rgb8", stamp_ns=int(st[i]),
-                              log_time_ns=int(st[i]), sequence=i)
-                w.write_frame_stamp(stream="color", frame_index=i, device_timestamp_us=int(dev[i]),
-                                    stamp_ns=int(st[i]), host_receive_ns=int(st[i]))
+                w.write_image(
+                    topics.COLOR,
+                    seq.colour[i],
+                    encoding="rgb8",
+                    stamp_ns=int(st[i]),
+                    log_time_ns=int(st[i]),
+                    sequence=i,
+                )
+                w.write_frame_stamp(
+                    stream="color",
+                    frame_index=i,
+                    device_timestamp_us=int(dev[i]),
+                    stamp_ns=int(st[i]),
+                    host_receive_ns=int(st[i]),
+                )
             if on_frame is not None:
                 on_frame(i)
-        w.add_metadata("recording", {
-            "frames_depth": str(T), "frames_color": str(T if seq.colour is not None else 0),
-            "dropped": "0", "stop_reason": "imported",
-            "stop_text": f"all {T} frames of {seq.provenance.get('dataset', '')} {seq.provenance.get('source_files', '')}"
-                         .strip()})
-    summary: dict[str, Any] = {"name": seq.name, "frames": T, "width": seq.width, "height": seq.height,
-                               "session": dict(seq.session), "segmented": seq.segmented}
+        w.add_metadata(
+            "recording",
+            {
+                "frames_depth": str(T),
+                "frames_color": str(T if seq.colour is not None else 0),
+                "dropped": "0",
+                "stop_reason": "imported",
+                "stop_text": f"all {T} frames of {seq.provenance.get('dataset', '')} {seq.provenance.get('source_files', '')}".strip(),
+            },
+        )
+    summary: dict[str, Any] = {
+        "name": seq.name,
+        "frames": T,
+        "width": seq.width,
+        "height": seq.height,
+        "session": dict(seq.session),
+        "segmented": seq.segmented,
+    }
     if seq.reference is not None:
         summary["reference"] = _write_reference(seq, out_dir / GT_FILE, st, compression)
     return summary
@@ -128,17 +164,21 @@ def _write_reference(seq: ImportedSession, path: Path, st: np.ndarray, compressi
     ref = seq.reference
     assert ref is not None
     if ref.n_frames != seq.n_frames:
-        raise ImportInputError(f"{seq.name}: the reference skeleton has {ref.n_frames} frames, the depth"
-                               f" {seq.n_frames}; they must match frame for frame")
+        raise ImportInputError(
+            f"{seq.name}: the reference skeleton has {ref.n_frames} frames, the depth"
+            f" {seq.n_frames}; they must match frame for frame"
+        )
     JS = msgs.typestore().types["kinlab_msgs/msg/JointSet"]
     meta = {
         "source": ref.source,
         "dataset": seq.provenance.get("dataset", ""),
         "frame_id": topics.COLOR_FRAME,
         "frame": "camera optical frame of the depth image (x right, y down, z forward), metres",
-        "topic": topics.GT_JOINTS, "joints": " ".join(JOINTS14),
+        "topic": topics.GT_JOINTS,
+        "joints": " ".join(JOINTS14),
         "mapping": json.dumps({j: list(s) for j, s in ref.mapping}),
-        "raw_topic": topics.GT_REFERENCE_RAW, "raw_names": " ".join(ref.raw_names),
+        "raw_topic": topics.GT_REFERENCE_RAW,
+        "raw_names": " ".join(ref.raw_names),
         "flags": "0 measured, 2 missing (non-finite, zero / behind the camera, or frozen)",
         **{f"count_{k}": str(v) for k, v in ref.counts.items()},
         **seq.reference_meta,
@@ -147,12 +187,22 @@ def _write_reference(seq: ImportedSession, path: Path, st: np.ndarray, compressi
         w.add_metadata("groundtruth", meta)
         for i in range(seq.n_frames):
             s = int(st[i])
-            for topic, P, F, names in ((topics.GT_JOINTS, ref.joints[i], ref.flags[i], list(JOINTS14)),
-                                       (topics.GT_REFERENCE_RAW, ref.raw[i], ref.raw_flags[i], list(ref.raw_names))):
+            for topic, P, F, names in (
+                (topics.GT_JOINTS, ref.joints[i], ref.flags[i], list(JOINTS14)),
+                (topics.GT_REFERENCE_RAW, ref.raw[i], ref.raw_flags[i], list(ref.raw_names)),
+            ):
                 P = np.asarray(P, float)
-                m = JS(stamp_ns=s, kinect_frame=i, mocap_frame=float("nan"), frame_id=topics.COLOR_FRAME,
-                       names=names, x=np.ascontiguousarray(P[:, 0]), y=np.ascontiguousarray(P[:, 1]),
-                       z=np.ascontiguousarray(P[:, 2]), flags=np.ascontiguousarray(F, dtype=np.uint8))
+                m = JS(
+                    stamp_ns=s,
+                    kinect_frame=i,
+                    mocap_frame=float("nan"),
+                    frame_id=topics.COLOR_FRAME,
+                    names=names,
+                    x=np.ascontiguousarray(P[:, 0]),
+                    y=np.ascontiguousarray(P[:, 1]),
+                    z=np.ascontiguousarray(P[:, 2]),
+                    flags=np.ascontiguousarray(F, dtype=np.uint8),
+                )
                 w.write(topic, "kinlab_msgs/msg/JointSet", m, log_time_ns=s, sequence=i)
     return dict(ref.counts)
 
@@ -197,17 +247,20 @@ def atomic_output(out: Path, force: bool = False) -> Iterator[Path]:
     out = Path(out)
     if out.exists() or out.is_symlink():
         if not force:
-            raise ImportInputError(f"output {out} already exists; choose a new output, or pass --force to replace"
-                                   " an earlier import")
+            raise ImportInputError(
+                f"output {out} already exists; choose a new output, or pass --force to replace an earlier import"
+            )
         if not out.is_dir() or not is_import_output(out):
-            raise ImportInputError(f"output {out} exists and is not the output of an earlier `kinlab import`;"
-                                   " --force replaces only those: remove it yourself or choose a new output")
+            raise ImportInputError(
+                f"output {out} exists and is not the output of an earlier `kinlab import`;"
+                " --force replaces only those: remove it yourself or choose a new output"
+            )
     parent = out.parent
     tmp = temp_name(out)
     try:
         parent.mkdir(parents=True, exist_ok=True)
         for stale in parent.glob(f".{out.name}.*.tmp"):
-            pid = stale.name[len(out.name) + 2: -4]
+            pid = stale.name[len(out.name) + 2 : -4]
             if stale.is_dir() and pid.isdigit() and (int(pid) == os.getpid() or not _alive(int(pid))):
                 shutil.rmtree(stale, ignore_errors=True)
         tmp.mkdir()

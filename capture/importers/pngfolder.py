@@ -23,8 +23,8 @@ Layout (docs/importers.md "PNG folders"):
 from __future__ import annotations
 
 import re
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
@@ -51,7 +51,9 @@ def numbered_files(folder: Path, exts: tuple[str, ...], what: str) -> dict[int, 
     for p in files:
         m = _NUM.match(p.stem)
         if not m:
-            raise ImportInputError(f"{p}: the name has no frame number; {what} images must be numbered (e.g. 000000.png)")
+            raise ImportInputError(
+                f"{p}: the name has no frame number; {what} images must be numbered (e.g. 000000.png)"
+            )
         n = int(m.group(2))
         patterns.setdefault((m.group(1), m.group(3) + p.suffix.lower()), p)
         if n in out:
@@ -59,8 +61,10 @@ def numbered_files(folder: Path, exts: tuple[str, ...], what: str) -> dict[int, 
         out[n] = p
     if len(patterns) > 1:
         ex = ", ".join(p.name for p in list(patterns.values())[:4])
-        raise ImportInputError(f"{folder}: {what} file names follow {len(patterns)} different patterns ({ex}); keep one"
-                               " numbered sequence per folder")
+        raise ImportInputError(
+            f"{folder}: {what} file names follow {len(patterns)} different patterns ({ex}); keep one"
+            " numbered sequence per folder"
+        )
     return dict(sorted(out.items()))
 
 
@@ -75,7 +79,8 @@ def check_consecutive(numbers: list[int], folder: Path, what: str) -> None:
             f"{folder}: the {what} numbering has {gaps.size} gap(s), {n_missing} frame number(s) missing (first:"
             f" {', '.join(map(str, missing))}; after frame {int(arr[gaps[0]])}). Every frame from {int(arr[0])} to"
             f" {int(arr[-1])} must be there: restore the missing files, or import the runs before and after the gap"
-            " separately (if the names are times, number the files 0, 1, 2, … and give the times with --timestamps)")
+            " separately (if the names are times, number the files 0, 1, 2, … and give the times with --timestamps)"
+        )
 
 
 def read_depth_png(path: Path, size: tuple[int, int] | None, depth_scale: float) -> np.ndarray:
@@ -86,13 +91,17 @@ def read_depth_png(path: Path, size: tuple[int, int] | None, depth_scale: float)
     if img is None:
         raise ImportInputError(f"{path}: cannot be read as an image (damaged or not a PNG)")
     if img.dtype != np.uint16:
-        raise ImportInputError(f"{path}: {img.dtype.itemsize * 8}-bit PNG; depth must be a 16-bit single-channel PNG"
-                               " (an 8-bit image is a visualisation, its depth is lost): export the raw 16-bit depth")
+        raise ImportInputError(
+            f"{path}: {img.dtype.itemsize * 8}-bit PNG; depth must be a 16-bit single-channel PNG"
+            " (an 8-bit image is a visualisation, its depth is lost): export the raw 16-bit depth"
+        )
     if img.ndim != 2:
         raise ImportInputError(f"{path}: 16-bit PNG with {img.shape[2]} channels; depth must have one channel")
     if size is not None and img.shape != size:
-        raise ImportInputError(f"{path}: image size {img.shape[1]}x{img.shape[0]} differs from the first frame's"
-                               f" {size[1]}x{size[0]}; every depth frame of a session must have the same size")
+        raise ImportInputError(
+            f"{path}: image size {img.shape[1]}x{img.shape[0]} differs from the first frame's"
+            f" {size[1]}x{size[0]}; every depth frame of a session must have the same size"
+        )
     if depth_scale != 1000.0:
         img = np.round(img.astype(np.float64) * (1000.0 / depth_scale))
         img = np.clip(img, 0, 65535).astype(np.uint16)
@@ -135,8 +144,10 @@ class _LazyColour:
         else:
             img = cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
         if img.shape[:2] != self.size:
-            raise ImportInputError(f"{p}: colour size {img.shape[1]}x{img.shape[0]} differs from the depth's"
-                                   f" {self.size[1]}x{self.size[0]}; kinlab needs colour registered to depth (same size)")
+            raise ImportInputError(
+                f"{p}: colour size {img.shape[1]}x{img.shape[0]} differs from the depth's"
+                f" {self.size[1]}x{self.size[0]}; kinlab needs colour registered to depth (same size)"
+            )
         return img
 
 
@@ -165,15 +176,19 @@ def read_intrinsics(path: Path, size: tuple[int, int]) -> tuple[np.ndarray, np.n
     h, w = size
     for k, n in (("width", w), ("height", h)):
         if k in data and int(data[k]) != n:
-            raise ImportInputError(f"--intrinsics {path}: {k} {data[k]} but the depth images are {w}x{h}; give the"
-                                   " intrinsics of the depth image's resolution")
+            raise ImportInputError(
+                f"--intrinsics {path}: {k} {data[k]} but the depth images are {w}x{h}; give the"
+                " intrinsics of the depth image's resolution"
+            )
     dist = data.get("dist", data.get("D", [])) or []
     try:
         dist = [float(v) for v in dist]
     except (TypeError, ValueError):
         raise ImportInputError(f"--intrinsics {path}: dist must be a list of numbers (k1 k2 p1 p2 k3)") from None
     if len(dist) > 5:
-        raise ImportInputError(f"--intrinsics {path}: dist has {len(dist)} values; kinlab takes plumb_bob k1 k2 p1 p2 k3")
+        raise ImportInputError(
+            f"--intrinsics {path}: dist has {len(dist)} values; kinlab takes plumb_bob k1 k2 p1 p2 k3"
+        )
     D = np.zeros(5)
     D[: len(dist)] = dist
     K = np.array([[vals["fx"], 0, vals["cx"]], [0, vals["fy"], vals["cy"]], [0, 0, 1.0]])
@@ -204,20 +219,26 @@ def read_timestamps(path: Path, files: list[Path]) -> np.ndarray:
         table = {name: (t, ln) for t, name, ln in rows}
         missing = [p.name for p in files if p.name not in table]
         if missing:
-            raise ImportInputError(f"--timestamps {path}: no line for {len(missing)} depth file(s) (first: {missing[0]});"
-                                   " give one 'seconds filename' line per depth image")
+            raise ImportInputError(
+                f"--timestamps {path}: no line for {len(missing)} depth file(s) (first: {missing[0]});"
+                " give one 'seconds filename' line per depth image"
+            )
         t = np.array([table[p.name][0] for p in files])
     else:
         if len(rows) != len(files):
-            raise ImportInputError(f"--timestamps {path}: {len(rows)} times for {len(files)} depth frames; give one line"
-                                   " per frame in frame order")
+            raise ImportInputError(
+                f"--timestamps {path}: {len(rows)} times for {len(files)} depth frames; give one line"
+                " per frame in frame order"
+            )
         t = np.array([r[0] for r in rows])
     if not np.all(np.isfinite(t)):
         raise ImportInputError(f"--timestamps {path}: non-finite time")
     bad = np.nonzero(np.diff(t) <= 0)[0]
     if bad.size:
-        raise ImportInputError(f"--timestamps {path}: times do not increase at frame {int(bad[0]) + 1} ({files[bad[0] + 1].name}:"
-                               f" {t[bad[0]]:.6f} -> {t[bad[0] + 1]:.6f} s)")
+        raise ImportInputError(
+            f"--timestamps {path}: times do not increase at frame {int(bad[0]) + 1} ({files[bad[0] + 1].name}:"
+            f" {t[bad[0]]:.6f} -> {t[bad[0] + 1]:.6f} s)"
+        )
     return t
 
 
@@ -233,14 +254,17 @@ def read_joints(path: Path, numbers: list[int]) -> tuple[np.ndarray, tuple[str, 
             raise ImportInputError(f"--joints {path}: not a readable .npz ({exc})") from None
         for k in ("joints", "names"):
             if k not in z.files:
-                raise ImportInputError(f"--joints {path}: no array {k!r} (holds {z.files}); need 'joints' (T, J, 3)"
-                                       " metres and 'names' (J,)")
+                raise ImportInputError(
+                    f"--joints {path}: no array {k!r} (holds {z.files}); need 'joints' (T, J, 3)"
+                    " metres and 'names' (J,)"
+                )
         P = np.asarray(z["joints"], dtype=float)
         names = tuple(str(n) for n in z["names"])
         frames = np.asarray(z["frames"]).astype(int).tolist() if "frames" in z.files else None
         if P.ndim != 3 or P.shape[2] != 3 or P.shape[1] != len(names):
-            raise ImportInputError(f"--joints {path}: 'joints' has shape {P.shape}; expected (frames, {len(names)}, 3)"
-                                   " to match 'names'")
+            raise ImportInputError(
+                f"--joints {path}: 'joints' has shape {P.shape}; expected (frames, {len(names)}, 3) to match 'names'"
+            )
     elif path.suffix.lower() == ".csv":
         import csv
 
@@ -250,11 +274,12 @@ def read_joints(path: Path, numbers: list[int]) -> tuple[np.ndarray, tuple[str, 
             raise ImportInputError(f"--joints {path}: empty file")
         head = [h.strip() for h in rows[0]]
         if head[0] != "frame" or (len(head) - 1) % 3 or len(head) < 4:
-            raise ImportInputError(f"--joints {path}: header must be frame,<name>_x,<name>_y,<name>_z,... (got"
-                                   f" {','.join(head[:7])}…)")
+            raise ImportInputError(
+                f"--joints {path}: header must be frame,<name>_x,<name>_y,<name>_z,... (got {','.join(head[:7])}…)"
+            )
         names_l = []
         for i in range(1, len(head), 3):
-            trip = head[i:i + 3]
+            trip = head[i : i + 3]
             base = trip[0][:-2]
             if trip != [f"{base}_x", f"{base}_y", f"{base}_z"]:
                 raise ImportInputError(f"--joints {path}: columns {','.join(trip)} are not <name>_x,<name>_y,<name>_z")
@@ -284,8 +309,10 @@ def read_joints(path: Path, numbers: list[int]) -> tuple[np.ndarray, tuple[str, 
         lack = [n for n in numbers if n not in pos]
         extra = sorted(set(frames) - set(numbers))
         if lack or extra:
-            raise ImportInputError(f"--joints {path}: joints must have one row per depth frame; no row for frame(s)"
-                                   f" {lack[:5]}" + (f", rows for frames without depth {extra[:5]}" if extra else ""))
+            raise ImportInputError(
+                f"--joints {path}: joints must have one row per depth frame; no row for frame(s)"
+                f" {lack[:5]}" + (f", rows for frames without depth {extra[:5]}" if extra else "")
+            )
         P = P[[pos[n] for n in numbers]]
     z = P[:, :, 2][np.isfinite(P[:, :, 2]) & (P[:, :, 2] > 0)]
     if z.size and np.median(z) > 20.0:
@@ -306,11 +333,23 @@ def joint_mapping(names: tuple[str, ...]) -> tuple[dict[str, tuple[str, ...]], l
     return mapping, absent
 
 
-def read_folder(depth_dir: Path, *, intrinsics: Path | None = None, colour_dir: Path | None = None,
-                timestamps: Path | None = None, joints: Path | None = None, joints_source: str = "reference",
-                fps: float = 30.0, depth_scale: float = 1000.0, segmented: bool = False,
-                session: dict[str, str] | None = None, dataset: str = "", licence: str = "",
-                frozen_frames: int = FROZEN_FRAMES, warn: Callable[[str], None] = lambda m: None) -> ImportedSession:
+def read_folder(
+    depth_dir: Path,
+    *,
+    intrinsics: Path | None = None,
+    colour_dir: Path | None = None,
+    timestamps: Path | None = None,
+    joints: Path | None = None,
+    joints_source: str = "reference",
+    fps: float = 30.0,
+    depth_scale: float = 1000.0,
+    segmented: bool = False,
+    session: dict[str, str] | None = None,
+    dataset: str = "",
+    licence: str = "",
+    frozen_frames: int = FROZEN_FRAMES,
+    warn: Callable[[str], None] = lambda m: None,
+) -> ImportedSession:
     """A depth PNG folder (module docstring) as an :class:`ImportedSession`."""
     depth_dir = Path(depth_dir)
     if not fps > 0:
@@ -324,11 +363,15 @@ def read_folder(depth_dir: Path, *, intrinsics: Path | None = None, colour_dir: 
     first = read_depth_png(files[0], None, depth_scale)
     size = first.shape
     h, w = size
-    prov = {"dataset": dataset or "unnamed depth PNG folder", "licence": licence or "not stated (ask the data's owner)",
-            "source_dir": str(depth_dir.resolve()),
-            "source_files": f"{files[0].name} .. {files[-1].name} ({len(files)} files)",
-            "importer": "capture.importers.pngfolder", "first_frame_number": str(numbers[0]),
-            "depth_scale": repr(depth_scale)}
+    prov = {
+        "dataset": dataset or "unnamed depth PNG folder",
+        "licence": licence or "not stated (ask the data's owner)",
+        "source_dir": str(depth_dir.resolve()),
+        "source_files": f"{files[0].name} .. {files[-1].name} ({len(files)} files)",
+        "importer": "capture.importers.pngfolder",
+        "first_frame_number": str(numbers[0]),
+        "depth_scale": repr(depth_scale),
+    }
     if intrinsics is not None:
         K, D = read_intrinsics(intrinsics, size)
         prov["intrinsics_source"] = str(Path(intrinsics).name)
@@ -342,8 +385,10 @@ def read_folder(depth_dir: Path, *, intrinsics: Path | None = None, colour_dir: 
         cmap = numbered_files(colour_dir, COLOUR_EXT, "colour")
         lack = [n for n in numbers if n not in cmap]
         if lack:
-            raise ImportInputError(f"--colour {colour_dir}: no colour image for frame number(s) {lack[:5]}"
-                                   f"{' …' if len(lack) > 5 else ''}; colour must have the depth's numbering")
+            raise ImportInputError(
+                f"--colour {colour_dir}: no colour image for frame number(s) {lack[:5]}"
+                f"{' …' if len(lack) > 5 else ''}; colour must have the depth's numbering"
+            )
         colour = _LazyColour([cmap[n] for n in numbers], size)
         prov["colour_dir"] = str(Path(colour_dir).resolve())
     if timestamps is not None:
@@ -362,8 +407,10 @@ def read_folder(depth_dir: Path, *, intrinsics: Path | None = None, colour_dir: 
         P, names = read_joints(joints, numbers)
         mapping, absent = joint_mapping(names)
         if not mapping:
-            raise ImportInputError(f"--joints {joints}: none of the names {list(names)[:6]} is a kinlab joint"
-                                   f" ({' '.join(JOINTS14)}); rename the columns/names to kinlab's joints")
+            raise ImportInputError(
+                f"--joints {joints}: none of the names {list(names)[:6]} is a kinlab joint"
+                f" ({' '.join(JOINTS14)}); rename the columns/names to kinlab's joints"
+            )
         if absent:
             warn(f"--joints {joints}: no {' '.join(absent)}: these joints are missing (flag 2) in every frame")
         ref = build_reference(P, names, mapping, joints_source, frozen_frames)
@@ -372,10 +419,29 @@ def read_folder(depth_dir: Path, *, intrinsics: Path | None = None, colour_dir: 
     sess = {k: v for k, v in (session or {}).items() if v}
     sess.update({"source": "import:png", "clock": clock})
     return ImportedSession(
-        name=depth_dir.name, depth=_LazyDepth(files, size, depth_scale), width=w, height=h, K=K, D=D,
-        device_timestamps_us=dev_us, stamps_ns=stamps, session=sess, provenance=prov,
-        device={"spec": "import:png", "vendor": "", "name": "depth PNG folder", "uri": str(depth_dir), "serial": "",
-                "fps": repr(float(fps)) if timestamps is None else "",
-                "depth_registration": "colour registered to depth (same size)" if colour is not None
-                else "none: depth only, the camera frame is the depth camera's"},
-        segmented=segmented, colour=colour, reference=ref, reference_meta=ref_meta)
+        name=depth_dir.name,
+        depth=_LazyDepth(files, size, depth_scale),
+        width=w,
+        height=h,
+        K=K,
+        D=D,
+        device_timestamps_us=dev_us,
+        stamps_ns=stamps,
+        session=sess,
+        provenance=prov,
+        device={
+            "spec": "import:png",
+            "vendor": "",
+            "name": "depth PNG folder",
+            "uri": str(depth_dir),
+            "serial": "",
+            "fps": repr(float(fps)) if timestamps is None else "",
+            "depth_registration": "colour registered to depth (same size)"
+            if colour is not None
+            else "none: depth only, the camera frame is the depth camera's",
+        },
+        segmented=segmented,
+        colour=colour,
+        reference=ref,
+        reference_meta=ref_meta,
+    )

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from capture.jointset import JOINTS as JOINTS14  # H N RS LS RE LE RW LW RH LH RK LK RA LA
+
 FLAG_MEASURED, FLAG_MISSING = 0, 2
 FROZEN_FRAMES = 3
 
@@ -76,16 +77,21 @@ def flag_invalid(P: np.ndarray, frozen_frames: int = FROZEN_FRAMES) -> tuple[np.
             for t in range(T):
                 run = run + 1 if same[t, j] else 0
                 if run >= frozen_frames:
-                    frozen[t - run + 1: t + 1, j] = True
+                    frozen[t - run + 1 : t + 1, j] = True
     missing = nonfinite | invalid | frozen
     flags = np.where(missing, FLAG_MISSING, FLAG_MEASURED).astype(np.uint8)
-    counts = {"nonfinite": int(nonfinite.sum()), "invalid": int(invalid.sum()),
-              "frozen": int((frozen & ~nonfinite & ~invalid).sum()), "missing": int(missing.sum())}
+    counts = {
+        "nonfinite": int(nonfinite.sum()),
+        "invalid": int(invalid.sum()),
+        "frozen": int((frozen & ~nonfinite & ~invalid).sum()),
+        "missing": int(missing.sum()),
+    }
     return flags, counts
 
 
-def to_joints14(P: np.ndarray, flags: np.ndarray, names: tuple[str, ...],
-                mapping: dict[str, tuple[str, ...]]) -> tuple[np.ndarray, np.ndarray]:
+def to_joints14(
+    P: np.ndarray, flags: np.ndarray, names: tuple[str, ...], mapping: dict[str, tuple[str, ...]]
+) -> tuple[np.ndarray, np.ndarray]:
     """The 14 joints from source joints.
 
     P : (T, J, 3); flags : (T, J); names : (J,) source names; mapping : every name of
@@ -105,13 +111,23 @@ def to_joints14(P: np.ndarray, flags: np.ndarray, names: tuple[str, ...],
     return out, fl
 
 
-def build_reference(raw: np.ndarray, names: tuple[str, ...], mapping: dict[str, tuple[str, ...]], source: str,
-                    frozen_frames: int = FROZEN_FRAMES) -> ReferenceSkeleton:
+def build_reference(
+    raw: np.ndarray,
+    names: tuple[str, ...],
+    mapping: dict[str, tuple[str, ...]],
+    source: str,
+    frozen_frames: int = FROZEN_FRAMES,
+) -> ReferenceSkeleton:
     """Flag ``raw`` (T, J, 3, camera frame, metres) and map it to the 14 joints."""
     raw = np.asarray(raw, dtype=float)
     rflags, counts = flag_invalid(raw, frozen_frames)
     J14, f14 = to_joints14(raw, rflags, names, mapping)
-    counts = dict(counts, frozen_frames=frozen_frames, missing_14=int((f14 == FLAG_MISSING).sum()),
-                  frames_with_missing_14=int((f14 == FLAG_MISSING).any(axis=1).sum()))
-    return ReferenceSkeleton(J14, f14, raw, rflags, tuple(names), source,
-                             tuple((j, tuple(mapping.get(j, ()))) for j in JOINTS14), counts)
+    counts = dict(
+        counts,
+        frozen_frames=frozen_frames,
+        missing_14=int((f14 == FLAG_MISSING).sum()),
+        frames_with_missing_14=int((f14 == FLAG_MISSING).any(axis=1).sum()),
+    )
+    return ReferenceSkeleton(
+        J14, f14, raw, rflags, tuple(names), source, tuple((j, tuple(mapping.get(j, ()))) for j in JOINTS14), counts
+    )

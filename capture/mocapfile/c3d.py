@@ -72,7 +72,7 @@ class _Params:
         self.params: dict[tuple[str, str], tuple[int, tuple[int, ...], bytes]] = {}
 
     def _i16(self, off: int) -> int:
-        return struct.unpack(">h" if self.proc == _MIPS else "<h", self.b[off:off + 2])[0]
+        return struct.unpack(">h" if self.proc == _MIPS else "<h", self.b[off : off + 2])[0]
 
     def parse(self, start: int, n_blocks: int) -> None:
         # n_blocks is often wrong in the wild; bound by the file instead
@@ -82,16 +82,18 @@ class _Params:
         for _ in range(100000):
             if off + 2 > end:
                 break
-            nchar = abs(struct.unpack("b", self.b[off:off + 1])[0])
-            gid = struct.unpack("b", self.b[off + 1:off + 2])[0]
+            nchar = abs(struct.unpack("b", self.b[off : off + 1])[0])
+            gid = struct.unpack("b", self.b[off + 1 : off + 2])[0]
             if nchar == 0:
                 break
             if off + 2 + nchar + 2 > end:
                 raise self._err(f"parameter entry at byte {off} runs past the parameter section")
-            rawname = self.b[off + 2:off + 2 + nchar]
+            rawname = self.b[off + 2 : off + 2 + nchar]
             if not all(ch in _NAME_CHARS for ch in rawname):
-                raise self._err(f"entry at byte {off} has an invalid name {rawname[:20]!r} "
-                                "(group and parameter names are letters, digits and '_')")
+                raise self._err(
+                    f"entry at byte {off} has an invalid name {rawname[:20]!r} "
+                    "(group and parameter names are letters, digits and '_')"
+                )
             name = rawname.decode("ascii").strip().upper()
             p = off + 2 + nchar
             nxt = self._i16(p)
@@ -106,11 +108,11 @@ class _Params:
             else:
                 if body + 2 > end:
                     raise self._err(f"parameter '{name}' runs past the parameter section")
-                typ = struct.unpack("b", self.b[body:body + 1])[0]
+                typ = struct.unpack("b", self.b[body : body + 1])[0]
                 ndim = self.b[body + 1]
                 if typ not in (-1, 1, 2, 4):
                     raise self._err(f"parameter '{name}' has invalid data type {typ}")
-                dims = tuple(self.b[body + 2:body + 2 + ndim])
+                dims = tuple(self.b[body + 2 : body + 2 + ndim])
                 size = abs(typ) * int(np.prod(dims)) if ndim else abs(typ)
                 dstart = body + 2 + ndim
                 if dstart + size > end:
@@ -120,7 +122,7 @@ class _Params:
                 dlen = self.b[dstart + size]
                 if nxt > 0 and dstart + size + 1 + dlen > p + nxt:
                     raise self._err(f"parameter '{name}': its data and description overrun the next entry")
-                raw_params.append((gid, name, typ, dims, self.b[dstart:dstart + size]))
+                raw_params.append((gid, name, typ, dims, self.b[dstart : dstart + size]))
             if nxt == 0:
                 break
             if nxt < 0 or p + nxt <= off:
@@ -132,8 +134,10 @@ class _Params:
                 self.params[(g, name)] = (typ, dims, data)
 
     def _err(self, what: str) -> MocapFileError:
-        return MocapFileError(f"{self.path}: malformed C3D parameter section: {what}; "
-                              "the file cannot be read safely — re-export it from the MOCAP software")
+        return MocapFileError(
+            f"{self.path}: malformed C3D parameter section: {what}; "
+            "the file cannot be read safely — re-export it from the MOCAP software"
+        )
 
     def has(self, g: str, n: str) -> bool:
         return (g, n) in self.params
@@ -167,7 +171,7 @@ class _Params:
         w = dims[0]
         if w == 0:
             return []
-        return [data[i * w:(i + 1) * w].decode("latin-1").strip() for i in range(int(np.prod(dims[1:])))]
+        return [data[i * w : (i + 1) * w].decode("latin-1").strip() for i in range(int(np.prod(dims[1:])))]
 
 
 def preflight(path: str | Path) -> C3DLayout:
@@ -178,24 +182,28 @@ def preflight(path: str | Path) -> C3DLayout:
     except OSError as exc:
         raise MocapFileError(f"{path}: cannot read ({exc.strerror})") from None
     if len(b) < 1024 or b[1] != 0x50:
-        raise MocapFileError(f"{path}: not a C3D file (byte 2 of the header must be 0x50 and the file "
-                             f"at least 2 blocks long; it has {len(b)} bytes)")
+        raise MocapFileError(
+            f"{path}: not a C3D file (byte 2 of the header must be 0x50 and the file "
+            f"at least 2 blocks long; it has {len(b)} bytes)"
+        )
     pblock = b[0]
     pstart = (pblock - 1) * 512
     if pblock < 2 or pstart + 4 > len(b):
         raise MocapFileError(f"{path}: header points the parameter section to block {pblock}, outside the file")
     proc = b[pstart + 3]
     if proc not in (_INTEL, _DEC, _MIPS):
-        raise MocapFileError(f"{path}: unknown processor type {proc} in the parameter section (84 Intel, 85 DEC, 86 MIPS)")
+        raise MocapFileError(
+            f"{path}: unknown processor type {proc} in the parameter section (84 Intel, 85 DEC, 86 MIPS)"
+        )
     endian = ">" if proc == _MIPS else "<"
     w = struct.unpack(endian + "10H", b[2:22])
     n_points, analog_pf, first, last, _gap = w[0], w[1], w[2], w[3], w[4]
     if proc == _DEC:
-        scale_h = float(_dec_to_ieee(b[12:16])[0])
-        rate_h = float(_dec_to_ieee(b[20:24])[0])
+        _scale_h = float(_dec_to_ieee(b[12:16])[0])  # the header's copies; the parameter section governs
+        _rate_h = float(_dec_to_ieee(b[20:24])[0])
     else:
-        scale_h = struct.unpack(endian + "f", b[12:16])[0]
-        rate_h = struct.unpack(endian + "f", b[20:24])[0]
+        _scale_h = struct.unpack(endian + "f", b[12:16])[0]
+        _rate_h = struct.unpack(endian + "f", b[20:24])[0]
     dstart_h = struct.unpack(endian + "H", b[16:18])[0]
     prm = _Params(b, path, proc)
     prm.parse(pstart, b[pstart + 2])
@@ -210,6 +218,7 @@ def preflight(path: str | Path) -> C3DLayout:
     dstart = int(prm.number("POINT", "DATA_START"))
     scale = float(prm.number("POINT", "SCALE"))
     rate = float(prm.number("POINT", "RATE"))
+
     def locates(block: int) -> bool:  # a data block after the parameter section's first block, inside the file
         return pblock < block and (block - 1) * 512 < len(b)
 
@@ -217,17 +226,23 @@ def preflight(path: str | Path) -> C3DLayout:
     raw_only = False
     if dstart != dstart_h or not locates(dstart):
         if not locates(dstart) and not locates(dstart_h):
-            raise MocapFileError(f"{path}: POINT:DATA_START is {dstart} and the header's data pointer (word 9) is "
-                                 f"block {dstart_h}; neither points into the file's {len(b) // 512} blocks after the "
-                                 "parameter section, so the data section cannot be located — the file is malformed, "
-                                 "re-export it from the MOCAP software")
+            raise MocapFileError(
+                f"{path}: POINT:DATA_START is {dstart} and the header's data pointer (word 9) is "
+                f"block {dstart_h}; neither points into the file's {len(b) // 512} blocks after the "
+                "parameter section, so the data section cannot be located — the file is malformed, "
+                "re-export it from the MOCAP software"
+            )
         if locates(dstart_h):  # ezc3d and most readers follow the header
-            notes.append(f"the file contradicts itself: POINT:DATA_START is {dstart} but the header's data pointer "
-                         f"is block {dstart_h}; the data were read from block {dstart_h}, where the header points")
+            notes.append(
+                f"the file contradicts itself: POINT:DATA_START is {dstart} but the header's data pointer "
+                f"is block {dstart_h}; the data were read from block {dstart_h}, where the header points"
+            )
             dstart = dstart_h
         else:
-            notes.append(f"the file contradicts itself: the header's data pointer is block {dstart_h} (outside the "
-                         f"file) but POINT:DATA_START is {dstart}; the data were read from block {dstart}")
+            notes.append(
+                f"the file contradicts itself: the header's data pointer is block {dstart_h} (outside the "
+                f"file) but POINT:DATA_START is {dstart}; the data were read from block {dstart}"
+            )
             raw_only = True
     if used != n_points:
         raise MocapFileError(f"{path}: POINT:USED ({used}) disagrees with the header point count ({n_points})")
@@ -273,22 +288,39 @@ def preflight(path: str | Path) -> C3DLayout:
             if used_a < 0 or short:
                 miss = short or ["USED"]
         if miss:
-            notes.append(f"the header declares {analog_pf} analog words per frame but ANALOG:{', ANALOG:'.join(miss)} "
-                         "is missing or too short; the points were read by kinlab's raw reader by the header's layout")
+            notes.append(
+                f"the header declares {analog_pf} analog words per frame but ANALOG:{', ANALOG:'.join(miss)} "
+                "is missing or too short; the points were read by kinlab's raw reader by the header's layout"
+            )
             raw_only = True
     if in_file >= n_frames and n_param is not None and last < 65535 and n_param != n_header:
-        notes.append(f"the file contradicts itself: the header's frame range {first}..{last} holds {n_header} "
-                     f"frames but POINT:FRAMES says {n_param}; read the header's {n_header} frames "
-                     f"(the data section holds {in_file} complete frames)")
+        notes.append(
+            f"the file contradicts itself: the header's frame range {first}..{last} holds {n_header} "
+            f"frames but POINT:FRAMES says {n_param}; read the header's {n_header} frames "
+            f"(the data section holds {in_file} complete frames)"
+        )
     elif in_file < n_frames:
         raise MocapFileError(
             f"{path}: truncated or inconsistent C3D: header says {n_header} frames ({first}..{last}), "
             f"POINT:FRAMES says {n_param}, the data section holds {in_file} complete frames "
-            f"({len(b)} bytes); the file is incomplete — export it again")
-    return C3DLayout(processor=proc, n_points=used, analog_words_per_frame=analog_pf, first_frame=first,
-                     last_frame=last, n_frames=n_frames, scale=scale, data_start_block=dstart, rate_hz=rate,
-                     labels=tuple(s.strip() for s in labels), units=units, frames_in_file=in_file,
-                     notes=tuple(notes), raw_only=raw_only)
+            f"({len(b)} bytes); the file is incomplete — export it again"
+        )
+    return C3DLayout(
+        processor=proc,
+        n_points=used,
+        analog_words_per_frame=analog_pf,
+        first_frame=first,
+        last_frame=last,
+        n_frames=n_frames,
+        scale=scale,
+        data_start_block=dstart,
+        rate_hz=rate,
+        labels=tuple(s.strip() for s in labels),
+        units=units,
+        frames_in_file=in_file,
+        notes=tuple(notes),
+        raw_only=raw_only,
+    )
 
 
 def read_points_raw(path: str | Path, lay: C3DLayout) -> np.ndarray:
@@ -302,18 +334,18 @@ def read_points_raw(path: str | Path, lay: C3DLayout) -> np.ndarray:
     word = 4 if is_float else 2
     fw = K * 4 + lay.analog_words_per_frame
     off = (lay.data_start_block - 1) * 512
-    buf = b[off:off + T * fw * word]
+    buf = b[off : off + T * fw * word]
     if is_float:
         if lay.processor == _DEC:
             vals = _dec_to_ieee(buf).reshape(T, fw)
         else:
             vals = np.frombuffer(buf, dtype=">f4" if lay.processor == _MIPS else "<f4").reshape(T, fw)
-        pts = vals[:, :K * 4].reshape(T, K, 4).astype(np.float64)
+        pts = vals[:, : K * 4].reshape(T, K, 4).astype(np.float64)
         xyz = pts[..., :3]
         bad = pts[..., 3] < 0
     else:
         vals = np.frombuffer(buf, dtype=">i2" if lay.processor == _MIPS else "<i2").reshape(T, fw)
-        pts = vals[:, :K * 4].reshape(T, K, 4)
+        pts = vals[:, : K * 4].reshape(T, K, 4)
         xyz = pts[..., :3].astype(np.float64) * lay.scale
         bad = pts[..., 3] < 0
     xyz = np.array(xyz, dtype=np.float64)
@@ -334,8 +366,10 @@ def read_c3d(path: str | Path) -> MarkerData:
             c = ezc3d.c3d(str(path))
         except Exception as exc:  # ezc3d raises ValueError/RuntimeError/IOError on bad files
             # the pre-flight found the point block (header, POINT parameters, length): read it ourselves
-            notes.append(f"the C3D library (ezc3d) refused the file ({str(exc).strip() or type(exc).__name__}); "
-                         "points read by kinlab's raw reader by the header's layout")
+            notes.append(
+                f"the C3D library (ezc3d) refused the file ({str(exc).strip() or type(exc).__name__}); "
+                "points read by kinlab's raw reader by the header's layout"
+            )
     if c is None:
         xyz = read_points_raw(path, lay)
         return _marker_data(path, lay, xyz, None, notes)
@@ -345,11 +379,16 @@ def read_c3d(path: str | Path) -> MarkerData:
     p_rate = float(c["header"]["points"]["frame_rate"]) or lay.rate_hz
     ez_spf = int(round(a_hdr["frame_rate"] / p_rate)) if a_hdr["size"] else 0
     hdr_spf = lay.analog_words_per_frame // a_hdr["size"] if a_hdr["size"] else 0
-    if ez_frames != lay.n_frames or (a_hdr["size"] and ez_spf != hdr_spf) or \
-            (not a_hdr["size"] and lay.analog_words_per_frame):
+    if (
+        ez_frames != lay.n_frames
+        or (a_hdr["size"] and ez_spf != hdr_spf)
+        or (not a_hdr["size"] and lay.analog_words_per_frame)
+    ):
         xyz = read_points_raw(path, lay)
-        notes.append(f"ezc3d's frame layout ({ez_frames} frames, {ez_spf} analog samples/frame) disagrees with the "
-                     f"header ({lay.n_frames} frames, {hdr_spf} samples/frame); points read by kinlab's raw reader")
+        notes.append(
+            f"ezc3d's frame layout ({ez_frames} frames, {ez_spf} analog samples/frame) disagrees with the "
+            f"header ({lay.n_frames} frames, {hdr_spf} samples/frame); points read by kinlab's raw reader"
+        )
     else:
         xyz = np.transpose(pts[:3], (2, 1, 0)).astype(np.float64)
         res = c["data"]["meta_points"]["residuals"][0].T
@@ -362,14 +401,28 @@ def _marker_data(path: Path, lay: C3DLayout, xyz: np.ndarray, c: object, notes: 
     xyz[np.isnan(xyz).any(axis=2)] = np.nan
     with np.errstate(over="ignore", invalid="ignore"):
         xyz *= unit_factor(lay.units) or 1.0
-    bad = check_coordinates(xyz, path, lay.units or "mm", "POINT:UNITS (with POINT:SCALE)",
-                            lambda t, k, a: f"frame {lay.first_frame + t}: marker '{lay.labels[k]}' {'XYZ'[a]}")
+    bad = check_coordinates(
+        xyz,
+        path,
+        lay.units or "mm",
+        "POINT:UNITS (with POINT:SCALE)",
+        lambda t, k, a: f"frame {lay.first_frame + t}: marker '{lay.labels[k]}' {'XYZ'[a]}",
+    )
     if bad:
         raise (UnitsError if bad[1] else MocapFileError)(bad[0])
     up, up_src = _up_axis(c, xyz)
-    return MarkerData(positions=xyz, labels=lay.labels, rate_hz=lay.rate_hz, first_frame=lay.first_frame,
-                      source=str(path), source_format="c3d", source_units=lay.units, up_axis=up,
-                      up_axis_source=up_src, notes=tuple(notes))
+    return MarkerData(
+        positions=xyz,
+        labels=lay.labels,
+        rate_hz=lay.rate_hz,
+        first_frame=lay.first_frame,
+        source=str(path),
+        source_format="c3d",
+        source_units=lay.units,
+        up_axis=up,
+        up_axis_source=up_src,
+        notes=tuple(notes),
+    )
 
 
 def _up_axis(c: object, xyz: np.ndarray) -> tuple[str, str]:

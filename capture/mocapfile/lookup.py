@@ -27,7 +27,10 @@ def find_session_mocap(session_dir: str | Path, option: str = "--mocap") -> Path
     if len(found) == 1:
         return found[0]
     if not found:
-        raise MocapFileError(f"{d}: no {' or '.join(CANDIDATES)} in the session folder; "
-                             f"pass the MOCAP export with {option} FILE")
-    raise MocapFileError(f"{d}: both {' and '.join(p.name for p in found)} are in the session folder; "
-                         f"kinlab does not guess which is the take's export: pass it with {option} FILE")
+        raise MocapFileError(
+            f"{d}: no {' or '.join(CANDIDATES)} in the session folder; pass the MOCAP export with {option} FILE"
+        )
+    raise MocapFileError(
+        f"{d}: both {' and '.join(p.name for p in found)} are in the session folder; "
+        f"kinlab does not guess which is the take's export: pass it with {option} FILE"
+    )

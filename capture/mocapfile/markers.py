@@ -15,8 +15,18 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 #: Factors from a file's declared length unit to millimetres (lower-case keys).
-UNIT_TO_MM = {"mm": 1.0, "millimeters": 1.0, "millimetres": 1.0, "cm": 10.0, "m": 1000.0,
-              "meters": 1000.0, "metres": 1000.0, "in": 25.4, "inch": 25.4, "inches": 25.4}
+UNIT_TO_MM = {
+    "mm": 1.0,
+    "millimeters": 1.0,
+    "millimetres": 1.0,
+    "cm": 10.0,
+    "m": 1000.0,
+    "meters": 1000.0,
+    "metres": 1000.0,
+    "in": 25.4,
+    "inch": 25.4,
+    "inches": 25.4,
+}
 
 
 def unit_factor(unit: str) -> float | None:
@@ -36,13 +46,16 @@ MAX_COORD_MM = 100_000.0
 def check_rate(rate: float, path: object, where: str) -> str | None:
     """None when ``rate`` (Hz) is a plausible MOCAP frame rate, else the complaint (names ``where``)."""
     if not (MIN_RATE_HZ <= rate <= MAX_RATE_HZ):  # also false for NaN
-        return (f"{path}: {where} is {rate:g} Hz; a MOCAP frame rate lies between {MIN_RATE_HZ:g} and "
-                f"{MAX_RATE_HZ:g} Hz — the header is damaged, re-export the file from the MOCAP software")
+        return (
+            f"{path}: {where} is {rate:g} Hz; a MOCAP frame rate lies between {MIN_RATE_HZ:g} and "
+            f"{MAX_RATE_HZ:g} Hz — the header is damaged, re-export the file from the MOCAP software"
+        )
     return None
 
 
-def check_coordinates(pos_mm: np.ndarray, path: object, units: str, unit_field: str,
-                      locate: "object") -> tuple[str, bool] | None:
+def check_coordinates(
+    pos_mm: np.ndarray, path: object, units: str, unit_field: str, locate: object
+) -> tuple[str, bool] | None:
     """None when every present sample of ``pos_mm`` is a finite coordinate inside ±MAX_COORD_MM.
 
     pos_mm : (T, K, 3) mm after unit conversion, NaN for missing samples (NaN stays missing).
@@ -60,15 +73,25 @@ def check_coordinates(pos_mm: np.ndarray, path: object, units: str, unit_field: 
     finite_big = bad & np.isfinite(p)
     if n_present and n_bad > 0.5 * n_present and finite_big.sum() > 0.5 * bad.sum():
         med = float(np.median(np.abs(p[present & np.isfinite(p)])))
-        guess = next((u for u, f in (("mm", 1.0), ("cm", 10.0), ("m", 1000.0))
-                      if med / (unit_factor(units) or 1.0) * f <= MAX_COORD_MM / 10), "mm")
-        return (f"{path}: {unit_field} says '{units}', but then most coordinates lie beyond ±{MAX_COORD_MM / 1e3:g} m "
-                f"(median |coordinate| {med / 1e3:.4g} m) — no MOCAP volume is that large; the numbers are "
-                f"probably in {guess}: fix {unit_field} or re-export the file"), True
+        guess = next(
+            (
+                u
+                for u, f in (("mm", 1.0), ("cm", 10.0), ("m", 1000.0))
+                if med / (unit_factor(units) or 1.0) * f <= MAX_COORD_MM / 10
+            ),
+            "mm",
+        )
+        return (
+            f"{path}: {unit_field} says '{units}', but then most coordinates lie beyond ±{MAX_COORD_MM / 1e3:g} m "
+            f"(median |coordinate| {med / 1e3:.4g} m) — no MOCAP volume is that large; the numbers are "
+            f"probably in {guess}: fix {unit_field} or re-export the file"
+        ), True
     t, k, a = (int(v[0]) for v in np.nonzero(bad))
-    return (f"{path}: {locate(t, k, a)} is {p[t, k, a]:g} mm, not a coordinate inside a MOCAP volume "
-            f"(±{MAX_COORD_MM / 1e3:g} m): the value is damaged — re-export the file, or leave the sample empty "
-            f"(a missing sample)"), False
+    return (
+        f"{path}: {locate(t, k, a)} is {p[t, k, a]:g} mm, not a coordinate inside a MOCAP volume "
+        f"(±{MAX_COORD_MM / 1e3:g} m): the value is damaged — re-export the file, or leave the sample empty "
+        f"(a missing sample)"
+    ), False
 
 
 @dataclass(frozen=True)
@@ -161,8 +184,11 @@ class MarkerData:
         if not np.array_equal(np.isnan(a), np.isnan(b)):
             return False
         m = ~np.isnan(a)
-        return bool(np.allclose(a[m], b[m], atol=atol, rtol=0)) and abs(self.rate_hz - other.rate_hz) < 1e-9 \
+        return (
+            bool(np.allclose(a[m], b[m], atol=atol, rtol=0))
+            and abs(self.rate_hz - other.rate_hz) < 1e-9
             and self.first_frame == other.first_frame
+        )
 
 
 def infer_up_axis(positions: np.ndarray) -> str:

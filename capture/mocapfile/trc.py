@@ -63,8 +63,11 @@ def read_trc(path: str | Path) -> MarkerData:
         n_frames = int(float(hdr["NumFrames"]))
         n_markers = int(float(hdr["NumMarkers"]))
     except (ValueError, OverflowError):
-        raise _fail(path, "header line 3 has non-numeric or infinite DataRate/NumFrames/NumMarkers "
-                          f"{[hdr['DataRate'], hdr['NumFrames'], hdr['NumMarkers']]}") from None
+        raise _fail(
+            path,
+            "header line 3 has non-numeric or infinite DataRate/NumFrames/NumMarkers "
+            f"{[hdr['DataRate'], hdr['NumFrames'], hdr['NumMarkers']]}",
+        ) from None
     if n_frames < 0 or n_markers <= 0:
         raise _fail(path, f"header says DataRate={rate}, NumFrames={n_frames}, NumMarkers={n_markers}")
     bad_rate = check_rate(rate, path, "header line 3 DataRate")
@@ -73,8 +76,10 @@ def read_trc(path: str | Path) -> MarkerData:
     units = hdr["Units"]
     factor = unit_factor(units)
     if factor is None:
-        raise UnitsError(f"{path}: unknown length unit '{units}' in the TRC header (Units); "
-                         f"kinlab knows {sorted(set(['mm', 'cm', 'm', 'in']))}")
+        raise UnitsError(
+            f"{path}: unknown length unit '{units}' in the TRC header (Units); "
+            f"kinlab knows {sorted(set(['mm', 'cm', 'm', 'in']))}"
+        )
     names = [s.strip() for s in lines[3].split("\t")[2:] if s.strip()]
     if len(names) != n_markers:
         raise _fail(path, f"header says NumMarkers={n_markers} but line 4 names {len(names)} markers")
@@ -93,13 +98,18 @@ def read_trc(path: str | Path) -> MarkerData:
             parts = parts + [""] * (width - len(parts))
         elif len(parts) > width:
             if any(p.strip() for p in parts[width:]):
-                raise _fail(path, f"line {i + 1} has {len(parts)} fields, expected {width} (2 + 3 x {n_markers} markers)")
+                raise _fail(
+                    path, f"line {i + 1} has {len(parts)} fields, expected {width} (2 + 3 x {n_markers} markers)"
+                )
             parts = parts[:width]
         rows.append(parts)
         line_no.append(i + 1)
     if len(rows) < n_frames:
-        raise _fail(path, f"truncated: header says {n_frames} frames but the file holds {len(rows)}",
-                    "the file is incomplete; export it again")
+        raise _fail(
+            path,
+            f"truncated: header says {n_frames} frames but the file holds {len(rows)}",
+            "the file is incomplete; export it again",
+        )
     notes = []
     if len(rows) > n_frames:
         notes.append(f"file holds {len(rows)} rows, header says {n_frames}; read all rows")
@@ -109,7 +119,13 @@ def read_trc(path: str | Path) -> MarkerData:
             arr[r] = [float(p) if p.strip() else np.nan for p in parts]
         except ValueError:
             bad = next(j for j, p in enumerate(parts) if p.strip() and not _isfloat(p))
-            where = "Frame#" if bad == 0 else "Time" if bad == 1 else f"marker '{names[(bad - 2) // 3]}' {'XYZ'[(bad - 2) % 3]}"
+            where = (
+                "Frame#"
+                if bad == 0
+                else "Time"
+                if bad == 1
+                else f"marker '{names[(bad - 2) // 3]}' {'XYZ'[(bad - 2) % 3]}"
+            )
             raise _fail(path, f"line {line_no[r]}: non-numeric value {parts[bad]!r} in {where}") from None
     if np.isnan(arr[:, 0]).any():
         r = int(np.flatnonzero(np.isnan(arr[:, 0]))[0])
@@ -121,25 +137,39 @@ def read_trc(path: str | Path) -> MarkerData:
     frames = arr[:, 0].astype(np.int64)
     if np.any(np.diff(frames) != 1):
         r = int(np.flatnonzero(np.diff(frames) != 1)[0]) + 1
-        raise _fail(path, f"line {line_no[r]}: Frame# {frames[r]} does not follow {frames[r - 1]} (frames must be consecutive)")
+        raise _fail(
+            path, f"line {line_no[r]}: Frame# {frames[r]} does not follow {frames[r - 1]} (frames must be consecutive)"
+        )
     pos = arr[:, 2:].reshape(len(rows), n_markers, 3)
     zero = np.all(pos == 0.0, axis=2)
     pos[zero] = np.nan
     pos[np.isnan(pos).any(axis=2)] = np.nan
     with np.errstate(over="ignore", invalid="ignore"):
         pos *= factor
-    bad = check_coordinates(pos, path, units, "header line 3 Units",
-                            lambda t, k, a: f"line {line_no[t]}: marker '{names[k]}' {'XYZ'[a]}")
+    bad = check_coordinates(
+        pos, path, units, "header line 3 Units", lambda t, k, a: f"line {line_no[t]}: marker '{names[k]}' {'XYZ'[a]}"
+    )
     if bad:
         raise (UnitsError if bad[1] else MocapFileError)(bad[0])
     t0 = arr[0, 1]
     expected_t0 = (frames[0] - 1) / rate
     if np.isfinite(t0) and abs(t0 - expected_t0) > 0.5 / rate:
-        notes.append(f"Time column starts at {t0:g} s, frame {frames[0]} implies {expected_t0:g} s; "
-                     f"kinlab times frames by Frame#/DataRate")
-    return MarkerData(positions=pos, labels=tuple(names), rate_hz=rate, first_frame=int(frames[0]),
-                      source=str(path), source_format="trc", source_units=units,
-                      up_axis=infer_up_axis(pos), up_axis_source="data", notes=tuple(notes))
+        notes.append(
+            f"Time column starts at {t0:g} s, frame {frames[0]} implies {expected_t0:g} s; "
+            f"kinlab times frames by Frame#/DataRate"
+        )
+    return MarkerData(
+        positions=pos,
+        labels=tuple(names),
+        rate_hz=rate,
+        first_frame=int(frames[0]),
+        source=str(path),
+        source_format="trc",
+        source_units=units,
+        up_axis=infer_up_axis(pos),
+        up_axis_source="data",
+        notes=tuple(notes),
+    )
 
 
 def _isfloat(s: str) -> bool:

@@ -30,7 +30,7 @@ class UnknownMessageType(CaptureError):
 @functools.lru_cache(maxsize=1)
 def typestore():
     """The shared rosbags typestore: ROS 2 Humble plus ``kinlab_msgs``."""
-    from rosbags.typesys import Stores, get_typestore, get_types_from_msg
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
     ts = get_typestore(Stores.ROS2_HUMBLE)
     add: dict = {}
@@ -54,7 +54,7 @@ def _check(typename: str) -> None:
         )
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def schema_text(typename: str) -> str:
     """The ``ros2msg`` schema text of a type (definition plus its dependencies), as rosbag2 writes it."""
     _check(typename)

@@ -18,8 +18,14 @@ HERE = Path(__file__).resolve().parent
 def image(topic: str, title: str, calib: str | None = None, colormap: bool = False) -> fl.ImagePanel:
     mode = fl.ImageModeConfig(image_topic=topic, calibration_topic=calib)
     if colormap:  # depth 16UC1 in mm: a colour map over 0.5-4.5 m
-        mode = fl.ImageModeConfig(image_topic=topic, calibration_topic=calib, color_mode="colormap",
-                                  color_map="turbo", min_value=500.0, max_value=4500.0)
+        mode = fl.ImageModeConfig(
+            image_topic=topic,
+            calibration_topic=calib,
+            color_mode="colormap",
+            color_map="turbo",
+            min_value=500.0,
+            max_value=4500.0,
+        )
     return fl.ImagePanel(config=fl.ImageConfig(image_mode=mode), title=title)
 
 
@@ -29,43 +35,75 @@ def raw(topic: str, title: str) -> fl.RawMessagesPanel:
 
 def row(*items, proportions=None) -> fl.SplitContainer:
     props = proportions or [1] * len(items)
-    return fl.SplitContainer(direction="row", items=[fl.SplitItem(proportion=p, content=c) for c, p in zip(items, props)])
+    return fl.SplitContainer(
+        direction="row", items=[fl.SplitItem(proportion=p, content=c) for c, p in zip(items, props)]
+    )
 
 
 def col(*items, proportions=None) -> fl.SplitContainer:
     props = proportions or [1] * len(items)
-    return fl.SplitContainer(direction="column",
-                             items=[fl.SplitItem(proportion=p, content=c) for c, p in zip(items, props)])
+    return fl.SplitContainer(
+        direction="column", items=[fl.SplitItem(proportion=p, content=c) for c, p in zip(items, props)]
+    )
 
 
 LAYOUTS = {
     # a recorded trial: capture.mcap
-    "capture": fl.Layout(content=col(
-        row(image("/kinect/color/image_raw", "colour", "/kinect/color/camera_info"),
-            image("/kinect/depth/image_raw", "depth (mm, registered to colour)", "/kinect/depth/camera_info",
-                  colormap=True)),
-        row(raw("/kinlab/events", "session events"), raw("/mocap/sync", "MOCAP sync events"),
-            raw("/kinlab/drops", "drop ledger")),
-        proportions=[3, 1])),
+    "capture": fl.Layout(
+        content=col(
+            row(
+                image("/kinect/color/image_raw", "colour", "/kinect/color/camera_info"),
+                image(
+                    "/kinect/depth/image_raw",
+                    "depth (mm, registered to colour)",
+                    "/kinect/depth/camera_info",
+                    colormap=True,
+                ),
+            ),
+            row(
+                raw("/kinlab/events", "session events"),
+                raw("/mocap/sync", "MOCAP sync events"),
+                raw("/kinlab/drops", "drop ledger"),
+            ),
+            proportions=[3, 1],
+        )
+    ),
     # capture.mcap + groundtruth.mcap opened together
-    "groundtruth": fl.Layout(content=row(
-        fl.ThreeDeePanel(config=fl.ThreeDeeConfig(follow_tf="kinect_color_optical_frame"),
-                         title="markers and joints (/groundtruth/*_viz)"),
-        col(image("/kinect/color/image_raw", "colour", "/kinect/color/camera_info"),
-            raw("/groundtruth/joints", "joints")),
-        proportions=[2, 1])),
+    "groundtruth": fl.Layout(
+        content=row(
+            fl.ThreeDeePanel(
+                config=fl.ThreeDeeConfig(follow_tf="kinect_color_optical_frame"),
+                title="markers and joints (/groundtruth/*_viz)",
+            ),
+            col(
+                image("/kinect/color/image_raw", "colour", "/kinect/color/camera_info"),
+                raw("/groundtruth/joints", "joints"),
+            ),
+            proportions=[2, 1],
+        )
+    ),
     # capture.mcap + tracking.mcap (+ groundtruth.mcap)
-    "tracking": fl.Layout(content=row(
-        fl.ThreeDeePanel(config=fl.ThreeDeeConfig(follow_tf="kinect_color_optical_frame"),
-                         title="tracked skeleton (/tracker/skeleton) and ground truth"),
-        col(image("/kinect/depth/image_raw", "depth", "/kinect/depth/camera_info", colormap=True),
-            raw("/tracker/detections", "detections")),
-        proportions=[2, 1])),
+    "tracking": fl.Layout(
+        content=row(
+            fl.ThreeDeePanel(
+                config=fl.ThreeDeeConfig(follow_tf="kinect_color_optical_frame"),
+                title="tracked skeleton (/tracker/skeleton) and ground truth",
+            ),
+            col(
+                image("/kinect/depth/image_raw", "depth", "/kinect/depth/camera_info", colormap=True),
+                raw("/tracker/detections", "detections"),
+            ),
+            proportions=[2, 1],
+        )
+    ),
     # the live preview of kinlab record --preview / kinlab station
-    "live-preview": fl.Layout(content=col(
-        row(image("/preview/color", "live colour"), image("/preview/depth", "live depth (colour-mapped)")),
-        raw("/preview/status", "recorder status (frames, drops, buffer)"),
-        proportions=[3, 1])),
+    "live-preview": fl.Layout(
+        content=col(
+            row(image("/preview/color", "live colour"), image("/preview/depth", "live depth (colour-mapped)")),
+            raw("/preview/status", "recorder status (frames, drops, buffer)"),
+            proportions=[3, 1],
+        )
+    ),
 }
 
 

@@ -61,8 +61,14 @@ def lab(tmp_path_factory):
     wi = CalibrationWorld("intrinsics", seed=11, views=18, hold_frames=2, move_frames=3)
     wi.write_board_yaml(d / "board.yaml")
     write_pngs(wi.kinect_frames(), d / "intr")
-    code, out, err = run_cli(["calibrate", "intrinsics", d / "intr", "--sequence", "--board", d / "board.yaml",
-                              "-o", d / "intrinsics.yaml"])
+    code, out, err = run_cli(
+        ["calibrate", "intrinsics", d / "intr", "--sequence", "--board", d / "board.yaml", "-o", d / "intrinsics.yaml"]
+    )
     assert code == 0, err
-    return {"dir": d, "board": d / "board.yaml", "intrinsics": d / "intrinsics.yaml", "optics": wi.optics,
-            "intr_frames": d / "intr"}
+    return {
+        "dir": d,
+        "board": d / "board.yaml",
+        "intrinsics": d / "intrinsics.yaml",
+        "optics": wi.optics,
+        "intr_frames": d / "intr",
+    }

@@ -22,7 +22,12 @@ def test_thesis_layout_round_trip(tmp_path):
     np.testing.assert_allclose(b.object_points, lb.object_points)
     ring = b.marker_points[:32, :2]
     s = b.square_mm  # all 32 on the outermost square corners
-    on_edge = np.isclose(ring[:, 0], -s) | np.isclose(ring[:, 0], 8 * s) | np.isclose(ring[:, 1], -s) | np.isclose(ring[:, 1], 6 * s)
+    on_edge = (
+        np.isclose(ring[:, 0], -s)
+        | np.isclose(ring[:, 0], 8 * s)
+        | np.isclose(ring[:, 1], -s)
+        | np.isclose(ring[:, 1], 6 * s)
+    )
     assert on_edge.all()
     assert np.all(b.marker_points[:, 2] == -b.marker_height_mm)
     assert board_from_dict(b.to_dict(), "again") == board_from_dict(b.to_dict(), "again")
@@ -33,14 +38,23 @@ def test_camera_info_round_trip():
     assert camera_from_info_dict(yaml.safe_load(yaml.safe_dump(camera_info_dict(cam))), "x") == cam
 
 
-@pytest.mark.parametrize("text,msg", [
-    ("square_mm: 30\n", "missing 'pattern"),
-    ("pattern: {cols: 8, rows: 6}\n", "missing field 'square_mm'"),
-    ("pattern: {cols: 7, rows: 7}\nsquare_mm: 30\n", "ambiguous under 90"),
-    ("pattern: {cols: 8, rows: 6}\nsquare_mm: 30\nmarkers: [{x: 0, y: 0}, {x: 10, y: 0}, {x: 20, y: 0}]\n", "collinear"),
-    ("pattern: {cols: 8, rows: 6}\nsquare_mm: 30\nasymmetric_marker: Z\nmarkers: [{name: A, x: 0, y: 0}]\n", "'Z' is not one"),
-    ("pattern: [8, 6\n", "not valid YAML"),
-])
+@pytest.mark.parametrize(
+    "text,msg",
+    [
+        ("square_mm: 30\n", "missing 'pattern"),
+        ("pattern: {cols: 8, rows: 6}\n", "missing field 'square_mm'"),
+        ("pattern: {cols: 7, rows: 7}\nsquare_mm: 30\n", "ambiguous under 90"),
+        (
+            "pattern: {cols: 8, rows: 6}\nsquare_mm: 30\nmarkers: [{x: 0, y: 0}, {x: 10, y: 0}, {x: 20, y: 0}]\n",
+            "collinear",
+        ),
+        (
+            "pattern: {cols: 8, rows: 6}\nsquare_mm: 30\nasymmetric_marker: Z\nmarkers: [{name: A, x: 0, y: 0}]\n",
+            "'Z' is not one",
+        ),
+        ("pattern: [8, 6\n", "not valid YAML"),
+    ],
+)
 def test_bad_board_file(tmp_path, text, msg):
     p = tmp_path / "bad.yaml"
     p.write_text(text)
@@ -65,7 +79,9 @@ def test_board_printout_at_scale(tmp_path):
 def test_bad_calibration_file_for_check(tmp_path):
     bad = tmp_path / "calibration.yaml"
     cam = camera_info_dict(CameraModel(640, 480, 525.0, 525.0, 320.0, 240.0))
-    bad.write_text(yaml.safe_dump({**cam, "T_world_camera": {"matrix": [[2, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]}}))
+    bad.write_text(
+        yaml.safe_dump({**cam, "T_world_camera": {"matrix": [[2, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]}})
+    )
     (tmp_path / "trial").mkdir()
     code, _, err = run_cli(["calibrate", "check", bad, tmp_path / "trial"])
     assert code == 2 and "not a proper rotation" in err and str(bad) in err
@@ -79,8 +95,15 @@ def test_calibration_record_round_trip(tmp_path):
 
     cam = CameraModel(640, 480, 525.0, 526.0, 320.0, 240.0, (0.1, -0.2, 0.0, 0.0, 0.0))
     R = [[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]]
-    d = {**camera_info_dict(cam), "T_world_camera": {"matrix": [[*R[0], 10.0], [*R[1], -3000.0], [*R[2], 900.0], [0, 0, 0, 1]]},
-         "method": "rigid", "board_id": "b", "residuals": {"marker_rms_mm": 0.3}, "date": "d", "software_version": "v"}
+    d = {
+        **camera_info_dict(cam),
+        "T_world_camera": {"matrix": [[*R[0], 10.0], [*R[1], -3000.0], [*R[2], 900.0], [0, 0, 0, 1]]},
+        "method": "rigid",
+        "board_id": "b",
+        "residuals": {"marker_rms_mm": 0.3},
+        "date": "d",
+        "software_version": "v",
+    }
     a = calibration_from_dict(yaml.safe_load(yaml.safe_dump(d)), "x")
     assert a.camera == cam and a.method == "rigid" and a.marker_rms_mm == 0.3
     p = np.array([[100.0, 200.0, 2500.0]])

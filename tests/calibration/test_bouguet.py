@@ -49,7 +49,17 @@ def test_bouguet_orientation_is_physical(bouguet_dir):
 def test_wrong_pattern_size_is_named(bouguet_dir, tmp_path):
     board = tmp_path / "b.yaml"
     board.write_text("pattern: {cols: 8, rows: 6}\nsquare_mm: 30\n")
-    code, _, err = run_cli(["calibrate", "intrinsics", bouguet_dir / "left01.jpg", bouguet_dir / "left02.jpg",
-                            "--board", board, "-o", tmp_path / "i.yaml"])
+    code, _, err = run_cli(
+        [
+            "calibrate",
+            "intrinsics",
+            bouguet_dir / "left01.jpg",
+            bouguet_dir / "left02.jpg",
+            "--board",
+            board,
+            "-o",
+            tmp_path / "i.yaml",
+        ]
+    )
     assert code == 2
     assert "says 8x6 inner corners" in err and "9x6" in err and "fix 'pattern'" in err

@@ -20,10 +20,22 @@ def _write_session(folder, frames, depth: bool = False):
     with SessionWriter(folder / "capture.mcap") as w:
         for f in frames:
             if depth:
-                w.write_image(topics.DEPTH, f.depth, encoding="16UC1", stamp_ns=f.host_time_ns,
-                              log_time_ns=f.host_time_ns, sequence=f.frame_index)
-            w.write_image(topics.COLOR, f.rgb, encoding="rgb8", stamp_ns=f.host_time_ns, log_time_ns=f.host_time_ns + 1000,
-                          sequence=f.frame_index)
+                w.write_image(
+                    topics.DEPTH,
+                    f.depth,
+                    encoding="16UC1",
+                    stamp_ns=f.host_time_ns,
+                    log_time_ns=f.host_time_ns,
+                    sequence=f.frame_index,
+                )
+            w.write_image(
+                topics.COLOR,
+                f.rgb,
+                encoding="rgb8",
+                stamp_ns=f.host_time_ns,
+                log_time_ns=f.host_time_ns + 1000,
+                sequence=f.frame_index,
+            )
     return folder
 
 
@@ -44,8 +56,19 @@ def ext_session(tmp_path_factory):
 def calibrated(lab, ext_session):
     d, w = ext_session
     before = _digest(d / "capture.mcap")
-    code, out, err = run_cli(["calibrate", "extrinsics", d, "--board", lab["board"], "--intrinsics", lab["intrinsics"],
-                              "-o", d / "calibration.yaml"])
+    code, out, err = run_cli(
+        [
+            "calibrate",
+            "extrinsics",
+            d,
+            "--board",
+            lab["board"],
+            "--intrinsics",
+            lab["intrinsics"],
+            "-o",
+            d / "calibration.yaml",
+        ]
+    )
     return d, w, before, code, err
 
 
@@ -70,14 +93,36 @@ def test_extrinsics_from_session_writes_calibration_mcap(lab, calibrated):
     other = d.parent / "second"
     other.mkdir()
     listing = sorted(q.name for q in d.iterdir())
-    code, _, err = run_cli(["calibrate", "extrinsics", d, "--board", lab["board"], "--intrinsics", lab["intrinsics"],
-                            "-o", other / "calibration.yaml"])
+    code, _, err = run_cli(
+        [
+            "calibrate",
+            "extrinsics",
+            d,
+            "--board",
+            lab["board"],
+            "--intrinsics",
+            lab["intrinsics"],
+            "-o",
+            other / "calibration.yaml",
+        ]
+    )
     assert code == 0, err
     assert (other / "calibration.yaml").is_file() and (other / "calibration.mcap").is_file()
     assert sorted(q.name for q in d.iterdir()) == listing and _digest(d / "capture.mcap") == before
     # an -o that would land on an input (capture.yaml -> capture.mcap) is refused before any work
-    code, _, err = run_cli(["calibrate", "extrinsics", d, "--board", lab["board"], "--intrinsics", lab["intrinsics"],
-                            "-o", d / "capture.yaml"])
+    code, _, err = run_cli(
+        [
+            "calibrate",
+            "extrinsics",
+            d,
+            "--board",
+            lab["board"],
+            "--intrinsics",
+            lab["intrinsics"],
+            "-o",
+            d / "capture.yaml",
+        ]
+    )
     assert code == 2 and "would overwrite an input" in err and _digest(d / "capture.mcap") == before
 
 
@@ -91,8 +136,9 @@ def test_intrinsics_from_session(lab, tmp_path):
             self.frame_index, self.rgb, self.host_time_ns = i, img, 1_000_000_000 + i * 33_333_333
 
     _write_session(tmp_path / "intr", (F(i, img) for i, (_, img) in enumerate(src.open())))
-    code, out, err = run_cli(["calibrate", "intrinsics", tmp_path / "intr", "--board", lab["board"], "-o",
-                              tmp_path / "i.yaml", "--json"])
+    code, out, err = run_cli(
+        ["calibrate", "intrinsics", tmp_path / "intr", "--board", lab["board"], "-o", tmp_path / "i.yaml", "--json"]
+    )
     assert code == 0, err
     a = yaml.safe_load((tmp_path / "i.yaml").read_text())
     b = yaml.safe_load(lab["intrinsics"].read_text())  # same frames as PNGs, --sequence: same answer

@@ -32,8 +32,22 @@ def _noise_images(folder, n, rng):
 
 
 def _extr(lab, frames, mocap, out, *extra):
-    return run_cli(["calibrate", "extrinsics", frames, "--board", lab["board"], "--intrinsics", lab["intrinsics"],
-                    "--mocap", mocap, "-o", out, *extra])
+    return run_cli(
+        [
+            "calibrate",
+            "extrinsics",
+            frames,
+            "--board",
+            lab["board"],
+            "--intrinsics",
+            lab["intrinsics"],
+            "--mocap",
+            mocap,
+            "-o",
+            out,
+            *extra,
+        ]
+    )
 
 
 def _check(code, err, *parts):
@@ -47,7 +61,9 @@ def _check(code, err, *parts):
 
 def test_board_not_found_in_any_frame(lab, tmp_path, rng):
     _noise_images(tmp_path / "empty", 5, rng)
-    code, _, err = run_cli(["calibrate", "intrinsics", tmp_path / "empty", "--board", lab["board"], "-o", tmp_path / "i.yaml"])
+    code, _, err = run_cli(
+        ["calibrate", "intrinsics", tmp_path / "empty", "--board", lab["board"], "-o", tmp_path / "i.yaml"]
+    )
     _check(code, err, "no 8x6 chessboard found in any of the 5 views")
     w = CalibrationWorld("extrinsics", seed=SEED, placements=2, hold_s=0.3, move_s=0.3)
     w.write_mocap(tmp_path / "m.trc")
@@ -77,8 +93,21 @@ def test_wrong_pattern_size(lab, ext, tmp_path):
     _check(code, err, str(bad), "says 7x6 inner corners", "8x6", "fix 'pattern'")
     w = CalibrationWorld("extrinsics", seed=SEED, placements=2, hold_s=0.3, move_s=0.3)
     w.write_mocap(tmp_path / "m.trc")
-    code, _, err = run_cli(["calibrate", "extrinsics", ext / "frames", "--board", bad, "--intrinsics", lab["intrinsics"],
-                            "--mocap", tmp_path / "m.trc", "-o", tmp_path / "c.yaml"])
+    code, _, err = run_cli(
+        [
+            "calibrate",
+            "extrinsics",
+            ext / "frames",
+            "--board",
+            bad,
+            "--intrinsics",
+            lab["intrinsics"],
+            "--mocap",
+            tmp_path / "m.trc",
+            "-o",
+            tmp_path / "c.yaml",
+        ]
+    )
     _check(code, err, "says 7x6 inner corners", "fix 'pattern'")
 
 
@@ -131,8 +160,21 @@ def test_intrinsics_from_another_resolution(lab, ext, tmp_path):
     bad.write_text(yaml.safe_dump(d))
     w = CalibrationWorld("extrinsics", seed=SEED, placements=2, hold_s=0.3, move_s=0.3)
     w.write_mocap(tmp_path / "m.trc")
-    code, _, err = run_cli(["calibrate", "extrinsics", ext / "frames", "--board", lab["board"], "--intrinsics", bad,
-                            "--mocap", tmp_path / "m.trc", "-o", tmp_path / "c.yaml"])
+    code, _, err = run_cli(
+        [
+            "calibrate",
+            "extrinsics",
+            ext / "frames",
+            "--board",
+            lab["board"],
+            "--intrinsics",
+            bad,
+            "--mocap",
+            tmp_path / "m.trc",
+            "-o",
+            tmp_path / "c.yaml",
+        ]
+    )
     _check(code, err, "images are 640x480 but the intrinsics are for 1280x960", "calibrate intrinsics")
 
 
@@ -143,8 +185,7 @@ def test_placement_count_mismatch(lab, ext, tmp_path):
     _check(code, err, "show 2 static board placement(s) but the MOCAP file", "shows 3")
 
 
-@pytest.mark.parametrize("content,msg", [("hello\n", "not a TRC file"),
-                                         (None, "not found")])
+@pytest.mark.parametrize("content,msg", [("hello\n", "not a TRC file"), (None, "not found")])
 def test_bad_mocap_file(lab, ext, tmp_path, content, msg):
     p = tmp_path / "m.trc"
     if content is not None:
@@ -154,7 +195,9 @@ def test_bad_mocap_file(lab, ext, tmp_path, content, msg):
 
 
 def test_missing_intrinsics_and_options(lab, ext, tmp_path):
-    code, _, err = run_cli(["calibrate", "extrinsics", ext / "frames", "--board", lab["board"], "-o", tmp_path / "c.yaml"])
+    code, _, err = run_cli(
+        ["calibrate", "extrinsics", ext / "frames", "--board", lab["board"], "-o", tmp_path / "c.yaml"]
+    )
     _check(code, err, "no --intrinsics given", "kinlab calibrate intrinsics")
     code, _, err = _extr(lab, ext / "frames", tmp_path / "x.trc", tmp_path / "c.yaml", "--method", "magic")
     _check(code, err, "--method must be one of rigid, virtual_lstsq")

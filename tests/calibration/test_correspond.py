@@ -48,7 +48,9 @@ def test_labels_recovered_with_phantom_and_missing(board, rng, seed):
 def test_asymmetric_marker_missing_is_ambiguous(board, rng):
     P, _, _, _ = _observe(board, rng, missing=("A",))
     with pytest.raises(CorrespondenceError, match="ambiguous.*asymmetric marker 'A' is not seen"):
-        match_markers(board.marker_points, board.marker_names, P, asymmetric="A", square_mm=board.square_mm, where="placement 1")
+        match_markers(
+            board.marker_points, board.marker_names, P, asymmetric="A", square_mm=board.square_mm, where="placement 1"
+        )
 
 
 def test_too_few_and_too_many(board, rng):

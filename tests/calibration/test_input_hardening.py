@@ -23,8 +23,22 @@ def run2(tmp_path_factory):
 
 
 def _extr(lab, run2, out, board=None, intrinsics=None, *extra):
-    return run_cli(["calibrate", "extrinsics", run2 / "frames", "--board", board or lab["board"], "--intrinsics",
-                    intrinsics or lab["intrinsics"], "--mocap", run2 / "m.trc", "-o", out, *extra])
+    return run_cli(
+        [
+            "calibrate",
+            "extrinsics",
+            run2 / "frames",
+            "--board",
+            board or lab["board"],
+            "--intrinsics",
+            intrinsics or lab["intrinsics"],
+            "--mocap",
+            run2 / "m.trc",
+            "-o",
+            out,
+            *extra,
+        ]
+    )
 
 
 def _error(code, err):
@@ -76,13 +90,16 @@ def test_wrong_marker_height_is_named(lab, run2, tmp_path):
     assert f"marker_height_mm in the board file {bad} is 60 mm" in line and "fit 7.0 mm above the board" in line
 
 
-@pytest.mark.parametrize("key,index,value,named", [
-    ("camera_matrix", 0, float("nan"), "camera_matrix.data[0] (fx) is nan"),
-    ("camera_matrix", 2, float("inf"), "camera_matrix.data[2] (cx) is inf"),
-    ("camera_matrix", 4, 1e308, "camera_matrix fy is 1e+308"),
-    ("distortion_coefficients", 0, float("nan"), "distortion_coefficients.data[0] (k1) is nan"),
-    ("distortion_coefficients", 4, float("-inf"), "distortion_coefficients.data[4] (k3) is -inf"),
-])
+@pytest.mark.parametrize(
+    "key,index,value,named",
+    [
+        ("camera_matrix", 0, float("nan"), "camera_matrix.data[0] (fx) is nan"),
+        ("camera_matrix", 2, float("inf"), "camera_matrix.data[2] (cx) is inf"),
+        ("camera_matrix", 4, 1e308, "camera_matrix fy is 1e+308"),
+        ("distortion_coefficients", 0, float("nan"), "distortion_coefficients.data[0] (k1) is nan"),
+        ("distortion_coefficients", 4, float("-inf"), "distortion_coefficients.data[4] (k3) is -inf"),
+    ],
+)
 def test_damaged_intrinsics_refused(lab, run2, tmp_path, key, index, value, named):
     """Was `LinAlgError: SVD did not converge` (a traceback) for NaN/inf in fx, cx or a coefficient."""
     d = yaml.safe_load(lab["intrinsics"].read_text())
@@ -103,8 +120,9 @@ def test_yaml_not_utf8_refused(lab, run2, tmp_path, which):
     line = _error(*_extr(lab, run2, tmp_path / "c.yaml", *args)[::2])
     assert str(bad) in line and "line 2: byte 0xff is not UTF-8" in line and "save it as UTF-8" in line
     if which == "board":
-        line = _error(*run_cli(["calibrate", "intrinsics", lab["intr_frames"], "--board", bad, "-o",
-                                tmp_path / "i.yaml"])[::2])
+        line = _error(
+            *run_cli(["calibrate", "intrinsics", lab["intr_frames"], "--board", bad, "-o", tmp_path / "i.yaml"])[::2]
+        )
         assert "line 2: byte 0xff is not UTF-8" in line
 
 

@@ -37,8 +37,11 @@ def _ideal_calibration(session: Path, out: Path) -> Path:
     i = tr["intrinsics"]
     K = np.array([[i["fx"], 0, i["cx"]], [0, i["fy"], i["cy"]], [0, 0, 1.0]])
     cam = CameraModel.from_arrays(K, np.array(i["dist"]), i["width"], i["height"])
-    out.write_text(yaml.safe_dump({**camera_info_dict(cam), "kinlab_calibration": 1,
-                                   "T_world_camera": {"matrix": tr["T_world_camera"]}}))
+    out.write_text(
+        yaml.safe_dump(
+            {**camera_info_dict(cam), "kinlab_calibration": 1, "T_world_camera": {"matrix": tr["T_world_camera"]}}
+        )
+    )
     return out
 
 
@@ -48,8 +51,15 @@ def _record(world, out: Path, link: bool) -> Path:  # type: ignore[no-untyped-de
 
     out.mkdir(parents=True)
     dev = SimDevice(world, label="sim:test")
-    record(dev, out, SimMocapLink(world, dev) if link else None, background_s=0.0,
-           session={"motion": "test"}, compression="zstd", status=False)
+    record(
+        dev,
+        out,
+        SimMocapLink(world, dev) if link else None,
+        background_s=0.0,
+        session={"motion": "test"},
+        compression="zstd",
+        status=False,
+    )
     world.write_mocap(out / "mocap.trc", "trc")
     world.write_truth(out / "truth")
     world.write_board_yaml(out / "board.yaml")
@@ -87,8 +97,17 @@ def test_gesture_latency_against_the_truth_through_the_cli(gesture: Path) -> Non
     """``kinlab calibrate latency`` on a 2 s sync gesture: within 1 ms of the truth, σ below 1 ms, the device
     and host recorded; a second run never overwrites latency.yaml."""
     out = gesture.parent / "latency.yaml"
-    args = ["calibrate", "latency", str(gesture), "--calibration", str(gesture.parent / "calibration.yaml"),
-            "--board", str(gesture / "board.yaml"), "-o", str(out)]
+    args = [
+        "calibrate",
+        "latency",
+        str(gesture),
+        "--calibration",
+        str(gesture.parent / "calibration.yaml"),
+        "--board",
+        str(gesture / "board.yaml"),
+        "-o",
+        str(out),
+    ]
     code, so, err = run_cli(args)
     assert code == 0, err
     lat = KinectLatency.from_dict(yaml.safe_load(out.read_text())["kinect_latency"])
@@ -107,8 +126,9 @@ def test_cli_board_that_never_moves_is_not_determined(tmp_path: Path) -> None:
     d = _record(CalibrationWorld("extrinsics", seed=4, placements=1, hold_s=0.5, **DEV), tmp_path / "still", link=True)
     cal = _ideal_calibration(d, tmp_path / "calibration.yaml")
     out = tmp_path / "latency.yaml"
-    code, so, err = run_cli(["calibrate", "latency", str(d), "--calibration", str(cal), "--board",
-                             str(d / "board.yaml"), "-o", str(out)])
+    code, so, err = run_cli(
+        ["calibrate", "latency", str(d), "--calibration", str(cal), "--board", str(d / "board.yaml"), "-o", str(out)]
+    )
     assert code == 2 and "not determined: the board moves" in err and "nothing written" in err, err
     assert not out.exists() and "Traceback" not in err
 
@@ -124,8 +144,19 @@ def nolink(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
 
 def test_cli_session_without_the_mocap_link(nolink: tuple[Path, Path], tmp_path: Path) -> None:
     d, cal = nolink
-    code, so, err = run_cli(["calibrate", "latency", str(d), "--calibration", str(cal), "--board",
-                             str(d / "board.yaml"), "-o", str(tmp_path / "l.yaml")])
+    code, so, err = run_cli(
+        [
+            "calibrate",
+            "latency",
+            str(d),
+            "--calibration",
+            str(cal),
+            "--board",
+            str(d / "board.yaml"),
+            "-o",
+            str(tmp_path / "l.yaml"),
+        ]
+    )
     assert code == 2 and "MOCAP frame sync events" in err and "--mocap" in err
 
 

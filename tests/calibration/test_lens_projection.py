@@ -55,8 +55,9 @@ def test_tracker_pixels_of_points_behind_the_camera_are_outside():
     from tracker.cues import Observation, _pixels
 
     depth = np.full((480, 640), 2000, np.uint16)
-    obs = Observation(depth=depth.astype(float) / 1000.0, m1=np.zeros((480, 640)), step=1,
-                      endpoints=np.zeros((5, 3)), K=K, dist=DIST)
+    obs = Observation(
+        depth=depth.astype(float) / 1000.0, m1=np.zeros((480, 640)), step=1, endpoints=np.zeros((5, 3)), K=K, dist=DIST
+    )
     pts = np.array([[[0.0, 0.0, 2.0], [0.0, 0.0, -2.0], [0.0, 0.0, 0.0], [5.0, 0.0, 1e-12]]])
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # no NaN-to-int cast warning

@@ -11,8 +11,19 @@ def test_extrinsics_session_with_both_exports_is_refused(lab, tmp_path):
     assert code == 0, err
     for n in ("mocap.trc", "mocap.c3d"):
         (s / n).write_bytes(b"not read: the lookup refuses first")
-    code, _, err = run_cli(["calibrate", "extrinsics", s, "--board", lab["board"], "--intrinsics", lab["intrinsics"],
-                            "-o", tmp_path / "c.yaml"])
+    code, _, err = run_cli(
+        [
+            "calibrate",
+            "extrinsics",
+            s,
+            "--board",
+            lab["board"],
+            "--intrinsics",
+            lab["intrinsics"],
+            "-o",
+            tmp_path / "c.yaml",
+        ]
+    )
     assert code == 2 and err.startswith("kinlab: error: ") and "Traceback" not in err, err
     assert "both mocap.trc and mocap.c3d" in err and "--mocap" in err
     assert not (tmp_path / "c.yaml").exists() and not (s / "calibration.mcap").exists()

@@ -35,8 +35,9 @@ def test_k3_freed_when_the_lens_has_it():
 
     optics = Optics(dist=(0.10, -0.30, 0.0, 0.0, 1.5))
     w = CalibrationWorld("intrinsics", seed=11, views=18, hold_frames=2, move_frames=3, optics=optics)
-    r = calibrate_intrinsics(((str(f.frame_index), f.rgb) for f in w.kinect_frames()),
-                             board_from_dict(w.board.to_dict(), "b"), sequence=True)
+    r = calibrate_intrinsics(
+        ((str(f.frame_index), f.rgb) for f in w.kinect_frames()), board_from_dict(w.board.to_dict(), "b"), sequence=True
+    )
     assert r.k3_free and abs(r.camera.dist[4] - 1.5) < 0.3
     assert abs(r.camera.fx / optics.fx - 1) < 0.002
 
@@ -47,8 +48,20 @@ def _run(lab, tmp_path, world: CalibrationWorld):
     world.write_mocap(sess / "mocap.trc")
     world.write_truth(tmp_path / "truth")  # read below by the test only
     out = tmp_path / "calibration.yaml"
-    code, stdout, err = run_cli(["calibrate", "extrinsics", sess, "--board", lab["board"], "--intrinsics",
-                                 lab["intrinsics"], "-o", out, "--json"])
+    code, stdout, err = run_cli(
+        [
+            "calibrate",
+            "extrinsics",
+            sess,
+            "--board",
+            lab["board"],
+            "--intrinsics",
+            lab["intrinsics"],
+            "-o",
+            out,
+            "--json",
+        ]
+    )
     return code, stdout, err, out
 
 
@@ -91,7 +104,9 @@ def test_camera_to_world_against_truth(lab, tmp_path, seed):
         assert trans <= 2.0, (method, trans)
         assert px <= 1.0, (method, px)
         assert len(d["solvers"][method]["loo_rms_mm"]) == 4
-    assert d["method"] == "rigid" and np.allclose(cal.R_world_camera, np.asarray(d["solvers"]["rigid"]["T_world_camera"]["matrix"])[:3, :3])
+    assert d["method"] == "rigid" and np.allclose(
+        cal.R_world_camera, np.asarray(d["solvers"]["rigid"]["T_world_camera"]["matrix"])[:3, :3]
+    )
     # what the scene injected is what the report says
     for p, k in zip(d["placements"], range(4)):
         assert p["missing"] == truth["missing_markers"][str(k)]

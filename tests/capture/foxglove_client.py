@@ -42,8 +42,9 @@ async def _collect(url: str, topics: list[str], seconds: float, read: bool = Tru
                         if c["topic"] in topics and c["topic"] not in subs.values():
                             sid = len(subs) + 1
                             subs[sid] = c["topic"]
-                            await ws.send(json.dumps({"op": "subscribe", "subscriptions": [
-                                {"id": sid, "channelId": c["id"]}]}))
+                            await ws.send(
+                                json.dumps({"op": "subscribe", "subscriptions": [{"id": sid, "channelId": c["id"]}]})
+                            )
             elif msg and msg[0] == 1:
                 sid, log_time = struct.unpack_from("<IQ", msg, 1)
                 if sid in subs:
@@ -51,8 +52,14 @@ async def _collect(url: str, topics: list[str], seconds: float, read: bool = Tru
     return out
 
 
-def collect(url: str, topics: list[str], seconds: float, connect_timeout: float = 30.0, read: bool = True,
-            enough: int | None = None) -> dict:
+def collect(
+    url: str,
+    topics: list[str],
+    seconds: float,
+    connect_timeout: float = 30.0,
+    read: bool = True,
+    enough: int | None = None,
+) -> dict:
     """Connect (retrying until the server is up), subscribe to ``topics``, collect for ``seconds``
     (or until each topic has ``enough`` messages)."""
     t_end = time.monotonic() + connect_timeout
@@ -73,4 +80,4 @@ def jpeg_in(payload: bytes):
     a, b = payload.find(b"\xff\xd8"), payload.rfind(b"\xff\xd9")
     if a < 0 or b < a:
         return None
-    return cv2.imdecode(np.frombuffer(payload[a:b + 2], np.uint8), cv2.IMREAD_COLOR)
+    return cv2.imdecode(np.frombuffer(payload[a : b + 2], np.uint8), cv2.IMREAD_COLOR)

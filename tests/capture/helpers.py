@@ -28,8 +28,15 @@ def run_cli(args: list[str], capsys) -> tuple[int, str, str]:
 def popen_cli(args: list[str], **kw) -> subprocess.Popen:
     """Start ``python -m kinlab ARGS`` as a subprocess (for signals)."""
     env = dict(os.environ, PYTHONPATH=str(REPO))
-    return subprocess.Popen([sys.executable, "-m", "kinlab", *map(str, args)], cwd=REPO, env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw)
+    return subprocess.Popen(
+        [sys.executable, "-m", "kinlab", *map(str, args)],
+        cwd=REPO,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        **kw,
+    )
 
 
 @pytest.fixture

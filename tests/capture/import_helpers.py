@@ -9,13 +9,30 @@ import numpy as np
 
 def utd_skeleton(n: int, rng: np.random.Generator) -> np.ndarray:
     """(20, 3, n) a standing person 2.5 m away in SDK skeleton space (x = person's right), small jitter."""
-    base = np.array([
-        [0.0, 0.50, 2.5], [0.0, 0.30, 2.5], [0.0, 0.0, 2.5], [0.0, -0.10, 2.5],  # head, shoulder_c, spine, hip_c
-        [-0.18, 0.25, 2.5], [-0.22, 0.0, 2.5], [-0.24, -0.22, 2.5], [-0.25, -0.30, 2.5],  # left arm
-        [0.18, 0.25, 2.5], [0.22, 0.0, 2.5], [0.24, -0.22, 2.5], [0.25, -0.30, 2.5],  # right arm
-        [-0.09, -0.15, 2.5], [-0.10, -0.60, 2.5], [-0.10, -1.0, 2.5], [-0.10, -1.05, 2.45],  # left leg
-        [0.09, -0.15, 2.5], [0.10, -0.60, 2.5], [0.10, -1.0, 2.5], [0.10, -1.05, 2.45],  # right leg
-    ])
+    base = np.array(
+        [
+            [0.0, 0.50, 2.5],
+            [0.0, 0.30, 2.5],
+            [0.0, 0.0, 2.5],
+            [0.0, -0.10, 2.5],  # head, shoulder_c, spine, hip_c
+            [-0.18, 0.25, 2.5],
+            [-0.22, 0.0, 2.5],
+            [-0.24, -0.22, 2.5],
+            [-0.25, -0.30, 2.5],  # left arm
+            [0.18, 0.25, 2.5],
+            [0.22, 0.0, 2.5],
+            [0.24, -0.22, 2.5],
+            [0.25, -0.30, 2.5],  # right arm
+            [-0.09, -0.15, 2.5],
+            [-0.10, -0.60, 2.5],
+            [-0.10, -1.0, 2.5],
+            [-0.10, -1.05, 2.45],  # left leg
+            [0.09, -0.15, 2.5],
+            [0.10, -0.60, 2.5],
+            [0.10, -1.0, 2.5],
+            [0.10, -1.05, 2.45],  # right leg
+        ]
+    )
     S = base[:, :, None] + rng.normal(0, 0.003, (20, 3, n))
     return S
 
@@ -28,8 +45,19 @@ def utd_depth(n: int) -> np.ndarray:
     return d
 
 
-def write_utd(folder: Path, a: int = 1, s: int = 1, t: int = 1, n: int = 12, *, depth=None, skel=None,
-              rng: np.random.Generator | None = None, depth_var: str = "d_depth", skel_var: str = "d_skel") -> Path:
+def write_utd(
+    folder: Path,
+    a: int = 1,
+    s: int = 1,
+    t: int = 1,
+    n: int = 12,
+    *,
+    depth=None,
+    skel=None,
+    rng: np.random.Generator | None = None,
+    depth_var: str = "d_depth",
+    skel_var: str = "d_skel",
+) -> Path:
     """Write a{a}_s{s}_t{t}_depth.mat + _skeleton.mat into ``folder``; returns the depth file."""
     import scipy.io
 
@@ -48,7 +76,7 @@ def png_depth_frames(n: int, h: int = 48, w: int = 64, rng: np.random.Generator 
     rng = rng or np.random.default_rng(1)
     d = np.full((n, h, w), 3000, np.uint16)
     for i in range(n):
-        d[i, 10:40, 5 + i: 25 + i] = 1500 + 50 * i
+        d[i, 10:40, 5 + i : 25 + i] = 1500 + 50 * i
     d[rng.random(d.shape) < 0.05] = 0
     return d
 

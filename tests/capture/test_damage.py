@@ -13,12 +13,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import run_cli
 
 from capture import topics
 from capture.atomic import OutputExistsError, atomic_output, clean_stale, is_temp, temp_name
 from capture.mcapscan import Scan
-from capture.session import SessionDamagedError, SessionReader, SessionWriter, repair
-from helpers import run_cli
+from capture.session import SessionDamagedError, SessionReader, SessionWriter
 
 N = 12
 
@@ -31,8 +31,9 @@ def _write(path: Path, compression: str = "zstd") -> None:
             t = 1_000_000_000 + i * 33_333_333
             d = rng.integers(500, 4500, (240, 320), dtype=np.uint16)
             w.write_image(topics.DEPTH, d, encoding="16UC1", stamp_ns=t, log_time_ns=t, sequence=100 + i)
-            w.write_frame_stamp(stream="depth", frame_index=100 + i, device_timestamp_us=i * 33_333, stamp_ns=t,
-                                host_receive_ns=t)
+            w.write_frame_stamp(
+                stream="depth", frame_index=100 + i, device_timestamp_us=i * 33_333, stamp_ns=t, host_receive_ns=t
+            )
 
 
 def _chunk_offsets(path: Path) -> list[int]:
@@ -106,7 +107,7 @@ def test_zeroed_region_and_garbage_header_resync(tmp_path: Path):
     _write(p)
     offs = _chunk_offsets(p)
     b = bytearray(p.read_bytes())
-    b[offs[3]: offs[3] + 65536] = bytes(65536)
+    b[offs[3] : offs[3] + 65536] = bytes(65536)
     p.write_bytes(bytes(b))
     sc = Scan(p)
     n_img = sum(1 for _o, r in sc.records() if type(r).__name__ == "Message")

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from helpers import run_cli
 from import_helpers import png_depth_frames, utd_depth, utd_skeleton, write_png_folder, write_utd
 
@@ -28,18 +27,21 @@ def _nothing_left(tmp_path, out):
 # --------------------------------------------------------------------------- UTD-MHAD
 
 
-@pytest.mark.parametrize("case, words", [
-    ("no_depth_var", ["a1_s1_t1_depth.mat", "no variable 'd_depth'", "'depth'"]),
-    ("no_skel_var", ["a1_s1_t1_skeleton.mat", "no variable 'd_skel'"]),
-    ("no_skel_file", ["a1_s1_t1_skeleton.mat", "no such file"]),
-    ("frame_mismatch", ["a1_s1_t1_skeleton.mat", "'d_skel' has 10 frames", "'d_depth' has 12"]),
-    ("metres_float", ["'d_depth'", "floating point", "metres", "uint16"]),
-    ("disparity", ["'d_depth'", "11-bit raw disparity", "millimetres"]),
-    ("centimetres", ["'d_depth'", "median non-zero depth 250", "nearer than any Kinect"]),
-    ("wrong_shape", ["'d_depth' has shape (480, 640, 12)", "(240, 320, frames)"]),
-    ("skel_mm", ["'d_skel'", "millimetres"]),
-    ("not_mat", ["a1_s1_t1_depth.mat", "cannot read it as a MATLAB file"]),
-])
+@pytest.mark.parametrize(
+    "case, words",
+    [
+        ("no_depth_var", ["a1_s1_t1_depth.mat", "no variable 'd_depth'", "'depth'"]),
+        ("no_skel_var", ["a1_s1_t1_skeleton.mat", "no variable 'd_skel'"]),
+        ("no_skel_file", ["a1_s1_t1_skeleton.mat", "no such file"]),
+        ("frame_mismatch", ["a1_s1_t1_skeleton.mat", "'d_skel' has 10 frames", "'d_depth' has 12"]),
+        ("metres_float", ["'d_depth'", "floating point", "metres", "uint16"]),
+        ("disparity", ["'d_depth'", "11-bit raw disparity", "millimetres"]),
+        ("centimetres", ["'d_depth'", "median non-zero depth 250", "nearer than any Kinect"]),
+        ("wrong_shape", ["'d_depth' has shape (480, 640, 12)", "(240, 320, frames)"]),
+        ("skel_mm", ["'d_skel'", "millimetres"]),
+        ("not_mat", ["a1_s1_t1_depth.mat", "cannot read it as a MATLAB file"]),
+    ],
+)
 def test_utd_bad_input(tmp_path, capsys, rng, case, words):
     src = tmp_path / "src"
     d, s = utd_depth(12), utd_skeleton(12, rng)
@@ -115,10 +117,10 @@ def test_utd_nan_frozen_zero_joints_are_flagged_counted_and_warned(tmp_path, cap
     from capture.session import SessionReader
 
     s = utd_skeleton(20, rng)
-    s[10, :, 4] = np.nan                      # right_wrist NaN in frame 4
-    s[2, :, 6] = 0.0                          # spine (0, 0, 0) in frame 6: not in the 14, raw only
-    s[14, :, 8:14] = s[14, :, 7:8]            # left_ankle frozen: frames 8..13 repeat frame 7
-    s[4, :, 15:17] = s[4, :, 14:15]           # left_shoulder repeats twice only: not frozen (< 3)
+    s[10, :, 4] = np.nan  # right_wrist NaN in frame 4
+    s[2, :, 6] = 0.0  # spine (0, 0, 0) in frame 6: not in the 14, raw only
+    s[14, :, 8:14] = s[14, :, 7:8]  # left_ankle frozen: frames 8..13 repeat frame 7
+    s[4, :, 15:17] = s[4, :, 14:15]  # left_shoulder repeats twice only: not frozen (< 3)
     dp = write_utd(tmp_path / "src", n=20, skel=s)
     out = tmp_path / "o"
     code, _, err = run_cli(["import", "utd-mhad", dp, "-o", out], capsys)
@@ -153,8 +155,9 @@ def test_png_gap_in_numbering(tmp_path, capsys):
     (src / "depth_00003.png").unlink()
     (src / "depth_00004.png").unlink()
     out = tmp_path / "o"
-    _fails(["import", "png", src, "-o", out], capsys, "gap", "2 frame number(s) missing", "first: 3, 4",
-           "after frame 2")
+    _fails(
+        ["import", "png", src, "-o", out], capsys, "gap", "2 frame number(s) missing", "first: 3, 4", "after frame 2"
+    )
     _nothing_left(tmp_path, out)
 
 
@@ -177,12 +180,15 @@ def test_png_8bit(tmp_path, capsys):
     _nothing_left(tmp_path, tmp_path / "o")
 
 
-@pytest.mark.parametrize("kind, words", [
-    ("tum_scale", ["depth_00000.png", "farther than a Kinect v1", "--depth-scale"]),
-    ("disparity", ["depth_00000.png", "11-bit raw disparity"]),
-    ("mixed_names", ["2 different patterns"]),
-    ("no_pngs", ["no .png files"]),
-])
+@pytest.mark.parametrize(
+    "kind, words",
+    [
+        ("tum_scale", ["depth_00000.png", "farther than a Kinect v1", "--depth-scale"]),
+        ("disparity", ["depth_00000.png", "11-bit raw disparity"]),
+        ("mixed_names", ["2 different patterns"]),
+        ("no_pngs", ["no .png files"]),
+    ],
+)
 def test_png_units_and_names(tmp_path, capsys, kind, words):
     import cv2
 
@@ -202,19 +208,22 @@ def test_png_units_and_names(tmp_path, capsys, kind, words):
     _fails(["import", "png", src, "-o", tmp_path / "o"], capsys, *words)
 
 
-@pytest.mark.parametrize("kind, words", [
-    ("intr_missing_fy", ["--intrinsics", "no 'fy'"]),
-    ("intr_size", ["--intrinsics", "width 640", "64x48"]),
-    ("ts_count", ["--timestamps", "5 times for 6 depth frames"]),
-    ("ts_order", ["--timestamps", "do not increase at frame 3", "depth_00003.png"]),
-    ("ts_name", ["--timestamps", "no line for 1 depth file", "depth_00005.png"]),
-    ("joints_mm", ["--joints", "millimetres"]),
-    ("joints_header", ["--joints", "columns RSx,RS_y,RS_z are not <name>_x,<name>_y,<name>_z"]),
-    ("joints_rows", ["--joints", "no row for frame(s) [5]"]),
-    ("joints_names", ["--joints", "none of the names"]),
-    ("colour_missing", ["--colour", "no colour image for frame number(s) [4]"]),
-    ("colour_size", ["rgb_00000.png", "differs from the depth's 64x48"]),
-])
+@pytest.mark.parametrize(
+    "kind, words",
+    [
+        ("intr_missing_fy", ["--intrinsics", "no 'fy'"]),
+        ("intr_size", ["--intrinsics", "width 640", "64x48"]),
+        ("ts_count", ["--timestamps", "5 times for 6 depth frames"]),
+        ("ts_order", ["--timestamps", "do not increase at frame 3", "depth_00003.png"]),
+        ("ts_name", ["--timestamps", "no line for 1 depth file", "depth_00005.png"]),
+        ("joints_mm", ["--joints", "millimetres"]),
+        ("joints_header", ["--joints", "columns RSx,RS_y,RS_z are not <name>_x,<name>_y,<name>_z"]),
+        ("joints_rows", ["--joints", "no row for frame(s) [5]"]),
+        ("joints_names", ["--joints", "none of the names"]),
+        ("colour_missing", ["--colour", "no colour image for frame number(s) [4]"]),
+        ("colour_size", ["rgb_00000.png", "differs from the depth's 64x48"]),
+    ],
+)
 def test_png_side_files(tmp_path, capsys, kind, words):
     import cv2
 
@@ -223,8 +232,11 @@ def test_png_side_files(tmp_path, capsys, kind, words):
     f = tmp_path / "side"
     if kind.startswith("intr"):
         f = f.with_suffix(".yaml")
-        f.write_text("fx: 500\ncx: 32\ncy: 24\n" if kind == "intr_missing_fy" else
-                     "fx: 500\nfy: 500\ncx: 32\ncy: 24\nwidth: 640\nheight: 480\n")
+        f.write_text(
+            "fx: 500\ncx: 32\ncy: 24\n"
+            if kind == "intr_missing_fy"
+            else "fx: 500\nfy: 500\ncx: 32\ncy: 24\nwidth: 640\nheight: 480\n"
+        )
         args += ["--intrinsics", f]
     elif kind.startswith("ts"):
         t = [0.0, 0.033, 0.066, 0.05, 0.13, 0.16]

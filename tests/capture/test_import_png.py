@@ -7,7 +7,6 @@ import json
 
 import numpy as np
 import pytest
-
 from helpers import run_cli
 from import_helpers import png_depth_frames, write_png_folder
 
@@ -33,8 +32,11 @@ def _read(session):
     gt = None
     if (session / "groundtruth.mcap").is_file():
         with SessionReader(session, "groundtruth.mcap") as g:
-            gt = ([m.msg for m in g.iter_messages([topics.GT_JOINTS])],
-                  [m.msg for m in g.iter_messages([topics.GT_REFERENCE_RAW])], g.metadata)
+            gt = (
+                [m.msg for m in g.iter_messages([topics.GT_JOINTS])],
+                [m.msg for m in g.iter_messages([topics.GT_REFERENCE_RAW])],
+                g.metadata,
+            )
     return depth, colour, ci, meta, st, gt
 
 
@@ -49,11 +51,15 @@ def test_png_round_trip_with_every_side_file(tmp_path, capsys, rng):
     rgb = rng.integers(0, 255, (n, 48, 64, 3), dtype=np.uint8)
     for i in range(n):
         cv2.imwrite(str(cdir / f"{100 + i:06d}.png"), cv2.cvtColor(rgb[i], cv2.COLOR_RGB2BGR))
-    (tmp_path / "cam.json").write_text(json.dumps({"fx": 57.1, "fy": 57.3, "cx": 31.6, "cy": 23.9,
-                                                   "dist": [0.1, -0.2, 0.001], "width": 64, "height": 48}))
+    (tmp_path / "cam.json").write_text(
+        json.dumps(
+            {"fx": 57.1, "fy": 57.3, "cx": 31.6, "cy": 23.9, "dist": [0.1, -0.2, 0.001], "width": 64, "height": 48}
+        )
+    )
     t = 1305031102.175304 + np.cumsum(rng.uniform(0.030, 0.037, n))
-    (tmp_path / "depth.txt").write_text("# timestamp filename\n" + "".join(
-        f"{t[i]:.6f} depth/{100 + i:06d}.png\n" for i in range(n)))
+    (tmp_path / "depth.txt").write_text(
+        "# timestamp filename\n" + "".join(f"{t[i]:.6f} depth/{100 + i:06d}.png\n" for i in range(n))
+    )
     J = _joints(n, rng)
     # CSV without N (derived from the shoulders), one missing value
     names = [j for j in JOINTS if j != "N"]
@@ -66,10 +72,36 @@ def test_png_round_trip_with_every_side_file(tmp_path, capsys, rng):
         lines.append(",".join([str(100 + i)] + vals))
     (tmp_path / "joints.csv").write_text(",".join(cols) + "\n" + "\n".join(reversed(lines)) + "\n")  # any row order
     out = tmp_path / "S3_M01_T2"
-    code, _, err = run_cli(["import", "png", tmp_path / "depth", "-o", out, "--intrinsics", tmp_path / "cam.json",
-                            "--colour", cdir, "--timestamps", tmp_path / "depth.txt", "--joints",
-                            tmp_path / "joints.csv", "--joints-source", "mocap", "--subject", "S3", "--motion", "M01",
-                            "--trial", "2", "--dataset", "test set", "--licence", "CC-BY-4.0"], capsys)
+    code, _, err = run_cli(
+        [
+            "import",
+            "png",
+            tmp_path / "depth",
+            "-o",
+            out,
+            "--intrinsics",
+            tmp_path / "cam.json",
+            "--colour",
+            cdir,
+            "--timestamps",
+            tmp_path / "depth.txt",
+            "--joints",
+            tmp_path / "joints.csv",
+            "--joints-source",
+            "mocap",
+            "--subject",
+            "S3",
+            "--motion",
+            "M01",
+            "--trial",
+            "2",
+            "--dataset",
+            "test set",
+            "--licence",
+            "CC-BY-4.0",
+        ],
+        capsys,
+    )
     assert code == 0, err
     depth, colour, ci, meta, st, gt = _read(out)
     assert np.array_equal(depth, d)
@@ -99,8 +131,9 @@ def test_png_minimal_fps_nominal_intrinsics_and_depth_scale(tmp_path, capsys, rn
     d = png_depth_frames(4, rng=rng)
     write_png_folder(tmp_path / "depth", (d.astype(np.int64) * 5).astype(np.uint16))  # TUM: 5000 per metre
     out = tmp_path / "o"
-    code, _, err = run_cli(["import", "png", tmp_path / "depth", "-o", out, "--fps", "15", "--depth-scale", "5000"],
-                           capsys)
+    code, _, err = run_cli(
+        ["import", "png", tmp_path / "depth", "-o", out, "--fps", "15", "--depth-scale", "5000"], capsys
+    )
     assert code == 0, err
     assert "no --intrinsics given" in err
     depth, colour, ci, meta, st, gt = _read(out)
@@ -117,15 +150,18 @@ def test_png_joints_nan_and_frozen_flagged_not_refused(tmp_path, capsys, rng, fm
     write_png_folder(tmp_path / "depth", png_depth_frames(n, rng=rng))
     J = _joints(n, rng)
     J[2, JOINTS.index("H")] = np.nan
-    J[3:7, JOINTS.index("RA")] = J[2, JOINTS.index("RA")]   # frozen for 4 frames after frame 2
+    J[3:7, JOINTS.index("RA")] = J[2, JOINTS.index("RA")]  # frozen for 4 frames after frame 2
     if fmt == "npz":
         jf = tmp_path / "j.npz"
         np.savez(jf, joints=J, names=np.array(JOINTS), frames=np.arange(n))
     else:
         jf = tmp_path / "j.csv"
         cols = ["frame"] + [f"{j}_{a}" for j in JOINTS for a in "xyz"]
-        jf.write_text(",".join(cols) + "\n" + "".join(
-            ",".join([str(i)] + [repr(float(v)) for v in J[i].reshape(-1)]) + "\n" for i in range(n)))
+        jf.write_text(
+            ",".join(cols)
+            + "\n"
+            + "".join(",".join([str(i)] + [repr(float(v)) for v in J[i].reshape(-1)]) + "\n" for i in range(n))
+        )
     out = tmp_path / "o"
     code, _, err = run_cli(["import", "png", tmp_path / "depth", "-o", out, "--joints", jf], capsys)
     assert code == 0, err

@@ -14,12 +14,30 @@ import json
 
 import numpy as np
 import pytest
-
 from helpers import run_cli
 
-SDK_NAMES = ("head", "shoulder_center", "spine", "hip_center", "left_shoulder", "left_elbow", "left_wrist",
-             "left_hand", "right_shoulder", "right_elbow", "right_wrist", "right_hand", "left_hip", "left_knee",
-             "left_ankle", "left_foot", "right_hip", "right_knee", "right_ankle", "right_foot")
+SDK_NAMES = (
+    "head",
+    "shoulder_center",
+    "spine",
+    "hip_center",
+    "left_shoulder",
+    "left_elbow",
+    "left_wrist",
+    "left_hand",
+    "right_shoulder",
+    "right_elbow",
+    "right_wrist",
+    "right_hand",
+    "left_hip",
+    "left_knee",
+    "left_ankle",
+    "left_foot",
+    "right_hip",
+    "right_knee",
+    "right_ankle",
+    "right_foot",
+)
 
 
 @pytest.fixture(scope="module")
@@ -54,8 +72,8 @@ def test_right_hand_wave_is_labelled_R_and_lies_on_the_image_left(utd_dir, tmp_p
     assert code == 0, err
     depth, K, _meta, _st, js, raw, _g = _read(out)
     names = list(js[0].names)
-    J = _xyz(js)                                          # (T, 14, 3) camera frame
-    R = _xyz(raw)                                         # (T, 20, 3) camera frame, SDK names
+    J = _xyz(js)  # (T, 14, 3) camera frame
+    R = _xyz(raw)  # (T, 20, 3) camera frame, SDK names
     rn = list(raw[0].names)
     assert rn == list(SDK_NAMES)
     # the person faces the camera: the SDK's toes are nearer than its ankles
@@ -70,8 +88,13 @@ def test_right_hand_wave_is_labelled_R_and_lies_on_the_image_left(utd_dir, tmp_p
     uv = uv[..., :2] / uv[..., 2:]
     u, v = np.round(uv[..., 0]).astype(int), np.round(uv[..., 1]).astype(int)
     T = depth.shape[0]
-    hit = np.mean([depth[t, max(v[t, k] - 2, 0):v[t, k] + 3, max(u[t, k] - 2, 0):u[t, k] + 3].any()
-                   for t in range(T) for k in range(14)])
+    hit = np.mean(
+        [
+            depth[t, max(v[t, k] - 2, 0) : v[t, k] + 3, max(u[t, k] - 2, 0) : u[t, k] + 3].any()
+            for t in range(T)
+            for k in range(14)
+        ]
+    )
     assert hit > 0.95
     # the right arm is on the image's left of the neck, the left arm on its right
     N = names.index("N")
@@ -110,8 +133,14 @@ def test_round_trip_depth_joints_metadata(utd_dir, tmp_path, capsys):
     assert names == ["H", "N", "RS", "LS", "RE", "LE", "RW", "LW", "RH", "LH", "RK", "LK", "RA", "LA"]
     i = {n: SDK_NAMES.index(n) for n in SDK_NAMES}
     np.testing.assert_allclose(J[:, 1], 0.5 * (cam[:, i["left_shoulder"]] + cam[:, i["right_shoulder"]]))
-    for k, sdkname in (("H", "head"), ("RS", "right_shoulder"), ("LW", "left_wrist"), ("RH", "right_hip"),
-                       ("LA", "left_ankle"), ("RK", "right_knee")):
+    for k, sdkname in (
+        ("H", "head"),
+        ("RS", "right_shoulder"),
+        ("LW", "left_wrist"),
+        ("RH", "right_hip"),
+        ("LA", "left_ankle"),
+        ("RK", "right_knee"),
+    ):
         np.testing.assert_array_equal(J[:, names.index(k)], cam[:, i[sdkname]])
     assert all(int(m.kinect_frame) == t for t, m in enumerate(js)) and all((np.asarray(m.flags) == 0).all() for m in js)
     # the SDK's own projection, mirrored: u_stored = 319 - u_sdk

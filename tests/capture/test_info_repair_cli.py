@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 
 import pytest
-
 from helpers import run_cli
 
 
@@ -38,13 +37,16 @@ def test_repair_of_a_complete_file_copies_everything(session, tmp_path, capsys):
     assert a["topics"] == b["topics"] and a["metadata"] == b["metadata"] and a["streams"] == b["streams"]
 
 
-@pytest.mark.parametrize("cmd, word", [
-    (["info", "{tmp}/nothing"], "no session file at"),
-    (["info", "{tmp}/not_mcap.mcap"], "is not an MCAP file"),
-    (["repair", "{tmp}/nothing", "-o", "{tmp}/o.mcap"], "no session file at"),
-    (["repair", "{session}", "-o", "{session}/capture.mcap"], "never rewrites the original"),
-    (["repair", "{session}", "-o", "{session}"], "already exists"),
-])
+@pytest.mark.parametrize(
+    "cmd, word",
+    [
+        (["info", "{tmp}/nothing"], "no session file at"),
+        (["info", "{tmp}/not_mcap.mcap"], "is not an MCAP file"),
+        (["repair", "{tmp}/nothing", "-o", "{tmp}/o.mcap"], "no session file at"),
+        (["repair", "{session}", "-o", "{session}/capture.mcap"], "never rewrites the original"),
+        (["repair", "{session}", "-o", "{session}"], "already exists"),
+    ],
+)
 def test_info_repair_bad_input(session, tmp_path, capsys, cmd, word):
     (tmp_path / "not_mcap.mcap").write_bytes(b"hello world, not mcap")
     before = (session / "capture.mcap").read_bytes()

@@ -17,8 +17,10 @@ from importlib.metadata import version
 import numpy as np
 import pytest
 
-WHAT_TO_DO = ("capture/session.py sets the zstd level by replacing mcap.writer.zstandard; see this test's "
-              "docstring and docs/DEVELOPING.md 'Upgrading dependencies'")
+WHAT_TO_DO = (
+    "capture/session.py sets the zstd level by replacing mcap.writer.zstandard; see this test's "
+    "docstring and docs/DEVELOPING.md 'Upgrading dependencies'"
+)
 
 
 def test_mcap_version_is_the_tested_one():
@@ -31,10 +33,13 @@ def test_mcap_writer_still_compresses_through_the_module_attribute():
 
     src = inspect.getsource(mw.Writer)
     assert hasattr(mw, "zstandard"), f"mcap.writer no longer has a 'zstandard' attribute: {WHAT_TO_DO}"
-    assert src.count("zstandard.compress(") == 1, f"mcap.writer.Writer no longer calls zstandard.compress(): {WHAT_TO_DO}"
+    assert src.count("zstandard.compress(") == 1, (
+        f"mcap.writer.Writer no longer calls zstandard.compress(): {WHAT_TO_DO}"
+    )
     params = inspect.signature(mw.Writer.__init__).parameters
     assert not ({"compression_level", "zstd_level", "level"} & params.keys()), (
-        f"mcap.writer.Writer now takes a compression level itself: use it and drop the proxy ({WHAT_TO_DO})")
+        f"mcap.writer.Writer now takes a compression level itself: use it and drop the proxy ({WHAT_TO_DO})"
+    )
 
 
 @pytest.mark.parametrize("level", [1, 9])
@@ -58,4 +63,5 @@ def test_written_chunks_are_exactly_zstd_at_the_chosen_level(tmp_path, level):
     for c in chunks:
         plain = zstandard.ZstdDecompressor().decompress(c.data, max_output_size=c.uncompressed_size)
         assert c.data == zstandard.ZstdCompressor(level=level).compress(plain), (
-            f"chunk not compressed at zstd level {level}: {WHAT_TO_DO}")
+            f"chunk not compressed at zstd level {level}: {WHAT_TO_DO}"
+        )

@@ -8,8 +8,14 @@ from capture.errors import MocapFileError
 from capture.mocapfile.lookup import find_session_mocap
 
 
-@pytest.mark.parametrize("names, pick", [(["mocap.trc"], "mocap.trc"), (["mocap.c3d"], "mocap.c3d"),
-                                         (["mocap.c3d", "other.trc", "mocap.csv"], "mocap.c3d")])
+@pytest.mark.parametrize(
+    "names, pick",
+    [
+        (["mocap.trc"], "mocap.trc"),
+        (["mocap.c3d"], "mocap.c3d"),
+        (["mocap.c3d", "other.trc", "mocap.csv"], "mocap.c3d"),
+    ],
+)
 def test_the_only_export_is_used(tmp_path, names, pick):
     for n in names:
         (tmp_path / n).write_bytes(b"x")

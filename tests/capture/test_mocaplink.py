@@ -6,14 +6,13 @@ import os
 import time
 
 import pytest
+from helpers import run_cli
+from syncbox_peer import SyncBoxPeer
 
 from capture.mocaplink import MocapLinkError, open_mocap_link
 from capture.records import SyncEvent
 from capture.session import SessionReader
 from capture.syncbox import parse_line
-
-from helpers import run_cli
-from syncbox_peer import SyncBoxPeer
 
 
 @pytest.fixture
@@ -87,21 +86,36 @@ def test_open_errors_name_the_port_and_what_to_do(tmp_path):
     assert open_mocap_link("none") is None
 
 
-@pytest.mark.parametrize("line, want", [
-    ("F 12 34567", SyncEvent("frame", 5, 12, 34567)),
-    ("T 100", SyncEvent("trigger", 5, -1, 100, "ack")),
-    ("X 900", SyncEvent("stop", 5, -1, 900, "ack")),
-    ("E marker cameras not ready", SyncEvent("error", 5, -1, -1, "marker cameras not ready")),
-    ("HELLO kinlab-syncbox 1", None),
-    ("F twelve 3", SyncEvent("error", 5, -1, -1, "unparsed line from sync box: 'F twelve 3'")),
-])
+@pytest.mark.parametrize(
+    "line, want",
+    [
+        ("F 12 34567", SyncEvent("frame", 5, 12, 34567)),
+        ("T 100", SyncEvent("trigger", 5, -1, 100, "ack")),
+        ("X 900", SyncEvent("stop", 5, -1, 900, "ack")),
+        ("E marker cameras not ready", SyncEvent("error", 5, -1, -1, "marker cameras not ready")),
+        ("HELLO kinlab-syncbox 1", None),
+        ("F twelve 3", SyncEvent("error", 5, -1, -1, "unparsed line from sync box: 'F twelve 3'")),
+    ],
+)
 def test_parse_line(line, want):
     assert parse_line(line, 5) == want
 
 
 def test_record_with_sync_box_logs_every_mocap_frame(tmp_path, peer, capsys):
-    code, _, err = run_cli(["record", tmp_path / "s", "--device", "pattern", "--seconds", "0.6",
-                            "--mocap", f"serial:{peer.port}", "--no-status"], capsys)
+    code, _, err = run_cli(
+        [
+            "record",
+            tmp_path / "s",
+            "--device",
+            "pattern",
+            "--seconds",
+            "0.6",
+            "--mocap",
+            f"serial:{peer.port}",
+            "--no-status",
+        ],
+        capsys,
+    )
     assert code == 0, err
     with SessionReader(tmp_path / "s") as r:
         sync = r.sync_events()
@@ -115,8 +129,20 @@ def test_record_with_sync_box_logs_every_mocap_frame(tmp_path, peer, capsys):
 
 def test_port_vanishes_mid_trial_recording_continues(tmp_path, peer, capsys):
     peer.vanish_after_frames = 100  # the cable is pulled 0.5 s into the trial, however long the device took to open
-    code, _, err = run_cli(["record", tmp_path / "s", "--device", "pattern", "--seconds", "1.5",
-                            "--mocap", f"serial:{peer.port}", "--no-status"], capsys)
+    code, _, err = run_cli(
+        [
+            "record",
+            tmp_path / "s",
+            "--device",
+            "pattern",
+            "--seconds",
+            "1.5",
+            "--mocap",
+            f"serial:{peer.port}",
+            "--no-status",
+        ],
+        capsys,
+    )
     assert code == 0, err
     assert "MOCAP link was lost" in err and "recording continued" in err
     with SessionReader(tmp_path / "s") as r:

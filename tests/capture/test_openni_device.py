@@ -9,26 +9,44 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import oni12, popen_cli, run_cli  # noqa: F401  (fixture)
 
 from capture import topics
 from capture.session import SessionReader
-
-from helpers import oni12, popen_cli, run_cli  # noqa: F401  (fixture)
 
 
 def _runtime_frames(path, tmp_path):
     """Independent path: every frame straight from the OpenNI2 runtime, in its own process."""
     out = tmp_path / "runtime.npz"
-    subprocess.run([sys.executable, str(Path(__file__).with_name("oni_dump.py")), str(path), str(out)],
-                   check=True, timeout=60)
+    subprocess.run(
+        [sys.executable, str(Path(__file__).with_name("oni_dump.py")), str(path), str(out)], check=True, timeout=60
+    )
     z = np.load(out)
-    return {k: [(int(i), int(t), im) for i, t, im in zip(z[f"{k}_index"], z[f"{k}_ts"], z[f"{k}_img"])]
-            for k in ("depth", "color")}
+    return {
+        k: [(int(i), int(t), im) for i, t, im in zip(z[f"{k}_index"], z[f"{k}_ts"], z[f"{k}_img"])]
+        for k in ("depth", "color")
+    }
 
 
 def test_record_oni_is_pixel_identical_with_device_indices_and_timestamps(tmp_path, oni12, capsys):
-    code, _, err = run_cli(["record", tmp_path / "s", "--device", f"openni:{oni12}", "--playback", "fast",
-                            "--subject", "S1", "--motion", "M02", "--trial", "1", "--no-status"], capsys)
+    code, _, err = run_cli(
+        [
+            "record",
+            tmp_path / "s",
+            "--device",
+            f"openni:{oni12}",
+            "--playback",
+            "fast",
+            "--subject",
+            "S1",
+            "--motion",
+            "M02",
+            "--trial",
+            "1",
+            "--no-status",
+        ],
+        capsys,
+    )
     assert code == 0, err
     truth = _runtime_frames(oni12, tmp_path)
     assert len(truth["depth"]) == 12 and len(truth["color"]) == 12
@@ -54,8 +72,7 @@ def test_record_oni_is_pixel_identical_with_device_indices_and_timestamps(tmp_pa
     for stream in ("depth", "color"):
         s = info["streams"][stream]
         assert s["count"] == 12 and s["first_index"] == 1 and s["last_index"] == 12 and s["missing"] == 0
-        assert [(f["index"], f["device_timestamp_us"]) for f in s["frames"]] == [
-            (i, t) for i, t, _ in truth[stream]]
+        assert [(f["index"], f["device_timestamp_us"]) for f in s["frames"]] == [(i, t) for i, t, _ in truth[stream]]
     assert info["pairing"]["pairs"] == 12 and info["complete"] is True
     assert info["drops"] == {}
 
@@ -65,13 +82,20 @@ def test_record_oni_independent_reader_gives_same_pixels(tmp_path, oni12, capsys
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
 
-    assert run_cli(["record", tmp_path / "s", "--device", f"openni:{oni12}", "--playback", "fast",
-                    "--no-status"], capsys)[0] == 0
+    assert (
+        run_cli(["record", tmp_path / "s", "--device", f"openni:{oni12}", "--playback", "fast", "--no-status"], capsys)[
+            0
+        ]
+        == 0
+    )
     truth = _runtime_frames(oni12, tmp_path)
     with open(tmp_path / "s" / "capture.mcap", "rb") as f:
-        got = [(m.sequence, np.frombuffer(bytes(d.data), "<u2").reshape(d.height, d.width))
-               for _s, _c, m, d in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages(
-                   topics=[topics.DEPTH])]
+        got = [
+            (m.sequence, np.frombuffer(bytes(d.data), "<u2").reshape(d.height, d.width))
+            for _s, _c, m, d in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages(
+                topics=[topics.DEPTH]
+            )
+        ]
     assert [s for s, _ in got] == [i for i, _, _ in truth["depth"]]
     assert all(np.array_equal(a, b[2]) for (_, a), b in zip(got, truth["depth"]))
 

@@ -6,15 +6,12 @@ from __future__ import annotations
 
 import json
 import socket
-import threading
 
 import numpy as np
-
-from capture.preview import colourise_depth, parse_address
-from capture.session import SessionReader
-
 from foxglove_client import collect, jpeg_in
 from helpers import popen_cli, run_cli
+
+from capture.preview import colourise_depth, parse_address
 
 
 def _free_port() -> int:
@@ -32,11 +29,23 @@ def _summary(d):
 def test_a_foxglove_client_sees_the_live_recording(tmp_path):
     port = _free_port()
     out = tmp_path / "S1_M02_T1"
-    p = popen_cli(["record", out, "--device", "pattern", "--seconds", "8", "--no-status",
-                   "--preview", f"127.0.0.1:{port}", "--preview-rate", "5"])
+    p = popen_cli(
+        [
+            "record",
+            out,
+            "--device",
+            "pattern",
+            "--seconds",
+            "8",
+            "--no-status",
+            "--preview",
+            f"127.0.0.1:{port}",
+            "--preview-rate",
+            "5",
+        ]
+    )
     try:
-        got = collect(f"ws://127.0.0.1:{port}", ["/preview/depth", "/preview/color", "/preview/status"], 8.0,
-                      enough=6)
+        got = collect(f"ws://127.0.0.1:{port}", ["/preview/depth", "/preview/color", "/preview/status"], 8.0, enough=6)
         # a flapping client and one that subscribes and then never reads
         for _ in range(5):
             collect(f"ws://127.0.0.1:{port}", ["/preview/depth"], 0.05)
@@ -65,8 +74,10 @@ def test_port_in_use_is_a_clear_error(tmp_path, capsys):
         s.bind(("127.0.0.1", 0))
         s.listen()
         port = s.getsockname()[1]
-        code, _, err = _run(["record", tmp_path / "x", "--device", "pattern", "--seconds", "1",
-                             "--preview", f"127.0.0.1:{port}"], capsys)
+        code, _, err = _run(
+            ["record", tmp_path / "x", "--device", "pattern", "--seconds", "1", "--preview", f"127.0.0.1:{port}"],
+            capsys,
+        )
     assert code == 2 and f"cannot listen on 127.0.0.1:{port}" in err and "--preview HOST:PORT" in err
     assert not (tmp_path / "x").exists()
 

@@ -4,18 +4,16 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import signal
 import subprocess
 import time
 
 import numpy as np
 import pytest
+from helpers import popen_cli, run_cli
 
 from capture import topics
 from capture.session import SessionReader
-
-from helpers import popen_cli, run_cli
 
 
 def _indices(r, stream):
@@ -23,9 +21,28 @@ def _indices(r, stream):
 
 
 def test_pattern_trial_with_background_metadata_and_no_drops(tmp_path, capsys):
-    code, _, err = run_cli(["record", tmp_path / "s", "--device", "pattern", "--seconds", "1", "--background", "0.5",
-                            "--subject", "S1", "--motion", "M02", "--trial", "1", "--operator", "ana",
-                            "--no-status"], capsys)
+    code, _, err = run_cli(
+        [
+            "record",
+            tmp_path / "s",
+            "--device",
+            "pattern",
+            "--seconds",
+            "1",
+            "--background",
+            "0.5",
+            "--subject",
+            "S1",
+            "--motion",
+            "M02",
+            "--trial",
+            "1",
+            "--operator",
+            "ana",
+            "--no-status",
+        ],
+        capsys,
+    )
     assert code == 0, err
     with SessionReader(tmp_path / "s") as r:
         assert not r.recovered
@@ -36,7 +53,11 @@ def test_pattern_trial_with_background_metadata_and_no_drops(tmp_path, capsys):
         assert r.drops() == []
         md = r.metadata
         assert {k: md["session"][k] for k in ("subject", "motion", "trial", "operator")} == {
-            "subject": "S1", "motion": "M02", "trial": "1", "operator": "ana"}
+            "subject": "S1",
+            "motion": "M02",
+            "trial": "1",
+            "operator": "ana",
+        }
         assert md["session"]["software_version"] and md["session"]["started_at"].startswith("20")
         assert md["recording"]["stop_reason"] == "duration"
         assert md["device"]["K"].split()[0] == "525.0"
@@ -57,16 +78,35 @@ def test_pattern_trial_with_background_metadata_and_no_drops(tmp_path, capsys):
 
 def test_drop_oldest_ledger_accounts_for_every_frame(tmp_path, capsys):
     """Unthrottled source, 4 MB buffer, drop-oldest: frames are dropped, each one in the ledger."""
-    code, _, err = run_cli(["record", tmp_path / "s", "--device", "pattern:fps=0", "--seconds", "0.8",
-                            "--buffer-mb", "4", "--policy", "drop-oldest", "--compression", "zstd", "--no-status"],
-                           capsys)
+    code, _, err = run_cli(
+        [
+            "record",
+            tmp_path / "s",
+            "--device",
+            "pattern:fps=0",
+            "--seconds",
+            "0.8",
+            "--buffer-mb",
+            "4",
+            "--policy",
+            "drop-oldest",
+            "--compression",
+            "zstd",
+            "--no-status",
+        ],
+        capsys,
+    )
     assert code == 0, err
     with SessionReader(tmp_path / "s") as r:
         drops = r.drops()
         for stream in ("depth", "color"):
             written = set(_indices(r, stream))
-            dropped = {i for d in drops if d.stream == stream and d.reason == "buffer_full"
-                       for i in range(d.first_index, d.last_index + 1)}
+            dropped = {
+                i
+                for d in drops
+                if d.stream == stream and d.reason == "buffer_full"
+                for i in range(d.first_index, d.last_index + 1)
+            }
             lo, hi = min(written | dropped), max(written | dropped)
             assert dropped, "an unthrottled source must overflow a 4 MB buffer"
             assert written.isdisjoint(dropped)
@@ -77,8 +117,10 @@ def test_drop_oldest_ledger_accounts_for_every_frame(tmp_path, capsys):
 
 
 def test_block_policy_loses_nothing_and_counts_late_frames(tmp_path, capsys):
-    code, _, err = run_cli(["record", tmp_path / "s", "--device", "pattern:fps=0", "--seconds", "0.8",
-                            "--buffer-mb", "4", "--no-status"], capsys)
+    code, _, err = run_cli(
+        ["record", tmp_path / "s", "--device", "pattern:fps=0", "--seconds", "0.8", "--buffer-mb", "4", "--no-status"],
+        capsys,
+    )
     assert code == 0, err
     with SessionReader(tmp_path / "s") as r:
         idx = _indices(r, "depth")
@@ -90,25 +132,44 @@ def test_block_policy_loses_nothing_and_counts_late_frames(tmp_path, capsys):
 
 
 def test_device_index_gaps_are_in_the_ledger(tmp_path, capsys):
-    code, _, err = run_cli(["record", tmp_path / "s", "--device", "pattern:fps=60,skip_every=7", "--seconds", "0.5",
-                            "--no-status"], capsys)
+    code, _, err = run_cli(
+        ["record", tmp_path / "s", "--device", "pattern:fps=60,skip_every=7", "--seconds", "0.5", "--no-status"], capsys
+    )
     assert code == 0, err
     with SessionReader(tmp_path / "s") as r:
         idx = _indices(r, "depth")
         missing = set(range(idx[0], idx[-1] + 1)) - set(idx)
-        gaps = {i for d in r.drops() if d.stream == "depth" and d.reason == "device_gap"
-                for i in range(d.first_index, d.last_index + 1)}
+        gaps = {
+            i
+            for d in r.drops()
+            if d.stream == "depth" and d.reason == "device_gap"
+            for i in range(d.first_index, d.last_index + 1)
+        }
         assert missing and gaps == missing
     code, out, _ = run_cli(["info", tmp_path / "s", "--json"], capsys)
     info = json.loads(out)
     assert info["streams"]["depth"]["missing"] == len(missing) == info["drops"]["depth"]["device_gap"]
 
 
-@pytest.mark.parametrize("fault, word", [("stop_after=20", "stopped delivering after 20"),
-                                         ("stall_after=20", "delivered no frame for 0.5 s")])
+@pytest.mark.parametrize(
+    "fault, word",
+    [("stop_after=20", "stopped delivering after 20"), ("stall_after=20", "delivered no frame for 0.5 s")],
+)
 def test_device_stops_mid_trial_session_closes_cleanly(tmp_path, capsys, fault, word):
-    code, _, err = run_cli(["record", tmp_path / "s", "--device", f"pattern:{fault}", "--seconds", "5",
-                            "--stall-timeout", "0.5", "--no-status"], capsys)
+    code, _, err = run_cli(
+        [
+            "record",
+            tmp_path / "s",
+            "--device",
+            f"pattern:{fault}",
+            "--seconds",
+            "5",
+            "--stall-timeout",
+            "0.5",
+            "--no-status",
+        ],
+        capsys,
+    )
     assert code == 2 and "recording stopped early" in err and word in err and "readable" in err
     with SessionReader(tmp_path / "s") as r:
         assert not r.recovered  # closed cleanly, indexed
@@ -119,8 +180,7 @@ def test_device_stops_mid_trial_session_closes_cleanly(tmp_path, capsys, fault, 
 
 
 def test_out_dir_with_a_capture_is_never_overwritten(tmp_path, capsys):
-    assert run_cli(["record", tmp_path / "s", "--device", "pattern", "--seconds", "0.2", "--no-status"],
-                   capsys)[0] == 0
+    assert run_cli(["record", tmp_path / "s", "--device", "pattern", "--seconds", "0.2", "--no-status"], capsys)[0] == 0
     f = tmp_path / "s" / "capture.mcap"
     before = hashlib.sha256(f.read_bytes()).hexdigest(), f.stat().st_mtime_ns
     code, _, err = run_cli(["record", tmp_path / "s", "--device", "pattern", "--seconds", "0.2"], capsys)
@@ -128,14 +188,17 @@ def test_out_dir_with_a_capture_is_never_overwritten(tmp_path, capsys):
     assert (hashlib.sha256(f.read_bytes()).hexdigest(), f.stat().st_mtime_ns) == before
 
 
-@pytest.mark.parametrize("args, word", [
-    (["--device", "nosuch"], "unknown device 'nosuch'"),
-    (["--device", "pattern:speed=3"], "bad option 'speed=3'"),
-    (["--device", "pattern", "--policy", "newest"], "--policy"),
-    (["--device", "pattern", "--compression", "gzip"], "--compression"),
-    (["--device", "pattern", "--seconds", "-1"], "--seconds"),
-    (["--device", "replay:/nonexistent/session"], "replay: no session file"),
-])
+@pytest.mark.parametrize(
+    "args, word",
+    [
+        (["--device", "nosuch"], "unknown device 'nosuch'"),
+        (["--device", "pattern:speed=3"], "bad option 'speed=3'"),
+        (["--device", "pattern", "--policy", "newest"], "--policy"),
+        (["--device", "pattern", "--compression", "gzip"], "--compression"),
+        (["--device", "pattern", "--seconds", "-1"], "--seconds"),
+        (["--device", "replay:/nonexistent/session"], "replay: no session file"),
+    ],
+)
 def test_bad_record_options_are_clear_errors(tmp_path, capsys, args, word):
     code, _, err = run_cli(["record", tmp_path / "s", *args], capsys)
     assert code == 2 and word in err and "Traceback" not in err
@@ -199,8 +262,7 @@ def _tmpfs(path, size):
 def test_disk_full_stops_with_clear_message_and_readable_file(tmp_path, capsys):
     disk = _tmpfs(tmp_path / "disk", "24m")
     try:
-        code, _, err = run_cli(["record", disk / "s", "--device", "pattern", "--seconds", "20", "--no-status"],
-                               capsys)
+        code, _, err = run_cli(["record", disk / "s", "--device", "pattern", "--seconds", "20", "--no-status"], capsys)
         assert code == 2 and "disk full" in err and "kinlab repair" in err
         f = disk / "s" / "capture.mcap"
         with SessionReader(f) as r:
@@ -216,8 +278,23 @@ def test_disk_full_stops_with_clear_message_and_readable_file(tmp_path, capsys):
 
 
 def test_replay_restreams_a_session_with_original_indices_and_pixels(tmp_path, capsys):
-    assert run_cli(["record", tmp_path / "a", "--device", "pattern:skip_every=5", "--seconds", "0.5",
-                    "--background", "0.2", "--no-status"], capsys)[0] == 0
+    assert (
+        run_cli(
+            [
+                "record",
+                tmp_path / "a",
+                "--device",
+                "pattern:skip_every=5",
+                "--seconds",
+                "0.5",
+                "--background",
+                "0.2",
+                "--no-status",
+            ],
+            capsys,
+        )[0]
+        == 0
+    )
     t0 = time.monotonic()
     assert run_cli(["record", tmp_path / "b", "--device", f"replay:{tmp_path / 'a'}", "--no-status"], capsys)[0] == 0
     wall = time.monotonic() - t0
@@ -225,7 +302,8 @@ def test_replay_restreams_a_session_with_original_indices_and_pixels(tmp_path, c
         for stream, topic in (("depth", topics.DEPTH), ("color", topics.COLOR)):
             sa, sb = a.frame_stamps(stream), b.frame_stamps(stream)
             assert [(s.frame_index, s.device_timestamp_us) for s in sa] == [
-                (s.frame_index, s.device_timestamp_us) for s in sb]
+                (s.frame_index, s.device_timestamp_us) for s in sb
+            ]
             for fa, fb in zip(a.iter_frames(topic), b.iter_frames(topic)):
                 assert np.array_equal(fa.image, fb.image)
         assert a.topics.get(topics.BG_DEPTH) and not b.topics.get(topics.BG_DEPTH)  # trial only
@@ -233,20 +311,35 @@ def test_replay_restreams_a_session_with_original_indices_and_pixels(tmp_path, c
         assert wall >= span  # original timing: a replay never runs ahead of the recording
         # the replay keeps the original's device gaps, and records them as such
         assert {(d.first_index, d.last_index) for d in b.drops() if d.stream == "depth"} == {
-            (d.first_index, d.last_index) for d in a.drops() if d.stream == "depth"
-            and d.first_index > sa[0].frame_index}
+            (d.first_index, d.last_index)
+            for d in a.drops()
+            if d.stream == "depth" and d.first_index > sa[0].frame_index
+        }
 
 
 def test_virtual_clock_recording_is_byte_identical(tmp_path, capsys):
     """With a virtual-clock device nothing written comes from the wall clock: same data → same bytes."""
-    assert run_cli(["record", tmp_path / "a", "--device", "pattern", "--seconds", "0.4", "--no-status"],
-                   capsys)[0] == 0
+    assert run_cli(["record", tmp_path / "a", "--device", "pattern", "--seconds", "0.4", "--no-status"], capsys)[0] == 0
     for out in ("v1", "v2"):
-        assert run_cli(["record", tmp_path / out, "--device", f"replay:{tmp_path / 'a'}?virtual=1",
-                        "--buffer-mb", "3", "--no-status"], capsys)[0] == 0
+        assert (
+            run_cli(
+                [
+                    "record",
+                    tmp_path / out,
+                    "--device",
+                    f"replay:{tmp_path / 'a'}?virtual=1",
+                    "--buffer-mb",
+                    "3",
+                    "--no-status",
+                ],
+                capsys,
+            )[0]
+            == 0
+        )
     assert (tmp_path / "v1" / "capture.mcap").read_bytes() == (tmp_path / "v2" / "capture.mcap").read_bytes()
     with SessionReader(tmp_path / "v1") as r:
         assert r.metadata["session"]["clock"].startswith("virtual")
         with SessionReader(tmp_path / "a") as a:
             assert [s.host_receive_ns for s in r.frame_stamps("depth")] == [
-                s.host_receive_ns for s in a.frame_stamps("depth")]
+                s.host_receive_ns for s in a.frame_stamps("depth")
+            ]

@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 
 from capture.clockmap import ClockMap
+from capture.devices.base import DeviceInfo
 from capture.framebuffer import FrameBuffer
 from capture.ledger import DropLedger
 from capture.pairing import pair_stats
 from capture.recorder import RecordOptions, RecordResult
-from capture.devices.base import DeviceInfo
 
 
 def test_clockmap_lower_envelope_recovers_offset_despite_latency_spikes(rng):
@@ -125,24 +125,49 @@ def test_framebuffer_accepts_oversized_frame_when_empty():
 
 
 def test_record_result_round_trip():
-    r = RecordResult(path="x", stop_reason="duration", stop_text="1 s", frames_written={"depth": 3},
-                     ledger={"depth": {"expected": 3, "n_late": 1}}, pairing={"pairs": 3}, sync_events=2,
-                     bytes_written=10, duration_s=1.0, peak_buffer_mb=0.5, grab_blocked_s=0.0, wall_s=1.0,
-                     mocap_lost="")
+    r = RecordResult(
+        path="x",
+        stop_reason="duration",
+        stop_text="1 s",
+        frames_written={"depth": 3},
+        ledger={"depth": {"expected": 3, "n_late": 1}},
+        pairing={"pairs": 3},
+        sync_events=2,
+        bytes_written=10,
+        duration_s=1.0,
+        peak_buffer_mb=0.5,
+        grab_blocked_s=0.0,
+        wall_s=1.0,
+        mocap_lost="",
+    )
     assert RecordResult.from_dict(r.to_dict()) == r
     assert r.late == 1 and r.dropped == 0
 
 
 def test_record_options_validate_names_the_option():
-    for kw, word in (({"seconds": 0}, "--seconds"), ({"buffer_mb": -1}, "--buffer-mb"),
-                     ({"policy": "x"}, "--policy"), ({"compression": "gz"}, "--compression")):
+    for kw, word in (
+        ({"seconds": 0}, "--seconds"),
+        ({"buffer_mb": -1}, "--buffer-mb"),
+        ({"policy": "x"}, "--policy"),
+        ({"compression": "gz"}, "--compression"),
+    ):
         with pytest.raises(Exception, match=word):
             RecordOptions(**kw).validate()
 
 
 def test_device_info_metadata_is_flat_strings():
-    info = DeviceInfo("u", "v", "n", "s", 640, 480, 30.0, K=((1.0, 0.0, 2.0), (0.0, 1.0, 3.0), (0.0, 0.0, 1.0)),
-                      D=(0.1, 0, 0, 0, 0), notes=(("depth_registration", "x"),))
+    info = DeviceInfo(
+        "u",
+        "v",
+        "n",
+        "s",
+        640,
+        480,
+        30.0,
+        K=((1.0, 0.0, 2.0), (0.0, 1.0, 3.0), (0.0, 0.0, 1.0)),
+        D=(0.1, 0, 0, 0, 0),
+        notes=(("depth_registration", "x"),),
+    )
     md = info.metadata()
     assert all(isinstance(v, str) for v in md.values())
     assert [float(v) for v in md["K"].split()] == [1, 0, 2, 0, 1, 3, 0, 0, 1]

@@ -33,8 +33,13 @@ class _BrokenTriggerLink:
 
 @pytest.mark.parametrize("background", [0.0, 0.3])
 def test_trigger_failure_stops_with_a_reason_and_a_readable_file(tmp_path, background):
-    rec = Recorder(open_device("pattern:fps=30,pool=2"), tmp_path / "capture.mcap", link=_BrokenTriggerLink(),
-                   options=RecordOptions(seconds=2.0, background_s=background, status=False), device_spec="pattern")
+    rec = Recorder(
+        open_device("pattern:fps=30,pool=2"),
+        tmp_path / "capture.mcap",
+        link=_BrokenTriggerLink(),
+        options=RecordOptions(seconds=2.0, background_s=background, status=False),
+        device_spec="pattern",
+    )
     res = rec.run(handle_signals=False)
     assert res.stop_reason == "grab_error"
     assert "sync box did not accept START" in res.stop_text

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import hashlib
-import os
 import signal
 import subprocess
 import sys
@@ -17,7 +16,6 @@ from capture import msgs, topics
 from capture.errors import CaptureError
 from capture.records import DropRecord, FrameStamp, SessionEvent, SyncEvent
 from capture.session import (
-    DiskFullError,
     SessionCorruptError,
     SessionExistsError,
     SessionNotFoundError,
@@ -47,8 +45,9 @@ def _write_session(path, rng, n=10, chunk_size=4 * 2**20, compression="zstd"):
             t = 1_000_000_000 + i * 33_333_333
             w.write_image(topics.DEPTH, depth, encoding="16UC1", stamp_ns=t - 5, log_time_ns=t, sequence=100 + i)
             w.write_image(topics.COLOR, rgb, encoding="rgb8", stamp_ns=t - 5, log_time_ns=t + 1, sequence=100 + i)
-            w.write_frame_stamp(stream="depth", frame_index=100 + i, device_timestamp_us=i * 33_333,
-                                stamp_ns=t - 5, host_receive_ns=t)
+            w.write_frame_stamp(
+                stream="depth", frame_index=100 + i, device_timestamp_us=i * 33_333, stamp_ns=t - 5, host_receive_ns=t
+            )
             kept.append((depth, rgb))
         w.write_sync_event(SyncEvent("frame", 1_000_000_100, 17, 123_456, "F 17 123456"))
         w.write_drop(DropRecord("depth", 5, 6, 2, "device_gap", 1_000_000_200))
@@ -67,15 +66,17 @@ def test_round_trip_pixels_times_sequences(tmp_path, rng, compression):
         depth = list(r.iter_frames(topics.DEPTH))
         color = list(r.iter_frames("color"))
         assert [f.sequence for f in depth] == list(range(100, 106))
-        for f, (d, c) in zip(depth, kept):
+        for f, (d, _c) in zip(depth, kept):
             assert f.image.dtype == np.uint16 and np.array_equal(f.image, d)
             assert f.encoding == "16UC1" and f.stamp_ns == f.log_time_ns - 5
-        for f, (d, c) in zip(color, kept):
+        for f, (_d, c) in zip(color, kept):
             assert np.array_equal(f.image, c)
         assert r.sync_events() == [SyncEvent("frame", 1_000_000_100, 17, 123_456, "F 17 123456")]
         assert r.drops() == [DropRecord("depth", 5, 6, 2, "device_gap", 1_000_000_200)]
         assert r.events()[0].code == "stopped"
-        assert r.frame_stamps("depth")[3] == FrameStamp("depth", 103, 3 * 33_333, depth[3].stamp_ns, depth[3].log_time_ns)
+        assert r.frame_stamps("depth")[3] == FrameStamp(
+            "depth", 103, 3 * 33_333, depth[3].stamp_ns, depth[3].log_time_ns
+        )
 
 
 def test_seek_by_frame_index_and_time(tmp_path, rng):
@@ -140,23 +141,44 @@ def test_standard_schemas_are_the_ros2_definitions(tmp_path, rng):
 
     p = tmp_path / "capture.mcap"
     with SessionWriter(p) as w:
-        w.write_image(topics.DEPTH, np.zeros((4, 5), np.uint16), encoding="16UC1", stamp_ns=1, log_time_ns=1, sequence=0)
-        w.write_camera_info(topics.COLOR_INFO, K=np.eye(3), D=[0, 0, 0, 0, 0], width=5, height=4, stamp_ns=1, log_time_ns=1)
-        w.write_transform(parent="world", child="kinect_color_optical_frame", R=np.eye(3), t_m=[1, 2, 3],
-                          stamp_ns=1, log_time_ns=1)
+        w.write_image(
+            topics.DEPTH, np.zeros((4, 5), np.uint16), encoding="16UC1", stamp_ns=1, log_time_ns=1, sequence=0
+        )
+        w.write_camera_info(
+            topics.COLOR_INFO, K=np.eye(3), D=[0, 0, 0, 0, 0], width=5, height=4, stamp_ns=1, log_time_ns=1
+        )
+        w.write_transform(
+            parent="world", child="kinect_color_optical_frame", R=np.eye(3), t_m=[1, 2, 3], stamp_ns=1, log_time_ns=1
+        )
     with open(p, "rb") as fh:
         schemas = {s.name: s.data.decode() for s in make_reader(fh).get_summary().schemas.values()}
     assert schemas["sensor_msgs/msg/Image"] == STANDARD_IMAGE
     info = schemas["sensor_msgs/msg/CameraInfo"].split(SEP)[0].split()
-    assert info[:12] == ["std_msgs/Header", "header", "uint32", "height", "uint32", "width",
-                         "string", "distortion_model", "float64[]", "d", "float64[9]", "k"]
+    assert info[:12] == [
+        "std_msgs/Header",
+        "header",
+        "uint32",
+        "height",
+        "uint32",
+        "width",
+        "string",
+        "distortion_model",
+        "float64[]",
+        "d",
+        "float64[9]",
+        "k",
+    ]
     assert schemas["tf2_msgs/msg/TFMessage"].startswith("geometry_msgs/TransformStamped[] transforms\n")
 
 
 def test_own_types_are_documented_msg_files():
     names = msgs.own_types()
-    for t in ("kinlab_msgs/msg/SyncEvent", "kinlab_msgs/msg/DropRecord", "kinlab_msgs/msg/SessionEvent",
-              "kinlab_msgs/msg/FrameStamp"):
+    for t in (
+        "kinlab_msgs/msg/SyncEvent",
+        "kinlab_msgs/msg/DropRecord",
+        "kinlab_msgs/msg/SessionEvent",
+        "kinlab_msgs/msg/FrameStamp",
+    ):
         assert t in names
         assert msgs.schema_text(t)
     doc = (REPO / "docs" / "session-format.md").read_text()
@@ -164,21 +186,38 @@ def test_own_types_are_documented_msg_files():
         assert t.split("/")[-1] in doc, f"{t} is not documented in docs/session-format.md"
 
 
-@pytest.mark.parametrize("rec", [
-    SyncEvent("trigger", 5, -1, 99, "START"),
-    DropRecord("color", 3, 9, 7, "buffer_full_dropped", 11),
-    SessionEvent(7, "warning", "mocap_link_lost", "port vanished"),
-    FrameStamp("depth", 1, 2, 3, 4),
-])
+@pytest.mark.parametrize(
+    "rec",
+    [
+        SyncEvent("trigger", 5, -1, 99, "START"),
+        DropRecord("color", 3, 9, 7, "buffer_full_dropped", 11),
+        SessionEvent(7, "warning", "mocap_link_lost", "port vanished"),
+        FrameStamp("depth", 1, 2, 3, 4),
+    ],
+)
 def test_records_round_trip_through_cdr(rec):
     data = msgs.serialize(rec.TYPENAME, rec.to_msg())
     assert type(rec).from_msg(msgs.deserialize(rec.TYPENAME, data)) == rec
 
 
 def test_build_nested_marker_array():
-    m = msgs.build("visualization_msgs/msg/MarkerArray", {"markers": [
-        {"ns": "joints", "id": 3, "type": 2, "pose": {"position": {"x": 1.0}}, "points": [{"x": 1.0}, {"y": 2.0}]}]})
-    back = msgs.deserialize("visualization_msgs/msg/MarkerArray", msgs.serialize("visualization_msgs/msg/MarkerArray", m))
+    m = msgs.build(
+        "visualization_msgs/msg/MarkerArray",
+        {
+            "markers": [
+                {
+                    "ns": "joints",
+                    "id": 3,
+                    "type": 2,
+                    "pose": {"position": {"x": 1.0}},
+                    "points": [{"x": 1.0}, {"y": 2.0}],
+                }
+            ]
+        },
+    )
+    back = msgs.deserialize(
+        "visualization_msgs/msg/MarkerArray", msgs.serialize("visualization_msgs/msg/MarkerArray", m)
+    )
     assert back.markers[0].pose.position.x == 1.0 and back.markers[0].points[1].y == 2.0
 
 
@@ -190,8 +229,10 @@ def test_image_encoding_helpers_reject_mismatch():
     with pytest.raises(CaptureError, match="unsupported image encoding"):
         image_fields(np.zeros((3, 4), np.uint8), "yuv422")
     # padded rows (step > width * bpp) decode correctly
-    msg = msgs.build("sensor_msgs/msg/Image", {"height": 2, "width": 2, "encoding": "mono8", "step": 3,
-                                                "data": np.array([1, 2, 0, 3, 4, 0], np.uint8)})
+    msg = msgs.build(
+        "sensor_msgs/msg/Image",
+        {"height": 2, "width": 2, "encoding": "mono8", "step": 3, "data": np.array([1, 2, 0, 3, 4, 0], np.uint8)},
+    )
     assert image_array(msg).tolist() == [[1, 2], [3, 4]]
 
 
@@ -243,7 +284,7 @@ def test_sigkilled_writer_loses_at_most_the_open_chunk(tmp_path):
         sys.path.insert(0, {str(REPO)!r})
         from capture.session import SessionWriter
         from capture import topics
-        w = SessionWriter({str(tmp_path / 'capture.mcap')!r}, chunk_size=300_000)
+        w = SessionWriter({str(tmp_path / "capture.mcap")!r}, chunk_size=300_000)
         w.add_metadata("session", {{"subject": "S9"}})
         rng = np.random.default_rng(1)
         for i in range(10_000):
@@ -271,7 +312,7 @@ def test_disk_full_is_a_clear_error_and_the_file_stays_readable(tmp_path):
         resource.setrlimit(resource.RLIMIT_FSIZE, (3_000_000, 3_000_000))
         from capture.session import SessionWriter, DiskFullError
         from capture import topics
-        w = SessionWriter({str(tmp_path / 'capture.mcap')!r}, chunk_size=400_000, compression="none")
+        w = SessionWriter({str(tmp_path / "capture.mcap")!r}, chunk_size=400_000, compression="none")
         try:
             for i in range(1000):
                 w.write_image(topics.DEPTH, np.full((240, 320), i, np.uint16), encoding="16UC1",

@@ -18,15 +18,31 @@ REPO = Path(__file__).resolve().parents[2]
 
 
 def kinlab(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "kinlab", *map(str, args)], capture_output=True, text=True,
-                          cwd=cwd or REPO, timeout=600)
+    return subprocess.run(
+        [sys.executable, "-m", "kinlab", *map(str, args)], capture_output=True, text=True, cwd=cwd or REPO, timeout=600
+    )
 
 
 @pytest.fixture(scope="module")
 def trial(tmp_path_factory):
     out = tmp_path_factory.mktemp("sim") / "S2_M05_T1"
-    r = kinlab("sim", "trial", out, "--subject", "S2", "--motion", "M5", "--seconds", "1.0", "--background", "0.4",
-               "--seed", "3", "--mocap-format", "c3d")
+    r = kinlab(
+        "sim",
+        "trial",
+        out,
+        "--subject",
+        "S2",
+        "--motion",
+        "M5",
+        "--seconds",
+        "1.0",
+        "--background",
+        "0.4",
+        "--seed",
+        "3",
+        "--mocap-format",
+        "c3d",
+    )
     assert r.returncode == 0, r.stderr
     return out
 
@@ -83,19 +99,23 @@ def test_same_seed_same_bytes_other_seed_differs(tmp_path):
     for name, seed in (("a", 7), ("b", 7), ("c", 8)):
         r = kinlab("sim", "trial", tmp_path / name, "--seconds", "0.3", "--background", "0.2", "--seed", seed)
         assert r.returncode == 0, r.stderr
-        digests.append(tuple(hashlib.sha256((tmp_path / name / f).read_bytes()).hexdigest()
-                             for f in ("capture.mcap", "mocap.trc")))
+        digests.append(
+            tuple(hashlib.sha256((tmp_path / name / f).read_bytes()).hexdigest() for f in ("capture.mcap", "mocap.trc"))
+        )
     assert digests[0] == digests[1]
     assert digests[0][0] != digests[2][0] and digests[0][1] != digests[2][1]
 
 
-@pytest.mark.parametrize("args, needle", [
-    (["--subject", "S9"], "S9"),
-    (["--motion", "M23"], "M23"),
-    (["--mocap-format", "xls"], "xls"),
-    (["--background", "-1"], "--background"),
-    (["--motion", "amc:/nonexistent.asf:/nonexistent.amc"], "/nonexistent.asf"),
-])
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["--subject", "S9"], "S9"),
+        (["--motion", "M23"], "M23"),
+        (["--mocap-format", "xls"], "xls"),
+        (["--background", "-1"], "--background"),
+        (["--motion", "amc:/nonexistent.asf:/nonexistent.amc"], "/nonexistent.asf"),
+    ],
+)
 def test_bad_sim_input_is_a_clear_error(tmp_path, args, needle):
     r = kinlab("sim", "trial", tmp_path / "x", "--seconds", "0.2", *args)
     assert r.returncode == 2, (r.stdout, r.stderr)

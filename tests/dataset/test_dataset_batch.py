@@ -19,14 +19,19 @@ import time
 from pathlib import Path
 
 import pytest
-
 from dataset_helpers import KINLAB, REPO, calibration_yaml, copy_outputs, run_cli, run_sub, sim_trial
 
 GOOD = ("S1_M02_T1", "S1_M02_T2")
 BAD = "S1_M16_T1"
 CAL = "calibration/calibration.yaml"
-MCAP_OUT = ("groundtruth.mcap", "subject.yaml", "tracking.mcap", "report/marker_availability.png",
-            "report/jae.png", "report/ae.png")
+MCAP_OUT = (
+    "groundtruth.mcap",
+    "subject.yaml",
+    "tracking.mcap",
+    "report/marker_availability.png",
+    "report/jae.png",
+    "report/ae.png",
+)
 TIMING_KEYS = {"timings", "fps", "fps_cpu", "detect_ms", "filter_ms"}
 # the module fixture (3 simulated trials, a killed and a resumed batch) takes ~1 min on an idle 2-core
 # machine and many more when it is shared: the default 300 s limit would count all of it against one test
@@ -53,11 +58,21 @@ def ds(tmp_path_factory: pytest.TempPathFactory) -> dict:
     calibration_yaml(root / CAL, truth_json=root / GOOD[0] / "truth" / "truth.json")
     trc = (bad / "mocap.trc").read_bytes()
     (bad / "mocap.trc").write_bytes(trc[: len(trc) // 2 - 7])  # cut in the middle of a line
-    proc = subprocess.Popen(KINLAB + ["dataset", "run", str(root), "--workers", "2", "--no-video"], cwd=REPO,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    proc = subprocess.Popen(
+        KINLAB + ["dataset", "run", str(root), "--workers", "2", "--no-video"],
+        cwd=REPO,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
     try:
-        _wait(lambda: any((root / s / ".kinlab" / "postproc.json").exists() for s in GOOD), 400,
-              "a first finished stage", proc)
+        _wait(
+            lambda: any((root / s / ".kinlab" / "postproc.json").exists() for s in GOOD),
+            400,
+            "a first finished stage",
+            proc,
+        )
     finally:
         os.killpg(proc.pid, signal.SIGKILL)
         proc.wait(30)
@@ -130,8 +145,10 @@ def test_batch_outputs_equal_one_session_cli(ds: dict, tmp_path: Path, s: str) -
     # outputs rewritten outside the batch: quality.json's timings differ, so the catalog says postproc is to
     # be redone, naming the file (identical bytes alone would have kept it done); put the batch's back
     st = _status(root)[s]["stages"]
-    assert st["postproc"]["state"] == "todo" and "quality.json modified after postproc wrote it" in \
-        st["postproc"]["reason"], st
+    assert (
+        st["postproc"]["state"] == "todo"
+        and "quality.json modified after postproc wrote it" in st["postproc"]["reason"]
+    ), st
     copy_outputs(batch, sdir, list(MCAP_OUT) + ["report/quality.json", "report/metrics.json"])
     st = _status(root)[s]["stages"]
     assert st["postproc"]["state"] == "done" and st["track"]["state"] == "done", st
@@ -178,8 +195,14 @@ def _clone(src: Path, dst: Path, sessions: tuple[str, ...]) -> Path:
 
 def test_worker_death_is_retried_once_then_failed(ds: dict, tmp_path: Path) -> None:
     root = _clone(ds["root"], tmp_path / "wd", GOOD)
-    proc = subprocess.Popen(KINLAB + ["dataset", "run", str(root), "--stages", "postproc", "--workers", "1"], cwd=REPO,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    proc = subprocess.Popen(
+        KINLAB + ["dataset", "run", str(root), "--stages", "postproc", "--workers", "1"],
+        cwd=REPO,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
     killed: list[int] = []
 
     def running(s: str):  # type: ignore[no-untyped-def]
@@ -215,8 +238,14 @@ def test_disk_full_stops_the_batch_cleanly(ds: dict, tmp_path: Path) -> None:
     """The batch's processes may not write files over 150 kB (RLIMIT_FSIZE, like a disk that fills up:
     the write fails with EFBIG); groundtruth.mcap is ~300 kB."""
     root = _clone(ds["root"], tmp_path / "full", GOOD)
-    p = subprocess.run(KINLAB + ["dataset", "run", str(root), "--stages", "postproc", "--workers", "1"], cwd=REPO,
-                       capture_output=True, text=True, timeout=300, preexec_fn=_limit_file_size)
+    p = subprocess.run(
+        KINLAB + ["dataset", "run", str(root), "--stages", "postproc", "--workers", "1"],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        preexec_fn=_limit_file_size,
+    )
     assert p.returncode == 1, p.stderr[-3000:]
     assert "disk full" in p.stderr and "STOPPED" in p.stderr and "Traceback" not in p.stderr
     assert "not started: the batch stopped (disk full)" in p.stderr
@@ -239,8 +268,9 @@ def test_local_cluster_listens_on_loopback_only() -> None:
         assert len(listen) >= 3  # scheduler + 2 workers (+ nannies)
         assert {c.laddr.ip for c in listen} == {"127.0.0.1"}, listen
         assert sum(client.nthreads().values()) == 2 and len(client.nthreads()) == 2
-        assert client.run(lambda: os.environ.get("OMP_NUM_THREADS")) and \
-            set(client.run(lambda: os.environ.get("OMP_NUM_THREADS")).values()) == {"1"}
+        assert client.run(lambda: os.environ.get("OMP_NUM_THREADS")) and set(
+            client.run(lambda: os.environ.get("OMP_NUM_THREADS")).values()
+        ) == {"1"}
     finally:
         client.close()
         cluster.close()
@@ -268,8 +298,15 @@ def test_select_and_report(ds: dict, tmp_path: Path) -> None:
     assert code == 0, err
     page = (tmp_path / "rep" / "index.html").read_text()
     assert "Table 6.3" in page and "6.8" in page  # the thesis' S1 M2 value beside ours
-    for f in ("jae.png", "ae_per_motion.png", "mocap_quality.png", "table_6_3.csv", "trials.csv", "missing.csv",
-              "calibrations.csv"):
+    for f in (
+        "jae.png",
+        "ae_per_motion.png",
+        "mocap_quality.png",
+        "table_6_3.csv",
+        "trials.csv",
+        "missing.csv",
+        "calibrations.csv",
+    ):
         assert (tmp_path / "rep" / f).stat().st_size > 0, f
     rows = (tmp_path / "rep" / "table_6_3.csv").read_text().splitlines()
     assert rows[0] == "motion,subject,oae_cm,thesis_cm" and rows[1].startswith("M2,S1,") and rows[1].endswith(",6.8")

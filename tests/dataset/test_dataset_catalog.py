@@ -9,6 +9,7 @@ import sqlite3
 from pathlib import Path
 
 import pytest
+from dataset_helpers import calibration_yaml, run_cli, tiny_session
 
 from dataset import calibs as cb
 from dataset.calibs import Assignment, CalibInfo
@@ -16,7 +17,6 @@ from dataset.catalog import scan
 from dataset.facts import SessionFacts, read_facts
 from dataset.fileinfo import FileSig, signature
 from dataset.stages import StageResult, StageTask
-from dataset_helpers import calibration_yaml, run_cli, tiny_session
 
 
 def test_records_round_trip() -> None:
@@ -47,12 +47,23 @@ def _cal(path: str, when: str, virtual: bool = False) -> CalibInfo:
 
 
 def test_assignment_by_day_and_time(tmp_path: Path) -> None:
-    cals = [_cal("c_am/calibration.yaml", "2026-12-12T08:00:00+00:00"),
-            _cal("c_pm/calibration.yaml", "2026-12-12T13:00:00+00:00"),
-            _cal("c_next/calibration.yaml", "2026-12-13T09:00:00+00:00")]
-    a = cb.assign({"A": ("2026-12-12T10:00:00+00:00", False), "B": ("2026-12-12T15:00:00+00:00", False),
-                   "C": ("2026-12-13T08:00:00+00:00", False), "D": ("2026-12-14T10:00:00+00:00", False),
-                   "E": ("2026-12-13T08:30:00+00:00", False)}, cals, {"E": "c_pm/calibration.yaml"}, tmp_path)
+    cals = [
+        _cal("c_am/calibration.yaml", "2026-12-12T08:00:00+00:00"),
+        _cal("c_pm/calibration.yaml", "2026-12-12T13:00:00+00:00"),
+        _cal("c_next/calibration.yaml", "2026-12-13T09:00:00+00:00"),
+    ]
+    a = cb.assign(
+        {
+            "A": ("2026-12-12T10:00:00+00:00", False),
+            "B": ("2026-12-12T15:00:00+00:00", False),
+            "C": ("2026-12-13T08:00:00+00:00", False),
+            "D": ("2026-12-14T10:00:00+00:00", False),
+            "E": ("2026-12-13T08:30:00+00:00", False),
+        },
+        cals,
+        {"E": "c_pm/calibration.yaml"},
+        tmp_path,
+    )
     assert a["A"].calibration == "c_am/calibration.yaml" and "08:00:00" in a["A"].reason
     assert a["B"].calibration == "c_pm/calibration.yaml"
     # before the first calibration of its day: an error naming both
@@ -66,8 +77,10 @@ def test_assignment_by_day_and_time(tmp_path: Path) -> None:
 
 def test_assignment_virtual_clock(tmp_path: Path) -> None:
     one = [_cal("c/calibration.yaml", "2025-12-12T00:40:00+00:00", True)]
-    assert cb.assign({"S": ("2026-03-21T23:23:07+00:00", True)}, one, {}, tmp_path)["S"].calibration == \
-        "c/calibration.yaml"
+    assert (
+        cb.assign({"S": ("2026-03-21T23:23:07+00:00", True)}, one, {}, tmp_path)["S"].calibration
+        == "c/calibration.yaml"
+    )
     two = one + [_cal("d/calibration.yaml", "2025-12-12T00:40:00+00:00", True)]
     a = cb.assign({"S": ("2026-03-21T23:23:07+00:00", True)}, two, {}, tmp_path)["S"]
     assert a.calibration == "" and "overrides.yaml" in a.error and "2 calibrations" in a.error

@@ -96,7 +96,10 @@ def test_amc_dof_count_mismatch(cmu, tmp_path):
     ln = next(i for i, l in enumerate(lines, 1) if l.startswith("rtibia"))
     _edit(amc, ln, "rtibia 25.6 1.0")
     sk = parse_asf(asf)
-    with pytest.raises(LabsimError, match=rf"m\.amc:{ln}: bone 'rtibia' has 2 values but s\.asf:{sk.bones['rtibia'].line} declares 1 dof"):
+    with pytest.raises(
+        LabsimError,
+        match=rf"m\.amc:{ln}: bone 'rtibia' has 2 values but s\.asf:{sk.bones['rtibia'].line} declares 1 dof",
+    ):
         parse_amc(amc, sk)
 
 
@@ -107,8 +110,12 @@ def test_asf_given_as_amc(cmu):
 
 def test_skeleton_without_needed_bones(cmu, tmp_path):
     asf, amc = _copy(cmu, tmp_path)
-    text = asf.read_text().replace("name rhumerus", "name rarm").replace("rclavicle rhumerus", "rclavicle rarm") \
+    text = (
+        asf.read_text()
+        .replace("name rhumerus", "name rarm")
+        .replace("rclavicle rhumerus", "rclavicle rarm")
         .replace("rhumerus rradius", "rarm rradius")
+    )
     asf.write_text(text)
     with pytest.raises(LabsimError, match="lacks bones needed for retargeting: rhumerus"):
         AmcMotion(asf, amc, get_subject("S1"))
@@ -124,7 +131,13 @@ def _joints_in_view(m, s, n=120):
     pc = (J - t) @ R
     opt = Optics()
     uv = opt.project(pc)
-    ok = (uv[..., 0] >= 0) & (uv[..., 0] < opt.width) & (uv[..., 1] >= 0) & (uv[..., 1] < opt.height) & (pc[..., 2] > 0.8)
+    ok = (
+        (uv[..., 0] >= 0)
+        & (uv[..., 0] < opt.width)
+        & (uv[..., 1] >= 0)
+        & (uv[..., 1] < opt.height)
+        & (pc[..., 2] > 0.8)
+    )
     return float(np.mean(ok.all(axis=1)))
 
 
@@ -166,9 +179,28 @@ def _sim_trial(out, asf, amc):
     from pathlib import Path
 
     repo = Path(__file__).resolve().parents[2]
-    return subprocess.run([sys.executable, "-m", "kinlab", "sim", "trial", str(out), "--subject", "S3", "--motion",
-                           f"amc:{asf}:{amc}", "--seconds", "0.3", "--background", "0"],
-                          capture_output=True, text=True, cwd=repo, timeout=600)
+    return subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "kinlab",
+            "sim",
+            "trial",
+            str(out),
+            "--subject",
+            "S3",
+            "--motion",
+            f"amc:{asf}:{amc}",
+            "--seconds",
+            "0.3",
+            "--background",
+            "0",
+        ],
+        capture_output=True,
+        text=True,
+        cwd=repo,
+        timeout=600,
+    )
 
 
 def test_sim_trial_warns_when_the_cmu_path_leaves_the_view_and_records_the_share(cmu, tmp_path):
@@ -179,8 +211,10 @@ def test_sim_trial_warns_when_the_cmu_path_leaves_the_view_and_records_the_share
     r = _sim_trial(tmp_path / "walk", cmu / "35.asf", cmu / "35_01.amc")
     assert r.returncode == 0, r.stderr
     assert "Traceback" not in r.stderr
-    w = re.search(r"kinlab: warning: CMU path 35_01: only (\d+) % of the path keeps the whole body in the Kinect's view;",
-                  r.stderr)
+    w = re.search(
+        r"kinlab: warning: CMU path 35_01: only (\d+) % of the path keeps the whole body in the Kinect's view;",
+        r.stderr,
+    )
     assert w is not None, r.stderr
     assert int(w.group(1)) == round(100 * m.in_view_share) < 100
     place = json.loads((tmp_path / "walk" / "truth" / "truth.json").read_text())["motion_placement"]
@@ -189,4 +223,7 @@ def test_sim_trial_warns_when_the_cmu_path_leaves_the_view_and_records_the_share
     r = _sim_trial(tmp_path / "still", cmu / "14.asf", cmu / "14_24.amc")
     assert r.returncode == 0, r.stderr
     assert "warning" not in r.stderr
-    assert json.loads((tmp_path / "still" / "truth" / "truth.json").read_text())["motion_placement"]["in_view_share"] == 1.0
+    assert (
+        json.loads((tmp_path / "still" / "truth" / "truth.json").read_text())["motion_placement"]["in_view_share"]
+        == 1.0
+    )

@@ -73,15 +73,18 @@ def test_yaml_subject(tmp_path):
     assert s.name == "P7" and s.thigh == 0.41 and s.sex == "female"
 
 
-@pytest.mark.parametrize("text, msg", [
-    ("name: X\nsex: male\n", "missing key 'height_m'"),
-    ("name: X\nsex: robot\nheight_m: 1.7\n", "sex must be"),
-    ("name: X\nsex: male\nheight_m: 7\n", "height_m must be within"),
-    ("name: X\nsex: male\nheight_m: 1.7\nlengths: {tail: 0.3}\n", "lengths.tail is not a known field"),
-    ("name: X\nsex: male\nheight_m: 1.7\nlengths: {thigh: -0.3}\n", "thigh must be"),
-    ("name: X\nsex: male\nheight_m: 1.7\nwings: 2\n", "unknown key 'wings'"),
-    ("name: [\n", "not valid YAML"),
-])
+@pytest.mark.parametrize(
+    "text, msg",
+    [
+        ("name: X\nsex: male\n", "missing key 'height_m'"),
+        ("name: X\nsex: robot\nheight_m: 1.7\n", "sex must be"),
+        ("name: X\nsex: male\nheight_m: 7\n", "height_m must be within"),
+        ("name: X\nsex: male\nheight_m: 1.7\nlengths: {tail: 0.3}\n", "lengths.tail is not a known field"),
+        ("name: X\nsex: male\nheight_m: 1.7\nlengths: {thigh: -0.3}\n", "thigh must be"),
+        ("name: X\nsex: male\nheight_m: 1.7\nwings: 2\n", "unknown key 'wings'"),
+        ("name: [\n", "not valid YAML"),
+    ],
+)
 def test_yaml_subject_bad(tmp_path, text, msg):
     p = tmp_path / "bad.yaml"
     p.write_text(text)

@@ -55,7 +55,9 @@ def test_rendered_corners_match_true_projection():
     gray = cv2.cvtColor(f.rgb, cv2.COLOR_RGB2GRAY)
     ok, c = cv2.findChessboardCorners(gray, (8, 6))
     assert ok
-    c = cv2.cornerSubPix(gray, c, (3, 3), (-1, -1), (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 50, 1e-3)).reshape(-1, 2)
+    c = cv2.cornerSubPix(
+        gray, c, (3, 3), (-1, -1), (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 50, 1e-3)
+    ).reshape(-1, 2)
     true = w.optics.project(w.board_pose_camera(0).apply(w.board.object_points))
     if np.linalg.norm(c[0] - true[0]) > np.linalg.norm(c[0] - true[-1]):
         c = c[::-1]
@@ -75,8 +77,7 @@ def test_deterministic_per_seed():
 
 
 def test_mocap_export_and_truth(tmp_path):
-    w = CalibrationWorld("extrinsics", seed=6, placements=3, hold_s=0.3, move_s=0.3,
-                         missing_markers={1: ["R05"]})
+    w = CalibrationWorld("extrinsics", seed=6, placements=3, hold_s=0.3, move_s=0.3, missing_markers={1: ["R05"]})
     w.write_mocap(tmp_path / "mocap.trc")
     w.write_mocap(tmp_path / "mocap.c3d", fmt="c3d")
     t = mocapfiles.read_trc(tmp_path / "mocap.trc")
@@ -103,7 +104,9 @@ def test_mocap_export_and_truth(tmp_path):
 
 
 def test_board_yaml_layout(tmp_path):
-    d = yaml.safe_load(CalibrationWorld("extrinsics", seed=1, placements=1).write_board_yaml(tmp_path / "b.yaml").read_text())
+    d = yaml.safe_load(
+        CalibrationWorld("extrinsics", seed=1, placements=1).write_board_yaml(tmp_path / "b.yaml").read_text()
+    )
     assert d["pattern"] == {"cols": 8, "rows": 6} and len(d["markers"]) == 33 and d["marker_height_mm"] > 0
 
 

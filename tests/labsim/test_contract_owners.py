@@ -21,10 +21,18 @@ PROSE_KEYWORDS = {"help", "metavar"}
 def _contract_values() -> dict[str, str]:
     from capture import jointset, sessionfiles, topics
 
-    vals = {v: f"capture.topics.{k}" for k, v in vars(topics).items()
-            if k.isupper() and isinstance(v, str) and v.startswith("/")}
-    vals.update({v: f"capture.sessionfiles.{k}" for k, v in vars(sessionfiles).items()
-                 if k.isupper() and isinstance(v, str) and "." in v})
+    vals = {
+        v: f"capture.topics.{k}"
+        for k, v in vars(topics).items()
+        if k.isupper() and isinstance(v, str) and v.startswith("/")
+    }
+    vals.update(
+        {
+            v: f"capture.sessionfiles.{k}"
+            for k, v in vars(sessionfiles).items()
+            if k.isupper() and isinstance(v, str) and "." in v
+        }
+    )
     vals[repr(jointset.JOINTS)] = "capture.jointset.JOINTS"
     return vals
 
@@ -58,16 +66,21 @@ def test_contracts_are_imported_not_copied():
         for p in sorted((REPO / room).rglob("*.py")) if (REPO / room).is_dir() else []:
             rel = p.relative_to(REPO).as_posix()
             if rel not in OWNERS:
-                bad += [f"{rel}:{ln}: {lit!r} (use {owner})" for ln, lit, owner in copies(p.read_text(encoding="utf-8"), vals)]
+                bad += [
+                    f"{rel}:{ln}: {lit!r} (use {owner})"
+                    for ln, lit, owner in copies(p.read_text(encoding="utf-8"), vals)
+                ]
     assert not bad, "contract values copied instead of imported from their owner:\n" + "\n".join(bad)
 
 
 def test_detector_catches_copies():
     vals = _contract_values()
-    src = ('"""Writes groundtruth.mcap."""\nimport typer\n'
-           'T = "/groundtruth/joints"\n'
-           'def f(c=typer.Option(None, help="calibration.yaml")):\n'
-           '    return c / "tracking.mcap"\n'
-           'J = ("H", "N", "RS", "LS", "RE", "LE", "RW", "LW", "RH", "LH", "RK", "LK", "RA", "LA")\n'
-           'ok = f"{d}/groundtruth.mcap.tmp"\n')
+    src = (
+        '"""Writes groundtruth.mcap."""\nimport typer\n'
+        'T = "/groundtruth/joints"\n'
+        'def f(c=typer.Option(None, help="calibration.yaml")):\n'
+        '    return c / "tracking.mcap"\n'
+        'J = ("H", "N", "RS", "LS", "RE", "LE", "RW", "LW", "RH", "LH", "RK", "LK", "RA", "LA")\n'
+        'ok = f"{d}/groundtruth.mcap.tmp"\n'
+    )
     assert sorted(c[0] for c in copies(src, vals)) == [3, 5, 6]

@@ -38,10 +38,16 @@ def imported_rooms(source: str) -> list[tuple[int, str]]:
             names = [a.name for a in node.names]
         elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
             names = [node.module]
-        elif (isinstance(node, ast.Call) and node.args and isinstance(node.args[0], ast.Constant)
-              and isinstance(node.args[0].value, str)
-              and ((isinstance(node.func, ast.Attribute) and node.func.attr == "import_module")
-                   or (isinstance(node.func, ast.Name) and node.func.id in ("import_module", "__import__")))):
+        elif (
+            isinstance(node, ast.Call)
+            and node.args
+            and isinstance(node.args[0], ast.Constant)
+            and isinstance(node.args[0].value, str)
+            and (
+                (isinstance(node.func, ast.Attribute) and node.func.attr == "import_module")
+                or (isinstance(node.func, ast.Name) and node.func.id in ("import_module", "__import__"))
+            )
+        ):
             names = [node.args[0].value]
         out += [(node.lineno, n.split(".")[0]) for n in names if n.split(".")[0] in ROOMS]
     return out
@@ -74,9 +80,9 @@ def test_sim_adapters_exist():
 
 def test_detector_catches_violations(tmp_path):
     files = {
-        "labsim/a.py": "import numpy\nfrom capture import topics\n",            # labsim -> capture
-        "capture/devices/sim.py": "from labsim.world import TrialWorld\n",      # adapter: fine
-        "capture/recorder.py": "def f():\n    import labsim.kinect\n",           # lazy, not an adapter
+        "labsim/a.py": "import numpy\nfrom capture import topics\n",  # labsim -> capture
+        "capture/devices/sim.py": "from labsim.world import TrialWorld\n",  # adapter: fine
+        "capture/recorder.py": "def f():\n    import labsim.kinect\n",  # lazy, not an adapter
         "calibration/b.py": "from . import errors\nfrom postproc.x import y\n",  # relative fine; postproc not
         "postproc/c.py": "import importlib\nm = importlib.import_module('tracker.pf')\n",
         "tracker/d.py": "import labsim\nfrom calibration.camera import project_points\n",
@@ -87,5 +93,11 @@ def test_detector_catches_violations(tmp_path):
         (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
         (tmp_path / rel).write_text(src)
     found = [v.split(": ", 1)[0] for v in violations(tmp_path)]
-    assert found == ["labsim/a.py:2", "capture/recorder.py:2", "calibration/b.py:2", "postproc/c.py:2",
-                     "tracker/d.py:1", "station/e.py:2"]
+    assert found == [
+        "labsim/a.py:2",
+        "capture/recorder.py:2",
+        "calibration/b.py:2",
+        "postproc/c.py:2",
+        "tracker/d.py:1",
+        "station/e.py:2",
+    ]

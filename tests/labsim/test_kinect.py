@@ -43,7 +43,9 @@ def test_shadow_grows_by_correlation_window():
     z, mat, nrm, ir = _scene(3.5, 1.5)
     n = []
     for p in (0.0, 0.6):
-        d = kinect.depth_artifacts(z, mat, nrm, RAYS, ir, kinect.KinectModel(shadow_grow_p=p, **base), np.random.default_rng(0))
+        d = kinect.depth_artifacts(
+            z, mat, nrm, RAYS, ir, kinect.KinectModel(shadow_grow_p=p, **base), np.random.default_rng(0)
+        )
         n.append(np.count_nonzero(d[200:300, 230:280] == 0) / 100)
     assert 0.6 < n[1] - n[0] < 0.6 * 4 * 2  # at most shadow_grow_px px more on each side of the shadow
 
@@ -60,7 +62,7 @@ def test_independent_shadow_scan_slow_path():
         xp = x[v] - b / z[v]
         for u in range(60):
             # hidden if some pixel to its right (towards the viewpoint) maps at or left of it
-            slow[v, u] = np.any(xp[u + 1:] <= xp[u])
+            slow[v, u] = np.any(xp[u + 1 :] <= xp[u])
     assert np.array_equal(fast, slow)
 
 
@@ -75,7 +77,7 @@ def test_quantisation_step_grows_with_z_squared():
         d = kinect.depth_artifacts(z, mat, nrm, RAYS, np.array([1.0]), m, np.random.default_rng(0))
         vals = np.unique(d[d > 0])
         step = np.median(np.diff(vals))
-        assert step == pytest.approx(zt ** 2 * m.disp_step / m.fb * 1000, rel=0.15)  # 2.9 mm at 1 m, 46 mm at 4 m
+        assert step == pytest.approx(zt**2 * m.disp_step / m.fb * 1000, rel=0.15)  # 2.9 mm at 1 m, 46 mm at 4 m
 
 
 def test_noise_grows_with_z_squared():
@@ -84,8 +86,12 @@ def test_noise_grows_with_z_squared():
     zstd, dstd = [], []
     for zt in (1.0, 3.0):
         z, mat, nrm, ir = _scene(zt)
-        fr = np.stack([kinect.depth_artifacts(z, mat, nrm, RAYS, ir, m, np.random.default_rng(i))[200:280, 250:350]
-                       for i in range(10)]).astype(float)
+        fr = np.stack(
+            [
+                kinect.depth_artifacts(z, mat, nrm, RAYS, ir, m, np.random.default_rng(i))[200:280, 250:350]
+                for i in range(10)
+            ]
+        ).astype(float)
         ok = (fr > 0).all(axis=0)
         zstd.append(np.sqrt(np.mean(fr.var(axis=0)[ok])))
         dstd.append(np.sqrt(np.mean((m.fb / (fr / 1000.0)).var(axis=0)[ok])))
@@ -103,7 +109,7 @@ def test_range_window_and_ir_dark():
     assert (d[160:290, 160:290] == 0).mean() > 0.9  # IR-black surface: no depth
     assert (d[100:140, 400:500] > 0).mean() > 0.95
     u0, u1, v0, v1 = m.registration_window
-    assert (d[:v0] == 0).all() and (d[:, :u0] == 0).all() and (d[:, u1 + 1:] == 0).all()
+    assert (d[:v0] == 0).all() and (d[:, :u0] == 0).all() and (d[:, u1 + 1 :] == 0).all()
 
 
 def test_bad_model():
@@ -136,16 +142,16 @@ def test_matching_outliers_share_and_size(p):
     k = m.outlier_steps * m.disp_step
     z_far, z_near = np.floor(m.fb / (dq - k) * 1000 + 0.5), np.floor(m.fb / (dq + k) * 1000 + 0.5)
     for seed in range(4):
-        d0 = kinect.depth_artifacts(z, mat, nrm, RAYS, ir, m0, np.random.default_rng(seed))[v0:v1 + 1, u0:u1 + 1]
-        d1 = kinect.depth_artifacts(z, mat, nrm, RAYS, ir, m, np.random.default_rng(seed))[v0:v1 + 1, u0:u1 + 1]
+        d0 = kinect.depth_artifacts(z, mat, nrm, RAYS, ir, m0, np.random.default_rng(seed))[v0 : v1 + 1, u0 : u1 + 1]
+        d1 = kinect.depth_artifacts(z, mat, nrm, RAYS, ir, m, np.random.default_rng(seed))[v0 : v1 + 1, u0 : u1 + 1]
         assert (d0 > 0).all() and (d1 > 0).all()
         ch = d1 != d0
         assert np.isin(d1[ch], [z_far, z_near]).all()  # exactly ±k quanta, nothing else
         n_px, diff, far = n_px + d0.size, diff + ch.sum(), far + (d1[ch] == z_far).sum()
-    n_blocks = n_px / m.outlier_cell ** 2
+    n_blocks = n_px / m.outlier_cell**2
     sd = np.sqrt(p * (1 - p) / n_blocks)
     assert abs(diff / n_px - p) < 4 * sd
-    n_out = max(diff / m.outlier_cell ** 2, 1)
+    n_out = max(diff / m.outlier_cell**2, 1)
     assert abs(far / max(diff, 1) - 0.5) < 4 * np.sqrt(0.25 / n_out)
 
 

@@ -46,8 +46,10 @@ def test_roundtrip_record():
     assert LinkEvent.from_dict(e.to_dict()) == e
 
 
-@pytest.mark.parametrize("kw", [dict(rate_hz=-1.0), dict(rate_hz=0.0), dict(start_latency_ns=-5),
-                                dict(drift_ppm=5000.0), dict(report_every=0)])
+@pytest.mark.parametrize(
+    "kw",
+    [dict(rate_hz=-1.0), dict(rate_hz=0.0), dict(start_latency_ns=-5), dict(drift_ppm=5000.0), dict(report_every=0)],
+)
 def test_bad_params(kw):
     with pytest.raises(LabsimError):
         MocapClock(**kw)

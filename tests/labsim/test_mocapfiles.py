@@ -68,12 +68,15 @@ def test_byte_identical(tmp_path, rng):
         assert (tmp_path / "a" / f"m.{ext}").read_bytes() == (tmp_path / "b" / f"m.{ext}").read_bytes()
 
 
-@pytest.mark.parametrize("kw, msg", [
-    (dict(rate_hz=-200.0), "rate_hz"),
-    (dict(names=["A", "A", "B", "C"]), "unique"),
-    (dict(names=["A", "B"]), "marker names"),
-    (dict(names=["A", "B\tX", "C", "D"]), "bad marker name"),
-])
+@pytest.mark.parametrize(
+    "kw, msg",
+    [
+        (dict(rate_hz=-200.0), "rate_hz"),
+        (dict(names=["A", "A", "B", "C"]), "unique"),
+        (dict(names=["A", "B"]), "marker names"),
+        (dict(names=["A", "B\tX", "C", "D"]), "bad marker name"),
+    ],
+)
 def test_bad_input(tmp_path, rng, kw, msg):
     names, x = _data(rng)
     args = dict(names=names, xyz=x, rate_hz=200.0)

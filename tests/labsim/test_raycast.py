@@ -14,8 +14,11 @@ def _small():
 
 
 def _buffers(o):
-    return (np.full((o.height, o.width), np.inf, np.float32), np.full((o.height, o.width), -1, np.int16),
-            np.zeros((o.height, o.width, 3), np.float32))
+    return (
+        np.full((o.height, o.width), np.inf, np.float32),
+        np.full((o.height, o.width), -1, np.int16),
+        np.zeros((o.height, o.width, 3), np.float32),
+    )
 
 
 def test_body_matches_oracle():
@@ -25,8 +28,16 @@ def test_body_matches_oracle():
     for t in (0.0, 3.0, 6.5):
         bp = body.primitives(s, m.pose(np.array([t])))
         caps, ells = scene.to_camera(DEFAULT_T_WORLD_CAMERA, caps=bp.caps[0], ells=bp.ells[0])
-        p = raycast.CamPrims(caps, bp.cap_mat.astype(np.int32), ells, bp.ell_mat.astype(np.int32),
-                             np.zeros((0, 15)), np.zeros(0, np.int32), np.zeros((0, 4)), np.zeros(0, np.int32))
+        p = raycast.CamPrims(
+            caps,
+            bp.cap_mat.astype(np.int32),
+            ells,
+            bp.ell_mat.astype(np.int32),
+            np.zeros((0, 15)),
+            np.zeros(0, np.int32),
+            np.zeros((0, 4)),
+            np.zeros(0, np.int32),
+        )
         z, mat, nrm = _buffers(o)
         raycast.render(rays, o, p, z, mat, nrm)
         slow = raycast.render_slow(rays, p)
@@ -40,9 +51,16 @@ def test_body_matches_oracle():
 def test_plane_and_box_exact():
     o, rays = _small()
     # wall 3 m in front, a 1 m cube centred 2 m away
-    p = raycast.CamPrims(np.zeros((0, 7)), np.zeros(0, np.int32), np.zeros((0, 15)), np.zeros(0, np.int32),
-                         np.array([[0, 0, 2.0, 1, 0, 0, 0, 1, 0, 0, 0, 1, 0.5, 0.5, 0.5]]), np.array([1], np.int32),
-                         np.array([[0, 0, 1.0, 3.0]]), np.array([2], np.int32))
+    p = raycast.CamPrims(
+        np.zeros((0, 7)),
+        np.zeros(0, np.int32),
+        np.zeros((0, 15)),
+        np.zeros(0, np.int32),
+        np.array([[0, 0, 2.0, 1, 0, 0, 0, 1, 0, 0, 0, 1, 0.5, 0.5, 0.5]]),
+        np.array([1], np.int32),
+        np.array([[0, 0, 1.0, 3.0]]),
+        np.array([2], np.int32),
+    )
     z, mat, nrm = _buffers(o)
     raycast.render(rays, o, p, z, mat, nrm)
     assert z[60, 80] == np.float32(1.5) and mat[60, 80] == 1

@@ -17,9 +17,14 @@ def test_recorder_logs_the_virtual_mocap_clock_over_a_real_serial_port(tmp_path)
     with PtySyncBox(clock) as box:
         dev = open_device("pattern:fps=30,pool=2")
         link = open_mocap_link(f"serial:{box.port}")
-        rec = Recorder(dev, tmp_path / "capture.mcap", link=link,
-                       options=RecordOptions(seconds=1.5, status=False), device_spec="pattern",
-                       mocap_spec=f"serial:{box.port}")
+        rec = Recorder(
+            dev,
+            tmp_path / "capture.mcap",
+            link=link,
+            options=RecordOptions(seconds=1.5, status=False),
+            device_spec="pattern",
+            mocap_spec=f"serial:{box.port}",
+        )
         result = rec.run(handle_signals=False)
         assert box.trigger_ns is not None and box.frames_sent > 150
     assert result.mocap_lost == ""

@@ -32,13 +32,16 @@ def test_amc_non_finite_value(capsys, tmp_path, test_data, value):
     assert f"35_01.amc:{ln}: value '{value}' is not a finite number" in err and "restore it" in err
 
 
-@pytest.mark.parametrize("body,named", [
-    (b"name: P\nsex: male\nheight_m: 1.8\n# \xff\xfe\n", "not UTF-8 text"),
-    (b"name: P\nsex: male\nheight_m: .nan\n", "height_m must be within"),
-    (b"name: P\nsex: male\nheight_m: 1.8\nlengths: {thigh: 7.0}\n", "thigh must be a length"),
-    (b"name: P\nsex: male\nheight_m: 1.8\nshirt_rgb: [1, 2, 1e308]\n", "bad value"),
-    (b"name: P\nsex: male\nheight_m: 1.8\nshirt_rgb: [1, 2, 300]\n", "shirt_rgb must be three integers"),
-])
+@pytest.mark.parametrize(
+    "body,named",
+    [
+        (b"name: P\nsex: male\nheight_m: 1.8\n# \xff\xfe\n", "not UTF-8 text"),
+        (b"name: P\nsex: male\nheight_m: .nan\n", "height_m must be within"),
+        (b"name: P\nsex: male\nheight_m: 1.8\nlengths: {thigh: 7.0}\n", "thigh must be a length"),
+        (b"name: P\nsex: male\nheight_m: 1.8\nshirt_rgb: [1, 2, 1e308]\n", "bad value"),
+        (b"name: P\nsex: male\nheight_m: 1.8\nshirt_rgb: [1, 2, 300]\n", "shirt_rgb must be three integers"),
+    ],
+)
 def test_bad_subject_yaml_values(capsys, tmp_path, body, named):
     p = tmp_path / "p.yaml"
     p.write_bytes(body)
@@ -46,8 +49,9 @@ def test_bad_subject_yaml_values(capsys, tmp_path, body, named):
     assert "p.yaml" in err and named in err
 
 
-@pytest.mark.parametrize("line,key", [(b"girth: abc\n", "girth"), (b"speed: null\n", "speed"),
-                                      (b"lengths: {shank: '0.4'}\n", "shank")])
+@pytest.mark.parametrize(
+    "line,key", [(b"girth: abc\n", "girth"), (b"speed: null\n", "speed"), (b"lengths: {shank: '0.4'}\n", "shank")]
+)
 def test_subject_yaml_non_number_named(capsys, tmp_path, line, key):
     """Found by bench/fuzz_text.py: a string where a number belongs said only "'<=' not supported ..."."""
     p = tmp_path / "p.yaml"

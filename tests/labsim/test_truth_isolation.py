@@ -14,10 +14,11 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[2]
 STAGES = ("capture", "calibration", "postproc", "tracker")
 PATH_USE = re.compile(
-    r"""/\s*["']truth["']"""                  # session / "truth"
-    r"""|(["'/\\])truth[/\\]"""              # "truth/…", ".../truth/…"
+    r"""/\s*["']truth["']"""  # session / "truth"
+    r"""|(["'/\\])truth[/\\]"""  # "truth/…", ".../truth/…"
     r"""|(join|Path|open)\([^)]*["']truth["']"""  # os.path.join(d, "truth"), Path(d, "truth")
-    r"""|truth\.json|mocap_truth\.npz|kinect_joints\.npz""")
+    r"""|truth\.json|mocap_truth\.npz|kinect_joints\.npz"""
+)
 SUFFIXES = (".py", ".yaml", ".yml", ".json", ".toml", ".msg", ".sh", ".cfg", ".txt")
 
 
@@ -48,10 +49,18 @@ def test_detector_catches_violations(tmp_path):
     pkg.mkdir()
     (pkg / "x.py").write_text('data = open(session / "truth" / "poses.npz")\n')
     (pkg / "y.py").write_text('j = json.loads(Path(d, "truth.json").read_text())\n')
-    (pkg / "ok.py").write_text('"""Nothing here reads ``truth/``."""\ngt = "groundtruth.mcap"\nT = "/groundtruth/joints"\n'
-                               'init: str = "truth"\nif opts.init == "truth":\n    pass\n')
+    (pkg / "ok.py").write_text(
+        '"""Nothing here reads ``truth/``."""\ngt = "groundtruth.mcap"\nT = "/groundtruth/joints"\n'
+        'init: str = "truth"\nif opts.init == "truth":\n    pass\n'
+    )
     (pkg / "z.py").write_text('p = os.path.join(d, "truth")\nq = "sessions/S1/truth/kinect.npz"\n')
     (pkg / "adapter.py").write_text('from labsim.world import TrialWorld\nw.write_truth(out / "truth")\n')
     (pkg / "bad_adapter.py").write_text('import labsim\nx = np.load(out / "truth" / "a.npz")\n')
     found = _offending(pkg)
-    assert [f.split(":")[0] for f in found] == ["stage/bad_adapter.py", "stage/x.py", "stage/y.py", "stage/z.py", "stage/z.py"]
+    assert [f.split(":")[0] for f in found] == [
+        "stage/bad_adapter.py",
+        "stage/x.py",
+        "stage/y.py",
+        "stage/z.py",
+        "stage/z.py",
+    ]

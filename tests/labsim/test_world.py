@@ -94,7 +94,7 @@ def test_truth_joints_lie_on_the_depth_body(tmp_path):
     hits = 0
     for j in (0, 1, 8, 9):  # head, neck, hips: facing the camera
         u, v = np.round(uv[j]).astype(int)
-        d = f.depth[v - 2:v + 3, u - 2:u + 3]
+        d = f.depth[v - 2 : v + 3, u - 2 : u + 3]
         d = d[d > 0]
         if d.size:
             hits += 1
@@ -115,18 +115,21 @@ def test_amc_motion_world(test_data):
     assert len(list(w.kinect_frames())) == 6
 
 
-@pytest.mark.parametrize("kw, msg", [
-    (dict(subject="S7"), "unknown subject"),
-    (dict(motion="M99"), "unknown motion"),
-    (dict(motion="amc:only.asf"), "amc:SKELETON.asf:MOTION.amc"),
-    (dict(motion="amc:/nope.asf:/nope.amc"), "does not exist"),
-    (dict(seed=-1), "seed"),
-    (dict(trial=0), "trial"),
-    (dict(seconds=-2.0), "seconds"),
-    (dict(mocap_rate_hz=-200.0), "mocap_rate_hz"),
-    (dict(background_seconds=-1.0), "background_seconds"),
-    (dict(markerset="vicon"), "unknown marker set"),
-])
+@pytest.mark.parametrize(
+    "kw, msg",
+    [
+        (dict(subject="S7"), "unknown subject"),
+        (dict(motion="M99"), "unknown motion"),
+        (dict(motion="amc:only.asf"), "amc:SKELETON.asf:MOTION.amc"),
+        (dict(motion="amc:/nope.asf:/nope.amc"), "does not exist"),
+        (dict(seed=-1), "seed"),
+        (dict(trial=0), "trial"),
+        (dict(seconds=-2.0), "seconds"),
+        (dict(mocap_rate_hz=-200.0), "mocap_rate_hz"),
+        (dict(background_seconds=-1.0), "background_seconds"),
+        (dict(markerset="vicon"), "unknown marker set"),
+    ],
+)
 def test_bad_parameters(kw, msg):
     args = dict(subject="S1", motion="M01")
     args.update(kw)

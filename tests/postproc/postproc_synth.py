@@ -21,16 +21,42 @@ def rot(axis: str, a: float | np.ndarray) -> np.ndarray:
 
 
 # rest-pose joint centres (mm, world: x left->right of the subject, y backwards, z up) and limb radii
-REST = {"H": (0, 0, 1650), "RS": (-190, 0, 1450), "LS": (190, 0, 1450), "RE": (-200, 0, 1150),
-        "LE": (200, 0, 1150), "RW": (-210, 0, 900), "LW": (210, 0, 900), "RH": (-100, 0, 950),
-        "LH": (100, 0, 950), "RK": (-110, 0, 500), "LK": (110, 0, 500), "RA": (-110, 0, 80), "LA": (110, 0, 80)}
-RADIUS = {"H": 95, "RS": 60, "LS": 60, "RE": 40, "LE": 40, "RW": 30, "LW": 30, "RH": 80, "LH": 80,
-          "RK": 50, "LK": 50, "RA": 35, "LA": 35}
+REST = {
+    "H": (0, 0, 1650),
+    "RS": (-190, 0, 1450),
+    "LS": (190, 0, 1450),
+    "RE": (-200, 0, 1150),
+    "LE": (200, 0, 1150),
+    "RW": (-210, 0, 900),
+    "LW": (210, 0, 900),
+    "RH": (-100, 0, 950),
+    "LH": (100, 0, 950),
+    "RK": (-110, 0, 500),
+    "LK": (110, 0, 500),
+    "RA": (-110, 0, 80),
+    "LA": (110, 0, 80),
+}
+RADIUS = {
+    "H": 95,
+    "RS": 60,
+    "LS": 60,
+    "RE": 40,
+    "LE": 40,
+    "RW": 30,
+    "LW": 30,
+    "RH": 80,
+    "LH": 80,
+    "RK": 50,
+    "LK": 50,
+    "RA": 35,
+    "LA": 35,
+}
 MARKER_R = 7.0
 
 
-def body_motion(n: int, rate_hz: float, rng: np.random.Generator, amp_mm: float = 250.0,
-                sway: bool = True) -> tuple[np.ndarray, np.ndarray]:
+def body_motion(
+    n: int, rate_hz: float, rng: np.random.Generator, amp_mm: float = 250.0, sway: bool = True
+) -> tuple[np.ndarray, np.ndarray]:
     """Joint centres (n, 13, 3) mm (JOINTS without N) and the 26 thesis markers (n, 26, 3) mm.
 
     Each joint swings smoothly (sum of sinusoids, a few rad/s) around its rest place plus a
@@ -69,8 +95,15 @@ def with_neck(J13: np.ndarray) -> np.ndarray:
     return out
 
 
-def render_spheres(centres_cam: np.ndarray, radii: np.ndarray, K: np.ndarray, H: int = 480, W: int = 640,
-                   wall_mm: float = 3500.0, step: int = 1) -> np.ndarray:
+def render_spheres(
+    centres_cam: np.ndarray,
+    radii: np.ndarray,
+    K: np.ndarray,
+    H: int = 480,
+    W: int = 640,
+    wall_mm: float = 3500.0,
+    step: int = 1,
+) -> np.ndarray:
     """Toy depth image (H, W) uint16 mm of spheres in front of a wall; z-buffered, exact ray-sphere depth
     (``step`` is accepted for compatibility and ignored)."""
     depth = np.full((H, W), wall_mm)
@@ -113,19 +146,37 @@ def camera_pose() -> tuple[np.ndarray, np.ndarray]:
 def write_calibration(path, R: np.ndarray, t: np.ndarray, board_id: str = "board-A", date: str = "2026-12-12") -> None:  # type: ignore[no-untyped-def]
     import yaml
 
-    doc = {"kinlab_calibration": 1, "image_width": 640, "image_height": 480,
-           "camera_matrix": {"rows": 3, "cols": 3, "data": K_CAM.ravel().tolist()},
-           "distortion_model": "plumb_bob", "distortion_coefficients": {"rows": 1, "cols": 5, "data": [0.0] * 5},
-           "T_world_camera": {"matrix": np.vstack([np.hstack([R, t[:, None]]), [[0, 0, 0, 1]]]).tolist()},
-           "board_id": board_id, "date": date}
+    doc = {
+        "kinlab_calibration": 1,
+        "image_width": 640,
+        "image_height": 480,
+        "camera_matrix": {"rows": 3, "cols": 3, "data": K_CAM.ravel().tolist()},
+        "distortion_model": "plumb_bob",
+        "distortion_coefficients": {"rows": 1, "cols": 5, "data": [0.0] * 5},
+        "T_world_camera": {"matrix": np.vstack([np.hstack([R, t[:, None]]), [[0, 0, 0, 1]]]).tolist()},
+        "board_id": board_id,
+        "date": date,
+    }
     path.write_text(yaml.safe_dump(doc))
 
 
-def make_session(out_dir, rng: np.random.Generator, duration_s: float = 6.0, mocap_rate: float = 200.0,
-                 kinect_fps: float = 30.0, min_latency_ms: float = 1.5, drift_ppm: float = 30.0,
-                 mocap_start_s: float = 0.3, mocap_extra_s: float = 1.0, sync: bool = True,
-                 board_id: str = "board-A", ext: str = "c3d", step: int = 2, static: bool = False,
-                 device_serial: str | None = None) -> dict:  # type: ignore[no-untyped-def]
+def make_session(
+    out_dir,
+    rng: np.random.Generator,
+    duration_s: float = 6.0,
+    mocap_rate: float = 200.0,
+    kinect_fps: float = 30.0,
+    min_latency_ms: float = 1.5,
+    drift_ppm: float = 30.0,
+    mocap_start_s: float = 0.3,
+    mocap_extra_s: float = 1.0,
+    sync: bool = True,
+    board_id: str = "board-A",
+    ext: str = "c3d",
+    step: int = 2,
+    static: bool = False,
+    device_serial: str | None = None,
+) -> dict:  # type: ignore[no-untyped-def]
     """Write capture.mcap + mocap.<ext> + calibration.yaml into ``out_dir``; return the truth (dict).
 
     MOCAP frame n (first frame 1) is exposed at host time
@@ -136,7 +187,6 @@ def make_session(out_dir, rng: np.random.Generator, duration_s: float = 6.0, moc
     """
     from capture.records import SyncEvent
     from capture.session import SessionWriter
-
     from postproc.markers import MarkerData
     from postproc.mocapfile import write_mocap
 
@@ -156,9 +206,17 @@ def make_session(out_dir, rng: np.random.Generator, duration_s: float = 6.0, moc
     names = [j for j in JOINTS if j != "N"]
     radii = np.array([RADIUS[j] for j in names], dtype=float)
     with SessionWriter(out_dir / "capture.mcap", compression="zstd", fsync=False) as w:
-        w.add_metadata("session", {"subject": "SYN", "motion": "M01", "trial": 1, "board_id": "board-A",
-                                   "started_at": "2026-12-12T07:00:00Z",
-                                   **({"device_serial": device_serial, "host": "syn-host"} if device_serial else {})})
+        w.add_metadata(
+            "session",
+            {
+                "subject": "SYN",
+                "motion": "M01",
+                "trial": 1,
+                "board_id": "board-A",
+                "started_at": "2026-12-12T07:00:00Z",
+                **({"device_serial": device_serial, "host": "syn-host"} if device_serial else {}),
+            },
+        )
         if sync:
             w.write_sync_event(SyncEvent("trigger", int(t0), -1, -1, "START sent"))
             lat = min_latency_ms * 1e6 + rng.exponential(1e6, size=n_m)
@@ -175,15 +233,31 @@ def make_session(out_dir, rng: np.random.Generator, duration_s: float = 6.0, moc
                 depth = render_spheres(Jc, radii, K_CAM, step=1)
             else:
                 depth = np.full((480, 640), 3500, dtype=np.uint16)
-            w.write_image("/kinect/depth/image_raw", depth, encoding="16UC1", stamp_ns=ts, log_time_ns=ts + 20_000_000,
-                          sequence=k)
+            w.write_image(
+                "/kinect/depth/image_raw", depth, encoding="16UC1", stamp_ns=ts, log_time_ns=ts + 20_000_000, sequence=k
+            )
             # the frame stamps: receive time = stamp (no transfer latency in this synthetic world, where the
             # stamps are the exposure times); postproc re-stamps the frames from these (postproc/latency.py)
-            w.write_frame_stamp(stream="depth", frame_index=k, device_timestamp_us=int(round((ts - t0) / 1000)),
-                                stamp_ns=ts, host_receive_ns=ts)
-    return {"t0": t0, "mocap_start_s": mocap_start_s, "slope": slope, "drift_ppm": drift_ppm, "rate": mocap_rate,
-            "host_true": host_true, "joints13_world": J13, "kinect_stamps": k_true, "R": R, "t": t,
-            "min_latency_ms": min_latency_ms}
+            w.write_frame_stamp(
+                stream="depth",
+                frame_index=k,
+                device_timestamp_us=int(round((ts - t0) / 1000)),
+                stamp_ns=ts,
+                host_receive_ns=ts,
+            )
+    return {
+        "t0": t0,
+        "mocap_start_s": mocap_start_s,
+        "slope": slope,
+        "drift_ppm": drift_ppm,
+        "rate": mocap_rate,
+        "host_true": host_true,
+        "joints13_world": J13,
+        "kinect_stamps": k_true,
+        "R": R,
+        "t": t,
+        "min_latency_ms": min_latency_ms,
+    }
 
 
 def true_joints_at(truth: dict, stamps: np.ndarray) -> np.ndarray:

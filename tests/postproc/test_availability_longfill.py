@@ -23,14 +23,18 @@ def test_every_reason_is_found_where_it_was_made() -> None:
     T, rate = 1000, 100.0
     st = _status(T, labels)
     k = labels.index
-    st[100:400, k("LELBM")] = Status.MISSING   # 3 s > 1 s fill limit -> occluded_long (LE)
+    st[100:400, k("LELBM")] = Status.MISSING  # 3 s > 1 s fill limit -> occluded_long (LE)
     st[500:505, k("RKNEL")] = Status.REJECTED  # rejected, not refilled -> phantom_rejected (RK)
-    st[600:640, :int(0.8 * len(labels))] = Status.MISSING  # most markers gone -> out_of_volume
-    st[700:720, k("RWRIM")] = Status.MISSING   # short gap every fill declined -> occluded (RW)
-    st[980:, k("LANKM")] = Status.MISSING      # touches the end -> occluded_edge (LA)
-    P = np.zeros((T, len(labels), 3))
-    meas = np.stack([~np.isin(st[:, [k(m) for m in mk]], [Status.MISSING, Status.REJECTED]).any(axis=1)
-                     for mk in joint_markers(THESIS26).values()], axis=1)
+    st[600:640, : int(0.8 * len(labels))] = Status.MISSING  # most markers gone -> out_of_volume
+    st[700:720, k("RWRIM")] = Status.MISSING  # short gap every fill declined -> occluded (RW)
+    st[980:, k("LANKM")] = Status.MISSING  # touches the end -> occluded_edge (LA)
+    meas = np.stack(
+        [
+            ~np.isin(st[:, [k(m) for m in mk]], [Status.MISSING, Status.REJECTED]).any(axis=1)
+            for mk in joint_markers(THESIS26).values()
+        ],
+        axis=1,
+    )
     J = np.zeros((T, 14, 3))
     J[~meas] = np.nan
     fidx = np.concatenate([np.arange(0, T - 1, 10 / 3), [T + 5.0]])  # 30 Hz Kinect frames; last one outside
@@ -62,8 +66,21 @@ def _periodic_arm(T: int, rate: float, rng: np.random.Generator) -> tuple[np.nda
     l1 = -0.5 * amp * np.sin(ph)
     kn = root + 420 * np.stack([np.sin(l1), np.zeros(T), -np.cos(l1)], axis=1)
     side = np.array([0, 40.0, 0])
-    M = np.stack([root + [100, 0, 0], root - [100, 0, 0], sh + [0, 80, 0], sh - [0, 80, 0],
-                  el + side, el - side, wr + side, wr - side, kn + side, kn - side], axis=1)
+    M = np.stack(
+        [
+            root + [100, 0, 0],
+            root - [100, 0, 0],
+            sh + [0, 80, 0],
+            sh - [0, 80, 0],
+            el + side,
+            el - side,
+            wr + side,
+            wr - side,
+            kn + side,
+            kn - side,
+        ],
+        axis=1,
+    )
     names = ("T1", "T2", "S1", "S2", "ELBL", "ELBM", "WRIL", "WRIM", "KNEL", "KNEM")
     return M + rng.normal(0, 0.3, M.shape), names
 
@@ -87,10 +104,10 @@ def test_long_gap_filled_by_pca_over_the_whole_trial() -> None:
     assert rep["gaps"] == 2 and rep["filled"] == 2, rep
     assert (out.status[1200:1800, k] == Status.PCA).all()
     e = np.linalg.norm(out.data.positions[1200:1800, k] - P[1200:1800, k], axis=1)
-    assert np.sqrt(np.mean(e ** 2)) < 5.0, np.sqrt(np.mean(e ** 2))
+    assert np.sqrt(np.mean(e**2)) < 5.0, np.sqrt(np.mean(e**2))
     j = names.index("WRIM")
     e2 = np.linalg.norm(out.data.positions[2700:, j] - P[2700:, j], axis=1)
-    assert np.sqrt(np.mean(e2 ** 2)) < 5.0
+    assert np.sqrt(np.mean(e2**2)) < 5.0
     # the samples measured before stay untouched
     ok = st == Status.MEASURED
     assert np.array_equal(out.data.positions[ok], cr.data.positions[ok])
@@ -108,7 +125,8 @@ def test_long_fill_skips_short_trials_and_declines_a_failed_practice_check() -> 
     P2[:, names.index("KNEM")] += np.cumsum(np.random.default_rng(8).normal(0, 3.0, (3000, 3)), axis=0)
     st2 = np.full(P2.shape[:2], Status.MEASURED, dtype=np.uint8)
     st2[1000:1500, names.index("KNEM")] = Status.MISSING
-    out2, rep2 = fill_long_gaps(_clean_result(P2, names, rate, st2), names, LongFillParams(),
-                                rng=np.random.default_rng(0))
+    out2, rep2 = fill_long_gaps(
+        _clean_result(P2, names, rate, st2), names, LongFillParams(), rng=np.random.default_rng(0)
+    )
     assert rep2["filled"] == 0 and any("practice" in r for r in rep2["declined"]), rep2
     assert (out2.status[1000:1500, names.index("KNEM")] == Status.MISSING).all()

@@ -11,7 +11,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from postproc_helpers import run_cli
 
 BENCH = Path(__file__).resolve().parents[2] / "bench"

@@ -4,13 +4,13 @@ paths for the rigid fit / twist-free pair fit / donor score / local spread, poli
 from __future__ import annotations
 
 import numpy as np
+from postproc_synth import rot
 from scipy.spatial.transform import Rotation
 
 from postproc import gapfill as G
 from postproc.gapfill import FillParams, fill_all, fill_gaps, fill_pattern, fill_rigid
 from postproc.segments import local_spread
 from postproc.status import Status
-from postproc_synth import rot
 
 RATE = 100.0
 
@@ -69,7 +69,7 @@ def test_two_rigid_donors_plus_a_loose_marker_fix_the_roll(rng: np.random.Genera
     a, b = 150, 200
     k = names.index("S3")
     Q[a:b, k] = np.nan
-    Q[a - 40:b + 40, names.index("S1")] = np.nan  # of the shank only S2, S4 remain through the gap
+    Q[a - 40 : b + 40, names.index("S1")] = np.nan  # of the shank only S2, S4 remain through the gap
     Q += rng.normal(0, 0.2, size=Q.shape)
     g = fill_rigid(Q, k, a, b, None, FillParams(), RATE)
     assert g is not None
@@ -86,10 +86,14 @@ def _horn(src: np.ndarray, dst: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, 
     cs, cd = w @ src, w @ dst
     S = ((src - cs) * w[:, None]).T @ (dst - cd)
     Sxx, Sxy, Sxz, Syx, Syy, Syz, Szx, Szy, Szz = S.ravel()
-    N = np.array([[Sxx + Syy + Szz, Syz - Szy, Szx - Sxz, Sxy - Syx],
-                  [Syz - Szy, Sxx - Syy - Szz, Sxy + Syx, Szx + Sxz],
-                  [Szx - Sxz, Sxy + Syx, -Sxx + Syy - Szz, Syz + Szy],
-                  [Sxy - Syx, Szx + Sxz, Syz + Szy, -Sxx - Syy + Szz]])
+    N = np.array(
+        [
+            [Sxx + Syy + Szz, Syz - Szy, Szx - Sxz, Sxy - Syx],
+            [Syz - Szy, Sxx - Syy - Szz, Sxy + Syx, Szx + Sxz],
+            [Szx - Sxz, Sxy + Syx, -Sxx + Syy - Szz, Syz + Szy],
+            [Sxy - Syx, Szx + Sxz, Syz + Szy, -Sxx - Syy + Szz],
+        ]
+    )
     q = np.linalg.eigh(N)[1][:, -1]  # (w, x, y, z)
     R = Rotation.from_quat([q[1], q[2], q[3], q[0]]).as_matrix()
     return R, cd - R @ cs
@@ -127,8 +131,12 @@ def test_rigid_fill_equals_slow_horn_path_with_drifting_marker(rng: np.random.Ge
 
 def test_weighted_kabsch_equals_horn_and_pair_fit_equals_rotvec(rng: np.random.Generator) -> None:
     src = rng.normal(0, 100, size=(4, 3))
-    dst = np.stack([src @ Rotation.random(random_state=i).as_matrix().T + rng.normal(0, 30, 3)
-                    + rng.normal(0, 3, size=(4, 3)) for i in range(5)])
+    dst = np.stack(
+        [
+            src @ Rotation.random(random_state=i).as_matrix().T + rng.normal(0, 30, 3) + rng.normal(0, 3, size=(4, 3))
+            for i in range(5)
+        ]
+    )
     w = rng.uniform(0.05, 1.0, size=4)
     R, t = G._kabsch(src, dst, w)
     for i in range(5):
@@ -184,7 +192,7 @@ def test_span_errors_and_local_spread_equal_loops(rng: np.random.Generator) -> N
     h = (n + 1) // 2
     for s in range(60 - n - 1):
         e = loc[s + h] - (loc[s] + h / (n + 1) * (loc[s + n + 1] - loc[s]))
-        ref = float(np.sum(e ** 2))
+        ref = float(np.sum(e**2))
         assert (np.isnan(fast[s]) and np.isnan(ref)) or abs(fast[s] - ref) < 1e-9
     P = rng.normal(0, 100, size=(50, 5, 3))
     P[3:9, 2] = np.nan
@@ -200,7 +208,7 @@ def test_pattern_fill_exact_on_translation_and_declines_without_donor() -> None:
     T = 100
     tt = np.arange(T, dtype=float)
     P = np.zeros((T, 3, 3))
-    P[:, 0] = np.stack([tt ** 3 * 1e-3, tt ** 2 * 0.1, 5 * tt], axis=1)
+    P[:, 0] = np.stack([tt**3 * 1e-3, tt**2 * 0.1, 5 * tt], axis=1)
     P[:, 1] = P[:, 0] + [50.0, 0, 0]
     P[:, 2] = P[:, 0] * 0.5 + [0, 300.0, 0]  # not rigid with marker 0
     Q = P.copy()
@@ -217,10 +225,10 @@ def test_policy_max_gap_no_forward_fill_and_status(rng: np.random.Generator) -> 
     P, names = _hinge(300)
     Q = P.copy()
     th = [names.index(n) for n in ("T1", "T2", "T3", "K")]
-    Q[50:55, th[0]] = np.nan      # short: spline
-    Q[100:150, th[1]] = np.nan    # 0.5 s: rigid (exact from the thigh)
-    Q[0:20, th[2]] = np.nan       # leading gap: no spline; donors from one side
-    Q[155:295, th[3]] = np.nan    # 1.4 s: beyond max_gap, stays NaN
+    Q[50:55, th[0]] = np.nan  # short: spline
+    Q[100:150, th[1]] = np.nan  # 0.5 s: rigid (exact from the thigh)
+    Q[0:20, th[2]] = np.nan  # leading gap: no spline; donors from one side
+    Q[155:295, th[3]] = np.nan  # 1.4 s: beyond max_gap, stays NaN
     status = np.where(np.isfinite(Q[:, :, 0]), Status.MEASURED, Status.MISSING).astype(np.uint8)
     out, st = fill_gaps(Q, status, RATE, FillParams(max_gap_s=1.0))
     assert (st[50:55, th[0]] == Status.SPLINE).all()
@@ -230,13 +238,13 @@ def test_policy_max_gap_no_forward_fill_and_status(rng: np.random.Generator) -> 
     assert (st[155:295, th[3]] == Status.MISSING).all() and np.isnan(out[155:295, th[3]]).all()
     assert np.array_equal(np.isfinite(Q), np.isfinite(Q) & np.isfinite(out))  # measured samples kept ...
     m = np.isfinite(Q)
-    assert np.array_equal(out[m], Q[m])                                         # ... unchanged
+    assert np.array_equal(out[m], Q[m])  # ... unchanged
 
 
 def test_policy_error_growth_extrapolation() -> None:
-    assert np.isclose(G._grow(4.0, 2.0, 2.0), 8.0)          # error doubled from m/2 to m: linear growth
-    assert np.isclose(G._grow(8.0, 1.0, 2.0), 8.0 * 2 ** 3)  # growth exponent clipped at 3
-    assert G._grow(2.0, 4.0, 2.0) == 2.0                     # a falling error is not extrapolated down
+    assert np.isclose(G._grow(4.0, 2.0, 2.0), 8.0)  # error doubled from m/2 to m: linear growth
+    assert np.isclose(G._grow(8.0, 1.0, 2.0), 8.0 * 2**3)  # growth exponent clipped at 3
+    assert G._grow(2.0, 4.0, 2.0) == 2.0  # a falling error is not extrapolated down
     assert np.isnan(G._grow(float("nan"), 1.0, 2.0))
 
 

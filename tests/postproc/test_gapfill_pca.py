@@ -4,11 +4,11 @@ an independent slow path (covariance eigenvectors + per-frame np.linalg.lstsq), 
 from __future__ import annotations
 
 import numpy as np
+from test_gapfill import RATE, _hinge
 
 from postproc import gapfill as G
 from postproc.gapfill import METHODS, FillParams, fill_all, fill_gaps, fill_one, fill_rigid
 from postproc.status import Status
-from test_gapfill import RATE, _hinge
 
 
 def _chain(rng: np.random.Generator, T: int = 400) -> tuple[np.ndarray, list[str]]:
@@ -30,8 +30,8 @@ def test_chain_pca_recovers_a_marker_without_rigid_partner_far_better_than_splin
     k = names.index("S3")
     for a, n in ((280, 50), (60, 50)):
         Q = P.copy()
-        Q[a:a + n, k] = np.nan
-        truth = P[a:a + n, k]
+        Q[a : a + n, k] = np.nan
+        truth = P[a : a + n, k]
         f = fill_all(Q, k, a, a + n, RATE, FillParams(pca_in_policy=True))
         assert f["rigid"] is None  # one firm donor only
         assert fill_rigid(Q, k, a, a + n, None, FillParams(), RATE) is None
@@ -73,7 +73,7 @@ def _slow_window(P: np.ndarray, k: int, win: np.ndarray, cand: list[int], p: Fil
     w = np.array([np.exp(-dj / (p.pca_weight_scale * np.median(d))) for dj in d for _ in range(3)])
     mu = sum(obs[t] for t in rows) / len(rows)
     _, sv, Vt = np.linalg.svd(np.array([(obs[t] - mu) * w for t in rows]), full_matrices=False)
-    ev, V = sv ** 2, Vt.T
+    ev, V = sv**2, Vt.T
     r = 1
     while ev[:r].sum() / ev.sum() < p.pca_var:
         r += 1
@@ -96,8 +96,8 @@ def test_pca_window_matches_a_slow_loop_oracle(rng: np.random.Generator) -> None
     a, b = 120, 160
     Q = P.copy()
     Q[a:b, k] = np.nan
-    Q[200:240, names.index("T1")] = np.nan      # a donor with a gap inside the window: still used
-    Q[20:80, names.index("S4")] = np.nan        # ... the last one would leave < 50 % complete frames: left out
+    Q[200:240, names.index("T1")] = np.nan  # a donor with a gap inside the window: still used
+    Q[20:80, names.index("S4")] = np.nan  # ... the last one would leave < 50 % complete frames: left out
     Q[100:119, names.index("S3")] = np.nan
     for p in (FillParams(), FillParams(pca_var=0.99), FillParams(pca_weight_scale=np.inf)):
         ctx = G._context(Q, k, a, b, None, RATE, p)

@@ -10,12 +10,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from postproc_helpers import run_cli
+from postproc_synth import make_session
 
 from postproc.groundtruth import Options
 from postproc.latency import AGREE_K, reconcile, restamp
 from postproc.refine import Refinement
-from postproc_helpers import run_cli
-from postproc_synth import make_session
 
 
 def _lat(value=12.0, sigma=0.2, serial="DEV-1", host="syn-host", clock="box-anchored"):  # type: ignore[no-untyped-def]
@@ -26,8 +26,21 @@ def _lat(value=12.0, sigma=0.2, serial="DEV-1", host="syn-host", clock="box-anch
 
 def _ref(offset_ms: float, sigma_ms: float) -> Refinement:
     z = np.zeros(3)
-    return Refinement(offset_ms * 1e6, sigma_ms * 1e6, 200, 2000, 1.0, 0.5, z, z, False, 0.5e6,
-                      (offset_ms * 1e6, offset_ms * 1e6), offset_ms * 1e6, 10)
+    return Refinement(
+        offset_ms * 1e6,
+        sigma_ms * 1e6,
+        200,
+        2000,
+        1.0,
+        0.5,
+        z,
+        z,
+        False,
+        0.5e6,
+        (offset_ms * 1e6, offset_ms * 1e6),
+        offset_ms * 1e6,
+        10,
+    )
 
 
 def _decide(lat, ref, ok=True, notes=()):  # type: ignore[no-untyped-def]
@@ -39,7 +52,7 @@ def _decide(lat, ref, ok=True, notes=()):  # type: ignore[no-untyped-def]
 def test_agreeing_well_determined_trial_refines_the_calibration() -> None:
     d, warns, _ = _decide(_lat(12.0, 0.2), _ref(12.5, 1.0))
     assert not warns and d.source == "calibration+trial"
-    w1, w2 = 1 / 0.2 ** 2, 1 / 1.0 ** 2
+    w1, w2 = 1 / 0.2**2, 1 / 1.0**2
     assert d.offset_ns / 1e6 == pytest.approx((w1 * 12.0 + w2 * 12.5) / (w1 + w2))
     assert d.sigma_ns / 1e6 == pytest.approx((w1 + w2) ** -0.5) and d.sigma_ns / 1e6 < 0.2
 
@@ -118,8 +131,16 @@ def _with_latency(src: Path, tmp: Path, block: dict | None) -> tuple[Path, Path]
     return d, d / "calibration.yaml"
 
 
-BLOCK = {"value_ms": 1.0, "sigma_ms": 0.2, "device_serial": "DEV-1", "host": "syn-host",
-         "method": "calibration-board", "n_frames": 60, "reason": "", "clock": "lower-envelope"}
+BLOCK = {
+    "value_ms": 1.0,
+    "sigma_ms": 0.2,
+    "device_serial": "DEV-1",
+    "host": "syn-host",
+    "method": "calibration-board",
+    "n_frames": 60,
+    "reason": "",
+    "clock": "lower-envelope",
+}
 
 
 def test_cli_calibration_latency_is_applied(syn: Path, tmp_path: Path) -> None:
@@ -152,8 +173,11 @@ def test_cli_latency_of_another_device_is_not_applied_and_named(syn: Path, tmp_p
 
 
 def test_cli_undetermined_latency_writes_no_value_and_falls_back(syn: Path, tmp_path: Path) -> None:
-    d, cal = _with_latency(syn, tmp_path, {**BLOCK, "value_ms": None, "sigma_ms": None,
-                                           "reason": "not determined: the board moves in 0 Kinect frames"})
+    d, cal = _with_latency(
+        syn,
+        tmp_path,
+        {**BLOCK, "value_ms": None, "sigma_ms": None, "reason": "not determined: the board moves in 0 Kinect frames"},
+    )
     code, out, err = run_cli(["postproc", str(d), "--calibration", str(cal), "--json", "--no-refine"])
     assert code == 0, err
     assert "was not determined at calibration (not determined: the board moves in 0" in err
@@ -168,6 +192,7 @@ def test_cli_malformed_latency_block_is_an_error(syn: Path, tmp_path: Path) -> N
 
 def test_cli_missing_latency_file_is_an_error(syn: Path, tmp_path: Path) -> None:
     d, cal = _with_latency(syn, tmp_path, BLOCK)
-    code, out, err = run_cli(["postproc", str(d), "--calibration", str(cal), "--latency", str(tmp_path / "nope.yaml"),
-                              "--no-refine"])
+    code, out, err = run_cli(
+        ["postproc", str(d), "--calibration", str(cal), "--latency", str(tmp_path / "nope.yaml"), "--no-refine"]
+    )
     assert code == 2 and "nope.yaml not found" in err and "kinlab calibrate latency" in err

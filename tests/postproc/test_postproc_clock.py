@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from postproc_synth import MARKER_R, RADIUS, body_motion
 
 from capture.records import SyncEvent
 from postproc.clock import ClockFit, first_frame_fit, fit_clock
@@ -11,12 +12,18 @@ from postproc.errors import ClockFitError, SyncError
 from postproc.markerset import JOINTS, THESIS26, THESIS28, joint_centres
 from postproc.resample import FLAG_FILLED, FLAG_MEASURED, FLAG_MISSING, interpolate
 from postproc.subject import bone_lengths, depth_suppression
-from postproc_synth import MARKER_R, RADIUS, body_motion
 
 
-def _events(rng: np.random.Generator, n: int = 6000, rate: float = 200.0, drift_ppm: float = 35.0,
-            start_ns: float = 5e9, lat_min_ns: float = 1.2e6, lat_mean_ns: float = 1.5e6,
-            first: int = 1) -> tuple[list[SyncEvent], np.ndarray]:
+def _events(
+    rng: np.random.Generator,
+    n: int = 6000,
+    rate: float = 200.0,
+    drift_ppm: float = 35.0,
+    start_ns: float = 5e9,
+    lat_min_ns: float = 1.2e6,
+    lat_mean_ns: float = 1.5e6,
+    first: int = 1,
+) -> tuple[list[SyncEvent], np.ndarray]:
     frames = np.arange(first, first + n)
     true = start_ns + (frames - first) / rate * 1e9 / (1 + drift_ppm * 1e-6)
     host = true + lat_min_ns + rng.exponential(lat_mean_ns, size=n)
@@ -44,8 +51,10 @@ def test_lower_envelope_recovers_drift_and_offset_up_to_min_latency(rng: np.rand
 
 def test_robust_to_corrupted_events(rng: np.random.Generator) -> None:
     ev, true = _events(rng)
-    bad = [SyncEvent("frame", e.host_time_ns - int(4e8), e.mocap_frame, -1, "") if i % 97 == 5 else e
-           for i, e in enumerate(ev)]
+    bad = [
+        SyncEvent("frame", e.host_time_ns - int(4e8), e.mocap_frame, -1, "") if i % 97 == 5 else e
+        for i, e in enumerate(ev)
+    ]
     fit = fit_clock(bad, 200.0, 1)
     assert fit.n_outliers > 0
     err = fit.host_ns(np.arange(1, 6001)) - true
@@ -64,14 +73,14 @@ def test_no_sync_events_and_absurd_fits() -> None:
 def test_interpolate_cubic_exact_and_flags() -> None:
     T = 50
     t = np.arange(T, dtype=float)
-    traj = np.stack([t ** 3 * 1e-2, 2 * t ** 2, -t], axis=1)[:, None, :].repeat(2, axis=1)
+    traj = np.stack([t**3 * 1e-2, 2 * t**2, -t], axis=1)[:, None, :].repeat(2, axis=1)
     measured = np.ones((T, 2), dtype=bool)
     traj[20, 1] = np.nan
     measured[30, 1] = False  # a filled sample
     f = np.array([0.0, 5.25, 19.5, 29.7, 48.9, 49.5, -0.1])
     v, fl = interpolate(traj, measured, f)
     tt = f[1]
-    assert np.allclose(v[1, 0], [tt ** 3 * 1e-2, 2 * tt ** 2, -tt], atol=1e-9)  # cubic exact inside
+    assert np.allclose(v[1, 0], [tt**3 * 1e-2, 2 * tt**2, -tt], atol=1e-9)  # cubic exact inside
     assert fl[2, 1] == FLAG_MISSING and np.isnan(v[2, 1]).all()  # bracket hits the missing sample
     assert fl[3, 1] == FLAG_FILLED and fl[3, 0] == FLAG_MEASURED
     assert np.isfinite(v[4, 0]).all()  # near the end: linear
@@ -87,7 +96,7 @@ def test_interpolate_matches_slow_path(rng: np.random.Generator) -> None:
     v, _ = interpolate(traj, np.ones((40, 3), bool), f)
     for n, x in enumerate(f):
         i = int(np.floor(x))
-        bi = BarycentricInterpolator(np.arange(i - 1, i + 3), traj[i - 1:i + 3].reshape(4, -1))
+        bi = BarycentricInterpolator(np.arange(i - 1, i + 3), traj[i - 1 : i + 3].reshape(4, -1))
         assert np.allclose(v[n].ravel(), bi(x), atol=1e-9)
 
 
@@ -129,8 +138,10 @@ def test_box_anchored_clock_removes_the_link_latency(rng: np.random.Generator) -
         return np.floor(7_000_000 + h * 1e-3 * (1 + box_drift * 1e-6))
 
     host = true + 1.3e6 + rng.exponential(1.5e6, size=n)
-    ev = [SyncEvent("trigger", int(t_sent), -1, -1, "START sent"),
-          SyncEvent("trigger", int(t_sent + 2e6), -1, int(box_us(np.array([t_sent]))[0]), "ack")]
+    ev = [
+        SyncEvent("trigger", int(t_sent), -1, -1, "START sent"),
+        SyncEvent("trigger", int(t_sent + 2e6), -1, int(box_us(np.array([t_sent]))[0]), "ack"),
+    ]
     ev += [SyncEvent("frame", int(h), int(f), int(b), "") for f, h, b in zip(frames, host, box_us(true))]
     fit = box_fit(ev, rate, 1)
     assert fit is not None and fit.method == "box-anchored"
@@ -141,7 +152,6 @@ def test_box_anchored_clock_removes_the_link_latency(rng: np.random.Generator) -
     assert abs((env.host_ns(frames) - true).mean() - 1.3e6) < 0.05e6
     # without box times there is no box fit
     assert box_fit([e for e in ev if e.box_time_us < 0 or e.kind == "trigger"], rate, 1) is None
-
 
 
 def test_refinement_uses_pixels_without_depth(rng: np.random.Generator) -> None:
@@ -156,8 +166,9 @@ def test_refinement_uses_pixels_without_depth(rng: np.random.Generator) -> None:
     M = np.zeros((t.size, 1, 3))
     M[:, 0, 0] = 1000.0 * np.sin(2 * np.pi * 0.5 * t)
     M[:, 0, 2] = 2000.0
-    cal = Calibration(np.array([[200.0, 0, 200], [0, 200.0, 150], [0, 0, 1]]), np.zeros(5), 400, 300,
-                      np.eye(3), np.zeros(3))
+    cal = Calibration(
+        np.array([[200.0, 0, 200], [0, 200.0, 150], [0, 0, 1]]), np.zeros(5), 400, 300, np.eye(3), np.zeros(3)
+    )
     clock = ClockFit("box-anchored", 0.0, 0.0, rate, 1, 1)
     frames = []
     for k in range(120):

@@ -6,6 +6,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from postproc_helpers import run_cli
+from postproc_synth import body_motion, rot
 
 from postproc.clean import clean, is_unlabelled
 from postproc.gapfill import FillParams, fill_gaps, fill_pattern, fill_rigid, fill_spline
@@ -13,8 +15,6 @@ from postproc.markers import MarkerData
 from postproc.markerset import THESIS26
 from postproc.mocapfile import read_mocap
 from postproc.status import Status
-from postproc_helpers import run_cli
-from postproc_synth import body_motion, rot
 
 
 def _rigid_cloud(rng: np.random.Generator, T: int = 300) -> np.ndarray:
@@ -41,7 +41,7 @@ def test_spline_exact_on_cubic_and_pattern_on_translation() -> None:
     T = 100
     t = np.arange(T, dtype=float)
     P = np.zeros((T, 2, 3))
-    P[:, 0] = np.stack([t ** 3 * 1e-3, t ** 2 * 0.1, 5 * t], axis=1)
+    P[:, 0] = np.stack([t**3 * 1e-3, t**2 * 0.1, 5 * t], axis=1)
     P[:, 1] = P[:, 0] + [50.0, 0, 0]
     Q = P.copy()
     Q[40:50, 0] = np.nan
@@ -55,10 +55,10 @@ def test_spline_exact_on_cubic_and_pattern_on_translation() -> None:
 def test_fill_policy_max_gap_and_no_forward_fill(rng: np.random.Generator) -> None:
     P = _rigid_cloud(rng)
     Q = P.copy()
-    Q[50:55, 1] = np.nan     # short: spline
-    Q[100:150, 2] = np.nan   # 0.5 s at 100 Hz: rigid
-    Q[0:20, 3] = np.nan      # leading gap: no spline; rigid from one side
-    Q[150:290, 4] = np.nan   # 1.4 s: beyond max_gap, stays NaN
+    Q[50:55, 1] = np.nan  # short: spline
+    Q[100:150, 2] = np.nan  # 0.5 s at 100 Hz: rigid
+    Q[0:20, 3] = np.nan  # leading gap: no spline; rigid from one side
+    Q[150:290, 4] = np.nan  # 1.4 s: beyond max_gap, stays NaN
     status = np.where(np.isfinite(Q[:, :, 0]), Status.MEASURED, Status.MISSING).astype(np.uint8)
     out, st = fill_gaps(Q, status, 100.0, FillParams(max_gap_s=1.0))
     assert (st[50:55, 1] == Status.SPLINE).all()
@@ -85,15 +85,15 @@ def test_clean_rejects_phantoms_and_repairs_swaps(rng: np.random.Generator) -> N
     T = P.shape[0]
     labels = list(d.labels)
     a, b = labels.index("RKNEM"), labels.index("LKNEM")
-    P[300:360, [a, b]] = P[300:360, [b, a]]          # left/right swap
+    P[300:360, [a, b]] = P[300:360, [b, a]]  # left/right swap
     c, e = labels.index("RWRIM"), labels.index("RWRIL")
-    P[500:520, [c, e]] = P[500:520, [e, c]]          # swap within a joint pair
+    P[500:520, [c, e]] = P[500:520, [e, c]]  # swap within a joint pair
     ghost = np.full((T, 1, 3), np.nan)
     ghost[100:180, 0] = P[100:180, labels.index("HEADF")] + [30.0, 0, 0]
     stray = np.full((T, 1, 3), np.nan)
     stray[400:430, 0] = [1500.0, 900.0, 200.0]
     spike_t, spike_k = 600, labels.index("LANKL")
-    P[spike_t, spike_k] += [0, 0, 80.0]               # one-sample spike on a labelled marker
+    P[spike_t, spike_k] += [0, 0, 80.0]  # one-sample spike on a labelled marker
     data = MarkerData(np.concatenate([P, ghost, stray], axis=1), tuple(labels) + ("Unlabeled01", "*7"), 200.0, 1)
     cr = clean(data, THESIS26)
     assert cr.phantom_columns == ("Unlabeled01", "*7") and cr.data.labels == d.labels
@@ -107,7 +107,7 @@ def test_clean_rejects_phantoms_and_repairs_swaps(rng: np.random.Generator) -> N
     real_rejected = cr.rejected.sum() - 1
     assert real_rejected < 0.01 * T * len(labels)
     assert (cr.status[300:360, a] == Status.SWAPPED).all()
-    assert (cr.status[spike_t, spike_k] in (Status.SPLINE, Status.RIGID, Status.PATTERN))
+    assert cr.status[spike_t, spike_k] in (Status.SPLINE, Status.RIGID, Status.PATTERN)
 
 
 def test_unlabelled_names() -> None:

@@ -6,10 +6,10 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-
-from postproc.mocapfile import read_mocap, write_mocap
 from postproc_helpers import run_cli
 from postproc_synth import make_session
+
+from postproc.mocapfile import read_mocap, write_mocap
 
 
 def test_both_exports_refused_then_mocap_option_decides(tmp_path: Path) -> None:

@@ -9,11 +9,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from postproc_helpers import run_cli
+from postproc_synth import make_session, true_joints_at
 
 from capture.session import SessionReader
 from postproc.clock import ClockFit
-from postproc_helpers import run_cli
-from postproc_synth import make_session, true_joints_at
 
 
 @pytest.fixture(scope="module")
@@ -60,7 +60,7 @@ def test_postproc_end_to_end(session: tuple[Path, dict], tmp_path: Path) -> None
         tops = r.topics
     J = np.array(J) * 1000.0
     e = np.linalg.norm(J - true_joints_at(truth, np.array(st)), axis=2)
-    assert np.sqrt(np.nanmean(e ** 2)) < 2.0
+    assert np.sqrt(np.nanmean(e**2)) < 2.0
     assert {"/groundtruth/markers", "/groundtruth/joints", "/groundtruth/joints_viz"} <= set(tops)
     assert tops["/groundtruth/joints_viz"].typename == "visualization_msgs/msg/MarkerArray"
     assert tops["/groundtruth/markers"].count == truth["host_true"].size
@@ -88,7 +88,10 @@ def test_mocap_shorter_than_kinect_warns_and_flags(tmp_path: Path) -> None:
     assert code == 0, err
     assert "shorter than the Kinect trial" in err and "mocap.c3d" in err
     rep = json.loads(out)
-    assert rep["kinect"]["outside_mocap"] > 0 and rep["kinect"]["joint_flags"]["missing"] >= 14 * rep["kinect"]["outside_mocap"]
+    assert (
+        rep["kinect"]["outside_mocap"] > 0
+        and rep["kinect"]["joint_flags"]["missing"] >= 14 * rep["kinect"]["outside_mocap"]
+    )
 
 
 def test_calibration_from_another_board_warns(tmp_path: Path) -> None:

@@ -9,12 +9,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from capture.mocapfile.c3d import preflight, read_points_raw
-from capture.errors import MocapFileError, UnitsError
-from capture.mocapfile.markers import MarkerData
-from capture.mocapfile import read_mocap, write_mocap
 from postproc_helpers import run_cli
+
+from capture.errors import UnitsError
+from capture.mocapfile import read_mocap, write_mocap
+from capture.mocapfile.c3d import preflight, read_points_raw
+from capture.mocapfile.markers import MarkerData
 
 # (file, frames, rate, markers, first frame, fraction of samples missing) — pinned from the files
 # and their provenance notes in tests/data/SOURCES.md and the c3d READMEs there.
@@ -28,8 +28,9 @@ REAL = [
 
 
 @pytest.mark.parametrize("rel,frames,rate,markers,first,missing", REAL)
-def test_real_files_read(test_data: Path, rel: str, frames: int, rate: float, markers: int, first: int,
-                         missing: float) -> None:
+def test_real_files_read(
+    test_data: Path, rel: str, frames: int, rate: float, markers: int, first: int, missing: float
+) -> None:
     d = read_mocap(test_data / rel)
     assert (d.n_frames, d.rate_hz, d.n_markers, d.first_frame) == (frames, rate, markers, first)
     assert abs((1 - d.valid().mean()) - missing) < 5e-4

@@ -14,10 +14,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from postproc_helpers import run_cli
 
 from capture.session import SessionReader
 from postproc.clock import ClockFit
-from postproc_helpers import run_cli
 
 
 def _ideal_calibration(truth_json: Path, out: Path) -> None:
@@ -26,18 +26,41 @@ def _ideal_calibration(truth_json: Path, out: Path) -> None:
     t = json.loads(truth_json.read_text())
     i = t["intrinsics"]
     M = np.array(t["T_world_camera_mm"])
-    out.write_text(yaml.safe_dump({
-        "camera_info": {"image_width": i["width"], "image_height": i["height"],
-                        "camera_matrix": {"data": [i["fx"], 0, i["cx"], 0, i["fy"], i["cy"], 0, 0, 1]},
-                        "distortion_coefficients": {"data": i["dist_k1_k2_p1_p2_k3"]}},
-        "T_world_camera": {"matrix": M.tolist()}}))
+    out.write_text(
+        yaml.safe_dump(
+            {
+                "camera_info": {
+                    "image_width": i["width"],
+                    "image_height": i["height"],
+                    "camera_matrix": {"data": [i["fx"], 0, i["cx"], 0, i["fy"], i["cy"], 0, 0, 1]},
+                    "distortion_coefficients": {"data": i["dist_k1_k2_p1_p2_k3"]},
+                },
+                "T_world_camera": {"matrix": M.tolist()},
+            }
+        )
+    )
 
 
 @pytest.fixture(scope="module")
 def vtrial(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
     d = tmp_path_factory.mktemp("vlab") / "S1_M16_T1"
-    code, _, err = run_cli(["sim", "trial", str(d), "--motion", "M16", "--seed", "3", "--seconds", "4",
-                            "--background", "0.3", "--mocap-format", "c3d"])
+    code, _, err = run_cli(
+        [
+            "sim",
+            "trial",
+            str(d),
+            "--motion",
+            "M16",
+            "--seed",
+            "3",
+            "--seconds",
+            "4",
+            "--background",
+            "0.3",
+            "--mocap-format",
+            "c3d",
+        ]
+    )
     if code != 0:
         pytest.fail(f"kinlab sim trial failed: {err[-2000:]}")
     _ideal_calibration(d / "truth" / "truth.json", d.parent / "calibration.yaml")
@@ -89,14 +112,29 @@ def test_alignment_at_kinect_frames_and_joints(vtrial: tuple[Path, dict]) -> Non
     assert rep["refinement"]["applied"]
     assert abs(align_ms) < 2.0, (align_ms, rep["refinement"])
     e = np.concatenate(errs)
-    assert e.size > 500 and np.sqrt(np.mean(e ** 2)) < 2.0
+    assert e.size > 500 and np.sqrt(np.mean(e**2)) < 2.0
 
 
 def virtual_trial(tmp_path: Path, motion: str, seed: int, seconds: float) -> tuple[Path, Path]:
     """``kinlab sim trial`` (0.3 s background, TRC) + an ideal calibration from its truth: (session, calibration.yaml)."""
     d = tmp_path / f"S1_{motion}_T1"
-    code, _, err = run_cli(["sim", "trial", str(d), "--motion", motion, "--seed", str(seed), "--seconds", str(seconds),
-                            "--background", "0.3", "--mocap-format", "trc"])
+    code, _, err = run_cli(
+        [
+            "sim",
+            "trial",
+            str(d),
+            "--motion",
+            motion,
+            "--seed",
+            str(seed),
+            "--seconds",
+            str(seconds),
+            "--background",
+            "0.3",
+            "--mocap-format",
+            "trc",
+        ]
+    )
     if code != 0:
         pytest.fail(f"kinlab sim trial failed: {err[-2000:]}")
     _ideal_calibration(d / "truth" / "truth.json", tmp_path / "calibration.yaml")
@@ -138,8 +176,9 @@ def test_refinement_arm_raising_trial(tmp_path: Path) -> None:
 
     from postproc.groundtruth import Options, run
 
-    rep2 = run(d, Options(calibration=tmp_path / "calibration.yaml", force=True, progress=False,
-                          refine_warn_sigma_ms=0.0))
+    rep2 = run(
+        d, Options(calibration=tmp_path / "calibration.yaml", force=True, progress=False, refine_warn_sigma_ms=0.0)
+    )
     assert rep2["refinement"]["applied"]
     w = [x for x in rep2["warnings"] if "uncertain" in x]
     assert len(w) == 1 and "bootstrap" in w[0] and "halves" in w[0] and "capture.mcap" in w[0], rep2["warnings"]
@@ -172,8 +211,15 @@ def test_subject_model_against_truth(vtrial: tuple[Path, dict]) -> None:
         L = float(np.median(np.linalg.norm(pa - J[:, I[b]], axis=1)))
         assert abs(subj["bones"][f"{a}-{b}"]["length"] - L) < 1.0, (a, b)
     s = truth["subject"]
-    radius = {"H": s["head_y"], "RS": s["shoulder_r"], "RE": s["elbow_r"], "RW": s["wrist_r"], "RH": s["pelvis_y"],
-              "RK": s["knee_r"], "RA": s["ankle_r"]}
+    radius = {
+        "H": s["head_y"],
+        "RS": s["shoulder_r"],
+        "RE": s["elbow_r"],
+        "RW": s["wrist_r"],
+        "RH": s["pelvis_y"],
+        "RK": s["knee_r"],
+        "RA": s["ankle_r"],
+    }
     for j, r in radius.items():
         for jj in {j, "L" + j[1:] if j[0] == "R" else j}:
             assert abs(subj["depth_suppression"][jj]["value"] - 1000.0 * r) < 1.0, jj

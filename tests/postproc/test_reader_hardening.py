@@ -15,9 +15,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from postproc_helpers import run_cli
 
 from capture.mocapfile import read_mocap
-from postproc_helpers import run_cli
 
 TRC = "trc/subject01_walk1.trc"
 C3D = "c3d/motion_analysis_jump.c3d"
@@ -78,6 +78,7 @@ def test_trc_nan_coordinate_reads_as_missing(test_data: Path, tmp_path: Path) ->
 @pytest.mark.parametrize("which", [(1,), (2,), (1, 2)])
 def test_trc_header_with_empty_tab_columns_is_read(test_data: Path, tmp_path: Path, which: tuple[int, ...]) -> None:
     """Header fields separated by empty tab columns (as some OpenSim example files are written)."""
+
     def edit(lines: list[str]) -> list[str]:
         for i in which:
             lines[i] = "\t\t".join(lines[i].split("\t"))
@@ -93,18 +94,19 @@ def test_trc_header_with_empty_tab_columns_is_read(test_data: Path, tmp_path: Pa
 
 # --- C3D -------------------------------------------------------------------------------------------
 
+
 def _param_data_offset(b: bytes, group: str, name: str) -> int:
     """Byte offset of the data of parameter GROUP:NAME in a little-endian (Intel/DEC) C3D."""
     off = (b[0] - 1) * 512 + 4
     groups: dict[int, str] = {}
     entries = []
     while True:
-        nchar, gid = abs(struct.unpack("b", b[off:off + 1])[0]), struct.unpack("b", b[off + 1:off + 2])[0]
+        nchar, gid = abs(struct.unpack("b", b[off : off + 1])[0]), struct.unpack("b", b[off + 1 : off + 2])[0]
         if nchar == 0:
             break
-        nm = b[off + 2:off + 2 + nchar].decode().upper()
+        nm = b[off + 2 : off + 2 + nchar].decode().upper()
         p = off + 2 + nchar
-        nxt = struct.unpack("<h", b[p:p + 2])[0]
+        nxt = struct.unpack("<h", b[p : p + 2])[0]
         if gid < 0:
             groups[-gid] = nm
         else:
@@ -122,22 +124,23 @@ def test_c3d_data_start_disagreeing_with_header_is_read_with_warning(test_data: 
     """ezc3d follows the header's data pointer (word 9); kinlab does too, and warns."""
     b = bytearray((test_data / C3D).read_bytes())
     off = _param_data_offset(bytes(b), "POINT", "DATA_START")
-    assert struct.unpack("<h", b[off:off + 2])[0] == 13
-    b[off:off + 2] = struct.pack("<h", 40)  # inside the file, but not where the data are
+    assert struct.unpack("<h", b[off : off + 2])[0] == 13
+    b[off : off + 2] = struct.pack("<h", 40)  # inside the file, but not where the data are
     f = tmp_path / "ds.c3d"
     f.write_bytes(bytes(b))
     code, out, err = run_cli(["mocap", "info", str(f), "--json"])
     assert code == 0, err
     warn = [ln for ln in err.splitlines() if ln.startswith("kinlab: warning:")]
-    assert any(str(f) in w and "POINT:DATA_START is 40" in w and "block 13" in w and "contradicts itself" in w
-               for w in warn), err
+    assert any(
+        str(f) in w and "POINT:DATA_START is 40" in w and "block 13" in w and "contradicts itself" in w for w in warn
+    ), err
     assert read_mocap(f, warn=False).equals(read_mocap(test_data / C3D, warn=False))
 
 
 def test_c3d_data_that_cannot_be_located_refused(test_data: Path, tmp_path: Path) -> None:
     b = bytearray((test_data / C3D).read_bytes())
     off = _param_data_offset(bytes(b), "POINT", "DATA_START")
-    b[off:off + 2] = struct.pack("<h", 0)
+    b[off : off + 2] = struct.pack("<h", 0)
     b[16:18] = struct.pack("<H", 9000)  # header word 9: past the end of the file
     f = tmp_path / "lost.c3d"
     f.write_bytes(bytes(b))
@@ -181,6 +184,7 @@ def test_c3d_mm_numbers_declared_metres_refused(tmp_path: Path, rng: np.random.G
 
 # --- through kinlab postproc -----------------------------------------------------------------------
 
+
 @pytest.fixture(scope="module")
 def trc_session(tmp_path_factory: pytest.TempPathFactory) -> Path:
     from postproc_synth import make_session
@@ -222,21 +226,30 @@ def _set(path: tuple, value):  # type: ignore[no-untyped-def,type-arg]
         for k in path[:-1]:
             node = node[k]
         node[path[-1]] = value
+
     return edit
 
 
-@pytest.mark.parametrize("path,value,named", [
-    (("T_world_camera", "matrix", 0, 3), float("nan"), "T_world_camera.matrix row 1 column 4 is nan"),
-    (("T_world_camera", "matrix", 1, 3), 1e308, "T_world_camera.matrix translation"),
-    (("T_world_camera", "matrix", 3), [0.0, 0.0, 1.0, 1.0], "T_world_camera.matrix row 4"),
-    (("T_world_camera", "matrix", 0, 0), float("inf"), "T_world_camera.matrix row 1 column 1 is inf"),
-    (("camera_matrix", "data", 0), float("nan"), "camera_matrix.data[0] (fx) is nan"),
-    (("camera_matrix", "data", 0), 1e308, "camera_matrix fx is 1e+308"),
-    (("camera_matrix", "data", 2), float("inf"), "camera_matrix.data[2] (cx) is inf"),
-    (("distortion_coefficients", "data", 0), float("nan"), "distortion_coefficients.data[0] (k1) is nan"),
-])
-def test_postproc_refuses_damaged_calibration(trc_session: Path, tmp_path: Path, path: tuple, value: object,  # type: ignore[type-arg]
-                                              named: str) -> None:
+@pytest.mark.parametrize(
+    "path,value,named",
+    [
+        (("T_world_camera", "matrix", 0, 3), float("nan"), "T_world_camera.matrix row 1 column 4 is nan"),
+        (("T_world_camera", "matrix", 1, 3), 1e308, "T_world_camera.matrix translation"),
+        (("T_world_camera", "matrix", 3), [0.0, 0.0, 1.0, 1.0], "T_world_camera.matrix row 4"),
+        (("T_world_camera", "matrix", 0, 0), float("inf"), "T_world_camera.matrix row 1 column 1 is inf"),
+        (("camera_matrix", "data", 0), float("nan"), "camera_matrix.data[0] (fx) is nan"),
+        (("camera_matrix", "data", 0), 1e308, "camera_matrix fx is 1e+308"),
+        (("camera_matrix", "data", 2), float("inf"), "camera_matrix.data[2] (cx) is inf"),
+        (("distortion_coefficients", "data", 0), float("nan"), "distortion_coefficients.data[0] (k1) is nan"),
+    ],
+)
+def test_postproc_refuses_damaged_calibration(
+    trc_session: Path,
+    tmp_path: Path,
+    path: tuple,
+    value: object,  # type: ignore[type-arg]
+    named: str,
+) -> None:
     d = _session_copy(trc_session, tmp_path)
     cal = _calib_edit(d, _set(path, value))
     line = _error_line(*run_cli(["postproc", str(d), "--calibration", str(cal)])[::2])
@@ -251,6 +264,7 @@ def test_postproc_refuses_translation_disagreeing_with_matrix(trc_session: Path,
     def edit(doc):  # type: ignore[no-untyped-def]
         M = np.asarray(doc["T_world_camera"]["matrix"])
         doc["T_world_camera"]["translation_mm"] = [float("nan"), float(M[1, 3]), float(M[2, 3])]
+
     cal = _calib_edit(d, edit)
     line = _error_line(*run_cli(["postproc", str(d), "--calibration", str(cal)])[::2])
     assert str(cal) in line and "translation_mm" in line and "contradicts itself" in line
@@ -268,6 +282,7 @@ def test_postproc_refuses_calibration_not_utf8(trc_session: Path, tmp_path: Path
 
 
 # --- the tracker's subject file (written by postproc, read by `kinlab track`) ---------------------
+
 
 def _subject_file(d: Path, edit=None, raw_tail: bytes = b"") -> Path:  # type: ignore[no-untyped-def]
     import yaml
@@ -287,16 +302,18 @@ def test_track_refuses_bad_bone_length(trc_session: Path, tmp_path: Path, value:
     """A bone length 'abc' in subject.yaml was a ValueError traceback."""
     d = _session_copy(trc_session, tmp_path)
     subj = _subject_file(d, lambda doc: doc["bones"]["RS-RE"].__setitem__("length", value))
-    line = _error_line(*run_cli(["track", str(d), "--calibration", str(d / "calibration.yaml"),
-                                 "--subject", str(subj)])[::2])
+    line = _error_line(
+        *run_cli(["track", str(d), "--calibration", str(d / "calibration.yaml"), "--subject", str(subj)])[::2]
+    )
     assert str(subj) in line and "bones.RS-RE.length" in line and "kinlab postproc" in line
 
 
 def test_track_refuses_subject_file_not_utf8(trc_session: Path, tmp_path: Path) -> None:
     d = _session_copy(trc_session, tmp_path)
     subj = _subject_file(d, raw_tail=b"# \xff\n")
-    line = _error_line(*run_cli(["track", str(d), "--calibration", str(d / "calibration.yaml"),
-                                 "--subject", str(subj)])[::2])
+    line = _error_line(
+        *run_cli(["track", str(d), "--calibration", str(d / "calibration.yaml"), "--subject", str(subj)])[::2]
+    )
     assert str(subj) in line and "not UTF-8" in line
 
 
@@ -310,12 +327,13 @@ def test_c3d_missing_analog_parameters_do_not_reach_ezc3d(test_data: Path, tmp_p
     b = bytearray((test_data / C3D).read_bytes())
     off = _param_data_offset(bytes(b), "ANALOG", "BITS")
     entry = off - 2 - 2 - len("BITS") - 2  # data <- type, ndim (no dims) <- next <- name <- nchar, gid
-    assert b[entry + 2:entry + 6] == b"BITS"
-    b[entry:entry + 4] = bytes(4)
+    assert b[entry + 2 : entry + 6] == b"BITS"
+    b[entry : entry + 4] = bytes(4)
     f = tmp_path / "chain.c3d"
     f.write_bytes(bytes(b))
-    cp = subprocess.run([sys.executable, "-m", "kinlab", "mocap", "info", str(f), "--json"], capture_output=True,
-                        text=True, timeout=120)
+    cp = subprocess.run(
+        [sys.executable, "-m", "kinlab", "mocap", "info", str(f), "--json"], capture_output=True, text=True, timeout=120
+    )
     assert cp.returncode == 0, cp.stderr
     assert "ANALOG:SCALE" in cp.stderr and "raw reader" in cp.stderr and "kinlab: warning:" in cp.stderr
     assert read_mocap(f, warn=False).equals(read_mocap(test_data / C3D, warn=False))

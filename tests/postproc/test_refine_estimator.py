@@ -12,8 +12,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from postproc.refine import (MIN_HALF_FRAMES, NO_DEPTH, _pair_cost_columns, offset_grid, refine_from_residuals,
-                             v_tips)
+from postproc.refine import MIN_HALF_FRAMES, NO_DEPTH, _pair_cost_columns, offset_grid, refine_from_residuals, v_tips
 
 
 def _slow_pair(X: np.ndarray, c: float) -> np.ndarray:
@@ -38,7 +37,9 @@ def test_pair_cost_equals_slow_path(rng: np.random.Generator) -> None:
     X[:-1, 4] = np.nan  # a column seen once
     X[:, 5] = 7.0  # ties
     P, dens = _pair_cost_columns(X, 15.0)
-    np.testing.assert_allclose(P, _slow_pair(X, 15.0), rtol=1e-7, atol=1e-3, equal_nan=True)  # NO_DEPTH² = 1e12 in the prefix sums
+    np.testing.assert_allclose(
+        P, _slow_pair(X, 15.0), rtol=1e-7, atol=1e-3, equal_nan=True
+    )  # NO_DEPTH² = 1e12 in the prefix sums
     # dens: the largest share of a column within c of one of its samples
     j = 5
     assert dens[j] == 1.0 and dens[3] == 0.0
@@ -49,14 +50,20 @@ def test_v_tip_recovers_the_centre(rng: np.random.Generator) -> None:
     for centre in rng.uniform(-120, 120, 6):
         x = np.abs(g / 1e6 - centre)
         # a V with a rounded bottom (±5 ms) that saturates at ±80 ms, plus noise
-        y = 60 + 0.4 * np.minimum(np.sqrt(x ** 2 + 25.0), 80.0) + rng.normal(0, 0.3, g.size)
+        y = 60 + 0.4 * np.minimum(np.sqrt(x**2 + 25.0), 80.0) + rng.normal(0, 0.3, g.size)
         assert abs(v_tips(g, y)[0] / 1e6 - centre) < 0.3
     assert np.isnan(v_tips(g, -np.abs(g / 1e6))[0])  # a Λ is no minimum
     assert np.isnan(v_tips(g, np.full(g.size, 5.0))[0])  # nor is a flat cost
 
 
-def _cube(rng: np.random.Generator, F: int, true_ms: np.ndarray, hole_markers: int, depth_markers: int,
-          hole_true_ms: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+def _cube(
+    rng: np.random.Generator,
+    F: int,
+    true_ms: np.ndarray,
+    hole_markers: int,
+    depth_markers: int,
+    hole_true_ms: float | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
     """Residual cube (F, G, K) of markers moving at random speeds: a *depth* marker's residual is its bias
     plus ``v_z·(δ − δ*)`` plus noise; a *hole* marker sits on a pixel without depth while within
     ``2 + |v|·|δ − δ*| < 6`` mm of its true place, on varying background depth beyond. ``true_ms`` (F,)

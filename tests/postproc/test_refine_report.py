@@ -12,12 +12,12 @@ import math
 from pathlib import Path
 
 import numpy as np
-
-from postproc.groundtruth import Options, json_safe, refinement_verdict
-from postproc.refine import MIN_HALF_FRAMES, refine_from_residuals
 from postproc_helpers import run_cli
 from test_postproc_virtual_lab import virtual_trial
 from test_refine_estimator import _cube
+
+from postproc.groundtruth import Options, json_safe, refinement_verdict
+from postproc.refine import MIN_HALF_FRAMES, refine_from_residuals
 
 
 def _strict_loads(text: str) -> object:
@@ -62,15 +62,37 @@ def test_missing_depth_only_check_is_named(rng: np.random.Generator) -> None:
 
 
 def test_json_safe_makes_strict_json() -> None:
-    rep = {"refinement": {"offset_ms": float("nan"), "sigma_ms": float("inf"), "halves_ms": [float("nan"), -np.inf],
-                          "depth_only_ms": np.float64("nan"), "sigma_boot_ms": np.float32(1.5), "frames": np.int64(12),
-                          "at_edge": np.bool_(True), "grid": np.array([1.0, np.nan])}, "none": None, "s": "x"}
+    rep = {
+        "refinement": {
+            "offset_ms": float("nan"),
+            "sigma_ms": float("inf"),
+            "halves_ms": [float("nan"), -np.inf],
+            "depth_only_ms": np.float64("nan"),
+            "sigma_boot_ms": np.float32(1.5),
+            "frames": np.int64(12),
+            "at_edge": np.bool_(True),
+            "grid": np.array([1.0, np.nan]),
+        },
+        "none": None,
+        "s": "x",
+    }
     out = json_safe(rep)
     text = json.dumps(out, allow_nan=False)
     back = _strict_loads(text)
-    assert back == {"refinement": {"offset_ms": None, "sigma_ms": None, "halves_ms": [None, None], "depth_only_ms": None,
-                                   "sigma_boot_ms": 1.5, "frames": 12, "at_edge": True, "grid": [1.0, None]},
-                    "none": None, "s": "x"}
+    assert back == {
+        "refinement": {
+            "offset_ms": None,
+            "sigma_ms": None,
+            "halves_ms": [None, None],
+            "depth_only_ms": None,
+            "sigma_boot_ms": 1.5,
+            "frames": 12,
+            "at_edge": True,
+            "grid": [1.0, None],
+        },
+        "none": None,
+        "s": "x",
+    }
     assert math.isnan(rep["refinement"]["offset_ms"])  # the input is not modified
 
 
@@ -88,7 +110,9 @@ def test_short_trial_via_cli(tmp_path: Path) -> None:
     assert ref["sigma_ms"] is None and ref["halves_ms"] == [None, None], ref
     assert any(f"only {ref['frames']} Kinect frames" in w for w in q["warnings"]), q["warnings"]
     # the --json report on stdout is strict JSON as well
-    code, out, err = run_cli(["postproc", str(d), "--calibration", str(tmp_path / "calibration.yaml"), "--json", "--force"])
+    code, out, err = run_cli(
+        ["postproc", str(d), "--calibration", str(tmp_path / "calibration.yaml"), "--json", "--force"]
+    )
     assert code == 0, err
     rep = _strict_loads(out)
     assert rep["refinement"]["sigma_ms"] is None and not rep["refinement"]["applied"], rep["refinement"]

@@ -13,11 +13,11 @@ import json
 from pathlib import Path
 
 import numpy as np
+from postproc_helpers import run_cli
+from test_postproc_virtual_lab import virtual_trial
 
 from capture.session import SessionReader
 from postproc.clock import ClockFit
-from postproc_helpers import run_cli
-from test_postproc_virtual_lab import virtual_trial
 
 
 def test_fast_motion_refinement_is_not_confidently_wrong(tmp_path: Path) -> None:

@@ -7,12 +7,12 @@ import json
 from pathlib import Path
 
 import numpy as np
+from postproc_helpers import run_cli
+from test_gapfill import _hinge
 
 from postproc.markers import MarkerData
 from postproc.mocapfile import read_mocap
 from postproc.selftest import METHODS, GapResult, SelftestRow, format_table, selftest_gaps, summarize
-from postproc_helpers import run_cli
-from test_gapfill import _hinge
 
 NAN = float("nan")
 
@@ -25,9 +25,11 @@ def test_records_round_trip() -> None:
 
 
 def test_summarize_compares_on_the_common_gaps_and_counts_acceptance() -> None:
-    gaps = [GapResult(0.5, 50, "A", 0, 4.0, 1.0, 2.0, 1.0, "rigid3+", "rigid3+", 3.0),
-            GapResult(0.5, 50, "B", 0, 3.0, 2.0, 6.0, 2.0, "rigid2+1", "rigid2+1", 1.0),
-            GapResult(0.5, 50, "C", 0, 5.0, NAN, 9.0, 5.0, "", "spline", 4.0)]  # rigid declined: not in the common set
+    gaps = [
+        GapResult(0.5, 50, "A", 0, 4.0, 1.0, 2.0, 1.0, "rigid3+", "rigid3+", 3.0),
+        GapResult(0.5, 50, "B", 0, 3.0, 2.0, 6.0, 2.0, "rigid2+1", "rigid2+1", 1.0),
+        GapResult(0.5, 50, "C", 0, 5.0, NAN, 9.0, 5.0, "", "spline", 4.0),
+    ]  # rigid declined: not in the common set
     rows = {r.method: r for r in summarize(gaps)}
     assert all(r.n_common == 2 and r.n_gaps == 3 for r in rows.values())
     assert rows["rigid"].n_accepted == 2 and rows["spline"].n_accepted == 3
@@ -35,7 +37,9 @@ def test_summarize_compares_on_the_common_gaps_and_counts_acceptance() -> None:
     assert np.isclose(rows["rigid"].rmse_mm, np.sqrt((1 + 4) / 2))
     assert np.isclose(rows["rigid"].gain_pct, 100 * (1 - np.sqrt(2.5) / np.sqrt(12.5)))
     assert np.isclose(rows["pattern"].rmse_own_mm, np.sqrt((4 + 36 + 81) / 3))
-    assert np.isclose(rows["pca"].rmse_mm, np.sqrt((9 + 1) / 2)) and np.isclose(rows["pca"].rmse_own_mm, np.sqrt(26 / 3))
+    assert np.isclose(rows["pca"].rmse_mm, np.sqrt((9 + 1) / 2)) and np.isclose(
+        rows["pca"].rmse_own_mm, np.sqrt(26 / 3)
+    )
     assert rows["rigid"].kinds == "rigid3+ 1 rigid2+1 1" or rows["rigid"].kinds == "rigid2+1 1 rigid3+ 1"
     assert "spline 1" in rows["auto"].kinds
 
@@ -89,7 +93,9 @@ def test_qualisys_knee_region_gaps_rigid_beats_spline(test_data: Path) -> None:
     trial (seed outside the benchmark's); the rigid fill accepts every gap and beats the spline."""
     d = read_mocap(test_data / "c3d/qualisys_200hz_fullbody.c3d")
     knee = [n for n in d.labels if n[2:] in ("FME", "FLE", "TTC", "FAX")]
-    rows = {r.method: r for r in summarize(selftest_gaps(d, np.random.default_rng(7), gaps_s=(0.2,), n_gaps=12,
-                                                         markers=knee))}
+    rows = {
+        r.method: r
+        for r in summarize(selftest_gaps(d, np.random.default_rng(7), gaps_s=(0.2,), n_gaps=12, markers=knee))
+    }
     assert rows["rigid"].n_gaps >= 8 and rows["rigid"].coverage == 1.0
     assert rows["rigid"].rmse_mm < 0.7 * rows["spline"].rmse_mm

@@ -31,8 +31,9 @@ def run_cli(args, capsys) -> tuple[int, str, str]:
 def run_sub(args, timeout=120) -> subprocess.CompletedProcess:
     """``python -m kinlab ARGS`` in a child process (OpenNI2 runtime: one device per process)."""
     env = dict(os.environ, PYTHONPATH=str(REPO))
-    return subprocess.run([PY, "-m", "kinlab", *map(str, args)], cwd=REPO, env=env, capture_output=True, text=True,
-                          timeout=timeout)
+    return subprocess.run(
+        [PY, "-m", "kinlab", *map(str, args)], cwd=REPO, env=env, capture_output=True, text=True, timeout=timeout
+    )
 
 
 def sim_device(seconds: float = 0.4, background: float = 0.2, subject: str = "{subject}") -> str:
@@ -43,8 +44,7 @@ def write_protocol(path: Path, **kw) -> Path:
     """A protocol file; keyword values are written as YAML (motions as a flow list)."""
     import yaml
 
-    d = {"subject": "S1", "device": sim_device(), "background_s": 0.2, "output": "out", "motions": ["M02"],
-         "trials": 1}
+    d = {"subject": "S1", "device": sim_device(), "background_s": 0.2, "output": "out", "motions": ["M02"], "trials": 1}
     d.update(kw)
     path.write_text(yaml.safe_dump(d, sort_keys=False))
     return path
@@ -57,10 +57,16 @@ def write_calibration(path: Path, date: _dt.datetime | None = None) -> Path:
     from calibration.camera import CameraModel, camera_info_dict
 
     d = camera_info_dict(CameraModel(640, 480, 525.0, 525.0, 319.5, 239.5))
-    d.update({"kinlab_calibration": 1, "date": (date or _dt.datetime.now(_dt.timezone.utc)).replace(
-        microsecond=0).isoformat(), "method": "rigid", "board_id": "test",
-        "T_world_camera": {"matrix": [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 2500], [0, 0, 0, 1]]},
-        "residuals": {"marker_rms_mm": 3.2}})
+    d.update(
+        {
+            "kinlab_calibration": 1,
+            "date": (date or _dt.datetime.now(_dt.timezone.utc)).replace(microsecond=0).isoformat(),
+            "method": "rigid",
+            "board_id": "test",
+            "T_world_camera": {"matrix": [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 2500], [0, 0, 0, 1]]},
+            "residuals": {"marker_rms_mm": 3.2},
+        }
+    )
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(yaml.safe_dump(d))
     return path

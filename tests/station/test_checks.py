@@ -7,12 +7,11 @@ import datetime as _dt
 import json
 
 import pytest
+from station_helpers import run_cli, run_sub, write_calibration, write_protocol
 
 from labsim.mocapclock import MocapClock
 from labsim.syncbox import PtySyncBox
 from station.checks import CheckResult
-
-from station_helpers import run_cli, run_sub, write_calibration, write_protocol
 
 
 def _check(capsys, proto, *extra):
@@ -26,8 +25,9 @@ def test_all_checks_pass_against_the_sim_device_and_the_virtual_sync_box(tmp_pat
     (tmp_path / "S1.yaml").write_text("name: S1\nsex: male\nheight_m: 1.78\n")
     write_calibration(tmp_path / "calib" / "calibration.yaml")
     with PtySyncBox(MocapClock(rate_hz=200.0)) as box:
-        p = write_protocol(tmp_path / "p.yaml", mocap=f"serial:{box.port}", subject_file="S1.yaml",
-                           calibration="calib", disk_trials=1)
+        p = write_protocol(
+            tmp_path / "p.yaml", mocap=f"serial:{box.port}", subject_file="S1.yaml", calibration="calib", disk_trials=1
+        )
         code, rows = _check(capsys, p, "--window", "0.5")
         assert box.trigger_ns is not None and "STOP" in box.received  # the test trigger was sent and stopped
     assert code == 0, rows
@@ -111,8 +111,11 @@ def test_disk_fails_when_too_few_trials_fit(tmp_path, capsys):
 def test_calibration_today_old_missing_and_damaged(tmp_path, capsys):
     write_calibration(tmp_path / "old.yaml", _dt.datetime.now(_dt.timezone.utc) - _dt.timedelta(days=3))
     (tmp_path / "bad.yaml").write_text("image_width: 640\n")
-    want = {"old.yaml": ("warn", "3 day(s) old"), "none.yaml": ("fail", "not found"),
-            "bad.yaml": ("fail", "calibration")}
+    want = {
+        "old.yaml": ("warn", "3 day(s) old"),
+        "none.yaml": ("fail", "not found"),
+        "bad.yaml": ("fail", "calibration"),
+    }
     for name, (status, text) in want.items():
         p = write_protocol(tmp_path / "p.yaml", calibration=name)
         code, rows = _check(capsys, p, "--fast")

@@ -4,18 +4,31 @@ from __future__ import annotations
 
 import json
 
+from station_helpers import run_cli, run_sub
+
 from station.journal import Take, write_take_file
 from station.ls import SessionRow
 from station.qc import QCReport, quick_qc, write_report
-
-from station_helpers import run_cli, run_sub
 
 
 def test_ls_newest_first_with_qc_take_and_stages(tmp_path, capsys):
     root = tmp_path / "day"
     for name, dev in (("S1_M01_T1", "pattern:fps=0,frames=20"), ("S1_M01_T2", "pattern:fps=0,frames=30,skip_every=5")):
-        r = run_sub(["record", root / name, "--device", dev, "--subject", "S1", "--motion", "M01",
-                     "--trial", name[-1], "--no-status"])
+        r = run_sub(
+            [
+                "record",
+                root / name,
+                "--device",
+                dev,
+                "--subject",
+                "S1",
+                "--motion",
+                "M01",
+                "--trial",
+                name[-1],
+                "--no-status",
+            ]
+        )
         assert r.returncode == 0, r.stderr
     rep = quick_qc(root / "S1_M01_T2")
     write_report(rep, root / "S1_M01_T2")

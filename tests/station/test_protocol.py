@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import pytest
+from station_helpers import run_cli
 
 from station.motions import THESIS_MOTIONS
 from station.protocol import Protocol, default_protocol, load_protocol, parse_protocol
-
-from station_helpers import run_cli
 
 
 def test_default_protocol_is_the_thesis_design():
@@ -21,24 +20,34 @@ def test_default_protocol_is_the_thesis_design():
 
 def test_protocol_round_trip_and_options(tmp_path):
     f = tmp_path / "p.yaml"
-    f.write_text("subject: S7\noutput: day1\ndevice: 'sim:motion={motion},trial={trial}'\nmocap: serial:/dev/ttyUSB0\n"
-                 "trials: 2\nduration_s: 12\nmotions:\n  - M2\n  - {motion: m13, trials: [1, 3], duration_s: 8,"
-                 " instruction: Squat twice}\n")
+    f.write_text(
+        "subject: S7\noutput: day1\ndevice: 'sim:motion={motion},trial={trial}'\nmocap: serial:/dev/ttyUSB0\n"
+        "trials: 2\nduration_s: 12\nmotions:\n  - M2\n  - {motion: m13, trials: [1, 3], duration_s: 8,"
+        " instruction: Squat twice}\n"
+    )
     p = load_protocol(f)
     assert Protocol.from_dict(p.to_dict()) == p
     assert p.output == str(tmp_path / "day1")
-    assert [(t.motion, t.trial, t.duration_s) for t in p.plan()] == [("M02", 1, 12.0), ("M02", 2, 12.0),
-                                                                       ("M13", 1, 8.0), ("M13", 3, 8.0)]
+    assert [(t.motion, t.trial, t.duration_s) for t in p.plan()] == [
+        ("M02", 1, 12.0),
+        ("M02", 2, 12.0),
+        ("M13", 1, 8.0),
+        ("M13", 3, 8.0),
+    ]
     assert p.device_for(p.plan()[2]) == "sim:motion=M13,trial=1"
     assert p.plan()[2].instruction == "Squat twice"
 
 
 BAD = [
     ("subject: S1\nmotions:\n  - M02\n  - M23\n", ":4: key 'motions[1]': unknown motion 'M23'"),
-    ("subject: S1\nmotions:\n  - M02\n  - {motion: M2, trials: [2]}\n",
-     ":4: key 'motions[1]': duplicate trial: M02 trial 2 is already planned at line 3"),
-    ("subject: S1\nmotions:\n  - {motion: M05, trials: [1, 2, 1]}\n",
-     ":3: key 'motions[0].trials': duplicate trial 1 (already listed at line 3)"),
+    (
+        "subject: S1\nmotions:\n  - M02\n  - {motion: M2, trials: [2]}\n",
+        ":4: key 'motions[1]': duplicate trial: M02 trial 2 is already planned at line 3",
+    ),
+    (
+        "subject: S1\nmotions:\n  - {motion: M05, trials: [1, 2, 1]}\n",
+        ":3: key 'motions[0].trials': duplicate trial 1 (already listed at line 3)",
+    ),
     ("subject: S1\ntrails: 3\nmotions: [M01]\n", ":2: key 'trails': unknown key; did you mean 'trials'?"),
     ("subject: S1\nmotions:\n  - {motion: M01, trial: 2}\n", ":3: key 'motions[0].trial': unknown key"),
     ("subject: S1\nbackground_s: two\nmotions: [M01]\n", ":2: key 'background_s': 'two' is not a number"),

@@ -11,12 +11,11 @@ import time
 
 import numpy as np
 import pytest
+from station_helpers import REPO, run_cli, run_sub
 
 from labsim.mocapclock import MocapClock
 from labsim.syncbox import PtySyncBox
 from station.qc import QCReport
-
-from station_helpers import REPO, run_cli, run_sub
 
 
 def _record(out, device, *extra):
@@ -72,11 +71,13 @@ def test_a_silent_sync_box_suggests_a_redo(tmp_path, capsys):
 def test_a_link_lost_mid_trial_suggests_a_redo(tmp_path, capsys):
     d = tmp_path / "lost"
     with PtySyncBox(MocapClock(rate_hz=200.0)) as box:
+
         def pull():  # the cable is pulled after 60 MOCAP frames
             t_end = time.monotonic() + 30
             while box.frames_sent < 60 and time.monotonic() < t_end:
                 time.sleep(0.01)
             box.close()
+
         th = threading.Thread(target=pull, daemon=True)
         th.start()
         r = _record(d, "pattern", "--seconds", "1.5", "--mocap", f"serial:{box.port}")
@@ -103,11 +104,15 @@ def test_a_crashed_recording_suggests_a_redo(tmp_path, capsys):
 
     d = tmp_path / "crash"
     env = dict(os.environ, PYTHONPATH=str(REPO))
-    p = subprocess.Popen([sys.executable, "-m", "kinlab", "record", d, "--device", "pattern", "--no-status"],
-                         env=env, stderr=subprocess.DEVNULL)
+    p = subprocess.Popen(
+        [sys.executable, "-m", "kinlab", "record", d, "--device", "pattern", "--no-status"],
+        env=env,
+        stderr=subprocess.DEVNULL,
+    )
     t_end = time.monotonic() + 60
-    while time.monotonic() < t_end and not ((d / "capture.mcap").is_file()
-                                             and (d / "capture.mcap").stat().st_size > 20e6):
+    while time.monotonic() < t_end and not (
+        (d / "capture.mcap").is_file() and (d / "capture.mcap").stat().st_size > 20e6
+    ):
         time.sleep(0.1)
     p.send_signal(signal.SIGKILL)
     p.wait()
@@ -127,8 +132,10 @@ def test_mocap_coverage_of_the_vendor_file(good, tmp_path, capsys):
         shutil.copytree(good, d)
         p = pos.copy()
         p[rng.random(p.shape[:2]) < share] = np.nan
-        write_mocap(MarkerData(positions=p, labels=tuple(f"M{i}" for i in range(26)), rate_hz=200.0, first_frame=1),
-                    d / "mocap.trc")
+        write_mocap(
+            MarkerData(positions=p, labels=tuple(f"M{i}" for i in range(26)), rate_hz=200.0, first_frame=1),
+            d / "mocap.trc",
+        )
         q = _qc(capsys, d)
         assert abs(q["mocap_coverage"] - (1 - share)) < 0.02 and q["verdict"] == verdict, q
     assert "only 70 % of marker samples present" in q["line"]

@@ -7,12 +7,12 @@ from __future__ import annotations
 import json
 import time
 
+from station_helpers import Terminal, recorder_pids, run_sub, sim_device, write_protocol
+
 from capture.session import SessionReader
 from labsim.mocapclock import MocapClock
 from labsim.syncbox import PtySyncBox
 from station.journal import read_take_file
-
-from station_helpers import Terminal, recorder_pids, run_sub, sim_device, write_protocol
 
 MOTIONS = ["M01", "M02", "M03", "M05", "M13"]
 
@@ -31,9 +31,15 @@ def _take(term: Terminal, motion: str, trial: int, session: str, key: str = "\r"
 
 def test_a_whole_protocol_with_redo_skip_note_and_resume_after_sigkill(tmp_path):
     with PtySyncBox(MocapClock(rate_hz=200.0)) as box:
-        proto = write_protocol(tmp_path / "day.yaml", device=sim_device(0.4, 0.2), background_s=0.2,
-                               mocap=f"serial:{box.port}", motions=MOTIONS + [{"motion": "M22", "trials": [1]}],
-                               trials=2, operator="ana")
+        proto = write_protocol(
+            tmp_path / "day.yaml",
+            device=sim_device(0.4, 0.2),
+            background_s=0.2,
+            mocap=f"serial:{box.port}",
+            motions=MOTIONS + [{"motion": "M22", "trials": [1]}],
+            trials=2,
+            operator="ana",
+        )
         root = tmp_path / "out"
         term = Terminal(["station", proto, "--window", "0.4"], tmp_path)
         try:
@@ -107,9 +113,27 @@ def test_a_whole_protocol_with_redo_skip_note_and_resume_after_sigkill(tmp_path)
     # same format as kinlab record: the same topics, types and metadata records and keys
     ref = tmp_path / "ref"
     with PtySyncBox(MocapClock(rate_hz=200.0)) as box2:
-        r = run_sub(["record", ref, "--device", sim_device(0.4, 0.2, "S1").format(motion="M13", trial=2),
-                     "--subject", "S1", "--motion", "M13", "--trial", "2", "--operator", "ana",
-                     "--mocap", f"serial:{box2.port}", "--background", "0.2", "--no-status"])
+        r = run_sub(
+            [
+                "record",
+                ref,
+                "--device",
+                sim_device(0.4, 0.2, "S1").format(motion="M13", trial=2),
+                "--subject",
+                "S1",
+                "--motion",
+                "M13",
+                "--trial",
+                "2",
+                "--operator",
+                "ana",
+                "--mocap",
+                f"serial:{box2.port}",
+                "--background",
+                "0.2",
+                "--no-status",
+            ]
+        )
         assert r.returncode == 0, r.stderr
     with SessionReader(ref) as a, SessionReader(root / "S1_M13_T2") as b:
         assert {t: i.typename for t, i in a.topics.items()} == {t: i.typename for t, i in b.topics.items()}

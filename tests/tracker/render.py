@@ -14,15 +14,32 @@ from tracker import skeleton as sk
 
 W, H = 640, 480
 K = np.array([[525.0, 0, 319.5], [0, 525.0, 239.5], [0, 0, 1]])
-RADII = {"P-RH": 0.11, "P-LH": 0.11, "P-N": 0.165, "N-H": 0.05, "N-RS": 0.07, "N-LS": 0.07,
-         "RS-RE": 0.05, "RE-RW": 0.04, "RW-RHd": 0.045, "LS-LE": 0.05, "LE-LW": 0.04, "LW-LHd": 0.045,
-         "RH-RK": 0.07, "RK-RA": 0.05, "RA-RFt": 0.045, "LH-LK": 0.07, "LK-LA": 0.05, "LA-LFt": 0.045}
+RADII = {
+    "P-RH": 0.11,
+    "P-LH": 0.11,
+    "P-N": 0.165,
+    "N-H": 0.05,
+    "N-RS": 0.07,
+    "N-LS": 0.07,
+    "RS-RE": 0.05,
+    "RE-RW": 0.04,
+    "RW-RHd": 0.045,
+    "LS-LE": 0.05,
+    "LE-LW": 0.04,
+    "LW-LHd": 0.045,
+    "RH-RK": 0.07,
+    "RK-RA": 0.05,
+    "RA-RFt": 0.045,
+    "LH-LK": 0.07,
+    "LK-LA": 0.05,
+    "LA-LFt": 0.045,
+}
 HEAD_R = 0.10
 
 
 def _spheres(P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     c, r = [], []
-    for b, (name, a, ch, _, _) in enumerate(sk.BONES):
+    for _b, (name, a, ch, _, _) in enumerate(sk.BONES):
         pa, pc = P[sk.PT[a]], P[sk.PT[ch]]
         n = max(2, int(np.linalg.norm(pc - pa) / 0.01) + 1)
         t = np.linspace(0, 1, n)[:, None]
@@ -54,7 +71,7 @@ def render(P: np.ndarray, wall_mm: int = 4000, noise_mm: float = 0.0, rng=None) 
         disc = b * b - a * (X * X + Y * Y + Z * Z - r * r)
         hit = disc >= 0
         s = (b - np.sqrt(np.where(hit, disc, 0))) / a  # depth (z) of the nearer hit since d_z = 1
-        sub = zbuf[v0:v1 + 1, u0:u1 + 1]
+        sub = zbuf[v0 : v1 + 1, u0 : u1 + 1]
         np.copyto(sub, np.minimum(sub, np.where(hit & (s > 0), s, np.inf)))
     if noise_mm:
         zbuf = zbuf + (rng or np.random.default_rng(0)).normal(0, noise_mm / 1000.0, zbuf.shape)

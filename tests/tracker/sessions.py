@@ -11,19 +11,29 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-import yaml
-
 import render
 import synth
+import yaml
+
 from tracker import skeleton as sk
 
 T0 = 1_700_000_000_000_000_000
 DT = 33_333_333
 
 
-def make(folder: Path, T: int = 12, depth: bool = True, calibration: bool = True, subject: bool = True,
-         groundtruth: bool = True, empty_frames: tuple[int, ...] = (), gt_nan: tuple[tuple[int, int], ...] = (),
-         motion: str = "M01", subj: str = "S1", dims: sk.BodyDims | None = None) -> Path:
+def make(
+    folder: Path,
+    T: int = 12,
+    depth: bool = True,
+    calibration: bool = True,
+    subject: bool = True,
+    groundtruth: bool = True,
+    empty_frames: tuple[int, ...] = (),
+    gt_nan: tuple[tuple[int, int], ...] = (),
+    motion: str = "M01",
+    subj: str = "S1",
+    dims: sk.BodyDims | None = None,
+) -> Path:
     from capture import topics
     from capture.session import SessionWriter
 
@@ -35,11 +45,14 @@ def make(folder: Path, T: int = 12, depth: bool = True, calibration: bool = True
         w.add_metadata("session", {"subject": subj, "motion": motion, "trial": "1"})
         bg = render.background()
         for i in range(3):
-            w.write_image(topics.BG_DEPTH, bg, encoding="16UC1", stamp_ns=T0 + i * DT, log_time_ns=T0 + i * DT,
-                          sequence=i)
+            w.write_image(
+                topics.BG_DEPTH, bg, encoding="16UC1", stamp_ns=T0 + i * DT, log_time_ns=T0 + i * DT, sequence=i
+            )
         if depth:
             for t in range(T):
-                img = bg.copy() if t in empty_frames else render.render(P[t], noise_mm=2.0, rng=np.random.default_rng(t))
+                img = (
+                    bg.copy() if t in empty_frames else render.render(P[t], noise_mm=2.0, rng=np.random.default_rng(t))
+                )
                 st = T0 + (10 + t) * DT
                 w.write_image(topics.DEPTH, img, encoding="16UC1", stamp_ns=st, log_time_ns=st, sequence=100 + t)
     if calibration:
@@ -47,8 +60,15 @@ def make(folder: Path, T: int = 12, depth: bool = True, calibration: bool = True
 
         K = render.K
         d = camera_info_dict(CameraModel(640, 480, K[0, 0], K[1, 1], K[0, 2], K[1, 2]))
-        d.update({"kinlab_calibration": 1, "method": "test", "board_id": "", "date": "",
-                  "T_world_camera": {"matrix": np.eye(4).tolist()}})
+        d.update(
+            {
+                "kinlab_calibration": 1,
+                "method": "test",
+                "board_id": "",
+                "date": "",
+                "T_world_camera": {"matrix": np.eye(4).tolist()},
+            }
+        )
         (folder / "calibration.yaml").write_text(yaml.safe_dump(d))
     if subject:
         doc = dims.to_yaml_doc()
@@ -67,9 +87,21 @@ def make(folder: Path, T: int = 12, depth: bool = True, calibration: bool = True
             w.add_metadata("postproc", {"calibration": str(folder / "calibration.yaml")})
             for t in range(T):
                 st = T0 + (10 + t) * DT
-                w.write("/groundtruth/joints", "kinlab_msgs/msg/JointSet",
-                        JS(stamp_ns=st, kinect_frame=100 + t, mocap_frame=float(t), frame_id="kinect_color_optical_frame",
-                           names=list(sk.EVAL_JOINTS), x=np.ascontiguousarray(J[t, :, 0]),
-                           y=np.ascontiguousarray(J[t, :, 1]), z=np.ascontiguousarray(J[t, :, 2]), flags=flags[t]),
-                        log_time_ns=st, sequence=100 + t)
+                w.write(
+                    "/groundtruth/joints",
+                    "kinlab_msgs/msg/JointSet",
+                    JS(
+                        stamp_ns=st,
+                        kinect_frame=100 + t,
+                        mocap_frame=float(t),
+                        frame_id="kinect_color_optical_frame",
+                        names=list(sk.EVAL_JOINTS),
+                        x=np.ascontiguousarray(J[t, :, 0]),
+                        y=np.ascontiguousarray(J[t, :, 1]),
+                        z=np.ascontiguousarray(J[t, :, 2]),
+                        flags=flags[t],
+                    ),
+                    log_time_ns=st,
+                    sequence=100 + t,
+                )
     return folder

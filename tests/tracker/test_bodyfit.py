@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 import render as rd
+
 from tracker import bodyfit
 from tracker import skeleton as sk
 
@@ -15,7 +15,7 @@ def _frames(dims, n=2):
     x = sk.rest_state(tz=2.8)
     x[sk.DOF["rsho_z"]], x[sk.DOF["lsho_z"]] = 0.3, -0.3
     out = []
-    for k in range(n):
+    for _k in range(n):
         P = sk.forward_kinematics(x[None], dims)[0]
         d = rd.render(P, wall_mm=9000)
         d[d >= 9000] = 0

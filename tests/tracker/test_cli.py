@@ -75,8 +75,20 @@ def test_evaluate_table_and_json(tracked, capsys):
 
 def test_auto_init_without_ground_truth(tmp_path, capsys):
     s = sessions.make(tmp_path / "S2_M01_T1", T=6, groundtruth=False, subj="S2")
-    out = _ok(["track", str(s), "--init", "auto", "--particles", "100", "--no-video",
-               "--calibration", str(s / "calibration.yaml")], capsys)
+    out = _ok(
+        [
+            "track",
+            str(s),
+            "--init",
+            "auto",
+            "--particles",
+            "100",
+            "--no-video",
+            "--calibration",
+            str(s / "calibration.yaml"),
+        ],
+        capsys,
+    )
     assert "not scored" in out
     doc = json.loads((s / "report/metrics.json").read_text())
     assert doc["status_counts"]["tracked"] >= 4 and doc["oae"] is None

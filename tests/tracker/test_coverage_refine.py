@@ -7,8 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 import render as rd
+
 from tracker import cues, refine
 from tracker import skeleton as sk
 
@@ -26,8 +26,9 @@ def test_coverage_kernel_matches_slow_path(rng, bones):
     P = _poses(rng)
     cloud = P[0][rng.integers(0, 19, 150)] + rng.normal(0, 0.1, (150, 3))
     base = None if bones.size == sk.NB else rng.uniform(0, 0.3, 150)
-    obs = cues.Observation(np.zeros((4, 4), np.float32), np.zeros((1, 1), np.float32), 4, np.full((5, 3), np.nan),
-                           K, None, cloud)
+    obs = cues.Observation(
+        np.zeros((4, 4), np.float32), np.zeros((1, 1), np.float32), 4, np.full((5, 3), np.nan), K, None, cloud
+    )
     fast = cues.coverage_cue(P, bones, obs, base, 0.15)
     slow = cues.coverage_slow(P, bones, cloud, base, 0.15)
     np.testing.assert_allclose(fast, slow, atol=1e-12)
@@ -38,8 +39,9 @@ def test_bone_distance_matches_slow_path(rng):
     P = _poses(rng, 3)
     cloud = rng.normal(0, 0.5, (80, 3)) + P[0, 0]
     for bones in (np.arange(sk.NB), np.array([0, 5, 17])):
-        np.testing.assert_allclose(cues.bone_distance(P[1], bones, cloud), cues.bone_distance_slow(P[1], bones, cloud),
-                                   atol=1e-12)
+        np.testing.assert_allclose(
+            cues.bone_distance(P[1], bones, cloud), cues.bone_distance_slow(P[1], bones, cloud), atol=1e-12
+        )
 
 
 def test_coverage_is_zero_for_points_inside_the_capsules():
@@ -51,8 +53,15 @@ def test_coverage_is_zero_for_points_inside_the_capsules():
 def _observation(P_true, dims):
     depth = rd.render(P_true, wall_mm=9000)
     depth[depth >= 9000] = 0  # the person only (a segmented image)
-    obs = cues.Observation(depth.astype(np.float32) / 1000.0, np.zeros((120, 160), np.float32), 4,
-                           np.full((5, 3), np.nan), K, np.zeros(5), cues.cloud_points(depth, K, None, 200))
+    obs = cues.Observation(
+        depth.astype(np.float32) / 1000.0,
+        np.zeros((120, 160), np.float32),
+        4,
+        np.full((5, 3), np.nan),
+        K,
+        np.zeros(5),
+        cues.cloud_points(depth, K, None, 200),
+    )
     return depth, obs
 
 
@@ -74,8 +83,16 @@ def test_refinement_moves_a_perturbed_estimate_toward_the_true_pose(rng):
         x0[act] += np.where(act < 3, 0.02, 0.07) * rng.normal(0, 1, act.size)
         x0 = sk.reflect(x0[None])[0]
         x1 = refine.refine(x0, dims, obs, samples, iters=8)
-        f = lambda x: np.mean(np.linalg.norm(sk.forward_kinematics(x[None], dims)[0][sk.EVAL_INDEX]  # noqa: E731
-                                              - P_true[sk.EVAL_INDEX], axis=1))
+
+        def f(x):
+            return np.mean(
+                np.linalg.norm(
+                    sk.forward_kinematics(x[None], dims)[0][sk.EVAL_INDEX]  # noqa: E731
+                    - P_true[sk.EVAL_INDEX],
+                    axis=1,
+                )
+            )
+
         errs_before.append(f(x0))
         errs_after.append(f(x1))
     assert np.mean(errs_after) < 0.6 * np.mean(errs_before), (errs_before, errs_after)

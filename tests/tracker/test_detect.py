@@ -75,7 +75,7 @@ def test_m1_is_high_at_endpoints_low_on_torso(rest_frame):
     def m1_at(name, reduce=None):
         u, v = uv[sk.PT[name]]
         i, j = int(round(v / r.step)), int(round(u / r.step))
-        return r.m1[i, j] if reduce is None else reduce(r.m1[i - 2:i + 3, j - 2:j + 3])
+        return r.m1[i, j] if reduce is None else reduce(r.m1[i - 2 : i + 3, j - 2 : j + 3])
 
     assert m1_at("H", np.max) >= 0.85 and m1_at("RHd", np.max) >= 0.85
     u, v = 0.5 * (uv[sk.PT["P"]] + uv[sk.PT["N"]])

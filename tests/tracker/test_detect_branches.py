@@ -34,7 +34,7 @@ def branch_counts_slow(depth, fx, u, v, radius_mm, step_mm, min_exit_mm, link):
         mmpp = z0 / fx
 
         def inside(x, y):
-            lateral = ((x - x0) * mmpp) ** 2 + ((y - y0) * mmpp) ** 2 <= radius_mm ** 2
+            lateral = ((x - x0) * mmpp) ** 2 + ((y - y0) * mmpp) ** 2 <= radius_mm**2
             return lateral and float(depth[y, x]) - z0 <= radius_mm
 
         reached, exits, q = {(x0, y0)}, set(), deque([(x0, y0)])
@@ -103,8 +103,12 @@ def test_branch_kernel_matches_slow_flood_fill(frames):
         u, v = _px(P, ["H", "RHd", "LHd", "RFt", "LFt", "RE", "LE", "RK", "N"])
         u = np.append(u, 5)  # off the body
         v = np.append(v, 5)
-        args = (float(cfg.branch_radius_mm), float(cfg.branch_step_mm), float(cfg.branch_min_exit_mm),
-                int(cfg.branch_link_px))
+        args = (
+            float(cfg.branch_radius_mm),
+            float(cfg.branch_step_mm),
+            float(cfg.branch_min_exit_mm),
+            int(cfg.branch_link_px),
+        )
         fast, widest = kernels.branch_counts(dfg, 525.0, u, v, *args)
         slow = branch_counts_slow(dfg, 525.0, u, v, *args)
         np.testing.assert_array_equal(fast, slow)
@@ -113,8 +117,12 @@ def test_branch_kernel_matches_slow_flood_fill(frames):
 
 def test_endpoints_have_one_branch_elbows_two(frames):
     cfg = dt.DetectConfig()
-    args = (float(cfg.branch_radius_mm), float(cfg.branch_step_mm), float(cfg.branch_min_exit_mm),
-            int(cfg.branch_link_px))
+    args = (
+        float(cfg.branch_radius_mm),
+        float(cfg.branch_step_mm),
+        float(cfg.branch_min_exit_mm),
+        int(cfg.branch_link_px),
+    )
     P, dfg = frames["rest"]
     n, _ = kernels.branch_counts(dfg, 525.0, *_px(P, ["H", "RHd", "LHd", "RFt", "LFt"]), *args)
     np.testing.assert_array_equal(n, [1, 1, 1, 1, 1])

@@ -124,7 +124,7 @@ def _pose(tz: float, **angles) -> np.ndarray:
 
 def _kinect_quantised(depth: np.ndarray, step_at_3m_mm: float = 40.0) -> np.ndarray:
     """Kinect v1 depth quantisation: depth ∝ 1/disparity, steps growing as z² (40 mm at 3 m)."""
-    kc = 3000.0 ** 2 / step_at_3m_mm
+    kc = 3000.0**2 / step_at_3m_mm
     z = depth.astype(float)
     q = np.where(z > 0, kc / np.maximum(np.round(kc / np.maximum(z, 1)), 1), 0)
     return np.round(q).astype(np.uint16)

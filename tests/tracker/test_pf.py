@@ -21,8 +21,17 @@ DIMS = sk.default_dims()
 
 def test_partitions_are_table_6_1():
     sizes = {p.name: len(p.dofs) for p in pf.PARTITIONS}
-    assert sizes == {"torso": 9, "r_upper_arm": 3, "l_upper_arm": 3, "r_forearm": 1, "l_forearm": 1,
-                     "r_thigh": 3, "l_thigh": 3, "r_calf": 1, "l_calf": 1}
+    assert sizes == {
+        "torso": 9,
+        "r_upper_arm": 3,
+        "l_upper_arm": 3,
+        "r_forearm": 1,
+        "l_forearm": 1,
+        "r_thigh": 3,
+        "l_thigh": 3,
+        "r_calf": 1,
+        "l_calf": 1,
+    }
     dofs = [d for p in pf.PARTITIONS for d in p.dofs]
     assert len(dofs) == len(set(dofs)) == 25
     assert set(range(sk.D)) - set(dofs) == {sk.DOF["back_x"], sk.DOF["back_y"], sk.DOF["head_y"]}
@@ -39,7 +48,7 @@ def test_limb_ik_reaches_reachable_targets(rng):
         miss = np.zeros(len(Xt))
         for i in range(len(Xt)):
             x = Xt[i].copy()
-            x[a[3]:a[3] + 3] = 0.0  # forget the limb
+            x[a[3] : a[3] + 3] = 0.0  # forget the limb
             x[a[4]] = a[5] * 0.3
             y = ik.limb_ik(x[None], limb, Pt[i, sk.PT[end]], DIMS, rng, swivel_sigma=0.0)
             got = sk.forward_kinematics(y, DIMS)[0, sk.PT[end]]
@@ -50,8 +59,7 @@ def test_limb_ik_reaches_reachable_targets(rng):
 
 
 def _obs(depth, P=None):
-    det = dt.detect(depth, render.K, render.background(),
-                    None if P is None else P[sk.ENDPOINT_INDEX])
+    det = dt.detect(depth, render.K, render.background(), None if P is None else P[sk.ENDPOINT_INDEX])
     return cues.Observation(det.depth.astype(np.float32) / 1000.0, det.m1, det.step, det.endpoints, render.K), det
 
 
@@ -100,7 +108,11 @@ def _track(trial, cfg, seed):
 
 @pytest.mark.parametrize("variant", ["thesis", "extended"])
 def test_tracks_a_synthetic_trial(trial, variant):
-    cfg = pf.PFConfig().thesis() if variant == "thesis" else pf.PFConfig(velocity=True, ik_share=pf.IK_SHARE, elbow_alt=True)
+    cfg = (
+        pf.PFConfig().thesis()
+        if variant == "thesis"
+        else pf.PFConfig(velocity=True, ik_share=pf.IK_SHARE, elbow_alt=True)
+    )
     err = _track(trial, cfg, seed=3)
     Xt, Pt, _ = trial
     still = np.linalg.norm(Pt[:1, sk.EVAL_INDEX] - Pt[:, sk.EVAL_INDEX], axis=2)  # holding the first pose
@@ -129,7 +141,9 @@ def test_compiled_cues_match_numpy_cues(rng):
     x = synth.arms_and_step(20)[12]
     P = sk.forward_kinematics(x[None], DIMS)
     obs, _ = _obs(render.render(P[0]), P[0])
-    obs = cues.Observation(obs.depth, obs.m1, obs.step, obs.endpoints, obs.K, np.array([0.19, -0.5, 0.001, -0.001, 0.0]))
+    obs = cues.Observation(
+        obs.depth, obs.m1, obs.step, obs.endpoints, obs.K, np.array([0.19, -0.5, 0.001, -0.001, 0.0])
+    )
     X = np.repeat(x[None], 50, axis=0) + rng.normal(0, 0.08, (50, sk.D))
     Q = sk.forward_kinematics(X, DIMS)
     s = sk.bone_samples(DIMS, (0, 2, 6, 7, 12))

@@ -45,7 +45,9 @@ def test_explicit_cue_lets_the_elbow_explain_a_hand_detection():
     # a detection on the hand: the alternative changes nothing
     hand = P[0, sk.PT["RHd"]] - np.array([0, 0, SUP[sk.PT["RHd"]]])
     obs = _obs_with_hand_at(hand, x)
-    np.testing.assert_allclose(cues.explicit_cue(P, (RH,), obs, SUP, pf._ELBOW_ALT), cues.explicit_cue(P, (RH,), obs, SUP))
+    np.testing.assert_allclose(
+        cues.explicit_cue(P, (RH,), obs, SUP, pf._ELBOW_ALT), cues.explicit_cue(P, (RH,), obs, SUP)
+    )
 
 
 def _filter(cfg):
@@ -108,6 +110,8 @@ def test_elbow_alternative_only_where_the_hand_could_not_be_seen():
     elbow = P[0, sk.PT["RE"]] - np.array([0, 0, SUP[sk.PT["RE"]]])
     o = _obs_with_hand_at(elbow, x)
     seen = cues.Observation(o.depth, np.ones_like(o.m1), o.step, o.endpoints, o.K)
-    np.testing.assert_allclose(cues.explicit_cue(P, (RH,), seen, SUP, pf._ELBOW_ALT), cues.explicit_cue(P, (RH,), seen, SUP))
+    np.testing.assert_allclose(
+        cues.explicit_cue(P, (RH,), seen, SUP, pf._ELBOW_ALT), cues.explicit_cue(P, (RH,), seen, SUP)
+    )
     hidden = cues.Observation(o.depth, np.full_like(o.m1, 0.5), o.step, o.endpoints, o.K)
     np.testing.assert_allclose(cues.explicit_cue(P, (RH,), hidden, SUP, pf._ELBOW_ALT), 0.0, atol=1e-9)

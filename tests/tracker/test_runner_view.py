@@ -39,8 +39,17 @@ def test_subject_walking_out_of_the_image_is_tracked_on_and_marked():
     X = synth.arms_and_step(T)
     X[:, sk.DOF["tx"]] += np.maximum(0, np.arange(T) - 4) * 0.09  # walks right from frame 5, 9 cm/frame
     P = sk.forward_kinematics(X, DIMS)
-    frames = [Frame("depth", 100 + t, t * 33_333_333, t * 33_333_333, "16UC1",
-                    render.render(P[t], noise_mm=2.0, rng=np.random.default_rng(t))) for t in range(T)]
+    frames = [
+        Frame(
+            "depth",
+            100 + t,
+            t * 33_333_333,
+            t * 33_333_333,
+            "16UC1",
+            render.render(P[t], noise_mm=2.0, rng=np.random.default_rng(t)),
+        )
+        for t in range(T)
+    ]
     gt = {100 + t: P[t, sk.EVAL_INDEX] for t in range(T)}
     inp = inputs.Inputs(Path("."), render.K, np.zeros(5), DIMS, render.background(), gt, T, "test", "test")
     cfg = pfm.PFConfig(particles=(120, 40, 40, 20, 20, 40, 40, 20, 20))

@@ -79,11 +79,30 @@ def test_bodydims_yaml_round_trip(tmp_path):
 
 def test_reads_postproc_subject_layout(tmp_path):
     """The layout postproc writes: 14 bones with length/spread/n, suppression value/spread/n (mm)."""
-    bones = {"P-RH": 95, "P-LH": 96, "P-N": 500, "N-H": 230, "N-RS": 180, "N-LS": 181, "RS-RE": 300,
-             "RE-RW": 250, "LS-LE": 301, "LE-LW": 249, "RH-RK": 420, "RK-RA": 410, "LH-LK": 421, "LK-LA": 409}
-    doc = {"kinlab_subject": 1, "subject": "S3", "units": "mm", "joints": list(sk.EVAL_JOINTS),
-           "bones": {k: {"length": v, "spread": 2.0, "n": 300} for k, v in bones.items()},
-           "depth_suppression": {j: {"value": 40.0, "spread": 1.0, "n": 300} for j in sk.EVAL_JOINTS}}
+    bones = {
+        "P-RH": 95,
+        "P-LH": 96,
+        "P-N": 500,
+        "N-H": 230,
+        "N-RS": 180,
+        "N-LS": 181,
+        "RS-RE": 300,
+        "RE-RW": 250,
+        "LS-LE": 301,
+        "LE-LW": 249,
+        "RH-RK": 420,
+        "RK-RA": 410,
+        "LH-LK": 421,
+        "LK-LA": 409,
+    }
+    doc = {
+        "kinlab_subject": 1,
+        "subject": "S3",
+        "units": "mm",
+        "joints": list(sk.EVAL_JOINTS),
+        "bones": {k: {"length": v, "spread": 2.0, "n": 300} for k, v in bones.items()},
+        "depth_suppression": {j: {"value": 40.0, "spread": 1.0, "n": 300} for j in sk.EVAL_JOINTS},
+    }
     p = tmp_path / "S3.yaml"
     p.write_text(yaml.safe_dump(doc))
     d = sk.BodyDims.from_yaml(p)

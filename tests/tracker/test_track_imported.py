@@ -11,8 +11,8 @@ import sys
 
 import numpy as np
 import pytest
-
 import render as rd
+
 from tracker import skeleton as sk
 
 KINLAB = [sys.executable, "-m", "kinlab"]
@@ -39,13 +39,28 @@ def png_session(tmp_path_factory):
         d[d >= 9000] = 0
         cv2.imwrite(str(tmp / "depth" / f"{i:04d}.png"), d)
     K = rd.K
-    (tmp / "cam.yaml").write_text(f"fx: {K[0, 0]}\nfy: {K[1, 1]}\ncx: {K[0, 2]}\ncy: {K[1, 2]}\n"
-                                  f"width: {rd.W}\nheight: {rd.H}\n")
+    (tmp / "cam.yaml").write_text(
+        f"fx: {K[0, 0]}\nfy: {K[1, 1]}\ncx: {K[0, 2]}\ncy: {K[1, 2]}\nwidth: {rd.W}\nheight: {rd.H}\n"
+    )
     J = P[:, sk.EVAL_INDEX]
     np.savez(tmp / "joints.npz", joints=J, names=np.array(sk.EVAL_JOINTS))
     out = tmp / "S9_M01_T1"
-    r = _run("import", "png", str(tmp / "depth"), "-o", str(out), "--intrinsics", str(tmp / "cam.yaml"),
-             "--joints", str(tmp / "joints.npz"), "--segmented", "--subject", "S9", "--motion", "M01")
+    r = _run(
+        "import",
+        "png",
+        str(tmp / "depth"),
+        "-o",
+        str(out),
+        "--intrinsics",
+        str(tmp / "cam.yaml"),
+        "--joints",
+        str(tmp / "joints.npz"),
+        "--segmented",
+        "--subject",
+        "S9",
+        "--motion",
+        "M01",
+    )
     assert r.returncode == 0, r.stderr
     return out
 
@@ -84,7 +99,11 @@ def test_real_utd_sequence_beats_the_still_pose(shared_file, tmp_path):
     out = tmp_path / "utd"
     r = _run("import", "utd-mhad", str(mat), "-o", str(out))
     assert r.returncode == 0, r.stderr
-    s = next(p for p in out.iterdir() if (p / "capture.mcap").is_file()) if not (out / "capture.mcap").is_file() else out
+    s = (
+        next(p for p in out.iterdir() if (p / "capture.mcap").is_file())
+        if not (out / "capture.mcap").is_file()
+        else out
+    )
     r = _run("track", str(s), "--no-video", "--json")
     assert r.returncode == 0, r.stderr
     doc = json.loads(r.stdout)

@@ -14,9 +14,28 @@ import numpy as np
 
 F = 285.63  # the SDK's 320x240 projection (NUI_CAMERA_SKELETON_TO_DEPTH_IMAGE_MULTIPLIER_320x240)
 K = np.array([[F, 0.0, 159.0], [0.0, F, 120.0], [0.0, 0.0, 1.0]])  # un-mirrored: cx = 319 - 160
-SDK = ("head", "shoulder_center", "spine", "hip_center", "left_shoulder", "left_elbow", "left_wrist", "left_hand",
-       "right_shoulder", "right_elbow", "right_wrist", "right_hand", "left_hip", "left_knee", "left_ankle",
-       "left_foot", "right_hip", "right_knee", "right_ankle", "right_foot")
+SDK = (
+    "head",
+    "shoulder_center",
+    "spine",
+    "hip_center",
+    "left_shoulder",
+    "left_elbow",
+    "left_wrist",
+    "left_hand",
+    "right_shoulder",
+    "right_elbow",
+    "right_wrist",
+    "right_hand",
+    "left_hip",
+    "left_knee",
+    "left_ankle",
+    "left_foot",
+    "right_hip",
+    "right_knee",
+    "right_ankle",
+    "right_foot",
+)
 IX = {n: i for i, n in enumerate(SDK)}
 
 
