@@ -41,7 +41,7 @@ from pathlib import Path
 
 import numpy as np
 
-from labsim import body, mocapcams, mocapclock, mocapfiles, mocapsys, raycast
+from labsim import body, face, mocapcams, mocapclock, mocapfiles, mocapsys, raycast
 from labsim import scene as scene_mod
 from labsim.asfamc import AmcMotion
 from labsim.errors import LabsimError
@@ -227,7 +227,10 @@ class TrialWorld:
                 yield self.rig.frame(n, None, "background")
             else:
                 tm = float(self._motion_time(self.rig.exposure_ns(n)))
-                yield self.rig.frame(n, self.body_prims_camera(tm), "trial")
+                prims = self.body_prims_camera(tm)
+                # a face on the head (ellipsoid 0) in the colour image; depth unchanged (labsim/face.py)
+                hook = face.face_hook(prims.ells[0], self.rig.rays)
+                yield self.rig.frame(n, prims, "trial", colour_hook=hook)
 
     def kinect_exposure_ns(self) -> np.ndarray:
         """(n_frames,) true host exposure times (float ns)."""
