@@ -169,7 +169,7 @@ def atomic_output(path: str | os.PathLike, *, force: bool = False, mkdir: bool =
     except CaptureError as exc:
         with contextlib.suppress(OSError):
             tmp.unlink()
-        from capture.session import DiskFullError
+        from capture.errors import DiskFullError
 
         if isinstance(exc, DiskFullError):  # the writer's own message speaks of repairing the temp: not here
             raise write_error(path, OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))) from None

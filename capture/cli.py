@@ -35,9 +35,9 @@ def _record(
     preview_rate: float = 5.0,
 ) -> None:
     from capture.devices import open_device
+    from capture.errors import DiskFullError
     from capture.mocaplink import open_mocap_link
     from capture.recorder import Recorder, RecordingIncomplete, RecordOptions
-    from capture.session import DiskFullError
 
     out_file = out_dir / CAPTURE_FILE
     if out_dir.exists() and not out_dir.is_dir():
@@ -217,7 +217,7 @@ def register(app: typer.Typer) -> None:
         out: Path = typer.Option(..., "-o", "--out", help="New .mcap file, or a new session folder."),
     ) -> None:
         """Rewrite a crashed capture into a complete, indexed file; the original is never touched."""
-        from capture.session import repair
+        from capture.repair import repair
 
         if out.suffix == ".mcap":
             dst = out

@@ -56,7 +56,8 @@ def _stream_summary(stamps: list, with_frames: bool) -> dict[str, Any]:
 
 def summarise(path: str | Path, *, with_frames: bool = False) -> dict[str, Any]:
     """A JSON-able description of the session file at ``path`` (a session dir or .mcap)."""
-    from capture.session import SessionReader
+    from capture.integrity import integrity_of
+    from capture.sessionreader import SessionReader
 
     with SessionReader(path, tolerant=True) as r:
         tr = r.time_range
@@ -90,9 +91,9 @@ def summarise(path: str | Path, *, with_frames: bool = False) -> dict[str, Any]:
             [s.device_timestamp_us * 1000 for s in by_stream.get("color", [])],
             period,
         )
-        integ = r.integrity()
+        integ = integrity_of(r)
         if r.recovered and not r.topics and not r.metadata:
-            from capture.session import SessionCorruptError
+            from capture.errors import SessionCorruptError
 
             raise SessionCorruptError(
                 f"{r.path}: nothing in it can be read (no complete record after the MCAP "

@@ -4,7 +4,7 @@ A stage that reads a file which is not complete — a capture whose recorder was
 the end of the trial missing), a ground truth cut short, a file rebuilt by ``kinlab repair`` from a
 damaged one (chunks lost) — goes on with what is readable, but says so on stderr, naming the file
 and how much is missing, and records :meth:`Integrity.to_dict` in its outputs' metadata / metrics.
-Damage in the middle of a file is not read past: :class:`capture.session.SessionDamagedError`.
+Damage in the middle of a file is not read past: :class:`capture.errors.SessionDamagedError`.
 """
 
 from __future__ import annotations
@@ -109,7 +109,7 @@ def _expected(reader: Any, main_topic: str) -> int | None:
 
 
 def integrity_of(reader: Any, main_topic: str | None = None) -> Integrity:
-    """The :class:`Integrity` of an open :class:`capture.session.SessionReader`."""
+    """The :class:`Integrity` of an open :class:`capture.sessionreader.SessionReader`."""
     from capture import topics
 
     tops = reader.topics
@@ -179,7 +179,7 @@ def check_inputs(paths: list[Path], stage: str) -> dict[str, dict]:
 
     Returns {file: Integrity.to_dict()} of the incomplete ones (for the stage's metadata / metrics).
     """
-    from capture.session import SessionReader
+    from capture.sessionreader import SessionReader
 
     out: dict[str, dict] = {}
     for p in paths:

@@ -8,7 +8,8 @@ at the next record, found by the damaged record's own length when the next recor
 plausible there, else by searching forward for the next chunk (resynchronisation). So a file
 with a bad chunk in the middle still yields every readable chunk before and after it.
 
-Used by :mod:`capture.session` (crashed files, the description of damage in errors, ``repair``).
+Used by :mod:`capture.sessionreader` (crashed files, the description of damage in errors) and
+:mod:`capture.repair`.
 """
 
 from __future__ import annotations

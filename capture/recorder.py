@@ -9,7 +9,7 @@ Here memory is bounded and the file grows as it records:
   (:mod:`capture.clockmap`, header stamp), checks the device frame index for
   gaps, and queues the frame in a bounded :class:`capture.framebuffer.FrameBuffer`;
 * one **writer thread** serialises (ROS 2 CDR), compresses and writes through
-  :class:`capture.session.SessionWriter` (fsync at chunk boundaries);
+  :class:`capture.sessionwriter.SessionWriter` (fsync at chunk boundaries);
 * a **link thread** polls a real MOCAP link (serial sync box) and queues its
   sync events; a virtual-clock link is polled from the grab thread instead;
 * every frame lost or late goes into the drop ledger (:mod:`capture.ledger`).
@@ -93,7 +93,7 @@ class RecordOptions:
             raise CaptureError(f"--buffer-mb {self.buffer_mb}: must be > 0")
         if self.policy not in ("block", "drop-oldest"):
             raise CaptureError(f"--policy {self.policy!r}: use block or drop-oldest")
-        from capture.session import parse_compression
+        from capture.compression import parse_compression
 
         try:
             parse_compression(self.compression)
@@ -444,7 +444,7 @@ class Recorder:
             w.add_metadata("session", self._session_meta(it.payload))
 
     def _writer_loop(self, w) -> None:
-        from capture.session import DiskFullError
+        from capture.errors import DiskFullError
 
         try:
             while True:
@@ -498,7 +498,7 @@ class Recorder:
 
         Errors opening the device or the link are raised before any file is created.
         """
-        from capture.session import SessionWriter
+        from capture.sessionwriter import SessionWriter
 
         self._camera_info_written = False
         if self.out_file.exists():
@@ -592,7 +592,7 @@ class Recorder:
                 self.device.close()
                 if self.link is not None:
                     self.link.close()
-        from capture.session import DiskFullError
+        from capture.errors import DiskFullError
 
         if isinstance(self._fault, DiskFullError):
             w.abandon()

@@ -24,7 +24,7 @@ from typing import Any
 from capture.devices.sim import SimDevice, SimMocapLink, make_trial_world
 from capture.errors import CaptureError
 from capture.recorder import Recorder, RecordOptions, RecordResult
-from capture.session import CAPTURE_FILE
+from capture.sessionfiles import CAPTURE as CAPTURE_FILE
 
 
 @dataclass(frozen=True)

@@ -50,7 +50,7 @@ class ReplayDevice:
         self._dev_ts: dict[tuple[str, int], int] = {}
 
     def open(self) -> DeviceInfo:
-        from capture.session import SessionReader
+        from capture.sessionreader import SessionReader
 
         try:
             self._reader = r = SessionReader(self.path)
@@ -89,7 +89,7 @@ class ReplayDevice:
         yield from self._reader.iter_messages([topics.DEPTH, topics.COLOR])
 
     def read(self, timeout_s: float) -> list[DeviceFrame]:
-        from capture.session import image_array
+        from capture.images import image_array
 
         if self._pending is None:
             self._pending = next(self._it, None)

@@ -7,5 +7,5 @@
 Each importer turns its input into an :class:`capture.importers.session.ImportedSession`
 (plain arrays, camera optical frame) which :func:`capture.importers.session.write_session`
 writes as ``capture.mcap`` (+ ``groundtruth.mcap`` for a reference skeleton) through
-:class:`capture.session.SessionWriter`.
+:class:`capture.sessionwriter.SessionWriter`.
 """

@@ -71,7 +71,8 @@ def write_session(
 ) -> dict[str, Any]:
     """Write ``seq`` into the (new or empty) folder ``out_dir``; returns a summary dict."""
     from capture import topics
-    from capture.session import CAPTURE_FILE, SessionWriter
+    from capture.sessionfiles import CAPTURE as CAPTURE_FILE
+    from capture.sessionwriter import SessionWriter
     from capture.version import version
 
     out_dir = Path(out_dir)
@@ -159,7 +160,7 @@ def write_session(
 
 def _write_reference(seq: ImportedSession, path: Path, st: np.ndarray, compression: str) -> dict[str, Any]:
     from capture import msgs, topics
-    from capture.session import SessionWriter
+    from capture.sessionwriter import SessionWriter
 
     ref = seq.reference
     assert ref is not None
@@ -212,7 +213,8 @@ def _write_reference(seq: ImportedSession, path: Path, st: np.ndarray, compressi
 
 def is_import_output(path: Path) -> bool:
     """True for a session folder or dataset folder an earlier ``kinlab import`` wrote."""
-    from capture.session import CAPTURE_FILE, SessionReader
+    from capture.sessionfiles import CAPTURE as CAPTURE_FILE
+    from capture.sessionreader import SessionReader
 
     path = Path(path)
     if (path / DATASET_INDEX).is_file():
@@ -242,7 +244,7 @@ def atomic_output(out: Path, force: bool = False) -> Iterator[Path]:
     import errno
 
     from capture.atomic import _alive, temp_name, write_error
-    from capture.session import DiskFullError
+    from capture.errors import DiskFullError
 
     out = Path(out)
     if out.exists() or out.is_symlink():

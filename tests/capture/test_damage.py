@@ -17,8 +17,11 @@ from helpers import run_cli
 
 from capture import topics
 from capture.atomic import OutputExistsError, atomic_output, clean_stale, is_temp, temp_name
+from capture.errors import SessionDamagedError
+from capture.integrity import integrity_of
 from capture.mcapscan import Scan
-from capture.session import SessionDamagedError, SessionReader, SessionWriter
+from capture.sessionreader import SessionReader
+from capture.sessionwriter import SessionWriter
 
 N = 12
 
@@ -89,7 +92,7 @@ def test_repair_skips_the_bad_chunk_keeps_the_rest_and_counts_the_loss(damaged, 
         assert not r.recovered
         seqs = [f.sequence for f in r.iter_frames(topics.DEPTH)]
         rep = r.metadata["repair"]
-        integ = r.integrity()
+        integ = integrity_of(r)
     lost = N - len(seqs)
     # one chunk of about 300 kB holds one or two 150 kB frames: only those are lost, every other chunk is kept
     assert 1 <= lost <= 2 and seqs == sorted(seqs), seqs
@@ -123,7 +126,7 @@ def test_cut_file_integrity_names_how_much_is_readable(tmp_path: Path, capsys):
     cut.parent.mkdir()
     cut.write_bytes(data[: len(data) // 2])
     with SessionReader(cut) as r:
-        it = r.integrity()
+        it = integrity_of(r)
     assert it.summary == "missing" and 0 < it.main_count < N and it.unreadable_bytes > 0
     assert str(cut) in it.problem and "incomplete" in it.problem and str(it.main_count) in it.problem
 

@@ -114,7 +114,7 @@ def test_existing_output_needs_force_and_force_replaces_only_imports(tmp_path, c
 
 def test_utd_nan_frozen_zero_joints_are_flagged_counted_and_warned(tmp_path, capsys, rng):
     from capture import topics
-    from capture.session import SessionReader
+    from capture.sessionreader import SessionReader
 
     s = utd_skeleton(20, rng)
     s[10, :, 4] = np.nan  # right_wrist NaN in frame 4

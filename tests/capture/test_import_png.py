@@ -21,7 +21,7 @@ def _joints(n, rng):
 
 def _read(session):
     from capture import topics
-    from capture.session import SessionReader
+    from capture.sessionreader import SessionReader
 
     with SessionReader(session) as r:
         depth = np.stack([f.image for f in r.iter_frames("depth")])

@@ -47,7 +47,7 @@ def utd_dir(shared_file):
 
 def _read(session):
     from capture import topics
-    from capture.session import SessionReader
+    from capture.sessionreader import SessionReader
 
     with SessionReader(session) as r:
         depth = np.stack([f.image for f in r.iter_frames("depth")])

@@ -2,7 +2,7 @@
 
 mcap (1.6.0, the newest release) has no compression-level setting: ``mcap.writer.Writer``
 compresses each chunk with the module-level ``zstandard.compress(chunk_data)`` (level 3).
-capture/session.py replaces ``mcap.writer.zstandard`` by ``_LevelledZstd`` to choose the level.
+capture/compression.py replaces ``mcap.writer.zstandard`` by ``_LevelledZstd`` to choose the level.
 pyproject.toml pins mcap to the range this was tested on (constraints.txt to the exact version).
 If one of these tests fails after an mcap upgrade: read the new ``mcap/writer.py``, use its own
 level setting if it has one (and delete the proxy), else adapt ``_LevelledZstd``; then widen the
@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 WHAT_TO_DO = (
-    "capture/session.py sets the zstd level by replacing mcap.writer.zstandard; see this test's "
+    "capture/compression.py sets the zstd level by replacing mcap.writer.zstandard; see this test's "
     "docstring and docs/DEVELOPING.md 'Upgrading dependencies'"
 )
 
@@ -44,12 +44,14 @@ def test_mcap_writer_still_compresses_through_the_module_attribute():
 
 @pytest.mark.parametrize("level", [1, 9])
 def test_written_chunks_are_exactly_zstd_at_the_chosen_level(tmp_path, level):
+    import mcap.writer as mw
     import zstandard
     from mcap.records import Chunk
     from mcap.stream_reader import StreamReader
 
     from capture import topics
-    from capture.session import SessionWriter
+    from capture.compression import _LevelledZstd
+    from capture.sessionwriter import SessionWriter
 
     p = tmp_path / "s.mcap"
     img = (np.arange(480 * 640, dtype=np.uint32) % 4099).astype(np.uint16).reshape(480, 640)
@@ -57,6 +59,7 @@ def test_written_chunks_are_exactly_zstd_at_the_chosen_level(tmp_path, level):
         for i in range(3):
             t = 10**9 + i * 33_333_333
             w.write_image(topics.DEPTH, img + i, encoding="16UC1", stamp_ns=t, log_time_ns=t, sequence=i)
+    assert isinstance(mw.zstandard, _LevelledZstd), f"the writer no longer installs the level proxy: {WHAT_TO_DO}"
     with open(p, "rb") as f:
         chunks = [r for r in StreamReader(f, emit_chunks=True).records if isinstance(r, Chunk)]
     assert chunks and all(c.compression == "zstd" for c in chunks)

@@ -11,7 +11,7 @@ from syncbox_peer import SyncBoxPeer
 
 from capture.mocaplink import MocapLinkError, open_mocap_link
 from capture.records import SyncEvent
-from capture.session import SessionReader
+from capture.sessionreader import SessionReader
 from capture.syncbox import parse_line
 
 

@@ -12,7 +12,7 @@ import pytest
 from helpers import oni12, popen_cli, run_cli  # noqa: F401  (fixture)
 
 from capture import topics
-from capture.session import SessionReader
+from capture.sessionreader import SessionReader
 
 
 def _runtime_frames(path, tmp_path):

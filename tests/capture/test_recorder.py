@@ -13,7 +13,7 @@ import pytest
 from helpers import popen_cli, run_cli
 
 from capture import topics
-from capture.session import SessionReader
+from capture.sessionreader import SessionReader
 
 
 def _indices(r, stream):

@@ -7,7 +7,7 @@ import pytest
 from capture.devices import open_device
 from capture.errors import CaptureError
 from capture.recorder import Recorder, RecordOptions
-from capture.session import SessionReader
+from capture.sessionreader import SessionReader
 
 
 class _BrokenTriggerLink:

@@ -13,18 +13,12 @@ import numpy as np
 import pytest
 
 from capture import msgs, topics
-from capture.errors import CaptureError
+from capture.errors import CaptureError, SessionCorruptError, SessionExistsError, SessionNotFoundError
+from capture.images import image_array, image_fields
 from capture.records import DropRecord, FrameStamp, SessionEvent, SyncEvent
-from capture.session import (
-    SessionCorruptError,
-    SessionExistsError,
-    SessionNotFoundError,
-    SessionReader,
-    SessionWriter,
-    image_array,
-    image_fields,
-    repair,
-)
+from capture.repair import repair
+from capture.sessionreader import SessionReader
+from capture.sessionwriter import SessionWriter
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -282,7 +276,7 @@ def test_sigkilled_writer_loses_at_most_the_open_chunk(tmp_path):
     script = textwrap.dedent(f"""
         import sys, numpy as np
         sys.path.insert(0, {str(REPO)!r})
-        from capture.session import SessionWriter
+        from capture.sessionwriter import SessionWriter
         from capture import topics
         w = SessionWriter({str(tmp_path / "capture.mcap")!r}, chunk_size=300_000)
         w.add_metadata("session", {{"subject": "S9"}})
@@ -310,7 +304,8 @@ def test_disk_full_is_a_clear_error_and_the_file_stays_readable(tmp_path):
         sys.path.insert(0, {str(REPO)!r})
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
         resource.setrlimit(resource.RLIMIT_FSIZE, (3_000_000, 3_000_000))
-        from capture.session import SessionWriter, DiskFullError
+        from capture.errors import DiskFullError
+        from capture.sessionwriter import SessionWriter
         from capture import topics
         w = SessionWriter({str(tmp_path / "capture.mcap")!r}, chunk_size=400_000, compression="none")
         try:
@@ -330,7 +325,7 @@ def test_disk_full_is_a_clear_error_and_the_file_stays_readable(tmp_path):
 
 
 def test_zstd_level_is_a_writer_setting(tmp_path, rng):
-    from capture.session import parse_compression
+    from capture.compression import parse_compression
 
     assert parse_compression("zstd") == ("zstd", 1) and parse_compression("zstd:5") == ("zstd", 5)
     assert parse_compression("lz4") == ("lz4", None)
@@ -345,3 +340,36 @@ def test_zstd_level_is_a_writer_setting(tmp_path, rng):
         with SessionReader(p) as r:  # both decode through the plain mcap reader path
             assert all(np.array_equal(f.image, k[0]) for f, k in zip(r.iter_frames(topics.DEPTH), kept))
     assert sizes["zstd:9"] < sizes["zstd:1"], "a higher level must actually be used"
+
+
+def test_session_face_hands_on_the_owners_names_and_defines_none():
+    """capture.session is the scripts' one import (docs/session-format.md): each name is the owner's object."""
+    import ast
+    import importlib
+
+    from capture import session
+
+    owners = {
+        "SessionWriter": "capture.sessionwriter",
+        "SessionReader": "capture.sessionreader",
+        "resolve": "capture.sessionreader",
+        "repair": "capture.repair",
+        "RepairReport": "capture.repair",
+        "image_fields": "capture.images",
+        "image_array": "capture.images",
+        "parse_compression": "capture.compression",
+        "SessionExistsError": "capture.errors",
+        "SessionNotFoundError": "capture.errors",
+        "SessionCorruptError": "capture.errors",
+        "SessionDamagedError": "capture.errors",
+        "DiskFullError": "capture.errors",
+    }
+    assert set(session.__all__) == set(owners) | {"CAPTURE_FILE"}
+    for name, mod in owners.items():
+        assert getattr(session, name) is getattr(importlib.import_module(mod), name), name
+    from capture import sessionfiles
+
+    assert session.CAPTURE_FILE == sessionfiles.CAPTURE
+    tree = ast.parse(Path(session.__file__).read_text(encoding="utf-8"))
+    own = [n for n in tree.body if not isinstance(n, (ast.Expr, ast.ImportFrom))]  # docstring, imports
+    assert [ast.unparse(t) for n in own for t in getattr(n, "targets", [n])] == ["__all__"], "defines nothing"

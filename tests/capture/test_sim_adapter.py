@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from capture import topics
-from capture.session import SessionReader
+from capture.sessionreader import SessionReader
 
 REPO = Path(__file__).resolve().parents[2]
 

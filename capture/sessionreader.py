@@ -1,0 +1,408 @@
+"""Reading a session MCAP file lazily: indexed when complete, streaming over the complete chunks when not.
+
+A session is a directory (ARCHITECTURE.md, "A session on disk"); each stage writes its own
+MCAP file there (``capture.mcap`` by the recorder, then ``calibration.mcap``,
+``groundtruth.mcap``, ``tracking.mcap``): :func:`resolve` finds one, :class:`SessionReader`
+reads any of them — also a file whose writer was killed, and one with damaged chunks.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from capture import msgs, sessionfiles, topics
+from capture.errors import CaptureError, SessionCorruptError, SessionDamagedError, SessionNotFoundError
+from capture.images import image_array
+from capture.records import DropRecord, Frame, FrameStamp, Message, SessionEvent, SyncEvent, TopicInfo
+
+
+def resolve(path: str | os.PathLike, name: str = sessionfiles.CAPTURE) -> Path:
+    """The MCAP file of a session: ``path`` itself if it is a file, else ``path/name``."""
+    p = Path(path)
+    if p.is_dir():
+        p = p / name
+    if not p.is_file():
+        raise SessionNotFoundError(f"no session file at {p}: give a session folder holding {name}, or an .mcap file")
+    return p
+
+
+@dataclass
+class _StreamState:
+    schemas: dict = field(default_factory=dict)
+    channels: dict = field(default_factory=dict)
+
+
+class SessionReader:
+    """Read a session MCAP file lazily (never the whole file into memory).
+
+    A complete file is read through its index (time-range seeks, counts from
+    the summary). A file without a summary — its writer was killed or the disk
+    filled — or with a damaged one is read by streaming over its complete
+    chunks (:class:`capture.mcapscan.Scan`); then ``recovered`` is True and
+    ``truncated_at`` the byte offset where the readable data ends.
+
+    Damage inside the file (a chunk that does not decompress or fails its
+    CRC, a message that does not decode) raises :class:`SessionDamagedError`
+    naming the file, the byte offset, what it held and what to do
+    (``kinlab repair``). With ``tolerant=True`` damaged chunks are skipped
+    instead and listed in :attr:`damages` (``kinlab info``, ``repair``).
+    """
+
+    def __init__(self, path: str | os.PathLike, name: str = sessionfiles.CAPTURE, *, tolerant: bool = False) -> None:
+        from mcap.reader import make_reader
+
+        from capture.mcapscan import summary_crc_ok
+
+        self.path = resolve(path, name)
+        self.tolerant = tolerant
+        self._fh = open(self.path, "rb")
+        head = self._fh.read(8)
+        if head[:5] != b"\x89MCAP":
+            self._fh.close()
+            raise SessionCorruptError(f"{self.path} is not an MCAP file (bad magic); is it a kinlab session?")
+        self._fh.seek(0)
+        self.recovered = False
+        self.summary_damaged = False
+        self.damages: list = []
+        self._truncated_at: int | None = None
+        self._scanned = False
+        self._summary = None
+        self._reader = None
+        if summary_crc_ok(self.path) is False:
+            self.summary_damaged = True
+        else:
+            try:
+                self._reader = make_reader(self._fh, validate_crcs=True)
+                self._summary = self._reader.get_summary()
+                if self._summary is not None:
+                    self._check_summary(self._summary)
+            except Exception:
+                self.summary_damaged = self._tail_is_footer()
+                self._summary = None
+        if self._summary is None:
+            self.recovered = True
+            self._reader = None
+        self._topics: dict[str, TopicInfo] | None = None
+        self._metadata: dict[str, dict[str, str]] | None = None
+        self._pass: tuple | None = None
+
+    def _tail_is_footer(self) -> bool:
+        size = self.path.stat().st_size
+        if size < 16:
+            return False
+        with open(self.path, "rb") as fh:
+            fh.seek(size - 8)
+            return fh.read(8) == b"\x89MCAP0\r\n"
+
+    def _check_summary(self, s) -> None:
+        """Reject a summary whose cross-references do not hold (a damaged file that passed the CRC)."""
+        size = self.path.stat().st_size
+        for ch in s.channels.values():
+            if ch.schema_id != 0 and ch.schema_id not in s.schemas:
+                raise ValueError("channel without schema")
+        for ci in s.chunk_indexes:
+            if ci.chunk_start_offset + ci.chunk_length > size:
+                raise ValueError("chunk index past the end")
+            for cid in ci.message_index_offsets:
+                if cid not in s.channels:
+                    raise ValueError("chunk index names an unknown channel")
+
+    # -- damage
+    def _topic_of(self) -> dict[int, str]:
+        if self._summary is not None:
+            return {cid: ch.topic for cid, ch in self._summary.channels.items()}
+        return dict(getattr(self, "_stream_topic_of", {}))
+
+    def _damaged(self, where: str, exc: BaseException | None = None) -> SessionDamagedError:
+        """A SessionDamagedError for damage met while reading; describes every damaged range of the file."""
+        from capture.mcapscan import Scan
+
+        scan = Scan(self.path)
+        topic_of: dict[int, str] = {}
+        try:
+            from mcap.records import Channel
+
+            for _off, rec in scan.records():
+                if isinstance(rec, Channel):
+                    topic_of[rec.id] = rec.topic
+        except Exception:
+            pass
+        topic_of.update(self._topic_of())
+        mid = scan.mid_damages
+        parts = [d.describe(topic_of) for d in mid[:3]]
+        more = f" (and {len(mid) - 3} more)" if len(mid) > 3 else ""
+        why = "; ".join(parts) + more if parts else (f"{type(exc).__name__}: {exc}" if exc else "unreadable data")
+        return SessionDamagedError(
+            f"{self.path} is damaged ({where}): {why}. The file is never rewritten: run "
+            f"`kinlab repair {self.path} -o NEW.mcap` to copy every readable chunk into a new file, "
+            f"then use the copy (what was lost is recorded in it)",
+            damages=mid,
+        )
+
+    # -- raw iteration
+    def _stream_records(self, emit_chunks: bool = False) -> Iterator[Any]:
+        """Top-level records in file order, each readable chunk's records in its place (tolerant scan)."""
+        from mcap.records import Channel
+
+        from capture.mcapscan import Scan
+
+        scan = Scan(self.path)
+        topic_of: dict[int, str] = {}
+        self._stream_topic_of = topic_of
+        seen = 0
+        try:
+            for _off, rec in scan.records():
+                if len(scan.mid_damages) > seen:
+                    seen = len(scan.mid_damages)
+                    if not self.tolerant:
+                        raise self._damaged("while streaming")
+                if isinstance(rec, Channel):
+                    topic_of[rec.id] = rec.topic
+                yield rec
+        except SessionDamagedError:
+            raise
+        except Exception as exc:
+            raise self._damaged("while streaming", exc) from None
+        self.damages = list(scan.damages)
+        self._truncated_at, self._scanned = scan.readable_end, True
+        if scan.mid_damages and not self.tolerant:
+            raise self._damaged("while streaming")
+
+    @property
+    def truncated_at(self) -> int | None:
+        """Byte offset where the readable data of a damaged file ends (None for a complete file)."""
+        if not self.recovered:
+            return None
+        if not self._scanned:
+            for _ in self._stream_records():
+                pass
+        return self._truncated_at
+
+    def _iter_raw(self, topics_: Iterable[str] | None, start_ns: int | None, end_ns: int | None):
+        """Yield (typename, channel topic, mcap Message) in file order (streaming) or log-time order (indexed)."""
+        want = None if topics_ is None else set(topics_)
+        if not self.recovered and not self.tolerant:
+            try:
+                for schema, channel, message in self._reader.iter_messages(
+                    topics=None if want is None else list(want),
+                    starting_at=start_ns,
+                    ending_before=end_ns,
+                    log_time_order=True,
+                ):
+                    yield ("" if schema is None else schema.name), channel.topic, message
+            except SessionDamagedError:
+                raise
+            except Exception as exc:
+                raise self._damaged("reading its chunks", exc) from None
+            return
+        from mcap.records import Channel, Schema
+        from mcap.records import Message as McapMessage
+
+        st = _StreamState()
+        if self._summary is not None:  # tolerant read of an indexed file: its summary knows every channel
+            st.schemas.update(self._summary.schemas)
+            st.channels.update(self._summary.channels)
+        for rec in self._stream_records():
+            if isinstance(rec, Schema):
+                st.schemas[rec.id] = rec
+            elif isinstance(rec, Channel):
+                st.channels[rec.id] = rec
+            elif isinstance(rec, McapMessage):
+                ch = st.channels.get(rec.channel_id)
+                if ch is None:
+                    continue
+                if want is not None and ch.topic not in want:
+                    continue
+                if start_ns is not None and rec.log_time < start_ns:
+                    continue
+                if end_ns is not None and rec.log_time >= end_ns:
+                    continue
+                sc = st.schemas.get(ch.schema_id)
+                yield ("" if sc is None else sc.name), ch.topic, rec
+
+    def iter_messages(
+        self, topics: Iterable[str] | None = None, start_ns: int | None = None, end_ns: int | None = None
+    ) -> Iterator[Message]:
+        """Decoded messages of ``topics`` (all if None) with ``start_ns <= log_time < end_ns``."""
+        for typename, topic, m in self._iter_raw(topics, start_ns, end_ns):
+            try:
+                decoded = msgs.deserialize(typename, m.data)
+            except Exception as exc:
+                raise SessionDamagedError(
+                    f"{self.path}: a message on {topic} (log time {m.log_time} ns, sequence {m.sequence}) does not "
+                    f"decode as {typename or 'its type'} ({type(exc).__name__}: {str(exc)[:120]}); the file is "
+                    f"damaged or was not written by kinlab. Run `kinlab repair {self.path} -o NEW.mcap` for a copy "
+                    "with every readable chunk (a damaged message inside a readable chunk stays damaged: "
+                    "re-export the file if you can)"
+                ) from None
+            yield Message(topic, typename, m.log_time, m.publish_time, m.sequence, decoded)
+
+    def iter_frames(self, topic: str, start_ns: int | None = None, end_ns: int | None = None) -> Iterator[Frame]:
+        """Images of an image topic as :class:`Frame` records, in log-time order."""
+        if topic in topics.STREAM_TOPICS:  # allow stream names ("depth", "color")
+            topic = topics.STREAM_TOPICS[topic]
+        for m in self.iter_messages([topic], start_ns, end_ns):
+            if m.typename != "sensor_msgs/msg/Image":
+                raise CaptureError(f"{self.path}: topic {topic} carries {m.typename}, not images")
+            yield Frame(
+                topic=topic,
+                sequence=m.sequence,
+                stamp_ns=msgs.time_ns(m.msg.header.stamp),
+                log_time_ns=m.log_time_ns,
+                encoding=m.msg.encoding,
+                image=image_array(m.msg),
+                frame_id=m.msg.header.frame_id,
+            )
+
+    def frame_stamps(self, stream: str | None = None) -> list[FrameStamp]:
+        """Timing records of every frame of ``stream`` (all streams if None), in file order."""
+        out = []
+        for m in self.iter_messages([topics.FRAME_STAMPS]):
+            rec = FrameStamp.from_msg(m.msg)
+            if stream is None or rec.stream == stream:
+                out.append(rec)
+        return out
+
+    def frame(self, topic: str, sequence: int) -> Frame:
+        """The image with device frame index ``sequence`` on ``topic``, found through the index."""
+        stream = topics.TOPIC_STREAMS.get(topic, topic)
+        topic = topics.STREAM_TOPICS.get(topic, topic)
+        cands = [s for s in self.frame_stamps(stream) if s.frame_index == sequence]
+        for s in cands:
+            for f in self.iter_frames(topic, s.host_receive_ns, s.host_receive_ns + 1):
+                if f.sequence == (sequence & 0xFFFFFFFF):
+                    return f
+        for f in self.iter_frames(topic):  # sessions written without frame stamps
+            if f.sequence == sequence:
+                return f
+        raise CaptureError(f"{self.path}: no frame with index {sequence} on {topic}")
+
+    def sync_events(self) -> list[SyncEvent]:
+        return [SyncEvent.from_msg(m.msg) for m in self.iter_messages([topics.SYNC])]
+
+    def drops(self) -> list[DropRecord]:
+        return [DropRecord.from_msg(m.msg) for m in self.iter_messages([topics.DROPS])]
+
+    def events(self) -> list[SessionEvent]:
+        return [SessionEvent.from_msg(m.msg) for m in self.iter_messages([topics.EVENTS])]
+
+    def camera_info(self, topic: str = topics.COLOR_INFO) -> Any | None:
+        """The last CameraInfo message on ``topic`` (a rosbags object), or None."""
+        last = None
+        for m in self.iter_messages([topic]):
+            last = m.msg
+        return last
+
+    # -- summary facts
+    def _full_pass(self) -> None:
+        """One streaming pass collecting topic counts, time range and metadata (files read without an index)."""
+        if getattr(self, "_pass", None) is not None:
+            return
+        from mcap.records import Channel, Metadata, Schema
+        from mcap.records import Message as McapMessage
+
+        st = _StreamState()
+        if self._summary is not None:
+            st.schemas.update(self._summary.schemas)
+            st.channels.update(self._summary.channels)
+        counts: dict[str, list] = {}
+        meta: dict[str, dict[str, str]] = {}
+        lo = hi = None
+        for rec in self._stream_records():
+            if isinstance(rec, Schema):
+                st.schemas.setdefault(rec.id, rec)
+            elif isinstance(rec, Channel):
+                st.channels.setdefault(rec.id, rec)
+            elif isinstance(rec, McapMessage):
+                ch = st.channels.get(rec.channel_id)
+                if ch is None:
+                    continue
+                sc = st.schemas.get(ch.schema_id)
+                counts.setdefault(ch.topic, ["" if sc is None else sc.name, 0])[1] += 1
+                lo = rec.log_time if lo is None else min(lo, rec.log_time)
+                hi = rec.log_time if hi is None else max(hi, rec.log_time)
+            elif isinstance(rec, Metadata):
+                meta.setdefault(rec.name, {}).update(rec.metadata)
+        self._pass = ({t: TopicInfo(t, v[0], v[1]) for t, v in counts.items()}, None if lo is None else (lo, hi), meta)
+
+    @property
+    def topics(self) -> dict[str, TopicInfo]:
+        """Topic → (type, message count); read from the file itself when it has no (trusted) index."""
+        if self._topics is None:
+            if not self.recovered and not self.tolerant:
+                s = self._summary
+                counts = s.statistics.channel_message_counts if s.statistics else {}
+                self._topics = {
+                    ch.topic: TopicInfo(
+                        ch.topic,
+                        s.schemas[ch.schema_id].name if ch.schema_id in s.schemas else "",
+                        int(counts.get(cid, 0)),
+                    )
+                    for cid, ch in s.channels.items()
+                }
+            else:
+                self._full_pass()
+                self._topics = self._pass[0]
+        return self._topics
+
+    @property
+    def time_range(self) -> tuple[int, int] | None:
+        """(first, last) message log time in ns, or None for an empty file."""
+        if (
+            not self.recovered
+            and not self.tolerant
+            and self._summary.statistics
+            and self._summary.statistics.message_count
+        ):
+            st = self._summary.statistics
+            return st.message_start_time, st.message_end_time
+        self._full_pass()
+        return self._pass[1]
+
+    @property
+    def metadata(self) -> dict[str, dict[str, str]]:
+        """Metadata records by name (a later record of the same name updates the earlier)."""
+        if self._metadata is None:
+            out: dict[str, dict[str, str]] = {}
+            if not self.recovered:
+                try:
+                    for rec in self._reader.iter_metadata():
+                        out.setdefault(rec.name, {}).update(rec.metadata)
+                except Exception as exc:
+                    raise SessionDamagedError(
+                        f"{self.path} is damaged: a metadata record cannot be read ({type(exc).__name__}: "
+                        f"{str(exc)[:120]}); run `kinlab repair {self.path} -o NEW.mcap` for a copy with every "
+                        "readable record"
+                    ) from None
+            else:
+                self._full_pass()
+                out = self._pass[2]
+            self._metadata = out
+        return self._metadata
+
+    def attachments(self) -> list[tuple[str, str, bytes]]:
+        """(name, media type, data) of every attachment."""
+        if not self.recovered:
+            try:
+                return [(a.name, a.media_type, a.data) for a in self._reader.iter_attachments()]
+            except Exception as exc:
+                raise SessionDamagedError(
+                    f"{self.path} is damaged: an attachment cannot be read ({type(exc).__name__}); run "
+                    f"`kinlab repair {self.path} -o NEW.mcap` for a copy with every readable record"
+                ) from None
+        from mcap.records import Attachment
+
+        return [(a.name, a.media_type, a.data) for a in self._stream_records() if isinstance(a, Attachment)]
+
+    def close(self) -> None:
+        self._fh.close()
+
+    def __enter__(self) -> SessionReader:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
