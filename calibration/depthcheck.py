@@ -54,7 +54,7 @@ def board_plane_residuals(
 def session_depth_check(src, res) -> dict:
     """Per placement index -> residual dict, from the session's depth frame with the middle colour frame's index."""
     from capture import topics
-    from capture.session import SessionReader
+    from capture.sessionreader import SessionReader
 
     want = {}
     for p in res.placements:

@@ -42,7 +42,7 @@ def _read_image(p: Path) -> np.ndarray:
 def _session_source(p: Path) -> FrameSource:
     from capture import topics
     from capture.errors import CaptureError
-    from capture.session import SessionReader
+    from capture.sessionreader import SessionReader
 
     try:
         with SessionReader(p) as r:

@@ -382,7 +382,7 @@ def measure_session(
     from capture import topics
     from capture.clockmap import fit_device_clock
     from capture.errors import CaptureError
-    from capture.session import SessionReader
+    from capture.sessionreader import SessionReader
 
     if method not in METHODS:
         raise InputError(f"latency method must be one of {', '.join(METHODS)}, got {method!r}")
@@ -445,7 +445,7 @@ def session_latency(src, res, board, mocap) -> KinectLatency:  # type: ignore[no
             method="calibration-board",
         )
     except InputError as exc:
-        from capture.session import SessionReader
+        from capture.sessionreader import SessionReader
 
         with SessionReader(src.path) as r:
             meta = r.metadata.get("session", {}) if isinstance(r.metadata, dict) else {}

@@ -99,7 +99,7 @@ def run_extrinsics(
     mcap_out = out_yaml.with_suffix(".mcap")
     raw = {Path(q).resolve() for q in (src.path, board_yaml, intrinsics, mocap) if q is not None}
     if src.kind == "session":
-        from capture.session import resolve as session_file
+        from capture.sessionreader import resolve as session_file
 
         raw.add(session_file(src.path).resolve())
     for o in (out_yaml, mcap_out):
@@ -185,7 +185,8 @@ def write_session_mcap(src, res, path: Path | None = None) -> Path:
 
     from capture import topics
     from capture.atomic import atomic_output
-    from capture.session import SessionReader, SessionWriter
+    from capture.sessionreader import SessionReader
+    from capture.sessionwriter import SessionWriter
 
     path = Path(path) if path is not None else src.session_dir / CALIBRATION_MCAP
     with SessionReader(src.path) as r:

@@ -10,7 +10,8 @@ import pytest
 import yaml
 
 from capture import topics
-from capture.session import SessionReader, SessionWriter
+from capture.sessionreader import SessionReader
+from capture.sessionwriter import SessionWriter
 from labsim.calibscene import CalibrationWorld
 from tests.calibration.conftest import run_cli
 

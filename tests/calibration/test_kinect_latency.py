@@ -20,7 +20,7 @@ DEV = {"device_serial": "TEST-KINECT-15", "host": "test-host-15"}
 def _true_latency_ms(session: Path) -> float:
     """Median (whole-recording envelope stamp − true exposure) over the depth frames: what the latency means."""
     from capture.clockmap import fit_device_clock
-    from capture.session import SessionReader
+    from capture.sessionreader import SessionReader
 
     tr = json.loads((session / "truth" / "calibration_truth.json").read_text())
     expo = np.array(tr["kinect_exposure_host_ns"], float)

@@ -7,7 +7,7 @@ import numpy as np
 from capture.devices import open_device
 from capture.mocaplink import open_mocap_link
 from capture.recorder import Recorder, RecordOptions
-from capture.session import SessionReader
+from capture.sessionreader import SessionReader
 from labsim.mocapclock import MocapClock
 from labsim.syncbox import PtySyncBox
 
