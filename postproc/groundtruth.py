@@ -78,7 +78,7 @@ def _status_measured(status: np.ndarray) -> np.ndarray:
 
 def run(session: Path, opt: Options) -> dict:
     """Run the pipeline on ``session`` (a folder with capture.mcap, or the capture.mcap itself)."""
-    from capture.session import SessionReader
+    from capture.sessionreader import SessionReader
 
     session = Path(session)
     sdir = session.parent if session.is_file() else session
@@ -107,7 +107,7 @@ def _run(
     incomplete: dict | None = None,
 ) -> dict:
     from capture import topics
-    from capture.session import SessionWriter
+    from capture.sessionwriter import SessionWriter
     from postproc.calib_io import load_calibration
     from postproc.clean import clean
     from postproc.clock import box_fit, first_frame_fit, fit_clock
@@ -523,8 +523,8 @@ def _scan_capture(reader, opt: Options, where: str, stop=None):  # type: ignore[
     depth (H, W) uint16)] of at most ``opt.refine_max_frames`` evenly spread depth frames).
     """
     from capture import msgs, topics
+    from capture.images import image_array
     from capture.records import SyncEvent
-    from capture.session import image_array
 
     info = reader.topics.get(topics.DEPTH)
     n_depth = int(info.count) if info is not None and info.count else 0

@@ -186,7 +186,7 @@ def make_session(
     marker radius) in front of a wall.
     """
     from capture.records import SyncEvent
-    from capture.session import SessionWriter
+    from capture.sessionwriter import SessionWriter
     from postproc.markers import MarkerData
     from postproc.mocapfile import write_mocap
 

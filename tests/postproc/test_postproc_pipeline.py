@@ -12,7 +12,7 @@ import pytest
 from postproc_helpers import run_cli
 from postproc_synth import make_session, true_joints_at
 
-from capture.session import SessionReader
+from capture.sessionreader import SessionReader
 from postproc.clock import ClockFit
 
 

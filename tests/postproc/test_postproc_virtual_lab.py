@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from postproc_helpers import run_cli
 
-from capture.session import SessionReader
+from capture.sessionreader import SessionReader
 from postproc.clock import ClockFit
 
 

@@ -16,7 +16,7 @@ import numpy as np
 from postproc_helpers import run_cli
 from test_postproc_virtual_lab import virtual_trial
 
-from capture.session import SessionReader
+from capture.sessionreader import SessionReader
 from postproc.clock import ClockFit
 
 
