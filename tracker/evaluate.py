@@ -33,7 +33,7 @@ def _sessions(paths: list[Path]) -> list[Path]:
 
 
 def session_facts(session: Path) -> tuple[str, str]:
-    from capture.session import SessionReader
+    from capture.sessionreader import SessionReader
 
     with SessionReader(session) as r:
         m = r.metadata.get("session", {})

@@ -47,7 +47,7 @@ class Inputs:
 
 
 def _reader(session: Path, name: str = sessionfiles.CAPTURE):
-    from capture.session import SessionReader
+    from capture.sessionreader import SessionReader
 
     p = Path(session)
     if not (p / name).is_file() and not (p.is_file() and p.name == name):

@@ -30,7 +30,7 @@ def write_tracking(path: Path, res, meta: dict) -> Path:
     """Write tracking.mcap atomically (temporary name, fsync, rename: capture.atomic). res: runner.TrackResult."""
     from capture import msgs, topics
     from capture.atomic import atomic_output
-    from capture.session import SessionWriter
+    from capture.sessionwriter import SessionWriter
 
     ts = msgs.typestore().types
     JS, DET = ts["kinlab_msgs/msg/JointSet"], ts["kinlab_msgs/msg/Detections"]
@@ -143,7 +143,7 @@ def _skeleton_markers(P: np.ndarray, stamp_ns: int) -> dict:
 def read_tracked_joints(session: Path) -> tuple[np.ndarray, np.ndarray]:
     """(frames (T,), joints (T, 14, 3) metres, NaN where untracked) from a session's tracking.mcap."""
     from capture.integrity import integrity_of, warn
-    from capture.session import SessionReader
+    from capture.sessionreader import SessionReader
     from tracker.errors import TrackerError
 
     frames, J = [], []

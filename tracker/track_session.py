@@ -17,7 +17,7 @@ from tracker.errors import TrackerError
 
 
 def _frames(session: Path, progress: bool, total: int, label: str):
-    from capture.session import SessionReader
+    from capture.sessionreader import SessionReader
 
     with SessionReader(session) as r:
         it = r.iter_frames("depth")

@@ -35,7 +35,7 @@ def make(
     dims: sk.BodyDims | None = None,
 ) -> Path:
     from capture import topics
-    from capture.session import SessionWriter
+    from capture.sessionwriter import SessionWriter
 
     dims = dims or sk.default_dims()
     folder.mkdir(parents=True, exist_ok=True)
@@ -75,7 +75,7 @@ def make(
         (folder / "subject.yaml").write_text(yaml.safe_dump(doc))
     if groundtruth:
         from capture import msgs
-        from capture.session import SessionWriter as W2
+        from capture.sessionwriter import SessionWriter as W2
 
         JS = msgs.typestore().types["kinlab_msgs/msg/JointSet"]
         J = P[:, sk.EVAL_INDEX].copy()

@@ -51,7 +51,7 @@ def test_track_writes_tracking_report_plots_video(tracked):
 
 
 def test_tracking_mcap_holds_joints_detections_skeleton(tracked):
-    from capture.session import SessionReader
+    from capture.sessionreader import SessionReader
 
     with SessionReader(tracked, "tracking.mcap") as r:
         t = r.topics
