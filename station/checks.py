@@ -256,7 +256,7 @@ def measured_bytes_per_s(root: Path, last: int = 5) -> tuple[float, int]:
 
 def _duration(cap: Path) -> float | None:
     from capture.errors import CaptureError
-    from capture.session import SessionReader
+    from capture.sessionreader import SessionReader
 
     try:
         with SessionReader(cap) as r:

@@ -37,7 +37,7 @@ class SessionRow:
 
 def _row(folder: Path) -> SessionRow:
     from capture.errors import CaptureError
-    from capture.session import SessionReader
+    from capture.sessionreader import SessionReader
     from station.journal import read_take_file
     from station.qc import read_report
 

@@ -126,8 +126,9 @@ def quick_qc(session: str | Path, limits: QCLimits = QCLimits(), mocap_rate_hz: 
     """QC of the session folder (or capture.mcap) ``session``; see module docstring."""
     from capture import topics
     from capture.errors import CaptureError
+    from capture.images import image_array
     from capture.records import DropRecord, SyncEvent
-    from capture.session import SessionReader, image_array
+    from capture.sessionreader import SessionReader
     from tracker.detect import DetectConfig, background_model, foreground
 
     t0 = time.monotonic()

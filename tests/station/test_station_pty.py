@@ -9,7 +9,7 @@ import time
 
 from station_helpers import Terminal, recorder_pids, run_sub, sim_device, write_protocol
 
-from capture.session import SessionReader
+from capture.sessionreader import SessionReader
 from labsim.mocapclock import MocapClock
 from labsim.syncbox import PtySyncBox
 from station.journal import read_take_file
