@@ -52,7 +52,7 @@ def read_facts(session_dir: Path) -> SessionFacts:
     """Facts of one session folder; raises ``DatasetError`` (naming the file) if capture.mcap cannot be read."""
     from capture import topics
     from capture.errors import CaptureError
-    from capture.session import SessionReader
+    from capture.sessionreader import SessionReader
     from dataset.errors import DatasetError
 
     path = Path(session_dir) / CAPTURE

@@ -45,7 +45,7 @@ def tiny_session(
 ) -> Path:
     """A real (if frameless) capture.mcap written by capture's SessionWriter: session metadata only.
     Enough for the catalog (which reads metadata and summary), not for the stages."""
-    from capture.session import SessionWriter
+    from capture.sessionwriter import SessionWriter
 
     d.mkdir(parents=True, exist_ok=True)
     with SessionWriter(d / "capture.mcap", fsync=False) as w:
