@@ -40,7 +40,7 @@ def joint_errors(session: Path) -> tuple[np.ndarray, int, int]:
     Returns (errors (M,) mm, frames compared, joint samples compared (frames × 14)).
     """
     from capture import sessionfiles, topics
-    from capture.session import SessionReader
+    from capture.sessionreader import SessionReader
 
     truth = np.load(Path(session) / "truth" / "kinect_joints.npz")
     true_by_frame = {int(f): j for f, j in zip(truth["frame_index"], truth["joints_camera_mm"])}
