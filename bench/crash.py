@@ -28,7 +28,8 @@ sys.path.insert(0, str(REPO))
 
 
 def one_run(tmp: Path, seconds: float, rng: np.random.Generator) -> dict:
-    from capture.session import SessionReader, repair
+    from capture.repair import repair
+    from capture.sessionreader import SessionReader
 
     out = tmp / "s"
     env = dict(os.environ, PYTHONPATH=str(REPO))

@@ -24,7 +24,7 @@ import numpy as np
 
 def _session_stats(s: Path):
     from capture import topics
-    from capture.session import SessionReader
+    from capture.sessionreader import SessionReader
 
     with SessionReader(s) as r:
         D = np.stack([f.image for f in r.iter_frames("depth")])

@@ -55,7 +55,7 @@ def ideal_calibration(truth_json: Path, out: Path) -> None:
 
 
 def part_a(seed: int, motion: str, seconds: float, work: Path, calibration: Path | None) -> dict:
-    from capture.session import SessionReader
+    from capture.sessionreader import SessionReader
     from postproc.clock import ClockFit
 
     sess = work / f"S1_{motion}_s{seed}"

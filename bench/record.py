@@ -199,7 +199,7 @@ def worker_realtime(minutes: float, out: Path, compression: str = "zstd", previe
 
 
 def _label(compression: str) -> str:
-    from capture.session import parse_compression
+    from capture.compression import parse_compression
 
     codec, level = parse_compression(compression)
     return codec if level is None else f"zstd level {level}" + (" (shipped)" if compression == "zstd" else "")
@@ -241,7 +241,7 @@ def worker_thesis(seconds: float, out: Path) -> dict:
     """All frames in RAM during the trial (as the grab thread copies them), written after."""
     from capture import topics
     from capture.devices import open_device
-    from capture.session import SessionWriter
+    from capture.sessionwriter import SessionWriter
 
     dev = open_device("pattern:fps=0")
     dev.open()

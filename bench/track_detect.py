@@ -153,7 +153,7 @@ def main() -> None:
         )
     from calibration.calibfile import load_calibration
     from capture import topics
-    from capture.session import SessionReader
+    from capture.sessionreader import SessionReader
 
     tmp = Path("/tmp/kinlab_bench_detect")
     tmp.mkdir(exist_ok=True)

@@ -80,7 +80,7 @@ def main() -> None:
 
         from calibration.calibfile import load_calibration
         from capture import topics
-        from capture.session import SessionReader
+        from capture.sessionreader import SessionReader
 
         tmp = Path("/tmp/kinlab_bench_detect_time")
         tmp.mkdir(exist_ok=True)

@@ -95,7 +95,7 @@ def load_trial(d: Path, tmp: Path) -> tuple[inputs.Inputs, dict]:
     fi, J = simlab.truth_joints(d)
     gt = {int(k): J[i] for i, k in enumerate(fi)}
     from capture import topics
-    from capture.session import SessionReader
+    from capture.sessionreader import SessionReader
     from tracker.detect import background_model
 
     with SessionReader(d) as r:
@@ -115,7 +115,7 @@ def _max_run(b: np.ndarray) -> int:
 
 
 def frames(d: Path):
-    from capture.session import SessionReader
+    from capture.sessionreader import SessionReader
 
     with SessionReader(d) as r:
         yield from r.iter_frames("depth")

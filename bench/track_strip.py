@@ -54,7 +54,7 @@ def row(session: Path, n: int, scale: int) -> np.ndarray:
     import cv2
 
     from capture import topics
-    from capture.session import SessionReader
+    from capture.sessionreader import SessionReader
     from tracker import inputs
     from tracker.detect import project
     from tracker.outputs import read_tracked_joints
