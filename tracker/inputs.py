@@ -1,7 +1,7 @@
 """What ``kinlab track`` reads from a session: depth frames, background clip, calibration,
 subject file, ground truth — each checked at the entry with a message that says what to run.
 
-Sessions are read through ``capture.session.SessionReader``; the calibration through the
+Sessions are read through ``capture.sessionreader.SessionReader``; the calibration through the
 calibration room's ``load_calibration``; the subject file and ``groundtruth.mcap`` are
 post-processing's (``docs/postproc.md``).
 """
