@@ -110,7 +110,7 @@ def main() -> None:
         if cfg == "seq":
             sc = scan(a.data, progress=False)
             t = time.perf_counter()
-            stage_s = 0.0
+            stage_s = cpu_s = 0.0
             for name in names:
                 for st in stg.STAGES:
                     task = stg.StageTask(
@@ -125,8 +125,9 @@ def main() -> None:
                     r = stg.run_stage(task)
                     assert r.status == "done", r.message
                     stage_s += r.stage_s
+                    cpu_s += r.cpu_s
             wall = time.perf_counter() - t
-            res[cfg] = {"wall": wall, "stage_s": stage_s, "start": 0.0, "inner": 0.0}
+            res[cfg] = {"wall": wall, "stage_s": stage_s, "cpu_s": cpu_s, "start": 0.0, "inner": 0.0}
         else:
             w = int(cfg.split("-")[1])
             t = time.perf_counter()
@@ -143,13 +144,14 @@ def main() -> None:
             res[cfg] = {
                 "wall": wall,
                 "stage_s": sum(x["stage_s"] for x in s["tasks"]),
+                "cpu_s": sum(x.get("cpu_s", 0.0) for x in s["tasks"]),
                 "start": s["cluster_start_s"],
                 "inner": inner,
             }
         r = res[cfg]
         print(
             f"{cfg:7s} wall {r['wall']:7.1f} s  (cluster start {r['start']:4.1f} s, sum of stage times "
-            f"{r['stage_s']:7.1f} s, in-worker bookkeeping {r['inner']:.2f} s)  load before {l0}, after {_load()}"
+            f"{r['stage_s']:7.1f} s (CPU {r['cpu_s']:7.1f} s), in-worker bookkeeping {r['inner']:.2f} s)  load before {l0}, after {_load()}"
         )
     n = len(names)
     if "dask-1" in res and "dask-2" in res:

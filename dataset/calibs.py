@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import fnmatch
 from dataclasses import asdict, dataclass
+from datetime import datetime
 from pathlib import Path
 
 from capture.sessionfiles import CAPTURE
@@ -56,7 +57,7 @@ class Assignment:
     error: str = ""
 
 
-def _num(v) -> float:  # type: ignore[no-untyped-def]
+def _num(v) -> float:
     try:
         return float(v)
     except (TypeError, ValueError):
@@ -192,8 +193,11 @@ def assign(
                 f"started_at); name its calibration under 'calibration:' in {ovf}",
             )
             continue
-        timed = [(parse_time(c.recorded_at), c) for c in usable if not c.virtual_clock]
-        timed = [(ct, c) for ct, c in timed if ct is not None]
+        timed: list[tuple[datetime, CalibInfo]] = []
+        for c in usable:
+            ct0 = None if c.virtual_clock else parse_time(c.recorded_at)
+            if ct0 is not None:
+                timed.append((ct0, c))
         same_day = sorted(((ct, c) for ct, c in timed if ct.date() == t.date()), key=lambda x: x[0])
         before = [(ct, c) for ct, c in same_day if ct <= t]
         if before:

@@ -388,7 +388,7 @@ class _progress:
         self.on, self.total, self.what = on and total > 20, total, what
         self.p = None
 
-    def __enter__(self):  # type: ignore[no-untyped-def]
+    def __enter__(self):
         if not self.on:
             return lambda: None
         from rich.console import Console
@@ -406,6 +406,6 @@ class _progress:
         task = self.p.add_task(self.what, total=self.total)
         return lambda: self.p.advance(task)
 
-    def __exit__(self, *exc) -> None:  # type: ignore[no-untyped-def]
+    def __exit__(self, *exc) -> None:
         if self.p is not None:
             self.p.__exit__(*exc)

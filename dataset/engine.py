@@ -22,6 +22,7 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from dataset import stages as stg
 from dataset.errors import DatasetError, SchedulerError
@@ -40,7 +41,7 @@ class RunOptions:
     connect_timeout_s: float = 5.0
 
 
-def _lock(root: Path):  # type: ignore[no-untyped-def]
+def _lock(root: Path):
     p = root / ".kinlab-run.lock"
     fh = open(p, "a+")
     try:
@@ -60,7 +61,7 @@ def _lock(root: Path):  # type: ignore[no-untyped-def]
     return fh
 
 
-def start_client(opt: RunOptions):  # type: ignore[no-untyped-def]
+def start_client(opt: RunOptions):
     """A dask.distributed Client: to ``opt.scheduler``, or to a new loopback-only LocalCluster."""
     import logging
 
@@ -183,7 +184,7 @@ def run_dataset(root: Path, opt: RunOptions) -> dict:
         lock.close()
 
 
-def _plan(res, opt: RunOptions):  # type: ignore[no-untyped-def]
+def _plan(res, opt: RunOptions):
     jobs: list[_Job] = []
     blocked: list[dict] = []
     failed: list[dict] = []
@@ -266,7 +267,8 @@ def _execute(root: Path, jobs: list[_Job], opt: RunOptions) -> dict:
         n_sessions = len(jobs)
         running: dict = {}
         ac = as_completed(loop=client.loop)
-        done_stages, frames_done, failed, done_sessions = 0, 0, [], 0
+        done_stages, frames_done, done_sessions = 0, 0, 0
+        failed: list[dict] = []
         stopped = ""
         per_task: list[dict] = []
 
@@ -407,7 +409,7 @@ class _Progress:
     def __init__(self, on: bool, total_frames: int, n_sessions: int) -> None:
         self.on, self.total, self.n = on, total_frames, n_sessions
         self.t0 = time.perf_counter()
-        self.p = None
+        self.p: Any = None  # rich.progress.Progress while on
 
     def __enter__(self) -> _Progress:
         if self.on:
@@ -445,6 +447,6 @@ class _Progress:
         if self.p is not None:
             self.p.console.print(msg)
 
-    def __exit__(self, *exc) -> None:  # type: ignore[no-untyped-def]
+    def __exit__(self, *exc) -> None:
         if self.p is not None:
             self.p.__exit__(*exc)

@@ -14,6 +14,7 @@ import csv
 import html
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -29,7 +30,7 @@ def _csv(path: Path, head: list[str], rows: list[list]) -> Path:
     return path
 
 
-def _f(v, fmt: str = "{:.1f}") -> str:  # type: ignore[no-untyped-def]
+def _f(v, fmt: str = "{:.1f}") -> str:
     return "" if v is None or (isinstance(v, float) and not np.isfinite(v)) else fmt.format(v)
 
 
@@ -108,7 +109,7 @@ def write_report(root: Path, out: Path, all_trials: bool = False, progress: bool
                 cells.append(f"<b>{_f(row.get(s))}</b> / {_f(th)}")
                 crow.append([mo, s, row.get(s), th])
             vals = [v for v in row.values() if v is not None]
-            r = (
+            line = (
                 [mo]
                 + cells
                 + [
@@ -117,11 +118,11 @@ def write_report(root: Path, out: Path, all_trials: bool = False, progress: bool
                 ]
             )
             if has_still:
-                st = [x for s in subjects for x in still.get((mo, s), [])]
-                a = [x[0] for x in st if x[0] is not None]
-                b = [x[1] for x in st if x[1] is not None]
-                r += [_f(100 * float(np.mean(a)) if a else None), _f(100 * float(np.mean(b)) if b else None)]
-            rows.append(r)
+                held = [x for s in subjects for x in still.get((mo, s), [])]
+                a = [x[0] for x in held if x[0] is not None]
+                b = [x[1] for x in held if x[1] is not None]
+                line += [_f(100 * float(np.mean(a)) if a else None), _f(100 * float(np.mean(b)) if b else None)]
+            rows.append(line)
         files.append(_csv(out / "table_6_3.csv", ["motion", "subject", "oae_cm", "thesis_cm"], crow).name)
         what = "every tracked trial" if all_trials else "the selected trial (best of the trials by MOCAP quality)"
         parts.append(
@@ -347,7 +348,8 @@ def write_report(root: Path, out: Path, all_trials: bool = False, progress: bool
     )
 
     # 5. calibration residuals per day
-    crows, chtml = [], []
+    crows: list[list[Any]] = []
+    chtml: list[list[str]] = []
     cal_use: dict[str, int] = {}
     for r in trials.values():
         if r["calibration"]:
@@ -409,7 +411,7 @@ def write_report(root: Path, out: Path, all_trials: bool = False, progress: bool
         )
         + (
             "<p>Empty residuals: the file carries none (e.g. an ideal calibration written by hand).</p>"
-            if any(not np.isfinite(r[3]) for r in crows)
+            if any(not np.isfinite(float(r[3])) for r in crows)
             else ""
         )
     )

@@ -37,7 +37,7 @@ def _key(subject: str, motion: str) -> str:
     return f"{subject}/{motion}"
 
 
-def _write_overrides(root: Path, edits: list[str], res) -> None:  # type: ignore[no-untyped-def]
+def _write_overrides(root: Path, edits: list[str], res) -> None:
     import yaml
 
     from dataset.calibs import load_overrides

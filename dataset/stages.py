@@ -21,6 +21,7 @@ import traceback
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Any
 
 from capture import sessionfiles as sf
 from dataset.fileinfo import FileSig, signature
@@ -82,6 +83,7 @@ class StageResult:
     frames: int = 0
     wall_s: float = 0.0
     stage_s: float = 0.0
+    cpu_s: float = 0.0  # CPU time (user + system) of this worker process inside the stage function
     host: str = ""
     pid: int = 0
 
@@ -227,7 +229,7 @@ def run_stage(task: StageTask) -> StageResult:
     t0 = time.perf_counter()
     sdir = Path(task.root) / task.session
     host, pid = socket.gethostname(), os.getpid()
-    base = dict(session=task.session, stage=task.stage, host=host, pid=pid)
+    base: dict[str, Any] = dict(session=task.session, stage=task.stage, host=host, pid=pid)
     try:
         (sdir / RECORD_DIR).mkdir(exist_ok=True)
         lock = open(sdir / RECORD_DIR / "lock", "a")
@@ -258,10 +260,10 @@ def run_stage(task: StageTask) -> StageResult:
                 except FileNotFoundError:
                     pass
             write_json_atomic(record_path(sdir, task.stage, ".running"), {"host": host, "pid": pid, "started": started})
-            ts = time.perf_counter()
+            ts, tc = time.perf_counter(), time.process_time()
             frames, summary = _call_stage(task)
-            stage_s = time.perf_counter() - ts
-            doc = {
+            stage_s, cpu_s = time.perf_counter() - ts, time.process_time() - tc
+            doc: dict[str, Any] = {
                 "stage": task.stage,
                 "version": task.version,
                 "calibration": task.calibration,
@@ -273,6 +275,7 @@ def run_stage(task: StageTask) -> StageResult:
                 "started": started,
                 "finished": time.time(),
                 "stage_s": round(stage_s, 3),
+                "cpu_s": round(cpu_s, 3),
                 "frames": frames,
                 "host": host,
                 "pid": pid,
@@ -282,7 +285,9 @@ def run_stage(task: StageTask) -> StageResult:
             if missing:
                 raise RuntimeError(f"{task.stage} finished without writing {', '.join(missing)} in {sdir}")
             write_json_atomic(record_path(sdir, task.stage), doc)
-            return StageResult(status="done", frames=frames, wall_s=time.perf_counter() - t0, stage_s=stage_s, **base)
+            return StageResult(
+                status="done", frames=frames, wall_s=time.perf_counter() - t0, stage_s=stage_s, cpu_s=cpu_s, **base
+            )
         except Exception as exc:  # noqa: BLE001 - every failure is reported per session, never stops the batch
             if _disk_full(exc):
                 kind, msg = "disk_full", f"disk full while writing {task.stage} outputs in {sdir}: {exc}"

@@ -68,7 +68,7 @@ def status_doc(res: ScanResult) -> dict:
     }
 
 
-def console(stderr: bool = False):  # type: ignore[no-untyped-def]
+def console(stderr: bool = False):
     """A rich console; 200 columns wide when not a terminal (logs, pipes), so tables stay readable."""
     import sys
 
