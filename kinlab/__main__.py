@@ -1,8 +1,7 @@
 """The ``kinlab`` console script: a thin dispatcher over each room's ``cli`` module.
 
-Each room package may provide ``<room>/cli.py`` (and capture ``cli_sim.py``, the
-virtual-lab commands, which live in capture because they run the recorder) with
-``register(app: typer.Typer)`` that adds its commands. The dispatcher turns each room's root exception into a
+The commands come from each room's ``cli`` module (:mod:`kinlab.app` builds the
+command tree). The dispatcher turns each room's root exception into a
 one-line message and exit status 2, so a user never sees a traceback for bad
 input. Set ``KINLAB_DEBUG=1`` to get the traceback anyway.
 """
@@ -15,17 +14,8 @@ import sys
 
 import typer
 
-# Modules that add commands, in the order they appear in --help.
-CLI_MODULES = (
-    "capture.cli",
-    "capture.cli_sim",
-    "calibration.cli",
-    "postproc.cli",
-    "tracker.cli",
-    "labsim.cli",
-    "dataset.cli",
-    "station.cli",
-)
+from kinlab.app import build_app
+
 # (module, exception class name) of each room's root exception.
 ROOT_ERRORS = (
     ("labsim.errors", "LabsimError"),
@@ -36,33 +26,6 @@ ROOT_ERRORS = (
     ("station.errors", "StationError"),
     ("dataset.errors", "DatasetError"),
 )
-
-
-def build_app() -> typer.Typer:
-    app = typer.Typer(
-        name="kinlab",
-        help="kinlab: record Kinect trials, calibrate against MOCAP, build ground truth, track.",
-        no_args_is_help=True,
-        add_completion=False,
-        pretty_exceptions_enable=False,
-    )
-
-    @app.callback()
-    def _root() -> None:
-        """kinlab: record Kinect trials, calibrate against MOCAP, build ground truth, track."""
-
-    for modname in CLI_MODULES:
-        try:
-            mod = importlib.import_module(modname)
-        except ModuleNotFoundError as exc:
-            if exc.name == modname:
-                continue  # that room has no commands yet
-            raise
-        mod.register(app)
-    from kinlab import demo
-
-    demo.register(app)
-    return app
 
 
 def _root_errors() -> tuple[type[BaseException], ...]:

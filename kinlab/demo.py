@@ -16,4 +16,4 @@ def register(app: typer.Typer) -> None:
         """Run the pipeline on the virtual lab: calibration run, one trial, every stage that exists."""
         from kinlab import pipeline_demo
 
-        pipeline_demo.run(out)
+        pipeline_demo.run(out, app)

@@ -20,6 +20,7 @@ import shlex
 import time
 from pathlib import Path
 
+import typer
 from rich.console import Console
 from rich.table import Table
 
@@ -28,32 +29,28 @@ from capture import sessionfiles as sf
 DEMO_SUBJECT, DEMO_MOTION, DEMO_SECONDS = "S1", "M02", 8.0
 
 
-def _commands() -> set[str]:
-    from kinlab.__main__ import build_app
-
-    app = build_app()
+def _commands(app: typer.Typer) -> set[str]:
     names = {c.name or c.callback.__name__ for c in app.registered_commands}
     names |= {g.name for g in app.registered_groups}
     return names
 
 
-def _run(console: Console, args: list[str]) -> float:
-    """Run one kinlab command in-process, as a user would type it; returns seconds taken."""
-    from kinlab.__main__ import build_app
-
+def _run(console: Console, app: typer.Typer, args: list[str]) -> float:
+    """Run one kinlab command of ``app`` in-process, as a user would type it; returns seconds taken."""
     console.print(f"[bold cyan]$ kinlab {' '.join(shlex.quote(a) for a in args)}[/]")
     t0 = time.perf_counter()
-    build_app()(args=args, prog_name="kinlab", standalone_mode=False)
+    app(args=args, prog_name="kinlab", standalone_mode=False)
     return time.perf_counter() - t0
 
 
-def run(out: Path) -> None:
+def run(out: Path, app: typer.Typer) -> None:
+    """The demo into ``out``, every stage through ``app`` (the ``kinlab`` command tree)."""
     from kinlab import truth_eval
 
     console = Console(stderr=True)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    have = _commands()
+    have = _commands(app)
     calib = out / "calib_sim"
     trial = out / f"{DEMO_SUBJECT}_{DEMO_MOTION}_T1"
     summary: list[tuple[str, str, str]] = []
@@ -67,7 +64,7 @@ def run(out: Path) -> None:
         console.print(f"{calib} exists, kept")
         dt = 0.0
     else:
-        dt = _run(console, ["sim", "calibration", str(calib), "--placements", "4", "--views", "16", "--seed", "1"])
+        dt = _run(console, app, ["sim", "calibration", str(calib), "--placements", "4", "--views", "16", "--seed", "1"])
     summary.append(("sim calibration", f"{dt:.0f} s", f"{calib}/intrinsics, {calib}/extrinsics, board.yaml"))
 
     stage("2/6 virtual lab: one trial")
@@ -77,6 +74,7 @@ def run(out: Path) -> None:
     else:
         dt = _run(
             console,
+            app,
             [
                 "sim",
                 "trial",
@@ -96,7 +94,7 @@ def run(out: Path) -> None:
     summary.append(("sim trial", f"{dt:.0f} s", f"{trial}: capture.mcap, mocap.trc"))
 
     stage("3/6 kinlab info")
-    _run(console, ["info", str(trial)])
+    _run(console, app, ["info", str(trial)])
 
     stage("4/6 calibration")
     cal_yaml = calib / sf.CALIBRATION_YAML
@@ -109,6 +107,7 @@ def run(out: Path) -> None:
         if not intr.exists():
             dt += _run(
                 console,
+                app,
                 [
                     "calibrate",
                     "intrinsics",
@@ -122,6 +121,7 @@ def run(out: Path) -> None:
         if not cal_yaml.exists():
             dt += _run(
                 console,
+                app,
                 [
                     "calibrate",
                     "extrinsics",
@@ -155,7 +155,7 @@ def run(out: Path) -> None:
     else:
         dt = 0.0
         if not (trial / sf.GROUNDTRUTH).exists():
-            dt = _run(console, ["postproc", str(trial), "--calibration", str(cal_yaml)])
+            dt = _run(console, app, ["postproc", str(trial), "--calibration", str(cal_yaml)])
         g = truth_eval.groundtruth_errors(trial)
         text = f"joints at Kinect times: RMS {g['joint_rms_mm']:.2f} mm vs truth over {g['frames']} frames"
         try:
@@ -172,7 +172,7 @@ def run(out: Path) -> None:
         console.print(f"[yellow]tracking: {why}[/]")
         summary.append(("track", "-", why))
     else:
-        dt = _run(console, ["track", str(trial), "--seed", "1"])
+        dt = _run(console, app, ["track", str(trial), "--seed", "1"])
         m = json.loads((trial / "report" / "metrics.json").read_text())
         still = (
             "" if m.get("oae_still") is None else f"; still pose (first estimate held) {100 * m['oae_still']:.1f} cm"

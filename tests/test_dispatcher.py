@@ -56,3 +56,28 @@ def test_an_unwrapped_os_error_is_a_clean_message(tmp_path, capsys):
         main(["sim", "trial", str(out), "--subject", "S1", "--motion", "M02", "--seconds", "1"])
     err = capsys.readouterr().err
     assert e.value.code == 2 and "kinlab: error:" in err and "Traceback" not in err
+
+
+def test_kinlab_modules_import_without_a_cycle():
+    """__main__ -> app -> demo -> pipeline_demo, never back: the demo gets the app it runs through as an argument."""
+    import ast
+    from pathlib import Path
+
+    pkg = Path(__file__).resolve().parents[1] / "kinlab"
+    edges = {}
+    for p in pkg.glob("*.py"):
+        mods = set()
+        for n in ast.walk(ast.parse(p.read_text(encoding="utf-8"))):
+            if isinstance(n, ast.ImportFrom) and n.module == "kinlab":
+                mods |= {a.name for a in n.names}
+            elif isinstance(n, ast.ImportFrom) and (n.module or "").startswith("kinlab."):
+                mods.add(n.module.split(".")[1])
+            elif isinstance(n, ast.Import):
+                mods |= {a.name.split(".")[1] for a in n.names if a.name.startswith("kinlab.")}
+        edges[p.stem] = mods
+    assert "__main__" not in set().union(*edges.values()), edges
+
+    def reaches(a, b, seen=()):
+        return any(m == b or (m not in seen and reaches(m, b, (*seen, m))) for m in edges.get(a, ()))
+
+    assert not [m for m in edges if reaches(m, m)], edges
