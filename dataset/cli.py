@@ -144,6 +144,89 @@ def report_cmd(
     typer.echo(f"{p}")
 
 
+@app.command("export")
+def export_cmd(
+    root: Path = typer.Argument(..., help="Dataset root folder."),
+    out: Path = typer.Argument(..., help="Release folder to write (must not exist; --force: an empty one)."),
+    key: Path = typer.Option(..., "--key", help="Pseudonym key file (subject id -> pseudonym); stays with the lab."),
+    select: str = typer.Option("best", "--select", help="best: the selected trial per subject x motion; all."),
+    colour: str = typer.Option("blur", "--colour", help="blur (faces pixelated), drop (depth only) or keep."),
+    licence: Path | None = typer.Option(None, "--licence", help="Licence text to publish (e.g. CC BY 4.0)."),
+    force: bool = typer.Option(False, "--force", help="Write into OUT although it exists (only if it is empty)."),
+    add_to_key: bool = typer.Option(
+        False, "--add-to-key", help="Create the key file or add new subjects to it (random unused pseudonyms)."
+    ),
+    face_model: Path | None = typer.Option(
+        None, "--face-model", help="YuNet .onnx model for OpenCV's face detector (second opinion)."
+    ),
+    as_json: bool = typer.Option(False, "--json", help="Print the export report as JSON."),
+) -> None:
+    """A de-identified release: faces blurred, pseudonyms, no names/hosts/serials/notes/paths, SHA256SUMS,
+    README, licence, trials index (resumable: run it again after an interruption)."""
+    from dataset.export import ExportOptions, export
+
+    rep = export(
+        root,
+        out,
+        ExportOptions(
+            key=key,
+            select=select,
+            colour=colour,
+            licence=licence,
+            force=force,
+            add_to_key=add_to_key,
+            face_model=face_model,
+            progress=not as_json,
+        ),
+    )
+    if as_json:
+        typer.echo(json.dumps(rep, indent=1))
+        return
+    for t in rep["per_trial"]:
+        c = t["colour"]
+        typer.echo(
+            f"{t['trial']}: {', '.join(t['files'])}; colour {c['published']} published ({c['blurred']} blurred), "
+            f"{sum(c['dropped'].values())} dropped; {len(t['changes'])} fields removed/rewritten"
+        )
+        for why, n in sorted(c["dropped"].items()):
+            typer.echo(f"  dropped {n} colour frame(s): {why}")
+        for note in (t["calibration_note"], t["mocap_note"]):
+            if note:
+                typer.echo(f"  {note}")
+    for e in rep["left_out_sessions"]:
+        _say(f"left out {e['session']}: {e['reason']}")
+    _say(f"face detector: {rep['face_detector']}")
+    typer.echo(f"{out}: {rep['trials']} trial(s); check it with `kinlab dataset verify {out} --key {key}`")
+
+
+@app.command("verify")
+def verify_cmd(
+    out: Path = typer.Argument(..., help="Release folder made by `kinlab dataset export`."),
+    key: Path | None = typer.Option(None, "--key", help="The lab's pseudonym key: no name in it may appear."),
+    allow_faces: bool = typer.Option(False, "--allow-faces", help="A --colour keep release: skip the blur check."),
+    as_json: bool = typer.Option(False, "--json"),
+) -> None:
+    """Checksums, every trial opens and decodes, no name or deny-listed field, colour blurred where a head
+    is visible; exit 1 with the list of problems."""
+    from dataset.verify import verify
+
+    res = verify(out, key, allow_faces)
+    if as_json:
+        typer.echo(json.dumps(res, indent=1))
+    else:
+        for w in res["warnings"]:
+            _say(f"kinlab: warning: {w}")
+        for p in res["problems"]:
+            typer.echo(f"problem: {p}")
+        typer.echo(
+            f"{out}: {res['trials']} trial(s), {res['colour_frames']} colour frame(s), "
+            f"{res['head_boxes_checked']} head box(es) checked: "
+            + ("OK" if not res["problems"] else f"{len(res['problems'])} problem(s)")
+        )
+    if res["problems"]:
+        sys.exit(1)
+
+
 def register(root_app: typer.Typer) -> None:
     """Add ``dataset`` (sub-app) to the kinlab console."""
     root_app.add_typer(app, name="dataset")

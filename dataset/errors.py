@@ -23,3 +23,15 @@ class SchedulerError(DatasetError):
 
 class SelectionError(DatasetError):
     """Best-of-3 selection: a bad override, or no trials to choose from."""
+
+
+class KeyFileError(DatasetError):
+    """The pseudonym key file is missing, unreadable or ambiguous (two subjects, one pseudonym)."""
+
+
+class ExportError(DatasetError):
+    """A release cannot be written (output folder exists, nothing to export, bad option)."""
+
+
+class VerifyError(DatasetError):
+    """A release cannot be verified at all (not a kinlab release folder)."""
