@@ -55,7 +55,7 @@ class Keys:
     def __init__(self, stream=None) -> None:
         self.stream = stream or sys.stdin
         self.fd = self.stream.fileno()
-        self._old = None
+        self._old: list | None = None  # termios attributes while in cbreak mode
 
     def __enter__(self) -> Keys:
         if os.isatty(self.fd):

@@ -191,8 +191,8 @@ def check_mocap(proto: Protocol, window_s: float = 0.5) -> CheckResult:
         return _fail("mocap", str(exc), "connect the sync box (USB), check the port in the protocol's mocap:")
     try:
         trig = link.trigger()
-        frames = []
-        other = []
+        frames: list = []  # sync events
+        other: list = []
         t_end = time.monotonic() + window_s
         while time.monotonic() < t_end:
             for ev in link.poll():

@@ -281,13 +281,13 @@ def protocol_from_mapping(m: _Map, src: str, base: Path) -> Protocol:
     if registration not in REGISTRATIONS:
         raise ctx.fail(m.lines["registration"], "registration", f"{registration!r}: use {' or '.join(REGISTRATIONS)}")
     duration = _num(ctx, m, "duration_s", None, lo=0, none_ok=True)
-    default_trials = (1, 2, 3)
+    default_trials: tuple[int, ...] = (1, 2, 3)
     if "trials" in m:
         default_trials = _trials(ctx, m["trials"], m.lines["trials"], "trials")
     if "motions" not in m:
         raise ProtocolError(f"{src}: key 'motions' is missing: list the motions to record (M01 ... M22)")
     mots = m["motions"]
-    if not isinstance(mots, list) or not mots:
+    if not isinstance(mots, _Seq) or not mots:
         raise ctx.fail(m.lines["motions"], "motions", "must be a non-empty list of motions (M01 ... M22)")
     specs: list[MotionSpec] = []
     seen: dict[tuple[str, int], int] = {}

@@ -338,7 +338,7 @@ def format_report(rep: QCReport) -> str:
             f"  MOCAP: {rep.sync_frames} frame reports (expected ≈{rep.sync_expected}),"
             f" {rep.sync_missing} missing" + (f"; link lost: {rep.mocap_lost}" if rep.mocap_lost else "")
         )
-    if rep.border_share is not None:
+    if rep.border_share is not None and rep.person_share is not None:
         lines.append(
             f"  person: in view in {100 * rep.person_share:.0f} % of {rep.frames_checked} checked frames,"
             f" touching the border in {100 * rep.border_share:.0f} %"
