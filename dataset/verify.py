@@ -103,7 +103,7 @@ def _check_mcap(p: Path, secrets, problems: list[str], colour_check) -> None:
 
 class _ColourCheck:
     def __init__(self, tdir: Path, problems: list[str], allow_faces: bool) -> None:
-        from dataset.heads import trial_tracks
+        from dataset.heads import read_track
 
         self.tdir, self.problems, self.allow_faces = tdir, problems, allow_faces
         self.cam = None
@@ -118,7 +118,14 @@ class _ColourCheck:
                 ).camera
             except Exception as exc:  # noqa: BLE001
                 problems.append(f"{tdir / CALIBRATION_YAML}: unusable ({str(exc)[:200]})")
-        self.tracks = trial_tracks(tdir)
+        self.tracks = []
+        for name, src in ((GROUNDTRUTH, "groundtruth"), (TRACKING, "tracking")):
+            try:
+                t = read_track(tdir / name, src)
+            except Exception:  # noqa: BLE001 - a damaged file: _check_mcap reports it
+                continue
+            if t is not None:
+                self.tracks.append(t)
         self.radius = {t.source: faceblur.head_radius_m(t.H, t.N) for t in self.tracks}
         self.frames = self.checked = self.unblurred = 0
 
