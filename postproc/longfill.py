@@ -44,7 +44,8 @@ MIN_REFS = 1  #: measured edges of the gap needed (1: a gap may run to the end o
 
 def _fill_one(P: np.ndarray, k: int, a: int, b: int, rate_hz: float, fp):  # type: ignore[no-untyped-def]
     """PCA fill of gap [a, b) of marker k with the whole trial as the window: (est (n, 3), ext) or None."""
-    from postproc.gapfill import _context, _pca_fill
+    from postproc.gapfill.context import _context
+    from postproc.gapfill.pca import _pca_fill
 
     T = P.shape[0]
     params = dataclasses.replace(fp, window_s=T / rate_hz + 1.0)

@@ -4,11 +4,12 @@ paths for the rigid fit / twist-free pair fit / donor score / local spread, poli
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from postproc_synth import rot
 from scipy.spatial.transform import Rotation
 
 from postproc import gapfill as G
-from postproc.gapfill import FillParams, fill_all, fill_gaps, fill_pattern, fill_rigid
+from postproc.gapfill import FillParams, context, fill_all, fill_gaps, fill_pattern, fill_rigid, policy, rigidfit, score
 from postproc.segments import local_spread
 from postproc.status import Status
 
@@ -52,7 +53,7 @@ def test_hinge_donors_by_local_rigidity_never_span_the_knee() -> None:
     d0[k] = np.inf
     nearest = [int(j) for j in np.argsort(d0)[:3]]
     assert {names[j] for j in nearest} & {"S1", "S2"}
-    R, t = G._kabsch(Q[a - 1, nearest], Q[a:b][:, nearest])
+    R, t = rigidfit._kabsch(Q[a - 1, nearest], Q[a:b][:, nearest])
     naive = np.einsum("nij,j->ni", R, Q[a - 1, k]) + t
     assert np.abs(naive - truth).max() > 10.0
     g = fill_rigid(Q, k, a, b, None, FillParams(), RATE)
@@ -138,11 +139,11 @@ def test_weighted_kabsch_equals_horn_and_pair_fit_equals_rotvec(rng: np.random.G
         ]
     )
     w = rng.uniform(0.05, 1.0, size=4)
-    R, t = G._kabsch(src, dst, w)
+    R, t = rigidfit._kabsch(src, dst, w)
     for i in range(5):
         Rh, th = _horn(src, dst[i], w)
         assert np.allclose(R[i], Rh, atol=1e-9) and np.allclose(t[i], th, atol=1e-7)
-    R2, t2 = G._axis_fit(src[:2], dst[:, :2])
+    R2, t2 = rigidfit._axis_fit(src[:2], dst[:, :2])
     for i in range(5):
         u0 = (src[1] - src[0]) / np.linalg.norm(src[1] - src[0])
         u = (dst[i, 1] - dst[i, 0]) / np.linalg.norm(dst[i, 1] - dst[i, 0])
@@ -157,7 +158,7 @@ def test_pair_fit_declines_an_axis_turned_about_180_degrees() -> None:
     src = np.array([[0.0, 0, 0], [100.0, 0, 0]])
     ang = np.deg2rad([90.0, 170.0, 175.0, 180.0])  # cos: 0, -0.985, -0.996, -1
     dst = np.stack([src @ rot("z", a).T + [10.0, 20, 30] for a in ang])
-    R, t = G._axis_fit(src, dst)
+    R, t = rigidfit._axis_fit(src, dst)
     for i in (0, 1):
         assert np.allclose(R[i], rot("z", ang[i]), atol=1e-9) and np.allclose(t[i], [10.0, 20, 30], atol=1e-7)
     assert np.isnan(R[2:]).all() and np.isnan(t[2:]).all()
@@ -188,7 +189,7 @@ def test_span_errors_and_local_spread_equal_loops(rng: np.random.Generator) -> N
     loc = rng.normal(0, 5, size=(60, 3))
     loc[[7, 30], 1] = np.nan
     n = 11
-    fast = G._span_errors(loc, n)
+    fast = score._span_errors(loc, n)
     h = (n + 1) // 2
     for s in range(60 - n - 1):
         e = loc[s + h] - (loc[s] + h / (n + 1) * (loc[s + n + 1] - loc[s]))
@@ -242,10 +243,10 @@ def test_policy_max_gap_no_forward_fill_and_status(rng: np.random.Generator) -> 
 
 
 def test_policy_error_growth_extrapolation() -> None:
-    assert np.isclose(G._grow(4.0, 2.0, 2.0), 8.0)  # error doubled from m/2 to m: linear growth
-    assert np.isclose(G._grow(8.0, 1.0, 2.0), 8.0 * 2**3)  # growth exponent clipped at 3
-    assert G._grow(2.0, 4.0, 2.0) == 2.0  # a falling error is not extrapolated down
-    assert np.isnan(G._grow(float("nan"), 1.0, 2.0))
+    assert np.isclose(policy._grow(4.0, 2.0, 2.0), 8.0)  # error doubled from m/2 to m: linear growth
+    assert np.isclose(policy._grow(8.0, 1.0, 2.0), 8.0 * 2**3)  # growth exponent clipped at 3
+    assert policy._grow(2.0, 4.0, 2.0) == 2.0  # a falling error is not extrapolated down
+    assert np.isnan(policy._grow(float("nan"), 1.0, 2.0))
 
 
 def test_gap_residual_zero_for_a_rigid_group_and_large_across_the_knee() -> None:
@@ -254,11 +255,40 @@ def test_gap_residual_zero_for_a_rigid_group_and_large_across_the_knee() -> None
     a, b = 150, 200
     Q = P.copy()
     Q[a:b, names.index("K")] = np.nan
-    ctx = G._context(Q, names.index("K"), a, b, None, RATE, FillParams())
+    ctx = context._context(Q, names.index("K"), a, b, None, RATE, FillParams())
     w = np.ones(3)
     res = {}
     for grp in (("T1", "T2", "T3"), ("T3", "S1", "S3")):
         S = tuple(names.index(n) for n in grp)
-        R, t = G._fit(Q, ctx.refs[0], S, w, ctx.win)
-        res[grp] = G._gap_residual(Q, ctx.refs[0], S, w, R, t, ctx)
+        R, t = rigidfit._fit(Q, ctx.refs[0], S, w, ctx.win)
+        res[grp] = rigidfit._gap_residual(Q, ctx.refs[0], S, w, R, t, ctx)
     assert res[("T1", "T2", "T3")] < 1e-9 and res[("T3", "S1", "S3")] > 3.0  # mm, while the knee flexes
+
+
+def test_registry_one_signature_by_name_and_rigid_variants(rng: np.random.Generator) -> None:
+    """Every method is looked up by name and called as f(P, k, a, b, ctx, params); 'rigid2+1' / 'rigid2' are the
+    rigid fill restricted to that donor kind; an unknown name is a ValueError naming the known ones."""
+    from postproc.gapfill import FILL_METHODS, fill_one, get_method
+
+    assert set(FILL_METHODS) == {"spline", "rigid", "rigid2+1", "rigid2", "pattern", "pca"}
+    P, names = _hinge()
+    Q = P.copy()
+    a, b = 150, 200
+    k = names.index("S3")
+    Q[a:b, k] = np.nan
+    Q[a - 40 : b + 40, names.index("S1")] = np.nan  # shank: only S2, S4 through the gap (+ looser thigh markers)
+    Q += rng.normal(0, 0.2, size=Q.shape)
+    ctx = context._context(Q, k, a, b, None, RATE, FillParams())
+    for name, f in FILL_METHODS.items():
+        c = f(Q, k, a, b, ctx, FillParams())
+        assert c is None or (c.fill.est.shape == (b - a, 3) and np.isfinite(c.fill.est).all()), name
+        if c is not None and name.startswith("rigid") and name != "rigid":
+            assert c.fill.kind == name and c.fill.method == "rigid"
+        assert c is None or name == "spline" or c.local.shape == (ctx.win.size, 3)
+    g21, g2 = fill_one(Q, k, a, b, "rigid2+1", rate_hz=RATE), fill_one(Q, k, a, b, "rigid2", rate_hz=RATE)
+    assert g21 is not None and g21.kind == "rigid2+1" and {names[j] for j in g21.donors[:2]} == {"S2", "S4"}
+    assert g2 is not None and g2.kind == "rigid2" and {names[j] for j in g2.donors} == {"S2", "S4"}
+    best = fill_one(Q, k, a, b, "rigid", rate_hz=RATE)
+    assert best is not None and best.cv_mm <= min(g21.cv_mm, g2.cv_mm) + 1e-12
+    with pytest.raises(ValueError, match="unknown fill method 'nope'.*rigid2\\+1"):
+        get_method("nope")

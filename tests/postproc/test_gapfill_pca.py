@@ -7,7 +7,7 @@ import numpy as np
 from test_gapfill import RATE, _hinge
 
 from postproc import gapfill as G
-from postproc.gapfill import METHODS, FillParams, fill_all, fill_gaps, fill_one, fill_rigid
+from postproc.gapfill import METHODS, FillParams, context, fill_all, fill_gaps, fill_one, fill_rigid, pca
 from postproc.status import Status
 
 
@@ -44,8 +44,8 @@ def test_chain_pca_recovers_a_marker_without_rigid_partner_far_better_than_splin
         assert np.linalg.norm(g.est[0] - Q[a - 1, k]) < np.linalg.norm(truth[0] - P[a - 1, k]) + 5.0
         assert np.linalg.norm(g.est[-1] - Q[a + n, k]) < np.linalg.norm(truth[-1] - P[a + n, k]) + 5.0
         # the policy takes pca only where the gap's poses lie within those the window's model was fitted on
-        ctx = G._context(Q, k, a, a + n, None, RATE, FillParams())
-        ext = G._pca_fill(Q, k, a, a + n, ctx, FillParams())[2]
+        ctx = context._context(Q, k, a, a + n, None, RATE, FillParams())
+        ext = pca._pca_fill(Q, k, a, a + n, ctx, FillParams())[2]
         assert (ext <= 1.0) == (a == 280)
         assert (f["auto"].method == "pca") == (ext <= 1.0), (a, f["auto"].method, ext)
         assert fill_all(Q, k, a, a + n, RATE)["auto"].method != "pca"  # off by default
@@ -100,8 +100,8 @@ def test_pca_window_matches_a_slow_loop_oracle(rng: np.random.Generator) -> None
     Q[20:80, names.index("S4")] = np.nan  # ... the last one would leave < 50 % complete frames: left out
     Q[100:119, names.index("S3")] = np.nan
     for p in (FillParams(), FillParams(pca_var=0.99), FillParams(pca_weight_scale=np.inf)):
-        ctx = G._context(Q, k, a, b, None, RATE, p)
-        used, est, lev, train = G._pca_window(Q, k, ctx, p)
+        ctx = context._context(Q, k, a, b, None, RATE, p)
+        used, est, lev, train = pca._pca_window(Q, k, ctx, p)
         slow = _slow_window(Q, k, ctx.win, ctx.cand, p)
         assert np.array_equal(np.isfinite(est[:, 0]), np.isfinite(slow[:, 0]))
         ok = np.isfinite(est[:, 0])
