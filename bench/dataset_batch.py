@@ -85,12 +85,29 @@ def make(root: Path, n: int, seconds: float) -> list[str]:
     return names
 
 
+def _one_session(root: str, name: str, inputs: dict) -> tuple[float, float]:
+    """procs-N: one session's stages in a plain worker process (no Dask). Returns (stage s, CPU s)."""
+    from dataset import stages as stg
+
+    st_s = cpu_s = 0.0
+    for st in stg.STAGES:
+        task = stg.StageTask(root, name, st, "calibration/calibration.yaml", inputs[st], False, stg.version())
+        r = stg.run_stage(task)
+        st_s, cpu_s = st_s + r.stage_s, cpu_s + r.cpu_s
+    return st_s, cpu_s
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--data", type=Path, required=True)
     ap.add_argument("--sessions", type=int, default=20)
     ap.add_argument("--seconds", type=float, default=2.0)
-    ap.add_argument("--configs", default="dask-1,dask-2", help="any of seq, dask-1, dask-2 (seq: no Dask at all)")
+    ap.add_argument(
+        "--configs",
+        default="dask-1,dask-2",
+        help="any of seq, procs-2, dask-1, dask-2 (seq: no Dask at all; procs-2: the same stages in a plain "
+        "2-process pool without Dask, the machine's own ceiling for 2 parallel sessions)",
+    )
     a = ap.parse_args()
     from dataset import stages as stg
     from dataset.catalog import scan
@@ -123,11 +140,35 @@ def main() -> None:
                         stg.version(),
                     )
                     r = stg.run_stage(task)
-                    assert r.status == "done", r.message
+                    assert r.status == "done" or r.kind == "input", r.message
                     stage_s += r.stage_s
                     cpu_s += r.cpu_s
             wall = time.perf_counter() - t
             res[cfg] = {"wall": wall, "stage_s": stage_s, "cpu_s": cpu_s, "start": 0.0, "inner": 0.0}
+        elif cfg.startswith("procs-"):
+            import multiprocessing as mp
+            from concurrent.futures import ProcessPoolExecutor
+
+            sc = scan(a.data, progress=False)
+            root = str(a.data.resolve())
+            t = time.perf_counter()
+            with ProcessPoolExecutor(int(cfg.split("-")[1]), mp_context=mp.get_context("spawn")) as ex:
+                outs = list(
+                    ex.map(
+                        _one_session,
+                        [root] * len(names),
+                        names,
+                        [{st: sc.sessions[nm]["stages"][st]["inputs"] for st in stg.STAGES} for nm in names],
+                    )
+                )
+            wall = time.perf_counter() - t
+            res[cfg] = {
+                "wall": wall,
+                "stage_s": sum(o[0] for o in outs),
+                "cpu_s": sum(o[1] for o in outs),
+                "start": 0.0,
+                "inner": 0.0,
+            }
         else:
             w = int(cfg.split("-")[1])
             t = time.perf_counter()
@@ -158,6 +199,12 @@ def main() -> None:
         print(
             f"speed-up 1 -> 2 workers: {res['dask-1']['wall'] / res['dask-2']['wall']:.2f}x (wall); "
             f"excluding cluster start {(res['dask-1']['wall'] - res['dask-1']['start']) / (res['dask-2']['wall'] - res['dask-2']['start']):.2f}x; target >= 1.8x"
+        )
+    if "seq" in res and "procs-2" in res:
+        print(
+            f"without Dask, 2 plain processes vs 1 (seq): {res['seq']['wall'] / res['procs-2']['wall']:.2f}x "
+            f"(CPU time inside the stages {res['procs-2']['cpu_s'] / max(res['seq']['cpu_s'], 1e-9):.2f}x of seq's): "
+            "the ceiling this machine gives two parallel sessions"
         )
     if "dask-1" in res:
         r = res["dask-1"]
