@@ -6,7 +6,7 @@ export and pair them in time order; per placement, match the unlabelled MOCAP po
 to the board's markers (:mod:`calibration.correspond`) and list the board-pose
 candidates (:mod:`calibration.pose`); choose each placement's candidate by
 consistency with the markers of the other placements; solve T_world_camera with
-every solver (:mod:`calibration.world`), jointly over placements; score each by
+every solver of the registry (:mod:`calibration.solvers`), jointly over placements; score each by
 per-marker residuals, reprojection of the MOCAP markers into the colour image and
 leave-one-placement-out residuals.
 """
@@ -22,51 +22,12 @@ from calibration.camera import CameraModel
 from calibration.correspond import Correspondence, match_markers
 from calibration.detect import PatternGuard, detect, probe_pattern_size
 from calibration.errors import CorrespondenceError, DegenerateError, DetectionError
+from calibration.placement import Placement
 from calibration.pose import PoseCandidate, pose_candidates, pose_covariance
 from calibration.segments import image_placements, mocap_placements
-from calibration.world import Fit, rotation_angle_deg, solve_corner_pnp, solve_plain, solve_rigid, solve_virtual
+from calibration.solvers import METHODS, SOLVERS
+from calibration.world import Fit, rotation_angle_deg, solve_rigid
 from capture.mocapfile.markers import MarkerData
-
-METHODS = ("rigid", "virtual_lstsq", "corner_pnp")
-SOLVERS = ("rigid", "virtual_lstsq", "plain_lstsq", "corner_pnp")
-
-
-@dataclass(frozen=True)
-class Placement:
-    """One static placement, as used by the solvers.
-
-    frames : (first, last+1) colour frame indices; mocap_samples : (first, last+1).
-    R_cb, t_cb : chosen T_camera_board (mm). pose_rms_px, sigma_rot_deg, sigma_t_mm : pose quality.
-    ippe_ratio : IPPE reprojection error of the other solution / the chosen one (≫ 1: unambiguous; < 1: the
-        markers chose the solution with the larger image error).
-    flipped : the corner order was turned 180° (symmetric board) to agree with the markers.
-    names : (Q,) matched marker names; P_cam, P_world : (Q, 3) mm; n_world, n_cam : (3,) board normals.
-    missing : marker names not seen by the MOCAP; phantoms : number of unmatched MOCAP points; corr_rms_mm.
-    corners : (N, 2) mean detected corners (in the chosen order); label : label of the middle frame.
-    world_corners : (N, 3) the same corners in the world, through the MOCAP-fitted board pose, mm.
-    """
-
-    index: int
-    frames: tuple[int, int]
-    mocap_samples: tuple[int, int]
-    R_cb: np.ndarray
-    t_cb: np.ndarray
-    pose_rms_px: float
-    sigma_rot_deg: float
-    sigma_t_mm: float
-    ippe_ratio: float
-    flipped: bool
-    names: tuple[str, ...]
-    P_cam: np.ndarray
-    P_world: np.ndarray
-    n_cam: np.ndarray
-    n_world: np.ndarray
-    missing: tuple[str, ...]
-    phantoms: int
-    corr_rms_mm: float
-    corners: np.ndarray
-    label: str
-    world_corners: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
 
 
 @dataclass(frozen=True)
@@ -152,33 +113,11 @@ def _reprojection(fit: Fit, pls: list[Placement], cam: CameraModel) -> np.ndarra
     return np.concatenate(out)
 
 
-def _solve(method: str, pls: list[Placement], offset_mm: float, cam: CameraModel) -> Fit:
-    Pc = np.vstack([p.P_cam for p in pls])
-    Pw = np.vstack([p.P_world for p in pls])
-    if method == "rigid":
-        return solve_rigid(Pc, Pw)
-    if method == "virtual_lstsq":
-        nc = np.vstack([np.repeat(p.n_cam[None], len(p.P_cam), 0) for p in pls])
-        nw = np.vstack([np.repeat(p.n_world[None], len(p.P_cam), 0) for p in pls])
-        return solve_virtual(Pc, Pw, nc, nw, offset_mm)
-    if method == "plain_lstsq":
-        return solve_plain(Pc, Pw)
-    if method == "corner_pnp":
-        return solve_corner_pnp(
-            np.vstack([p.world_corners for p in pls]),
-            np.vstack([p.corners for p in pls]),
-            cam.K,
-            cam.D,
-            solve_rigid(Pc, Pw),
-        )
-    raise ValueError(method)
-
-
 def solve_all(pls: list[Placement], cam: CameraModel, offset_mm: float) -> dict:
     """Every solver with residuals, reprojection and leave-one-placement-out figures."""
     out = {}
-    for method in SOLVERS:
-        fit = _solve(method, pls, offset_mm, cam)
+    for method, solve in SOLVERS.items():
+        fit = solve(pls, cam, offset_mm)
         allr, per = _residuals(fit, pls)
         rep = _reprojection(fit, pls, cam)
         per_marker = {f"{p.index}:{n}": float(r) for p, rr in zip(pls, per) for n, r in zip(p.names, rr)}
@@ -187,7 +126,7 @@ def solve_all(pls: list[Placement], cam: CameraModel, offset_mm: float) -> dict:
             loo, loo_px = [], []
             for k in range(len(pls)):
                 rest = [p for j, p in enumerate(pls) if j != k]
-                f2 = _solve(method, rest, offset_mm, cam)
+                f2 = solve(rest, cam, offset_mm)
                 r2, _ = _residuals(f2, [pls[k]])
                 loo.append(float(np.sqrt((r2**2).mean())))
                 loo_px.append(float(np.sqrt((_reprojection(f2, [pls[k]], cam) ** 2).mean())))

@@ -1,4 +1,4 @@
-"""Where the colour frames come from: a capture session (MCAP, through capture.session), a folder of images, or image files."""
+"""Where the colour frames come from: a capture session (MCAP, through capture.sessionreader), a folder of images, or image files."""
 
 from __future__ import annotations
 

@@ -82,10 +82,11 @@ def run_extrinsics(
     from calibration.board import load_board
     from calibration.calibfile import calibration_dict, write_yaml
     from calibration.camera import load_camera
-    from calibration.extrinsics import METHODS, calibrate_extrinsics, detect_all
+    from calibration.extrinsics import calibrate_extrinsics, detect_all
     from calibration.inputs import open_frames
     from calibration.mocapfile import find_mocap, read_mocap
     from calibration.report import write_overlays, write_reports
+    from calibration.solvers import METHODS
 
     session, out_yaml = Path(session), Path(out_yaml)
     if method not in METHODS:

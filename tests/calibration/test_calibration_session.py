@@ -1,4 +1,4 @@
-"""Calibration sessions through capture.session: colour frames from capture.mcap, results into a new calibration.mcap."""
+"""Calibration sessions through capture.sessionreader and capture.sessionwriter: colour frames from capture.mcap, results into a new calibration.mcap."""
 
 from __future__ import annotations
 
