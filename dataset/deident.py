@@ -123,7 +123,6 @@ ALLOW: dict[str, dict[str, Validator | str]] = {
     "postproc": {"markerset": CODE, "clock": JSONNUM, "first_frame_clock": JSONNUM, "frames": INT},
     "tracker": {"config": JSONNUM, "init": CODE, "seed": INT, "frames": INT},
     "repair": {
-        "source_complete": _one_of("yes", "no"),
         "messages_kept": INT,
         "messages_lost": _re(re.compile(r"^(\d+|unknown)$")),
         "bytes_unreadable": INT,

@@ -24,6 +24,7 @@ import os
 import shutil
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -379,8 +380,15 @@ class _Prog:
             self.p.stop()
 
 
-def export(root: Path, out: Path, opt: ExportOptions, rng: np.random.Generator | None = None) -> dict:
-    """Write the release (module docstring); returns the export report (also ``OUT/export_report.json``)."""
+def export(
+    root: Path,
+    out: Path,
+    opt: ExportOptions,
+    rng: np.random.Generator | None = None,
+    detector: Callable[[np.ndarray], list[tuple[float, float, float, float]]] | None = None,
+) -> dict:
+    """Write the release (module docstring); returns the export report (also ``OUT/export_report.json``).
+    ``detector``: a face detector in place of OpenCV's (:func:`dataset.facedetect.load_detector`)."""
     from dataset.facedetect import load_detector
     from dataset.keyfile import extend_key, load_key
     from dataset.release_docs import index_csv, licence_text, readme_text
@@ -406,7 +414,12 @@ def export(root: Path, out: Path, opt: ExportOptions, rng: np.random.Generator |
     for r in rows:
         key.pseudonym(r["subject"])  # every subject must have one before anything is written
     secrets = secret_re(key.secret_names())
-    detector, det_note = (None, "colour not blurred") if opt.colour != "blur" else load_detector(opt.face_model)
+    if opt.colour != "blur":
+        detector, det_note = None, "colour not blurred"
+    elif detector is not None:
+        det_note = f"given by the caller ({getattr(detector, '__name__', 'detector')})"
+    else:
+        detector, det_note = load_detector(opt.face_model)
     st = _prepare_out(root, out, opt)
     work = out / STATE_DIR / "work"
     prog = _Prog(opt.progress, len(rows))

@@ -243,3 +243,12 @@ def test_bad_options_and_not_a_release(tmp_path: Path) -> None:
     assert code == 2 and "no such folder" in err
     code, _, err = run_cli(["dataset", "verify", str(root)])
     assert code == 2 and "not a release made by `kinlab dataset export`" in err
+
+
+def test_no_allowed_field_is_on_the_deny_list() -> None:
+    """What the export keeps, verify must accept (the two lists are independent: checked here)."""
+    for rec, keys in deident.ALLOW.items():
+        for k in keys:
+            assert not deident.DENY_KEYS.search(k), f"{rec}.{k}"
+    for bad in ("operator", "host", "device_serial", "notes", "mocap_file", "subject_file", "uri", "board_file"):
+        assert deident.DENY_KEYS.search(bad), bad

@@ -243,3 +243,23 @@ def test_colour_drop_publishes_depth_only(ds: dict, tmp_path: Path) -> None:
             for a, b in zip(r.iter_frames("depth"), o.iter_frames("depth"), strict=True):
                 assert a.sequence == b.sequence and np.array_equal(a.image, b.image)  # depth unchanged
     assert run_cli(["dataset", "verify", str(out), "--key", str(ds["key"])])[0] == 0
+
+
+def test_a_detected_face_outside_the_head_box_is_blurred_and_reported(ds: dict, tmp_path: Path) -> None:
+    """The second opinion's handling: a detector (standing in for OpenCV's, absent from the 5.x wheel)
+    that reports a face in the top-left corner, far from the head."""
+    from capture.sessionreader import SessionReader
+    from dataset.export import ExportOptions, export
+
+    def corner_face(rgb: np.ndarray) -> list[tuple[float, float, float, float]]:
+        return [(20.0, 20.0, 40.0, 40.0)]
+
+    out = tmp_path / "rel"
+    rep = export(ds["root"], out, ExportOptions(key=ds["key"], progress=False), detector=corner_face)
+    c = rep["per_trial"][0]["colour"]
+    assert c["published"] > 0 and c["detector_hits_outside_head_box"] == c["published"]
+    with SessionReader(out / TRIAL) as r:
+        for f in r.iter_frames("color"):
+            assert faceblur.is_blurred(f.image, faceblur.Box(16, 16, 64, 64)), f.sequence
+    with SessionReader(ds["out"] / TRIAL) as r:  # without the detector that corner is the room, unblurred
+        assert not any(faceblur.is_blurred(f.image, faceblur.Box(16, 16, 64, 64)) for f in r.iter_frames("color"))
