@@ -43,12 +43,12 @@ import numpy as np
 
 from labsim import body, face, mocapcams, mocapclock, mocapfiles, mocapsys, raycast
 from labsim import scene as scene_mod
-from labsim.asfamc import AmcMotion
 from labsim.errors import LabsimError
 from labsim.kinect import DEFAULT_DEVICE_SERIAL, DEFAULT_HOST, KinectClock, KinectModel
 from labsim.kinectrig import KinectFrame, KinectRig
 from labsim.motions import ScriptedMotion
 from labsim.optics import DEFAULT_T_WORLD_CAMERA, Optics, RigidTransform
+from labsim.retarget import AmcMotion
 from labsim.subject import Subject, get_subject, load_subject_yaml
 
 #: 2026-03-02 09:00:00 UTC: the virtual host clock starts 1 h to 30 days after this (seed-determined)
@@ -67,8 +67,18 @@ def resolve_subject(subject) -> Subject:
     return get_subject(s)
 
 
-def make_motion(motion: str, subject: Subject, rng: np.random.Generator):
-    """A ScriptedMotion ('M1'…'M22') or an AmcMotion ('amc:SKELETON.asf:MOTION.amc')."""
+def make_motion(
+    motion: str,
+    subject: Subject,
+    rng: np.random.Generator,
+    optics: Optics | None = None,
+    T_world_camera: RigidTransform | None = None,
+):
+    """A ScriptedMotion ('M1'…'M22') or an AmcMotion ('amc:SKELETON.asf:MOTION.amc').
+
+    A CMU path is placed where the Kinect with ``optics`` at ``T_world_camera`` (the trial's camera;
+    the lab's default when None) sees the whole body.
+    """
     m = str(motion)
     if m.lower().startswith("amc:"):
         parts = m.split(":", 2)
@@ -77,7 +87,7 @@ def make_motion(motion: str, subject: Subject, rng: np.random.Generator):
         for p in parts[1:]:
             if not Path(p).is_file():
                 raise LabsimError(f"motion {motion!r}: file {p} does not exist")
-        return AmcMotion(parts[1], parts[2], subject)
+        return AmcMotion(parts[1], parts[2], subject, optics=optics, T_world_camera=T_world_camera)
     return ScriptedMotion(m, subject, rng)
 
 
@@ -123,14 +133,16 @@ class TrialWorld:
         self.seed, self.trial = int(seed), int(trial)
         base = (self.seed, self.trial, _key(self.subject.name), _key(str(motion).upper()))
         self._base = base
-        self.motion = make_motion(motion, self.subject, np.random.default_rng(base + (1,)))
+        self.optics = optics or Optics()
+        self.T_world_camera = T_world_camera or DEFAULT_T_WORLD_CAMERA
+        self.motion = make_motion(
+            motion, self.subject, np.random.default_rng(base + (1,)), self.optics, self.T_world_camera
+        )
         self.motion_name = self.motion.name
         self.duration_s = float(seconds) if seconds is not None else self.motion.duration_s
         self.markerset = body.MARKER_SETS[markerset]
         self.marker_names = self.markerset.names
         self.mocap_rate_hz = float(mocap_rate_hz)
-        self.optics = optics or Optics()
-        self.T_world_camera = T_world_camera or DEFAULT_T_WORLD_CAMERA
         self.kinect_model = kinect_model or KinectModel()
         self.mocap_model = mocap_model or mocapsys.MocapNoiseModel()
         rc = np.random.default_rng(base + (2,))
@@ -387,7 +399,7 @@ class TrialWorld:
             "kinect_model": {k: getattr(self.kinect_model, k) for k in self.kinect_model.__dataclass_fields__},
             "mocap_cameras_m": self.mocap_cameras.tolist(),
         }
-        if hasattr(self.motion, "in_view_share"):  # a CMU path placed in the Kinect's view (labsim.asfamc)
+        if hasattr(self.motion, "in_view_share"):  # a CMU path placed in the Kinect's view (labsim.viewplacement)
             meta["motion_placement"] = {
                 "turned_deg": float(self.motion.turned_deg),
                 "in_view_share": float(self.motion.in_view_share),

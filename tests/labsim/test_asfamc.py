@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 
 from labsim import body
-from labsim.asfamc import AmcMotion, parse_amc, parse_asf
+from labsim.asfamc import parse_amc, parse_asf
 from labsim.errors import LabsimError
+from labsim.retarget import AmcMotion
 from labsim.subject import get_subject
 
 
@@ -121,15 +122,16 @@ def test_skeleton_without_needed_bones(cmu, tmp_path):
         AmcMotion(asf, amc, get_subject("S1"))
 
 
-def _joints_in_view(m, s, n=120):
+def _joints_in_view(m, s, n=120, T_world_camera=None, optics=None):
     """Share of times (n over the clip) at which all 14 joints project inside the Kinect image
-    (default optics and camera pose) — an oracle independent of the placement's envelope."""
+    (default optics and camera pose unless given) — an oracle independent of the placement's envelope."""
     from labsim.optics import DEFAULT_T_WORLD_CAMERA, Optics
 
+    T = T_world_camera or DEFAULT_T_WORLD_CAMERA
     J = body.joints(s, m.pose(np.linspace(0.0, m.duration_s, n)))
-    R, t = np.asarray(DEFAULT_T_WORLD_CAMERA.R), np.asarray(DEFAULT_T_WORLD_CAMERA.t) / 1000.0
+    R, t = np.asarray(T.R), np.asarray(T.t) / 1000.0
     pc = (J - t) @ R
-    opt = Optics()
+    opt = optics or Optics()
     uv = opt.project(pc)
     ok = (
         (uv[..., 0] >= 0)
@@ -158,13 +160,28 @@ def test_cmu_walk_placed_where_the_kinect_sees_it(cmu):
     assert _joints_in_view(m, s) >= 0.6
 
 
+def test_trial_places_the_cmu_path_in_its_own_cameras_view(cmu):
+    """A trial whose Kinect stands 1.5 m right of the default pose: the body is placed in THAT camera's view."""
+    from labsim.optics import look_at
+    from labsim.world import TrialWorld
+
+    T = look_at(np.array([1500.0, -3000.0, 900.0]), np.array([1500.0, 0.0, 950.0]))
+    w = TrialWorld("S3", f"amc:{cmu / '14.asf'}:{cmu / '14_24.amc'}", T_world_camera=T)
+    s = get_subject("S3")
+    assert w.motion.in_view_share == 1.0
+    assert _joints_in_view(w.motion, s, T_world_camera=w.T_world_camera, optics=w.optics) == 1.0
+    # the placement for the default camera leaves the body outside this camera's image most of the time
+    default = AmcMotion(cmu / "14.asf", cmu / "14_24.amc", s)
+    assert _joints_in_view(default, s, T_world_camera=T) < 0.5
+
+
 def test_place_in_view_short_and_long_paths():
-    from labsim.asfamc import _body_extent, place_in_view
+    from labsim.viewplacement import body_extent, place_in_view
 
     s = get_subject("S2")
     W = np.broadcast_to(np.eye(3), (2, len(body.NODES), 3, 3)).copy()
     root = np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 1.0]])
-    env = _body_extent(s, W, root)
+    env = body_extent(s, W, root)
     short = np.stack([np.zeros(50), np.linspace(0.3, -0.3, 50)], axis=1)
     deg, shift, share = place_in_view(short, env)
     assert deg == 0 and share == 1.0 and np.all(np.abs(shift) < 0.15)
