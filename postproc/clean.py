@@ -9,7 +9,8 @@ Steps, in order (every decision is recorded per sample in ``status`` and counted
    counterpart), a frame where exchanging the two labels makes the trajectories continue
    far better than keeping them (linear prediction from the last two present samples, also
    across short gaps; with one marker absent: the other appears where the absent one was
-   predicted — a hand-over) toggles the pair's swap state; stretches between two such frames
+   predicted — a hand-over, unless it was seen in the last frames and stays nearer its own last
+   sample than that) toggles the pair's swap state; stretches between two such frames
    are relabelled (``SWAPPED``).
 3. Spikes: a sample far off the mid-point of its neighbours (acceleration above
    ``a_max``) is rejected.
@@ -119,6 +120,20 @@ def _predict(X: np.ndarray, max_gap: int) -> np.ndarray:
     return out
 
 
+def _last(X: np.ndarray, max_gap: int) -> np.ndarray:
+    """(T, 3) the last present sample before each frame, if within ``max_gap`` frames; NaN otherwise.
+
+    X : (T, 3) with NaN rows for missing samples.
+    """
+    T = X.shape[0]
+    idx = np.where(np.isfinite(X[:, 0]), np.arange(T), -1)
+    l1 = np.concatenate([[-1], np.maximum.accumulate(idx)[:-1]])
+    out = np.full((T, 3), np.nan)
+    sel = (l1 >= 0) & (np.arange(T) - l1 <= max_gap)
+    out[sel] = X[l1[sel]]
+    return out
+
+
 def repair_swaps(
     P: np.ndarray, pairs: list[tuple[int, int]], params: CleanParams, max_gap: int = 20
 ) -> list[tuple[int, int, int, int]]:
@@ -150,8 +165,14 @@ def repair_swaps(
                 tol = 0.25 * float(np.nanmedian(dab))
                 fa, fb = np.isfinite(xa[:, 0]), np.isfinite(xb[:, 0])
                 jump = params.swap_min_jump_mm
-                away_a = ~np.isfinite(pa[:, 0]) | ((ka - sb > jump) & (sb < params.swap_ratio * ka))
-                away_b = ~np.isfinite(pb[:, 0]) | ((kb - sa > jump) & (sa < params.swap_ratio * kb))
+                # without a linear prediction (fewer than two recent samples: it just reappeared), a marker
+                # still seen in the last frames that stays nearer its own last sample than to the vanished
+                # one's prediction continues its own track, whatever their distance (hands together)
+                ha = np.linalg.norm(xa - _last(xa, max_gap), axis=1)
+                hb = np.linalg.norm(xb - _last(xb, max_gap), axis=1)
+                own_a, own_b = np.isfinite(ha) & (ha <= sb), np.isfinite(hb) & (hb <= sa)
+                away_a = (~np.isfinite(pa[:, 0]) & ~own_a) | ((ka - sb > jump) & (sb < params.swap_ratio * ka))
+                away_b = (~np.isfinite(pb[:, 0]) & ~own_b) | ((kb - sa > jump) & (sa < params.swap_ratio * kb))
                 ev |= fa & ~fb & away_a & (sb < tol)
                 ev |= fb & ~fa & away_b & (sa < tol)
         raw_ev = np.flatnonzero(ev).tolist()

@@ -158,3 +158,36 @@ def test_marker_set_without_joint_markers_names_them(test_data: Path) -> None:
         choose_markerset(d.labels, d.source)
     msg = str(ei.value)
     assert "HEADF" in msg and "RKNEM" in msg and "DM_ngait_og1_new.trc" in msg and "--markerset" in msg
+
+
+def _two_wrists(T: int = 800) -> np.ndarray:
+    """(T, 2, 3) mm: two medial wrist markers moving together (5 mm/frame), 162 mm apart except for a boxing
+    guard on frames ~240..330, where they come within 40 mm of each other."""
+    t = np.arange(T, dtype=float)
+    c = np.stack([300 * np.sin(t / 40.0), -400 + 20 * np.cos(t / 25.0), 1270 + 10 * np.sin(t / 30.0)], axis=1)
+    apart = 170.0 * (1.0 - np.clip((t - 230.0) / 15.0, 0, 1) + np.clip((t - 320.0) / 15.0, 0, 1))
+    return np.stack([c + [0.0, 12.0, 38.0], c + apart[:, None] * [0.0, 1.0, 0.0]], axis=1)
+
+
+def test_swap_repair_no_false_hand_over_when_a_reappearing_marker_continues_its_own_track() -> None:
+    """Virtual lab S5 M18 (issue 15): RWRIM came back after a 137-frame gap one frame before LWRIM flickered out
+    for a frame; the hands close together, RWRIM lay within the hand-over tolerance of LWRIM's prediction and was
+    taken for a hand-over: both wrists swapped to the end of the trial (15.5 mm joint RMS). A marker seen in the
+    last frames that stays nearer its own last sample is no hand-over; a real one still is."""
+    from postproc.clean import CleanParams, repair_swaps
+
+    P = _two_wrists()
+    Q = P.copy()
+    Q[110:268, 0] = np.nan  # a hidden for 158 frames, back at 268 (the hands together)
+    Q[269, 1] = np.nan  # b flickers out for one frame right after
+    assert repair_swaps(Q, [(0, 1)], CleanParams()) == []
+    ok = np.isfinite(Q)
+    assert np.array_equal(Q[ok], P[ok])
+    # a real hand-over: b vanishes at 269 and its point is labelled a (a unseen since 110): repaired from 269
+    H = P.copy()
+    H[110:269, 0] = np.nan
+    H[269:, 0] = P[269:, 1]
+    H[269:, 1] = np.nan
+    found = repair_swaps(H, [(0, 1)], CleanParams())
+    assert found and found[0][2] == 269
+    assert np.allclose(H[269:, 1], P[269:, 1])
