@@ -284,7 +284,21 @@ def _export_trial(root: Path, row: dict, work: Path, name: str, key, secrets, op
     tracks = trial_tracks(sdir)
     colour = _Colour(opt.colour, cam, tracks, detector, name)
     pseudo = key.pseudonym
-    export_meta = {"export": {"colour": opt.colour, "blur_grid_px": str(faceblur.GRID)}}
+
+    def export_meta() -> dict[str, dict[str, str]]:
+        from capture.version import version
+
+        st = colour.stats
+        return {
+            "export": {
+                "kinlab_version": version(),
+                "colour": opt.colour,
+                "colour_frames_published": str(st["published"]),
+                "colour_frames_dropped": str(sum(st["dropped"].values())),
+                "blur_grid_px": str(faceblur.GRID),
+            }
+        }
+
     for fname in (CAPTURE, GROUNDTRUTH, TRACKING):
         if not (sdir / fname).is_file():
             continue
@@ -296,7 +310,7 @@ def _export_trial(root: Path, row: dict, work: Path, name: str, key, secrets, op
             pseudo,
             secrets,
             colour=colour if fname == CAPTURE else None,
-            extra_metadata=export_meta if fname == CAPTURE else None,
+            final_metadata=export_meta if fname == CAPTURE else None,
             tick=tick,
         )
         files.append(fname)

@@ -29,11 +29,12 @@ def copy_session_file(
     pseudonym: Callable[[str], str],
     secrets: re.Pattern | None,
     colour: Callable[[str, object, np.ndarray], np.ndarray | None] | None = None,
-    extra_metadata: dict[str, dict[str, str]] | None = None,
+    final_metadata: Callable[[], dict[str, dict[str, str]]] | None = None,
     tick: Callable[[], None] | None = None,
 ) -> list[Change]:
     """Write the cleaned copy of ``src`` to ``dst`` (must not exist); returns every change made.
-    ``label`` names the file in the changes (``P031_M02_T1/capture.mcap``)."""
+    ``label`` names the file in the changes (``P031_M02_T1/capture.mcap``); ``final_metadata()``:
+    records added after the messages (e.g. the export's own counts)."""
     from capture.images import image_array
     from capture.sessionreader import SessionReader
     from capture.sessionwriter import SessionWriter
@@ -46,8 +47,6 @@ def copy_session_file(
             changes += ch
             if clean:
                 w.add_metadata(name, clean)
-        for name, data in (extra_metadata or {}).items():
-            w.add_metadata(name, data)
         for a in r.attachments():
             changes.append(Change(label, "attachment", a[0], "removed", "attachments are not published"))
         for m in r.iter_messages():
@@ -78,6 +77,8 @@ def copy_session_file(
                 )
             if tick is not None:
                 tick()
+        for name, data in (final_metadata() if final_metadata is not None else {}).items():
+            w.add_metadata(name, data)
     for (topic, path, why), n in sorted(msg_hits.items()):
         changes.append(Change(label, f"messages {topic} ({n})", path, "rewritten", f"emptied: {why}"))
     return changes
