@@ -46,6 +46,13 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", type=Path)
     ap.add_argument(
+        "--sdk-factors",
+        type=Path,
+        help="with --subject-from depth: JSON {subject: Kinect SDK joint-convention factors} used for that "
+        "subject's sessions instead of the shipped ones (bench/bodyfit_real.py --factors-out: fitted on the other "
+        "subject, so no subject is scored with factors fitted on itself)",
+    )
+    ap.add_argument(
         "--set",
         action="append",
         default=[],
@@ -81,8 +88,15 @@ def main(argv=None) -> int:
     )
     rows, per = [], {}
     t0 = time.time()
+    from tracker import bodyfit
+
+    sdk_factors = json.loads(args.sdk_factors.read_text()) if args.sdk_factors else None
+    shipped = dict(bodyfit.CONVENTIONS["kinect-sdk"])
     with threadpool_limits(1):
         for k, s in enumerate(sessions, 1):
+            if sdk_factors is not None:
+                sub = tin.session_facts(s).get("subject", "?")
+                bodyfit.CONVENTIONS["kinect-sdk"] = dict(sdk_factors.get(sub, shipped))
             doc = track_session.run(
                 s,
                 init=args.init,

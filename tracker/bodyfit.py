@@ -13,6 +13,18 @@ From those frames:
    the bone capsules, the bones' depth and silhouette fit) with a weak prior toward the
    average proportions (a straight arm does not tell where its elbow is).
 
+The fit measures the capsule model's anatomy: joint centres as the lab's marker pairs define
+them (capture/jointset.py: hip joint centres, the head's centre, the shoulder centres). A
+reference that defines its joints otherwise is met by a *joint convention* (:data:`CONVENTIONS`):
+per bone group, the ratio of that convention's bone to the anatomical one, applied after the fit.
+The Kinect SDK v1 (UTD-MHAD's reference) puts its hips high and close together (the trunk short,
+the thighs long), its head joint near the crown and its shoulders low on the arm (short upper
+arms); its factors were fitted once on UTD-MHAD subject 1 (27 sequences: the SDK's median bone
+over the depth fit's median bone) and are scored on subject 2 (``bench/bodyfit_real.py``, which
+also scores subject 1 with factors fitted on subject 2). Which convention a session's output should
+follow: the one its reference skeleton declares (``groundtruth`` metadata ``source``), else the
+anatomical one (kinlab's own MOCAP sessions and bodies without any reference).
+
 Depth suppression keeps its defaults (measuring it needs joint positions). Shapes: depth (H, W)
 uint16 mm; K (3, 3); states (28,).
 """
@@ -39,6 +51,20 @@ GROUPS = (
     ("RK-RA", "LK-LA"),
 )
 PRIOR = 0.02  # residual metres per unit of log-scale: ±15 % costs about one body point's 2 cm miss
+
+#: joint convention -> {bone group (its first bone): (factor, offset m)}: the convention's bone is
+#: ``factor · anatomical + offset`` (both sides alike; groups not named are the same in both).
+#: "kinect-sdk": the four groups where the SDK's joints differ from the anatomy — hip half-width,
+#: trunk and upper arm as ratios, the head joint as a fixed distance (the SDK's head joint lies a
+#: constant ~8–10 cm above the head's centre, near the crown, whatever the head's size); fitted on
+#: UTD-MHAD subject 1 (``bench/bodyfit_real.py``: SDK median bone over the depth fit's median bone, or
+#: their difference), subject 2 held out.
+CONVENTIONS: dict[str, dict[str, tuple[float, float]]] = {
+    "anatomical": {},
+    "kinect-sdk": {"P-RH": (0.759, 0.0), "P-N": (0.725, 0.0), "N-H": (1.0, 0.080), "RS-RE": (0.857, 0.0)},
+}
+#: how each group of a convention is fitted from data: "x" a factor, "+" an offset
+CONVENTION_FORM: dict[str, dict[str, str]] = {"kinect-sdk": {"P-RH": "x", "P-N": "x", "N-H": "+", "RS-RE": "x"}}
 
 
 class BodyFitError(TrackerError):
@@ -136,10 +162,46 @@ def fit(
     )
 
 
+def convention_length(conv: dict, bone: str, anatomical_m: float) -> float:
+    """The length (m) in convention ``conv`` ({group: (factor, offset m)}) of a bone whose anatomical length is given."""
+    for g in GROUPS:
+        if bone in g and g[0] in conv:
+            f, o = conv[g[0]]
+            return float(f) * anatomical_m + float(o)
+    return anatomical_m
+
+
+def in_convention(dims: sk.BodyDims, conv: dict, name: str = "") -> sk.BodyDims:
+    """``dims`` (anatomical) in joint convention ``conv`` ({group's first bone: (factor, offset m)})."""
+    if not conv:
+        return dims
+    L = [convention_length(conv, b, v) for b, v in zip(sk.BONE_NAMES, dims.lengths)]
+    desc = ", ".join(f"{k} ×{f:.3f}{o * 1000:+.0f} mm" for k, (f, o) in conv.items())
+    notes = dims.notes + (f"joint convention {name or 'custom'}: {desc}",)
+    return sk.BodyDims(tuple(L), dims.suppression, dims.subject, f"{dims.source}, {name or 'custom'} joints", notes)
+
+
+def session_convention(session: Path) -> str:
+    """The joint convention of a session's reference skeleton if it declares a known one, else "anatomical"."""
+    from tracker.inputs import reference_source
+
+    src = reference_source(Path(session))
+    return src if src in CONVENTIONS else "anatomical"
+
+
 def dims_from_session(
-    session: Path, K: np.ndarray, dist: np.ndarray | None, subject: str = "", n_frames: int = 10
+    session: Path,
+    K: np.ndarray,
+    dist: np.ndarray | None,
+    subject: str = "",
+    n_frames: int = 10,
+    convention: str | None = None,
 ) -> sk.BodyDims:
-    """:func:`fit` on the first ``n_frames`` depth frames of a session (and its background clip)."""
+    """:func:`fit` on the first ``n_frames`` depth frames of a session (and its background clip), in
+    ``convention`` (a key of :data:`CONVENTIONS`; None: :func:`session_convention`)."""
+    conv = session_convention(session) if convention is None else convention
+    if conv not in CONVENTIONS:
+        raise BodyFitError(f"joint convention {conv!r}: use one of {', '.join(CONVENTIONS)}")
     from capture import topics
     from capture.session import SessionReader
 
@@ -154,4 +216,5 @@ def dims_from_session(
             frames.append(f.image)
             if len(frames) >= n_frames:
                 break
-    return fit(frames[::3] if len(frames) >= 9 else frames, K, dist, bg, subject, f"{session}/capture.mcap")
+    dims = fit(frames[::3] if len(frames) >= 9 else frames, K, dist, bg, subject, f"{session}/capture.mcap")
+    return in_convention(dims, CONVENTIONS[conv], conv)

@@ -3,6 +3,8 @@ oracle: the tests' own ray caster, render.py), and its refusals."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import render as rd
@@ -47,3 +49,21 @@ def test_no_standing_body_is_refused():
     small[200:260, 300:340] = 2000  # a 0.23 m tall blob
     with pytest.raises(bodyfit.BodyFitError, match="no standing adult"):
         bodyfit.fit([small] * 3, rd.K, None, source="x.mcap")
+
+
+def test_joint_convention_maps_only_its_groups():
+    """The Kinect SDK convention: factor·anatomical + offset on its four groups (both sides alike), every other
+    bone unchanged; the anatomical convention is the fit itself; an unknown one is refused by name."""
+    d = sk.default_dims(1.75)
+    sdk = bodyfit.CONVENTIONS["kinect-sdk"]
+    got = bodyfit.in_convention(d, sdk, "kinect-sdk")
+    for g in bodyfit.GROUPS:
+        f, o = sdk.get(g[0], (1.0, 0.0))
+        for b in g:
+            assert np.isclose(got.length[b], f * d.length[b] + o), b
+    assert got.length["N-H"] > d.length["N-H"] and got.length["P-N"] < d.length["P-N"]
+    assert got.length["RE-RW"] == d.length["RE-RW"] and got.length["LK-LA"] == d.length["LK-LA"]
+    assert "kinect-sdk" in got.notes[-1] and got.suppression == d.suppression
+    assert bodyfit.in_convention(d, bodyfit.CONVENTIONS["anatomical"]) is d
+    with pytest.raises(bodyfit.BodyFitError, match="'martian'"):
+        bodyfit.dims_from_session(Path("nowhere"), rd.K, None, convention="martian")
