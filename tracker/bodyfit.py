@@ -203,7 +203,7 @@ def dims_from_session(
     if conv not in CONVENTIONS:
         raise BodyFitError(f"joint convention {conv!r}: use one of {', '.join(CONVENTIONS)}")
     from capture import topics
-    from capture.session import SessionReader
+    from capture.sessionreader import SessionReader
 
     frames, bg = [], None
     with SessionReader(session) as r:
