@@ -11,6 +11,7 @@ in a subprocess. Outcomes:
   unhandled   a traceback on stderr, or an exit code other than 0/2
   hang        no exit within the target's timeout (killed)
   native      killed by a signal (a crash of native code: the OpenNI2 runtime, a codec)
+  contained   (counted among clean) the error says kinlab caught a native crash in its child process
   modified    the mutated input (or a companion file) changed on disk (counted beside the outcome)
 
     .venv/bin/python bench/fuzz.py --targets capture.info,capture.repair --n 1000 --seed 0 --jobs 2
@@ -44,6 +45,7 @@ KINLAB = REPO / ".venv" / "bin" / "kinlab"
 if not KINLAB.exists():  # a venv elsewhere: the console script beside this interpreter
     KINLAB = Path(sys.executable).with_name("kinlab")
 OUTCOMES = ("ok", "clean", "wrong", "unhandled", "hang", "native")
+CONTAINED = "runtime crashed (SIG"  #: in a clean error: a native crash that kinlab caught in a child process
 
 
 @dataclass(frozen=True)
@@ -219,11 +221,13 @@ def fuzz(
         counts: Counter = Counter()
         examples: dict[str, list] = {}
         n_mod = 0
+        n_contained = 0  # clean errors that say a native crash (in a child of kinlab) was contained
         t0 = time.perf_counter()
         with ThreadPoolExecutor(max_workers=max(1, jobs)) as pool:
             for k, rec in enumerate(pool.map(one, range(n)), 1):
                 counts[rec["outcome"]] += 1
                 n_mod += bool(rec["modified"])
+                n_contained += rec["outcome"] == "clean" and CONTAINED in str(rec["note"])
                 if rec["outcome"] not in ("ok", "clean") or rec["modified"]:
                     examples.setdefault(rec["outcome"], []).append(rec)
                 if log is not None:
@@ -240,6 +244,7 @@ def fuzz(
             "inputs": n,
             **{o: counts[o] for o in OUTCOMES},
             "modified": n_mod,
+            "contained": n_contained,
             "wall_s": round(time.perf_counter() - t0, 1),
             "examples": examples,
         }
@@ -257,13 +262,13 @@ def machine() -> str:
 def format_table(res: dict[str, dict]) -> str:
     head = (
         f"{'target':<22}{'inputs':>7}{'ok':>6}{'clean':>7}{'wrong':>7}{'unhandled':>10}{'hang':>6}{'native':>8}"
-        f"{'modified':>9}{'wall s':>8}"
+        f"{'modified':>9}{'contained':>10}{'wall s':>8}"
     )
     lines = [head]
     for name, r in res.items():
         lines.append(
             f"{name:<22}{r['inputs']:>7}{r['ok']:>6}{r['clean']:>7}{r['wrong']:>7}{r['unhandled']:>10}"
-            f"{r['hang']:>6}{r['native']:>8}{r['modified']:>9}{r['wall_s']:>8}"
+            f"{r['hang']:>6}{r['native']:>8}{r['modified']:>9}{r.get('contained', 0):>10}{r['wall_s']:>8}"
         )
     return "\n".join(lines)
 
@@ -392,6 +397,14 @@ def _gt_seeds(root: Path) -> list[Path]:
     return [s["dir"] / "groundtruth.mcap", s["small"] / "groundtruth.mcap"]
 
 
+def _gt_eval_seeds(root: Path) -> list[Path]:
+    """The groundtruth.mcap seeds, and the scores of ``kinlab evaluate`` on the intact trial (the reference)."""
+    ref = root / "sim" / "evaluate_ref.json"
+    if not ref.is_file():
+        ref.write_text(_kinlab(["evaluate", _sim_seeds(root)["dir"], "--json"]).stdout)
+    return _gt_seeds(root)
+
+
 def _trk_seeds(root: Path) -> list[Path]:
     s = _sim_seeds(root)
     return [s["dir"] / "tracking.mcap", s["small"] / "tracking.mcap"]
@@ -492,6 +505,24 @@ def _evaluate_check(cp: subprocess.CompletedProcess, f: Path) -> str | None:
     return None
 
 
+def _gt_evaluate_check(cp: subprocess.CompletedProcess, f: Path) -> str | None:
+    """Exit 0 on a mutated groundtruth.mcap: the scores equal those of the intact file, or a warning said why not."""
+    try:
+        got = json.loads(cp.stdout)["sessions"][0]
+    except (ValueError, KeyError, IndexError):
+        return "evaluate --json printed no session"
+    ref = json.loads((_work_root(f) / "seeds" / "sim" / "evaluate_ref.json").read_text())["sessions"][0]
+    keys = ("oae", "n_scored", "n_gt_missing", "n_untracked", "oae_still")
+    if all(got.get(k) == ref.get(k) for k in keys) or "WARNING" in cp.stderr:
+        return None
+    facts = _facts(f)
+    return (
+        "scores differ from the intact file's without a warning ("
+        + ", ".join(f"{k} {got.get(k)} vs {ref.get(k)}" for k in keys if got.get(k) != ref.get(k))
+        + f"; the mcap library: {'valid' if facts['ok'] else facts.get('error', '')[:80]})"
+    )
+
+
 def _argv_info(f: Path, w: Path) -> list[str]:
     return ["info", str(f), "--json"]
 
@@ -520,6 +551,11 @@ def _argv_evaluate(f: Path, w: Path) -> list[str]:
     return ["evaluate", str(f.parent), "--json"]
 
 
+def _argv_evaluate_gt(f: Path, w: Path) -> list[str]:
+    _companions(f, ["capture.mcap", "tracking.mcap"])
+    return ["evaluate", str(f.parent), "--json"]
+
+
 def _guard(names: list[str]) -> Callable[[Path], list[Path]]:
     return lambda f: [f.parent / n for n in names]
 
@@ -542,6 +578,9 @@ _mcap_target(
 )
 _mcap_target(
     "groundtruth.track", _gt_seeds, _argv_track_gt, _track_check, ["capture.mcap", "subject.yaml", "calibration.yaml"]
+)
+_mcap_target(
+    "groundtruth.evaluate", _gt_eval_seeds, _argv_evaluate_gt, _gt_evaluate_check, ["capture.mcap", "tracking.mcap"], 60
 )
 _mcap_target("tracking.evaluate", _trk_seeds, _argv_evaluate, _evaluate_check, ["capture.mcap", "groundtruth.mcap"], 60)
 

@@ -9,6 +9,7 @@ Targets (each through the CLI command that reads the file; the :class:`fuzz.Targ
   intrinsics.extrinsics  intrinsics.yaml (the virtual Kinect's optics)               kinlab calibrate extrinsics ..
   calibration.postproc   calibration.yaml (a virtual-lab trial's ideal calibration)  kinlab postproc .. --calibration F
   subject.sim         the virtual lab's subject YAML                                  kinlab sim trial --subject F
+  subject.track       postproc's subject.yaml (bone lengths, depth suppression)      kinlab track SESSION ..
 
 Text mutations (:func:`mutate_text`, used for ``kind="text"``): a line dropped, duplicated or two
 swapped; a number replaced by nan / inf / 1e308 / abc / ''; non-UTF-8 bytes inserted; truncation;
@@ -22,6 +23,9 @@ forked children of one process that has imported kinlab once (the same outcome r
 start-up per case, so that 1000 inputs per reader fit a shared 2-core machine)::
 
     .venv/bin/python bench/fuzz_text.py --n 1000 --seed 0 --jobs 2 [--targets trc.info,c3d.info]
+
+``--targets`` also takes bench/fuzz.py's MCAP and .oni targets (``groundtruth.track``, ``tracking.evaluate``,
+``oni.record`` …), run the same way (a native crash of a forked child is counted as ``native``).
 """
 
 from __future__ import annotations
@@ -509,6 +513,58 @@ def _calib_check(cp: subprocess.CompletedProcess, f: Path) -> str | None:
     return None
 
 
+# --------------------------------------------------------------------------- subject.yaml (tracker)
+
+
+def _trk_subject_seeds(root: Path) -> list[Path]:
+    """The subject file ``kinlab postproc`` wrote for bench/fuzz.py's short virtual-lab trial."""
+    import fuzz
+
+    d = fuzz._sim_seeds(root)["dir"]
+    return [_copy_seed(d / "subject.yaml", root / "trk_subject" / "subject.yaml")]
+
+
+def _argv_trk_subject(f: Path, w: Path) -> list[str]:
+    src = _work_seeds(f) / "sim" / "S1_M02_T1"
+    for n in ("capture.mcap", "groundtruth.mcap", "calibration.yaml"):
+        _link(src / n, f.parent / n)
+    return [
+        "track",
+        str(f.parent),
+        "--calibration",
+        str(f.parent / "calibration.yaml"),
+        "--max-frames",
+        "2",
+        "--particles",
+        "40",
+        "--no-video",
+        "--json",
+    ]
+
+
+def _trk_subject_check(cp: subprocess.CompletedProcess, f: Path) -> str | None:
+    """Exit 0: the file is a YAML mapping in mm whose every bone length and depth suppression present is a
+    finite number of human size (a bone 10-1000 mm, a suppression 0-250 mm), read here independently."""
+    doc = _yaml(f)
+    if not isinstance(doc, dict):
+        return "exit 0 but the file is not a YAML mapping"
+    if doc.get("units", "mm") != "mm":
+        return f"accepted units {doc.get('units')!r}"
+    for group, key, lo, hi in (("bones", "length", 10.0, 1000.0), ("depth_suppression", "value", 0.0, 250.0)):
+        sec = doc.get(group)
+        if not isinstance(sec, dict):
+            return f"accepted a {group} section {type(sec).__name__}"
+        for k, v in sec.items():
+            x = v.get(key) if isinstance(v, dict) else v
+            if x is None:
+                continue
+            if not (_finite(x) and lo <= float(x) <= hi):
+                return f"accepted {group}.{k}.{key} {x!r}"
+    if _json_out(cp) is None:
+        return "exit 0 but stdout is not JSON"
+    return None
+
+
 # --------------------------------------------------------------------------- the registry
 
 
@@ -543,6 +599,15 @@ TARGETS: dict[str, Target] = {
             check=_calib_check,
             timeout_s=180.0,
             guarded=_guard(["capture.mcap", "mocap.trc"]),
+        ),
+        Target(
+            name="subject.track",
+            seeds=_trk_subject_seeds,
+            argv=_argv_trk_subject,
+            kind="text",
+            check=_trk_subject_check,
+            timeout_s=180.0,
+            guarded=_guard(["capture.mcap", "groundtruth.mcap", "calibration.yaml"]),
         ),
         Target(
             name="subject.sim",
@@ -593,6 +658,13 @@ def _prewarm() -> None:
         "labsim.asfamc",
         "labsim.subject",
         "capture.simsession",
+        "capture.cli",
+        "capture.info",
+        "tracker.cli",
+        "tracker.track_session",
+        "tracker.evaluate",
+        "tracker.runner",
+        "postproc.cli",
         "matplotlib.pyplot",
     ):
         try:
@@ -633,13 +705,23 @@ def _child(argv: list[str], cdir: Path) -> None:
 
 
 def run_forked(
-    targets: list, n: int, seed: int, jobs: int, work: Path, keep: bool = False, log: Path | None = None
+    targets: list,
+    n: int,
+    seed: int,
+    jobs: int,
+    work: Path,
+    keep: bool = False,
+    log: Path | None = None,
+    only: list[int] | None = None,
 ) -> dict[str, dict]:
-    """``n`` cases per target in forked children (the outcome rules of bench/fuzz.py); returns its results."""
+    """``n`` cases per target in forked children (the outcome rules of bench/fuzz.py); returns its results.
+
+    ``only``: run just these case numbers of the ``n`` (the same inputs as in the full run: a replay)."""
     import signal
     from collections import Counter
 
     import fuzz
+    from fuzz import CONTAINED
 
     _prewarm()
     results: dict[str, dict] = {}
@@ -650,6 +732,7 @@ def run_forked(
         counts: Counter = Counter()
         examples: dict[str, list] = {}
         n_mod = 0
+        n_contained = 0  # clean errors that say a native crash (in a child of kinlab) was contained
         t0 = time.perf_counter()
         running: dict[int, dict] = {}
         nxt = 0
@@ -720,9 +803,10 @@ def run_forked(
                 shutil.rmtree(c["cdir"], ignore_errors=True)
             return rec
 
-        while done < n:
-            while nxt < n and len(running) < max(1, jobs):
-                start(nxt)
+        todo = sorted(set(only)) if only else list(range(n))
+        while done < len(todo):
+            while nxt < len(todo) and len(running) < max(1, jobs):
+                start(todo[nxt])
                 nxt += 1
             time.sleep(0.005)
             for pid in list(running):
@@ -739,23 +823,25 @@ def run_forked(
                 done += 1
                 counts[rec["outcome"]] += 1
                 n_mod += bool(rec["modified"])
+                n_contained += rec["outcome"] == "clean" and CONTAINED in str(rec["note"])
                 if rec["outcome"] not in ("ok", "clean") or rec["modified"]:
                     examples.setdefault(rec["outcome"], []).append(rec)
                 if log is not None:
                     with open(log, "a") as fh:
                         fh.write(json.dumps(rec) + "\n")
-                if done % 50 == 0 or done == n:
+                if done % 50 == 0 or done == len(todo):
                     el = time.perf_counter() - t0
                     print(
-                        f"  {t.name}: {done}/{n} ({el:.0f} s, ETA {el / done * (n - done):.0f} s) "
+                        f"  {t.name}: {done}/{len(todo)} ({el:.0f} s, ETA {el / done * (len(todo) - done):.0f} s) "
                         + " ".join(f"{o} {counts[o]}" for o in fuzz.OUTCOMES if counts[o]),
                         file=sys.stderr,
                         flush=True,
                     )
         results[t.name] = {
-            "inputs": n,
+            "inputs": len(todo),
             **{o: counts[o] for o in fuzz.OUTCOMES},
             "modified": n_mod,
+            "contained": n_contained,
             "wall_s": round(time.perf_counter() - t0, 1),
             "examples": examples,
         }
@@ -768,7 +854,8 @@ def main(argv: list[str] | None = None) -> int:
     import fuzz
 
     ap = argparse.ArgumentParser(description="Text/vendor-file fuzz targets, run in forked children.")
-    ap.add_argument("--targets", default="all", help=f"comma-separated: {', '.join(TARGETS)} (or all)")
+    known = fuzz.TARGETS  # this file's targets and bench/fuzz.py's MCAP / .oni targets (all run forked)
+    ap.add_argument("--targets", default="all", help=f"comma-separated: {', '.join(known)} (or all: this file's)")
     ap.add_argument("--n", type=int, default=100)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--jobs", type=int, default=1)
@@ -776,17 +863,19 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--keep", action="store_true")
     ap.add_argument("--log", type=Path, default=None)
     ap.add_argument("--json", type=Path, default=None)
+    ap.add_argument("--cases", default="", help="comma-separated case numbers to replay (of --n, same --seed)")
     a = ap.parse_args(argv)
     names = list(TARGETS) if a.targets == "all" else [s.strip() for s in a.targets.split(",") if s.strip()]
-    unknown = [s for s in names if s not in TARGETS]
+    unknown = [s for s in names if s not in known]
     if unknown:
-        ap.error(f"unknown targets {unknown}; known: {', '.join(TARGETS)}")
+        ap.error(f"unknown targets {unknown}; known: {', '.join(known)}")
     a.work.mkdir(parents=True, exist_ok=True)
     print(
         f"fuzz_text: {fuzz.machine()}; seed {a.seed}, {a.n} inputs per target, {a.jobs} jobs (forked), work {a.work}",
         file=sys.stderr,
     )
-    res = run_forked([TARGETS[s] for s in names], a.n, a.seed, a.jobs, a.work, keep=a.keep, log=a.log)
+    only = [int(c) for c in a.cases.split(",") if c.strip()] or None
+    res = run_forked([known[s] for s in names], a.n, a.seed, a.jobs, a.work, keep=a.keep, log=a.log, only=only)
     print(fuzz.format_table(res))
     print(f"machine after: {fuzz.machine()}")
     for name, r in res.items():

@@ -123,7 +123,9 @@ def board_from_dict(d: dict, source: str = "<dict>") -> BoardSpec:
         raise BoardFileError(f"{source}: missing 'pattern: {{cols: N, rows: M}}' (inner corners of the chessboard)")
     try:
         cols, rows = int(pat["cols"]), int(pat["rows"])
-    except (TypeError, ValueError):
+        if (float(pat["cols"]), float(pat["rows"])) != (cols, rows):  # 8.5 is no count of corners (not 8)
+            raise ValueError
+    except (TypeError, ValueError, OverflowError):
         raise BoardFileError(f"{source}: pattern cols/rows must be integers, got {pat}") from None
     if cols < 3 or rows < 3:
         raise BoardFileError(f"{source}: pattern must have at least 3x3 inner corners, got {cols}x{rows}")

@@ -171,6 +171,15 @@ def register(app: typer.Typer) -> None:
         preview_rate: float = typer.Option(5.0, "--preview-rate", help="Preview images per second per stream."),
     ) -> None:
         """Record a Kinect trial (depth + colour, MOCAP sync events) into OUT_DIR/capture.mcap."""
+        from capture.onichild import oni_playback_path, record_in_child, supervised
+
+        oni = oni_playback_path(device)
+        if oni is not None and not supervised():  # a crash of the native runtime must not end kinlab
+            kw = dict(seconds=seconds, fps=fps, subject=subject, motion=motion, trial=trial, operator=operator)
+            kw.update(buffer_mb=buffer_mb, compression=compression, mocap=mocap, background=background)
+            kw.update(policy=policy, playback=playback, stall_timeout=stall_timeout, status=status)
+            record_in_child(oni, out_dir, dict(device=device, **kw, preview=preview, preview_rate=preview_rate))
+            return
         _record(
             out_dir,
             device,

@@ -186,6 +186,7 @@ class SessionReader:
         """Yield (typename, channel topic, mcap Message) in file order (streaming) or log-time order (indexed)."""
         want = None if topics_ is None else set(topics_)
         if not self.recovered and not self.tolerant:
+            got: dict[int, int] = {}
             try:
                 for schema, channel, message in self._reader.iter_messages(
                     topics=None if want is None else list(want),
@@ -193,11 +194,19 @@ class SessionReader:
                     ending_before=end_ns,
                     log_time_order=True,
                 ):
+                    got[channel.id] = got.get(channel.id, 0) + 1
                     yield ("" if schema is None else schema.name), channel.topic, message
             except SessionDamagedError:
                 raise
             except Exception as exc:
                 raise self._damaged("reading its chunks", exc) from None
+            stats = self._summary.statistics if self._summary is not None else None
+            if stats is not None and start_ns is None and end_ns is None:  # the index reader skips a wiped chunk
+                for cid, n in stats.channel_message_counts.items():  # silently: count what it gave
+                    ch = self._summary.channels.get(cid)
+                    if ch is not None and (want is None or ch.topic in want) and got.get(cid, 0) < n:
+                        short = ValueError(f"{ch.topic}: {got.get(cid, 0)} of the {n} indexed messages readable")
+                        raise self._damaged("reading its chunks", short)
             return
         from mcap.records import Channel, Schema
         from mcap.records import Message as McapMessage

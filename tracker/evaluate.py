@@ -46,6 +46,9 @@ def score_session(session: Path) -> dict:
     session = Path(session)
     if not (session / outputs.TRACK_FILE).is_file():
         raise TrackerError(f"{session}: no {outputs.TRACK_FILE}; run `kinlab track {session}` first")
+    from capture.integrity import check_inputs
+
+    incomplete = check_inputs([session / sessionfiles.GROUNDTRUTH], "evaluate")  # a cut file: a loud warning
     gt = inputs.read_ground_truth(session)
     if not gt:
         raise TrackerError(f"{session}: no ground truth ({inputs.GT_FILE}); run `kinlab postproc {session}` first")
@@ -67,6 +70,7 @@ def score_session(session: Path) -> dict:
         "n_gt_missing": s.n_gt_missing,
         "n_untracked": s.n_untracked,
         **metrics.baselines(J, G),
+        "incomplete_inputs": incomplete,
     }
 
 

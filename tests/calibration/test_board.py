@@ -53,6 +53,8 @@ def test_camera_info_round_trip():
             "'Z' is not one",
         ),
         ("pattern: [8, 6\n", "not valid YAML"),
+        ("pattern: {cols: .inf, rows: 6}\nsquare_mm: 30\n", "must be integers"),  # was OverflowError (fuzz)
+        ("pattern: {cols: 8.5, rows: 6}\nsquare_mm: 30\n", "must be integers"),  # was read as 8 corners
     ],
 )
 def test_bad_board_file(tmp_path, text, msg):

@@ -142,3 +142,66 @@ def test_not_a_session_and_bad_options(tmp_path, capsys):
 def test_existing_tracking_needs_force(tracked, capsys):
     code, _, err = _run(["track", str(tracked)], capsys)
     assert code == 2 and "--force" in err
+
+
+def _rechunked_gt(tracked: Path, tmp_path: Path) -> tuple[Path, bytes]:
+    """A session folder beside ``tracked`` (capture, tracking linked) and its groundtruth.mcap's records
+    rewritten in 512-byte chunks by the mcap library (so that damage hits one chunk of many)."""
+    from mcap.reader import make_reader
+    from mcap.writer import CompressionType, Writer
+
+    s = tmp_path / "S1_M01_T1"
+    s.mkdir()
+    for n in ("capture.mcap", "tracking.mcap"):
+        (s / n).symlink_to(tracked / n)
+    small = tmp_path / "small.mcap"
+    with open(tracked / "groundtruth.mcap", "rb") as fh, open(small, "wb") as out:
+        r = make_reader(fh)
+        summ = r.get_summary()
+        w = Writer(out, chunk_size=512, compression=CompressionType.ZSTD)
+        w.start(profile="ros2", library="test")
+        sid = {i: w.register_schema(sc.name, sc.encoding, sc.data) for i, sc in summ.schemas.items()}
+        cid = {
+            i: w.register_channel(c.topic, c.message_encoding, sid.get(c.schema_id, 0), dict(c.metadata))
+            for i, c in summ.channels.items()
+        }
+        for m in r.iter_metadata():
+            w.add_metadata(m.name, dict(m.metadata))
+        for _sc, ch, m in r.iter_messages(log_time_order=False):
+            w.add_message(cid[ch.id], m.log_time, m.data, m.publish_time, m.sequence)
+        w.finish()
+    return s, small.read_bytes()
+
+
+def test_evaluate_warns_on_a_cut_groundtruth(tracked, tmp_path, capsys):
+    """A groundtruth.mcap cut short (its end lost: no summary) scores fewer samples: `kinlab evaluate` says so
+    loudly, naming the file, and records it (was a silent lower n_scored, found by bench/fuzz.py)."""
+    s, data = _rechunked_gt(tracked, tmp_path)
+    whole = json.loads(_ok(["evaluate", str(tracked), "--json"], capsys))["sessions"][0]
+    (s / "groundtruth.mcap").write_bytes(data[: len(data) // 2])
+    main(["evaluate", str(s), "--json"])
+    out = capsys.readouterr()
+    got = json.loads(out.out)["sessions"][0]
+    assert got["n_scored"] < whole["n_scored"]  # the cut lost ground truth ...
+    assert "kinlab: WARNING: evaluate uses an incomplete input" in out.err and str(s / "groundtruth.mcap") in out.err
+    assert str(s / "groundtruth.mcap") in got["incomplete_inputs"]  # ... and says so
+
+
+def test_evaluate_refuses_a_groundtruth_with_a_wiped_chunk(tracked, tmp_path, capsys):
+    """A chunk the (intact) index lists but whose header is zeroed: the mcap library's indexed reader skips
+    it without a word, so the scores silently lost its frames (bench/fuzz.py: 'zero 512 bytes'); the session
+    reader counts what it read against the index's statistics: damaged, exit 2, `kinlab repair` named."""
+    from mcap.reader import make_reader
+
+    s, data = _rechunked_gt(tracked, tmp_path)
+    gt = s / "groundtruth.mcap"
+    gt.write_bytes(data)
+    with open(gt, "rb") as fh:
+        last = make_reader(fh).get_summary().chunk_indexes[-1]
+    b = bytearray(data)
+    b[last.chunk_start_offset : last.chunk_start_offset + 64] = bytes(64)
+    gt.write_bytes(bytes(b))
+    code, out, err = _run(["evaluate", str(s), "--json"], capsys)
+    assert code == 2 and err.startswith("kinlab: error:") and "Traceback" not in err, err
+    assert str(gt) in err and "damaged" in err and "kinlab repair" in err
+    assert gt.read_bytes() == bytes(b)  # the input is never rewritten
