@@ -21,7 +21,6 @@ import numpy as np
 
 def _errors(fit, cam, world):
     from calibration.world import rotation_angle_deg
-    from labsim.calibscene import _compose
 
     T = world.T_world_camera
     rot = rotation_angle_deg(fit.R @ np.asarray(T.R).T)
@@ -29,7 +28,7 @@ def _errors(fit, cam, world):
     Tcw = T.inverse()
     d = []
     for key in world.keys:
-        Pw = _compose(T, key).apply(world.board.marker_points)
+        Pw = T.compose(key).apply(world.board.marker_points)
         d.append(np.linalg.norm(cam.project((Pw - fit.t) @ fit.R) - world.optics.project(Tcw.apply(Pw)), axis=1))
     d = np.concatenate(d)
     return rot, trans, float(np.sqrt((d**2).mean()))

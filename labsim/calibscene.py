@@ -47,6 +47,10 @@ Image model: the printed board (labsim.board albedo) intersected per ray with th
 true distorted camera (2 × 2 supersampling), markers as shaded spheres, a textured
 wall behind, exposure gain varying per frame, optical blur, motion blur along the
 board's image motion, Gaussian read noise, 8-bit quantisation.
+
+Parts: the board's poses and timeline are :mod:`labsim.boardposes`, the images
+:mod:`labsim.boardrender`, the MOCAP export :mod:`labsim.boardmocap`; this module
+holds the run together with its clocks (as a trial's) and its truth.
 """
 
 from __future__ import annotations
@@ -59,14 +63,16 @@ from functools import cached_property
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial.transform import Rotation, Slerp
 
 from labsim import kinectrig
 from labsim.board import Board
+from labsim.boardmocap import board_export, segment_of_mocap
+from labsim.boardposes import build_timeline, placement_pose, wave_pose
+from labsim.boardrender import BoardRenderer
 from labsim.errors import LabsimError
 from labsim.kinect import DEFAULT_DEVICE_SERIAL, DEFAULT_HOST, KinectClock
 from labsim.mocapclock import MocapClock
-from labsim.mocapsys import MocapNoiseModel, observe
+from labsim.mocapsys import MocapNoiseModel
 from labsim.optics import DEFAULT_T_WORLD_CAMERA, Optics, RigidTransform
 
 
@@ -75,10 +81,6 @@ class KinectFrame(kinectrig.KinectFrame):
     """One rendered Kinect frame of a calibration run: the rig's frame plus its board placement (-1 = none)."""
 
     placement: int = -1
-
-
-def _frame(R: np.ndarray, t: np.ndarray) -> RigidTransform:
-    return RigidTransform(np.asarray(R, float), np.asarray(t, float))
 
 
 class CalibrationWorld:
@@ -148,281 +150,40 @@ class CalibrationWorld:
         self.mocap_clock = MocapClock.random(rc, rate_hz=self.mocap_rate_hz)
         self.host_start_ns = self.HOST_EPOCH_NS + int(rc.integers(0, 10**9))
         self.trigger_ns: int | None = None
+        o, b, rng, Twc = self.optics, self.board, self._rng, self.T_world_camera
         if kind == "gesture":
             # the board swept continuously before the camera (no hold): a sync gesture
             move = max(2, round(0.45 * fps))
             n_keys = max(2, int(math.ceil(gesture_s * fps / (move + 1))) + 1)
-            keys = [self._placement_pose(i, n_keys) for i in range(n_keys)]
-            self._build_timeline(keys, 1, move)
+            keys = [placement_pose(rng, o, b, Twc, i, n_keys) for i in range(n_keys)]
+            hold = 1
         elif kind == "intrinsics":
-            keys = [self._wave_pose(i, views, max_tilt_deg) for i in range(views)]
-            self._build_timeline(keys, hold_frames, move_frames)
+            keys = [wave_pose(rng, o, b, i, views, max_tilt_deg) for i in range(views)]
+            hold, move = hold_frames, move_frames
         else:
             if placement_poses is not None:
-                keys = [_compose(self.T_world_camera.inverse(), p) for p in placement_poses]
+                keys = [Twc.inverse().compose(p) for p in placement_poses]
             else:
-                keys = [self._placement_pose(i, placements) for i in range(placements)]
-            self._build_timeline(keys, max(1, round(hold_s * fps)), max(1, round(move_s * fps)))
-        self._background = self._make_background()
+                keys = [placement_pose(rng, o, b, Twc, i, placements) for i in range(placements)]
+            hold, move = max(1, round(hold_s * fps)), max(1, round(move_s * fps))
+        self.timeline = build_timeline(kind, keys, hold, move)
+        self.keys = self.timeline.keys
+        self._phase, self._place = self.timeline.phase, self.timeline.place
+        self.renderer = BoardRenderer(self.board, self.optics, self.seed, self.read_noise, self.exposure_s, self.fps)
 
-    # ------------------------------------------------------------------ poses
-    def _centre_offset(self) -> np.ndarray:
-        b = self.board
-        return np.array([(b.cols - 1) * b.square_mm / 2, (b.rows - 1) * b.square_mm / 2, 0.0])
-
-    def _outline(self) -> np.ndarray:
-        x0, y0, x1, y1 = self.board.extent
-        return np.array([[x0, y0, 0], [x1, y0, 0], [x1, y1, 0], [x0, y1, 0]], float)
-
-    def _fits(self, T_cb: RigidTransform, margin: float = 8.0) -> bool:
-        uv = self.optics.project(T_cb.apply(self._outline()))
-        o = self.optics
-        return bool(
-            np.all(np.isfinite(uv))
-            and np.all(uv[:, 0] > margin)
-            and np.all(uv[:, 0] < o.width - margin)
-            and np.all(uv[:, 1] > margin)
-            and np.all(uv[:, 1] < o.height - margin)
-        )
-
-    def _wave_pose(self, i: int, n: int, max_tilt: float) -> RigidTransform:
-        """T_camera_board of key pose i of the waving run: spread over a 4 × 3 image grid, tilted."""
-        rng = self._rng
-        o = self.optics
-        gx, gy = i % 4, (i // 4) % 3
-        for _ in range(200):
-            u = (gx + rng.uniform(0.1, 0.9)) / 4 * o.width
-            v = (gy + rng.uniform(0.1, 0.9)) / 3 * o.height
-            z = rng.uniform(1000.0, 1700.0)
-            tilt = rng.uniform(10, max_tilt) if rng.random() < 0.85 else rng.uniform(0, 10)
-            az = rng.uniform(0, 2 * np.pi)
-            rot = Rotation.from_rotvec(np.radians(tilt) * np.array([np.cos(az), np.sin(az), 0.0]))
-            rot = rot * Rotation.from_euler("z", rng.uniform(-15, 15), degrees=True)
-            R = rot.as_matrix()
-            # aim at (u, v); slide toward the image centre until the whole board is in view
-            for f in np.linspace(1.0, 0.0, 21):
-                uu, vv = o.cx + f * (u - o.cx), o.cy + f * (v - o.cy)
-                centre = np.array([(uu - o.cx) / o.fx, (vv - o.cy) / o.fy, 1.0]) * z
-                T = _frame(R, centre - R @ self._centre_offset())
-                if self._fits(T):
-                    return T
-            max_tilt = max(15.0, max_tilt * 0.97)
-        raise LabsimError(f"calibscene: cannot place wave view {i} inside the image; is the board too large?")
-
-    def _placement_pose(self, i: int, n: int) -> RigidTransform:
-        """T_camera_board of static placement i: 1.4–2.8 m away, facing the camera within ±30° yaw, ±15° pitch."""
-        rng = self._rng
-        o = self.optics
-        for _ in range(500):
-            z = rng.uniform(1400.0, 2800.0)
-            half_w = z * (o.width / 2 - 60) / o.fx
-            half_h = z * (o.height / 2 - 50) / o.fy
-            x = rng.uniform(-half_w, half_w) * 0.6
-            y = rng.uniform(-half_h, half_h) * 0.5
-            yaw = rng.uniform(-30, 30)
-            pitch = rng.uniform(-15, 15)
-            roll = rng.uniform(-4, 4)
-            centre = np.array([x, y, z])
-            # board upright in the world: board y ≈ world down, board z away from the camera
-            Rwc = np.asarray(self.T_world_camera.R)
-            down_c = Rwc.T @ np.array([0.0, 0.0, -1.0])
-            zb = centre / np.linalg.norm(centre)
-            yb = down_c - zb * (down_c @ zb)
-            yb /= np.linalg.norm(yb)
-            xb = np.cross(yb, zb)
-            R0 = np.stack([xb, yb, zb], axis=1)
-            R = R0 @ Rotation.from_euler("yxz", [yaw, pitch, roll], degrees=True).as_matrix()
-            T = _frame(R, centre - R @ self._centre_offset())
-            if self._fits(T, margin=15.0):
-                return T
-        raise LabsimError(f"calibscene: cannot find a visible placement {i}")
-
-    def _build_timeline(self, keys: list[RigidTransform], hold: int, move: int) -> None:
-        """Per-frame T_camera_board (pose at mid-exposure), phase and placement."""
-        poses, phase, place = [], [], []
-        self.keys = keys
-        for k, T in enumerate(keys):
-            if k > 0:
-                A, B = keys[k - 1], T
-                slerp = Slerp([0.0, 1.0], Rotation.from_matrix(np.stack([A.R, B.R])))
-                for j in range(1, move + 1):
-                    s = j / (move + 1)
-                    s = s * s * (3 - 2 * s)
-                    poses.append((slerp([s]).as_matrix()[0], (1 - s) * np.asarray(A.t) + s * np.asarray(B.t)))
-                    phase.append({"intrinsics": "wave", "gesture": "gesture"}.get(self.kind, "moving"))
-                    place.append(-1)
-            for _ in range(hold):
-                poses.append((np.asarray(T.R), np.asarray(T.t)))
-                phase.append(
-                    "gesture"
-                    if self.kind == "gesture"
-                    else f"hold-{k:02d}"
-                    if self.kind == "intrinsics"
-                    else f"placement-{k:02d}"
-                )
-                place.append(k if self.kind == "extrinsics" else -1)
-        self._poses = poses
-        self._phase = phase
-        self._place = place
-        self._hold, self._move = hold, move
-
+    # ------------------------------------------------------------------ board poses (labsim.boardposes)
     @property
     def n_frames(self) -> int:
-        return len(self._poses)
+        return self.timeline.n_frames
 
     def board_pose_camera(self, i: float) -> RigidTransform:
         """T_camera_board at (fractional) frame index i, linearly interpolated between frames."""
-        n = self.n_frames
-        a = int(np.clip(math.floor(i), 0, n - 1))
-        b = min(a + 1, n - 1)
-        s = float(np.clip(i - a, 0.0, 1.0))
-        Ra, ta = self._poses[a]
-        Rb, tb = self._poses[b]
-        if s == 0 or a == b:
-            return _frame(Ra, ta)
-        R = Slerp([0.0, 1.0], Rotation.from_matrix(np.stack([Ra, Rb])))([s]).as_matrix()[0]
-        return _frame(R, (1 - s) * ta + s * tb)
+        return self.timeline.pose(i)
 
-    # ------------------------------------------------------------------ rendering
-    @cached_property
-    def _rays(self) -> np.ndarray:
-        """(H, W, 2) float64 undistorted normalised ray coordinates of the pixel centres."""
-        return self.optics.rays().astype(np.float64)
-
-    def _make_background(self) -> np.ndarray:
-        import cv2
-
-        rng = np.random.default_rng([self.seed, 77])
-        o = self.optics
-        small = rng.uniform(0.25, 0.55, size=(o.height // 16 + 1, o.width // 16 + 1)).astype(np.float32)
-        bg = cv2.resize(small, (o.width, o.height), interpolation=cv2.INTER_CUBIC)
-        bg += rng.normal(0, 0.02, size=bg.shape).astype(np.float32)
-        return np.clip(bg, 0.05, 0.95)
-
-    def _render_board(self, T: RigidTransform) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Radiance (H, W), board coverage (H, W) in [0, 1] and depth (H, W) mm (0 = no board), float32.
-
-        One ray per pixel; the chessboard is box-filtered over the pixel footprint
-        (labsim.board.Board.albedo_filtered), so edges are anti-aliased without bias.
-        """
-        R = np.asarray(T.R, float)
-        t = np.asarray(T.t, float)
-        n = R[:, 2]
-        o = self.optics
-        H, W = o.height, o.width
-        alb_full = np.zeros((H, W), np.float32)
-        cov_full = np.zeros((H, W), np.float32)
-        dep_full = np.zeros((H, W), np.float32)
-        # only the pixels near the board: bounding box of its projected outline (sampled edges: distortion bends them)
-        x0, y0, x1, y1 = self.board.extent
-        s = np.linspace(0.0, 1.0, 9)
-        edge = np.concatenate(
-            [
-                np.stack([x0 + (x1 - x0) * s, np.full_like(s, y0)], 1),
-                np.stack([x0 + (x1 - x0) * s, np.full_like(s, y1)], 1),
-                np.stack([np.full_like(s, x0), y0 + (y1 - y0) * s], 1),
-                np.stack([np.full_like(s, x1), y0 + (y1 - y0) * s], 1),
-            ]
-        )
-        P = T.apply(np.hstack([edge, np.zeros((len(edge), 1))]))
-        if np.any(P[:, 2] <= 0):
-            u0, v0, u1, v1 = 0, 0, W, H
-        else:
-            uv = o.project(P)
-            u0, v0 = np.floor(np.nanmin(uv, axis=0) - 4).astype(int)
-            u1, v1 = np.ceil(np.nanmax(uv, axis=0) + 5).astype(int)
-            u0, v0, u1, v1 = max(u0, 0), max(v0, 0), min(u1, W), min(v1, H)
-        if u1 - u0 < 3 or v1 - v0 < 3:
-            return alb_full, cov_full, dep_full
-        rays = self._rays[v0:v1, u0:u1]
-        nd = rays[..., 0] * n[0] + rays[..., 1] * n[1] + n[2]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            lam = float(n @ t) / nd
-        front = lam > 0
-        lam = np.where(front, lam, np.nan)
-        px = lam * rays[..., 0] - t[0]
-        py = lam * rays[..., 1] - t[1]
-        pz = lam - t[2]
-        bx = R[0, 0] * px + R[1, 0] * py + R[2, 0] * pz
-        by = R[0, 1] * px + R[1, 1] * py + R[2, 1] * pz
-        dxv, dxu = np.gradient(bx)
-        dyv, dyu = np.gradient(by)
-        hx = 0.5 * (np.abs(dxu) + np.abs(dxv))
-        hy = 0.5 * (np.abs(dyu) + np.abs(dyv))
-        with np.errstate(invalid="ignore"):
-            alb, cover = self.board.albedo_filtered(bx, by, hx, hy)
-        cover = np.where(front & np.isfinite(cover), cover, 0.0)
-        alb = np.where(cover > 0, alb, 0.0)
-        shade = 0.75 + 0.25 * abs(float(n[2]))
-        depth = np.where(cover > 0.5, lam, 0.0)
-        alb_full[v0:v1, u0:u1] = alb * shade
-        cov_full[v0:v1, u0:u1] = cover
-        dep_full[v0:v1, u0:u1] = np.nan_to_num(depth)
-        return alb_full, cov_full, dep_full
-
-    def _draw_markers(self, img: np.ndarray, T: RigidTransform) -> None:
-        o = self.optics
-        P = T.apply(self.board.marker_points)
-        uv = o.project(P)
-        r_mm = self.board.marker_diameter_mm / 2
-        for (u, v), p in zip(uv, P):
-            if not np.all(np.isfinite([u, v])) or p[2] <= 0:
-                continue
-            r = o.fx * r_mm / p[2]
-            x0, x1 = int(max(0, math.floor(u - r - 2))), int(min(o.width, math.ceil(u + r + 2)))
-            y0, y1 = int(max(0, math.floor(v - r - 2))), int(min(o.height, math.ceil(v + r + 2)))
-            if x0 >= x1 or y0 >= y1:
-                continue
-            yy, xx = np.mgrid[y0:y1, x0:x1]
-            d = np.hypot(xx - u, yy - v)
-            a = np.clip(r - d + 0.5, 0, 1)
-            shade = 0.55 + 0.4 * np.sqrt(np.clip(1 - (d / max(r, 1e-3)) ** 2, 0, 1))
-            img[y0:y1, x0:x1] = img[y0:y1, x0:x1] * (1 - a) + a * shade
-
+    # ------------------------------------------------------------------ images (labsim.boardrender)
     def render(self, i: int) -> tuple[np.ndarray, np.ndarray]:
         """(rgb (H, W, 3) uint8, depth (H, W) uint16 mm) of frame i."""
-        import cv2
-
-        rng = np.random.default_rng([self.seed, 1000 + i])
-        T = self.board_pose_camera(i)
-        rad, frac, depth = self._render_board(T)
-        img = self._background + frac * (rad - self._background)
-        self._draw_markers(img, T)
-        img = cv2.GaussianBlur(img, (0, 0), 0.6)
-        # motion blur along the image motion of the board centre over the exposure
-        dt = self.exposure_s * self.fps  # exposure in frames
-        c = self._centre_offset()
-        a = self.optics.project(self.board_pose_camera(i - dt / 2).apply(c))
-        b = self.optics.project(self.board_pose_camera(i + dt / 2).apply(c))
-        m = b - a
-        L = float(np.hypot(*m))
-        if L > 0.7:
-            k = int(math.ceil(L)) | 1
-            ker = np.zeros((k, k), np.float32)
-            cc = k // 2
-            cv2.line(
-                ker,
-                (int(round(cc - m[0] / 2)), int(round(cc - m[1] / 2))),
-                (int(round(cc + m[0] / 2)), int(round(cc + m[1] / 2))),
-                1.0,
-                1,
-                cv2.LINE_AA,
-            )
-            ker /= ker.sum()
-            img = cv2.filter2D(img, -1, ker, borderType=cv2.BORDER_REPLICATE)
-        gain = np.float32(rng.uniform(0.85, 1.1) * 235.0)
-        img = img * gain + np.float32(8.0)
-        rgb = np.empty(img.shape + (3,), np.float32)
-        for ch, tint in enumerate((1.02, 1.0, 0.96)):
-            np.multiply(img, np.float32(tint), out=rgb[..., ch])
-        noise = rng.standard_normal(rgb.shape, dtype=np.float32)
-        noise *= np.float32(self.read_noise)
-        rgb += noise
-        rgb += np.float32(0.5)  # round half up on the cast
-        np.clip(rgb, 0, 255, out=rgb)
-        rgb = rgb.astype(np.uint8)
-        d = np.clip(np.rint(depth), 0, 65535).astype(np.uint16)
-        return rgb, d
+        return self.renderer.render(i, self.timeline.pose)
 
     def kinect_exposure_ns(self) -> np.ndarray:
         """(n_frames,) true host exposure times (float ns) of the Kinect frames."""
@@ -488,75 +249,25 @@ class CalibrationWorld:
 
     @cached_property
     def _mocap(self) -> dict:
-        """Exported MOCAP data: names, xyz (T, C, 3), and per column what it is (truth)."""
+        """Exported MOCAP data: names, xyz (T, C, 3), and per column what it is (truth; labsim.boardmocap)."""
         rng = np.random.default_rng([self.seed, 555])
-        Tm = self.mocap_n_frames
-        Mk = self.board.marker_points
-        M = len(Mk)
-        kin = self.mocap_frame_to_kinect(np.arange(Tm))
-        Twc = self.T_world_camera
-        # true marker positions in the world
-        true = np.empty((Tm, M, 3))
-        for j in range(Tm):
-            true[j] = Twc.apply(self.board_pose_camera(kin[j]).apply(Mk))
-        seg = self._segment_of_mocap(kin)
-        K = len(self.keys)
-        missing: dict[int, list[int]] = {}
-        for k in range(K):
-            if self.missing_markers is not None:
-                names = self.missing_markers.get(k, [])
-                missing[k] = [self.board.marker_names.index(n) for n in names]
-            elif rng.random() < self.missing_prob:
-                cand = [m for m, n in enumerate(self.board.marker_names) if n != self.board.asymmetric_marker]
-                missing[k] = [int(rng.choice(cand))]
-            else:
-                missing[k] = []
-        vis = np.ones((Tm, M), bool)
-        for k, ms in missing.items():
-            for m in ms:
-                vis[seg == k, m] = False
-        obs = observe(true, vis, list(self.board.marker_names), self.noise_model, rng, self.mocap_rate_hz)
-        cols, what = [], []
-        # a new trajectory per marker per segment (the board is picked up and carried in between)
-        for k in range(K):
-            sel = seg == k
-            for m in range(M):
-                c = np.full((Tm, 3), np.nan)
-                c[sel] = obs.xyz[sel, m]
-                if np.isfinite(c).any():
-                    cols.append(c)
-                    what.append({"marker": self.board.marker_names[m], "placement": k})
-        for p in range(M, obs.xyz.shape[1]):
-            cols.append(obs.xyz[:, p])
-            what.append({"marker": None, "phantom": obs.names[p]})
-        if self.phantom:
-            # a persistent reflection near the board's first placement, e.g. off the stand
-            Twb0 = _compose(Twc, self.keys[0])
-            x0, y0, x1, y1 = self.board.extent
-            pos = Twb0.apply(np.array([x1 + rng.uniform(40, 120), rng.uniform(y0, y1), rng.uniform(-30, 30)]))
-            c = pos + rng.normal(0, self.noise_model.noise_mm, size=(Tm, 3))
-            cols.append(c)
-            what.append({"marker": None, "phantom": "stand-reflection"})
-        order = rng.permutation(len(cols))
-        xyz = np.stack([cols[o] for o in order], axis=1)
-        names = [f"U{i + 1:03d}" for i in range(len(cols))]
-        return {
-            "names": names,
-            "xyz": xyz,
-            "what": {names[i]: what[o] for i, o in enumerate(order)},
-            "missing": {k: [self.board.marker_names[m] for m in v] for k, v in missing.items()},
-            "injections": obs.injections,
-        }
-
-    def _segment_of_mocap(self, kin: np.ndarray) -> np.ndarray:
-        """(T,) placement of each MOCAP sample's trajectories: a new set starts when the board is picked up
-        after its last still frame (the carry into placement k belongs to k)."""
-        n_keys = len(self.keys)
-        if self.kind == "gesture":  # one continuous sweep: one set of trajectories
-            return np.zeros(len(kin), dtype=np.int64)
-        last_hold = self._hold - 1 + np.arange(n_keys) * (self._hold + self._move)  # Kinect frame index
-        seg = np.searchsorted(last_hold, kin, side="left")
-        return np.minimum(seg, n_keys - 1)
+        kin = self.mocap_frame_to_kinect(np.arange(self.mocap_n_frames))
+        tl = self.timeline
+        seg = segment_of_mocap(self.kind, len(tl.keys), tl.hold, tl.move, kin)
+        return board_export(
+            self.board,
+            tl.keys,
+            self.T_world_camera,
+            tl.pose,
+            kin,
+            seg,
+            self.noise_model,
+            self.mocap_rate_hz,
+            rng,
+            phantom=self.phantom,
+            missing_prob=self.missing_prob,
+            missing_markers=self.missing_markers,
+        )
 
     def write_mocap(self, path: str | Path, fmt: str = "trc") -> Path:
         """Write the MOCAP export (unlabelled columns U001…, mm, world frame)."""
@@ -626,7 +337,7 @@ class CalibrationWorld:
             frames = [i for i, p in enumerate(self._phase) if p.endswith(f"-{k:02d}")]
             ent = {"T_camera_board": T.matrix().tolist(), "frames": [frames[0], frames[-1] + 1]}
             if self.kind == "extrinsics":
-                ent["T_world_board"] = _compose(self.T_world_camera, T).matrix().tolist()
+                ent["T_world_board"] = self.T_world_camera.compose(T).matrix().tolist()
                 kin = self.mocap_frame_to_kinect(np.arange(self.mocap_n_frames))
                 js = np.nonzero((kin >= frames[0]) & (kin <= frames[-1]))[0]
                 ent["mocap_samples"] = [int(js[0]), int(js[-1]) + 1]
@@ -645,9 +356,3 @@ class CalibrationWorld:
         p = d / "calibration_truth.json"
         p.write_text(json.dumps(self.truth(), indent=1))
         return p
-
-
-def _compose(A: RigidTransform, B: RigidTransform) -> RigidTransform:
-    """A ∘ B (apply B first)."""
-    Ra, Rb = np.asarray(A.R), np.asarray(B.R)
-    return RigidTransform(Ra @ Rb, Ra @ np.asarray(B.t) + np.asarray(A.t))

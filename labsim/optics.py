@@ -126,6 +126,11 @@ class RigidTransform:
         R = np.asarray(self.R)
         return RigidTransform(R.T, -R.T @ np.asarray(self.t))
 
+    def compose(self, other: RigidTransform) -> RigidTransform:
+        """``self ∘ other`` (``other`` applied first): T_a_b.compose(T_b_c) = T_a_c."""
+        Ra, Rb = np.asarray(self.R), np.asarray(other.R)
+        return RigidTransform(Ra @ Rb, Ra @ np.asarray(other.t) + np.asarray(self.t))
+
     def matrix(self) -> np.ndarray:
         """(4, 4) homogeneous matrix."""
         M = np.eye(4)

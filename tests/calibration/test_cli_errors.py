@@ -7,7 +7,7 @@ import pytest
 import yaml
 
 from labsim import mocapfiles
-from labsim.calibscene import CalibrationWorld, _compose
+from labsim.calibscene import CalibrationWorld
 from labsim.optics import RigidTransform
 from tests.calibration.conftest import run_cli, write_pngs
 
@@ -143,7 +143,7 @@ def test_degenerate_placements(lab, tmp_path):
     from scipy.spatial.transform import Rotation
 
     base = CalibrationWorld("extrinsics", seed=SEED, placements=1)
-    Twb = _compose(base.T_world_camera, base.keys[0])
+    Twb = base.T_world_camera.compose(base.keys[0])
     dR = Rotation.from_euler("z", 1.5, degrees=True).as_matrix()
     moved = RigidTransform(np.asarray(Twb.R) @ dR, np.asarray(Twb.t) + np.array([40.0, 0.0, 10.0]))
     w = CalibrationWorld("extrinsics", seed=SEED, placement_poses=[Twb, moved], hold_s=0.3, move_s=0.3)

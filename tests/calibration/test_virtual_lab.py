@@ -141,11 +141,9 @@ def test_upside_down_placement_is_turned_by_the_markers(lab, tmp_path):
     wrong corner order; the MOCAP markers (asymmetric marker) must choose the turned pose candidate."""
     from scipy.spatial.transform import Rotation
 
-    from labsim.calibscene import _compose
-
     base = CalibrationWorld("extrinsics", seed=7, placements=2)
-    T0 = _compose(base.T_world_camera, base.keys[0])
-    T1 = _compose(base.T_world_camera, base.keys[1])
+    T0 = base.T_world_camera.compose(base.keys[0])
+    T1 = base.T_world_camera.compose(base.keys[1])
     c = np.array([3.5 * 80, 2.5 * 80, 0.0])  # pattern centre, board frame
     Rz = Rotation.from_euler("z", 180, degrees=True).as_matrix()
     R = np.asarray(T1.R) @ Rz  # turned about the board normal through the pattern centre
