@@ -414,6 +414,11 @@ def export(
         raise ExportError(f"--colour {opt.colour!r}: choose blur (default), drop or keep")
     if opt.licence is not None and not Path(opt.licence).is_file():
         raise ExportError(f"--licence {opt.licence}: no such file (the licence text to publish, e.g. CC BY 4.0)")
+    if root == out.resolve() or root in out.resolve().parents:
+        raise ExportError(
+            f"{out} lies inside the dataset root {root}: the next scan would take the release's trials for "
+            "sessions; write the release outside the root"
+        )
     kp = Path(opt.key).resolve()
     if kp == out.resolve() or out.resolve() in kp.parents:
         raise ExportError(f"--key {kp} lies inside the release folder {out}; the key must stay with the lab")

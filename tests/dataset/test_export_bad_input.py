@@ -239,6 +239,8 @@ def test_bad_options_and_not_a_release(tmp_path: Path) -> None:
     ):
         code, _, err = run_cli(["dataset", "export", str(root), str(tmp_path / "rel"), "--key", str(key), *args])
         assert code == 2 and msg in err and "Traceback" not in err, err
+    code, _, err = run_cli(["dataset", "export", str(root), str(root / "release"), "--key", str(key)])
+    assert code == 2 and "lies inside the dataset root" in err and not (root / "release").exists()
     code, _, err = run_cli(["dataset", "verify", str(tmp_path / "nothing")])
     assert code == 2 and "no such folder" in err
     code, _, err = run_cli(["dataset", "verify", str(root)])

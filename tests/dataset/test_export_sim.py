@@ -263,3 +263,15 @@ def test_a_detected_face_outside_the_head_box_is_blurred_and_reported(ds: dict, 
             assert faceblur.is_blurred(f.image, faceblur.Box(16, 16, 64, 64)), f.sequence
     with SessionReader(ds["out"] / TRIAL) as r:  # without the detector that corner is the room, unblurred
         assert not any(faceblur.is_blurred(f.image, faceblur.Box(16, 16, 64, 64)) for f in r.iter_frames("color"))
+
+
+def test_colour_keep_fails_verify_unless_faces_are_allowed(ds: dict, tmp_path: Path) -> None:
+    out = tmp_path / "faces"
+    code, _, err = run_cli(
+        ["dataset", "export", str(ds["root"]), str(out), "--key", str(ds["key"]), "--colour", "keep"]
+    )
+    assert code == 0, err
+    code, so, _ = run_cli(["dataset", "verify", str(out), "--key", str(ds["key"])])
+    assert code == 1 and "is not blurred" in so and "published without a head position" in so
+    code, so, _ = run_cli(["dataset", "verify", str(out), "--key", str(ds["key"]), "--allow-faces"])
+    assert code == 0, so
