@@ -210,7 +210,7 @@ def verify_cmd(
     is visible; exit 1 with the list of problems."""
     from dataset.verify import verify
 
-    res = verify(out, key, allow_faces)
+    res = verify(out, key, allow_faces, progress=not as_json)
     if as_json:
         typer.echo(json.dumps(res, indent=1))
     else:

@@ -166,7 +166,7 @@ class _ColourCheck:
             self.problems.append(f"{where}: the head box {box.to_list()} is not blurred")
 
 
-def verify(out: Path, key: Path | None = None, allow_faces: bool = False) -> dict:
+def verify(out: Path, key: Path | None = None, allow_faces: bool = False, progress: bool = False) -> dict:
     """{'problems': [...], 'warnings': [...], 'trials': n, 'colour_frames': n, 'head_boxes_checked': n}."""
     from dataset.keyfile import load_key
 
@@ -209,34 +209,30 @@ def verify(out: Path, key: Path | None = None, allow_faces: bool = False) -> dic
         problems.append(f"{out / 'trials.json'}: not valid JSON ({exc})")
         trials = []
     colour_frames = checked = 0
-    for t in trials:
-        tdir = out / str(t.get("trial", ""))
-        if not tdir.is_dir():
-            problems.append(f"{tdir}: listed in trials.json but missing")
-            continue
-        for n in (CALIBRATION_YAML, SUBJECT, "mocap.trc"):
-            if (tdir / n).is_file():
-                text = (tdir / n).read_text(errors="replace")
-                _check_names(str(tdir / n), text, secrets, problems)
-                if n != "mocap.trc":
-                    import yaml
+    bar = None
+    if progress and trials:
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
-                    try:
-                        d = yaml.safe_load(text)
-                    except yaml.YAMLError:
-                        problems.append(f"{tdir / n}: not valid YAML")
-                        continue
-                    for k in d if isinstance(d, dict) else {}:
-                        if DENY_KEYS.search(str(k)):
-                            problems.append(f"{tdir / n}: key {k!r} is on the deny list")
-        if not (tdir / CAPTURE).is_file():
-            problems.append(f"{tdir / CAPTURE}: missing")
-        cc = _ColourCheck(tdir, problems, allow_faces)
-        for n in (CAPTURE, GROUNDTRUTH, TRACKING):
-            if (tdir / n).is_file():
-                _check_mcap(tdir / n, secrets, problems, cc if n == CAPTURE else None)
-        colour_frames += cc.frames
-        checked += cc.checked
+        from dataset.status import console
+
+        bar = Progress(
+            TextColumn("verify {task.description}"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TimeRemainingColumn(),
+            console=console(stderr=True),
+            transient=True,
+        )
+        bar.start()
+        task = bar.add_task("trials", total=len(trials))
+    try:
+        for t in trials:
+            colour_frames, checked = _verify_trial(out, t, secrets, allow_faces, problems, colour_frames, checked)
+            if bar is not None:
+                bar.update(task, advance=1, description=str(t.get("trial", "")))
+    finally:
+        if bar is not None:
+            bar.stop()
     return {
         "problems": problems,
         "warnings": warnings,
@@ -244,3 +240,39 @@ def verify(out: Path, key: Path | None = None, allow_faces: bool = False) -> dic
         "colour_frames": colour_frames,
         "head_boxes_checked": checked,
     }
+
+
+def _verify_trial(
+    out: Path, t: dict, secrets, allow_faces: bool, problems: list[str], colour_frames: int, checked: int
+) -> tuple[int, int]:
+    """Check one trial folder of the release; returns the updated (colour frames, head boxes checked)."""
+    import yaml
+
+    tdir = out / str(t.get("trial", ""))
+    if not tdir.is_dir():
+        problems.append(f"{tdir}: listed in trials.json but missing")
+        return colour_frames, checked
+    for n in (CALIBRATION_YAML, SUBJECT, "mocap.trc"):
+        if not (tdir / n).is_file():
+            continue
+        text = (tdir / n).read_text(errors="replace")
+        _check_names(str(tdir / n), text, secrets, problems)
+        if n == "mocap.trc":
+            continue
+        try:
+            d = yaml.safe_load(text)
+        except yaml.YAMLError:
+            problems.append(f"{tdir / n}: not valid YAML")
+            continue
+        for k in d if isinstance(d, dict) else {}:
+            if DENY_KEYS.search(str(k)):
+                problems.append(f"{tdir / n}: key {k!r} is on the deny list")
+    if not (tdir / CAPTURE).is_file():
+        problems.append(f"{tdir / CAPTURE}: missing")
+    cc = _ColourCheck(tdir, problems, allow_faces)
+    for n in (CAPTURE, GROUNDTRUTH, TRACKING):
+        if (tdir / n).is_file():
+            _check_mcap(tdir / n, secrets, problems, cc if n == CAPTURE else None)
+    colour_frames += cc.frames
+    checked += cc.checked
+    return colour_frames, checked
