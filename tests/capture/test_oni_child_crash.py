@@ -46,3 +46,21 @@ def test_child_records_the_same_as_before(tmp_path, oni12):
     assert p.returncode == 0, err
     assert "depth 12 colour 12 frames" in err, err
     assert (tmp_path / "s" / "capture.mcap").is_file()
+
+
+def test_real_runtime_crash_on_a_damaged_oni_is_contained(tmp_path, oni12):
+    """The carried real recording with 4 bytes of its first frame's header overwritten (0x7fffffff at byte
+    1363, found by bench/fuzz.py's oni.record target): the real OpenNI2 runtime dies on it with SIGSEGV;
+    the user sees one clean error naming the file, exit 2, and no session folder."""
+    bad = tmp_path / "damaged.oni"
+    b = bytearray(oni12.read_bytes())
+    b[1363:1367] = bytes.fromhex("7fffffff")
+    bad.write_bytes(bytes(b))
+    out = tmp_path / "out"
+    p = popen_cli(["record", out, "--device", f"openni:{bad}", "--playback", "fast", "--no-status"])
+    _, err = p.communicate(timeout=180)
+    assert p.returncode == 2, err  # never a signal, never a core dump of kinlab
+    lines = [ln for ln in err.splitlines() if ln.startswith("kinlab: error:")]
+    assert len(lines) == 1 and "Traceback" not in err and str(bad) in lines[0], err
+    assert "OpenNI2 runtime crashed (SIGSEGV)" in lines[0], err
+    assert not out.exists() and bad.read_bytes() == bytes(b)
