@@ -848,6 +848,24 @@ def run_forked(
     return results
 
 
+def tally(log: Path) -> dict[str, dict]:
+    """The results table of a ``--log`` file (one JSON line per case), e.g. of a run stopped early."""
+    import fuzz
+
+    res: dict[str, dict] = {}
+    for line in log.read_text().splitlines():
+        r = json.loads(line)
+        d = res.setdefault(
+            r["target"], {"inputs": 0, **dict.fromkeys(fuzz.OUTCOMES, 0), "modified": 0, "contained": 0, "wall_s": 0.0}
+        )
+        d["inputs"] += 1
+        d[r["outcome"]] += 1
+        d["modified"] += bool(r["modified"])
+        d["contained"] += r["outcome"] == "clean" and fuzz.CONTAINED in str(r["note"])
+        d["wall_s"] = round(d["wall_s"] + r["wall_s"], 1)  # summed per case (not the run's wall time)
+    return res
+
+
 def main(argv: list[str] | None = None) -> int:
     import argparse
 
@@ -864,7 +882,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--log", type=Path, default=None)
     ap.add_argument("--json", type=Path, default=None)
     ap.add_argument("--cases", default="", help="comma-separated case numbers to replay (of --n, same --seed)")
+    ap.add_argument("--tally", type=Path, default=None, help="only print the table of a --log file (a stopped run)")
     a = ap.parse_args(argv)
+    if a.tally is not None:
+        print(fuzz.format_table(tally(a.tally)))
+        return 0
     names = list(TARGETS) if a.targets == "all" else [s.strip() for s in a.targets.split(",") if s.strip()]
     unknown = [s for s in names if s not in known]
     if unknown:
