@@ -59,7 +59,7 @@ def _alive(pid: int) -> bool:
 
 def clean_stale(path: Path) -> list[Path]:
     """Remove the temporaries of ``path`` left by processes that no longer run; returns what was removed."""
-    removed = []
+    removed: list[Path] = []
     folder = path.parent
     if not folder.is_dir():
         return removed

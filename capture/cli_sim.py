@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
+from typing import cast
 
 import typer
 
@@ -51,7 +52,8 @@ def register(app: typer.Typer) -> None:
             compression=compression,
             world_options=_device_options(device_serial, host),
         )
-        print(f"kinlab sim trial: {rec.session}: {rec.capture.name}, {rec.mocap.name}, truth/", file=sys.stderr)
+        mocap = rec.mocap.name if rec.mocap is not None else "no MOCAP file"  # a trial always writes one
+        print(f"kinlab sim trial: {rec.session}: {rec.capture.name}, {mocap}, truth/", file=sys.stderr)
 
     @sim.command("calibration")
     def calibration_cmd(
@@ -69,7 +71,7 @@ def register(app: typer.Typer) -> None:
             out, seed=seed, placements=placements, views=views, world_options=_device_options(device_serial, host)
         )
         print(
-            f"kinlab sim calibration: {out}: intrinsics/, extrinsics/ (+ mocap.trc), {Path(out_['board']).name}",
+            f"kinlab sim calibration: {out}: intrinsics/, extrinsics/ (+ mocap.trc), {cast(Path, out_['board']).name}",
             file=sys.stderr,
         )
 

@@ -48,7 +48,7 @@ class ClockMap:
 # calibration/latency.py measures and postproc applies).
 
 
-def lower_envelope(x, y) -> tuple[float, float]:  # type: ignore[no-untyped-def]
+def lower_envelope(x, y) -> tuple[float, float]:
     """(a, b) of the line ``a + b·x`` that lies under every point (x_i, y_i) and as high as possible
     (maximises Σ(a + b x_i); scipy HiGHS). x, y: (N,) float arrays, N ≥ 2, in well-scaled units."""
     import numpy as np
@@ -91,7 +91,7 @@ class DeviceClockFit:
     def drift_ppm(self) -> float:
         return (1.0 / self.slope - 1.0) * 1e6
 
-    def stamp_ns(self, device_us):  # type: ignore[no-untyped-def]
+    def stamp_ns(self, device_us):
         """(N,) int64 host-clock stamps of device timestamps (N,) µs."""
         import numpy as np
 
@@ -120,7 +120,7 @@ class DeviceClockFit:
         )
 
 
-def fit_device_clock(device_us, host_receive_ns, source: str = "capture") -> DeviceClockFit:  # type: ignore[no-untyped-def]
+def fit_device_clock(device_us, host_receive_ns, source: str = "capture") -> DeviceClockFit:
     """Lower envelope of (device timestamp, host receive time) over every frame of one device stream.
 
     device_us: (N,) int device timestamps (µs); host_receive_ns: (N,) int host receive times (ns); N ≥ 2.

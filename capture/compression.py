@@ -72,9 +72,12 @@ class _LevelledZstd:
 def _zstd_proxy() -> _LevelledZstd:
     import mcap.writer as mw
 
-    if not isinstance(mw.zstandard, _LevelledZstd):
-        mw.zstandard = _LevelledZstd(mw.zstandard)
-    return mw.zstandard
+    current: object = mw.zstandard
+    if isinstance(current, _LevelledZstd):
+        return current
+    proxy = _LevelledZstd(current)
+    vars(mw)["zstandard"] = proxy  # mcap.writer's attribute is typed as the module this proxy stands in for
+    return proxy
 
 
 def set_zstd_level(level: int) -> None:

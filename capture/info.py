@@ -63,8 +63,11 @@ def summarise(path: str | Path, *, with_frames: bool = False) -> dict[str, Any]:
         tr = r.time_range
         # one pass over the small records (they share chunks with the images, so each pass
         # decompresses the whole file)
-        stamps, drops, events, sync = [], [], [], []
-        kinds = {
+        stamps: list[FrameStamp] = []
+        drops: list[DropRecord] = []
+        events: list[SessionEvent] = []
+        sync: list[SyncEvent] = []
+        kinds: dict[str, tuple[Any, list[Any]]] = {
             topics.FRAME_STAMPS: (FrameStamp, stamps),
             topics.DROPS: (DropRecord, drops),
             topics.EVENTS: (SessionEvent, events),
@@ -84,7 +87,7 @@ def summarise(path: str | Path, *, with_frames: bool = False) -> dict[str, Any]:
             per.setdefault(d.stream, Counter())[d.reason] += d.count
         sync_kinds = Counter(e.kind for e in sync)
         frames = [e for e in sync if e.kind == "frame"]
-        fps_vals = [v.get("device_fps") for v in streams.values() if v.get("count", 0) > 1]
+        fps_vals = [v["device_fps"] for v in streams.values() if v.get("count", 0) > 1]  # set when count > 1
         period = 1e9 / (np.nanmedian(fps_vals) if fps_vals and np.isfinite(np.nanmedian(fps_vals)) else 30.0)
         pairing = pair_stats(
             [s.device_timestamp_us * 1000 for s in by_stream.get("depth", [])],

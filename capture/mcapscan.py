@@ -75,7 +75,7 @@ def _parse(op: int, body: bytes) -> Any:
     from mcap.opcode import Opcode
 
     s = ReadDataStream(io.BytesIO(body))
-    cls = {
+    cls: Any = {
         Opcode.ATTACHMENT: R.Attachment,
         Opcode.ATTACHMENT_INDEX: R.AttachmentIndex,
         Opcode.CHANNEL: R.Channel,
@@ -100,9 +100,11 @@ def _parse(op: int, body: bytes) -> Any:
     if s.count > len(body):
         raise ValueError("record longer than its length field")
     if isinstance(rec, R.Attachment):
-        if rec.crc != 0:
+        # mcap's Attachment.read skips the CRC field (the record's last 4 bytes): read it here
+        crc = struct.unpack_from("<I", body, len(body) - 4)[0]
+        if crc != 0:
             # the attachment CRC covers the record's fields before it
-            if zlib.crc32(body[: len(body) - 4]) != rec.crc:
+            if zlib.crc32(body[: len(body) - 4]) != crc:
                 raise ValueError("attachment CRC mismatch")
     return rec
 

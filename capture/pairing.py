@@ -10,9 +10,10 @@ Kinect delivers matched pairs a few ms apart.
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 
 
-def pair_stats(depth_ns: np.ndarray, color_ns: np.ndarray, period_ns: float) -> dict[str, float]:
+def pair_stats(depth_ns: npt.ArrayLike, color_ns: npt.ArrayLike, period_ns: float) -> dict[str, float]:
     """Pair depth and colour stamps.
 
     depth_ns : (Nd,) int64 capture stamps of depth frames, colour_ns : (Nc,) likewise.

@@ -35,7 +35,7 @@ from array import array
 from dataclasses import asdict, dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from capture import topics
 from capture.clockmap import ClockMap
@@ -45,6 +45,9 @@ from capture.framebuffer import FrameBuffer
 from capture.ledger import DropLedger
 from capture.pairing import pair_stats
 from capture.records import DropRecord, SessionEvent, SyncEvent
+
+if TYPE_CHECKING:
+    from capture.sessionwriter import SessionWriter
 
 ENCODING = {"depth": "16UC1", "color": "rgb8"}
 STOP_REASONS = (
@@ -197,7 +200,8 @@ class Recorder:
         self.stop_reason = ""
         self.stop_text = ""
         self._fault: BaseException | None = None
-        self._writer = None
+        self._writer: SessionWriter | None = None
+        self._camera_info_written = False  # reset by each recording
         self._info: DeviceInfo | None = None
         self._last_host: int | None = None
         self._first_host: int | None = None
@@ -245,6 +249,11 @@ class Recorder:
         if not self.stop_reason:
             self.stop_reason, self.stop_text = reason, text
         self.stop_event.set()
+
+    @property
+    def device_info(self):
+        """The opened device's DeviceInfo (None before :meth:`run` opened it)."""
+        return getattr(self, "_info", None)
 
     def sample(self) -> dict:
         """Counters for the status line."""
@@ -363,6 +372,8 @@ class Recorder:
                 if done:
                     self._stop("duration", f"{o.seconds:g} s recorded")
                     break
+                if self._first_host is None or self._last_host is None:  # the frames above set both
+                    raise CaptureError(f"device '{self.device_spec}': frames arrived but no host time was kept")
                 if self.phase == "background" and self._last_host >= self._first_host + bg_ns:
                     self._begin_trial()
         except BaseException as exc:  # never leave the writer waiting

@@ -12,12 +12,19 @@ import os
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from capture import msgs, sessionfiles, topics
 from capture.errors import CaptureError, SessionCorruptError, SessionDamagedError, SessionNotFoundError
 from capture.images import image_array
 from capture.records import DropRecord, Frame, FrameStamp, Message, SessionEvent, SyncEvent, TopicInfo
+
+if TYPE_CHECKING:
+    from mcap.reader import McapReader
+    from mcap.summary import Summary
+
+#: what one streaming pass over a file without an index collects: topics, (first, last) log time, metadata
+_PassFacts = tuple[dict[str, TopicInfo], tuple[int, int] | None, dict[str, dict[str, str]]]
 
 
 def resolve(path: str | os.PathLike, name: str = sessionfiles.CAPTURE) -> Path:
@@ -70,8 +77,8 @@ class SessionReader:
         self.damages: list = []
         self._truncated_at: int | None = None
         self._scanned = False
-        self._summary = None
-        self._reader = None
+        self._summary: Summary | None = None
+        self._reader: McapReader | None = None
         if summary_crc_ok(self.path) is False:
             self.summary_damaged = True
         else:
@@ -88,7 +95,13 @@ class SessionReader:
             self._reader = None
         self._topics: dict[str, TopicInfo] | None = None
         self._metadata: dict[str, dict[str, str]] | None = None
-        self._pass: tuple | None = None
+        self._pass: _PassFacts | None = None
+
+    def _indexed(self) -> tuple[McapReader, Summary]:
+        """The index reader and summary of a file read through its index (``recovered`` False)."""
+        if self._reader is None or self._summary is None:
+            raise SessionCorruptError(f"{self.path}: read through an index it does not have (a kinlab bug)")
+        return self._reader, self._summary
 
     def _tail_is_footer(self) -> bool:
         size = self.path.stat().st_size
@@ -188,7 +201,7 @@ class SessionReader:
         if not self.recovered and not self.tolerant:
             got: dict[int, int] = {}
             try:
-                for schema, channel, message in self._reader.iter_messages(
+                for schema, channel, message in self._indexed()[0].iter_messages(
                     topics=None if want is None else list(want),
                     starting_at=start_ns,
                     ending_before=end_ns,
@@ -200,10 +213,12 @@ class SessionReader:
                 raise
             except Exception as exc:
                 raise self._damaged("reading its chunks", exc) from None
-            stats = self._summary.statistics if self._summary is not None else None
-            if stats is not None and start_ns is None and end_ns is None:  # the index reader skips a wiped chunk
-                for cid, n in stats.channel_message_counts.items():  # silently: count what it gave
-                    ch = self._summary.channels.get(cid)
+            summary = self._summary
+            stats = summary.statistics if summary is not None else None
+            if summary is not None and stats is not None and start_ns is None and end_ns is None:
+                # the index reader skips a wiped chunk silently: count what it gave
+                for cid, n in stats.channel_message_counts.items():
+                    ch = summary.channels.get(cid)
                     if ch is not None and (want is None or ch.topic in want) and got.get(cid, 0) < n:
                         short = ValueError(f"{ch.topic}: {got.get(cid, 0)} of the {n} indexed messages readable")
                         raise self._damaged("reading its chunks", short)
@@ -307,10 +322,11 @@ class SessionReader:
         return last
 
     # -- summary facts
-    def _full_pass(self) -> None:
+    def _full_pass(self) -> _PassFacts:
         """One streaming pass collecting topic counts, time range and metadata (files read without an index)."""
-        if getattr(self, "_pass", None) is not None:
-            return
+        done = getattr(self, "_pass", None)
+        if done is not None:
+            return done
         from mcap.records import Channel, Metadata, Schema
         from mcap.records import Message as McapMessage
 
@@ -336,14 +352,17 @@ class SessionReader:
                 hi = rec.log_time if hi is None else max(hi, rec.log_time)
             elif isinstance(rec, Metadata):
                 meta.setdefault(rec.name, {}).update(rec.metadata)
-        self._pass = ({t: TopicInfo(t, v[0], v[1]) for t, v in counts.items()}, None if lo is None else (lo, hi), meta)
+        span = None if lo is None or hi is None else (lo, hi)  # both set by the first message
+        facts = ({t: TopicInfo(t, v[0], v[1]) for t, v in counts.items()}, span, meta)
+        self._pass = facts
+        return facts
 
     @property
     def topics(self) -> dict[str, TopicInfo]:
         """Topic → (type, message count); read from the file itself when it has no (trusted) index."""
         if self._topics is None:
             if not self.recovered and not self.tolerant:
-                s = self._summary
+                s = self._indexed()[1]
                 counts = s.statistics.channel_message_counts if s.statistics else {}
                 self._topics = {
                     ch.topic: TopicInfo(
@@ -354,23 +373,16 @@ class SessionReader:
                     for cid, ch in s.channels.items()
                 }
             else:
-                self._full_pass()
-                self._topics = self._pass[0]
+                self._topics = self._full_pass()[0]
         return self._topics
 
     @property
     def time_range(self) -> tuple[int, int] | None:
         """(first, last) message log time in ns, or None for an empty file."""
-        if (
-            not self.recovered
-            and not self.tolerant
-            and self._summary.statistics
-            and self._summary.statistics.message_count
-        ):
-            st = self._summary.statistics
+        st = self._summary.statistics if self._summary is not None else None
+        if not self.recovered and not self.tolerant and st and st.message_count:
             return st.message_start_time, st.message_end_time
-        self._full_pass()
-        return self._pass[1]
+        return self._full_pass()[1]
 
     @property
     def metadata(self) -> dict[str, dict[str, str]]:
@@ -379,7 +391,7 @@ class SessionReader:
             out: dict[str, dict[str, str]] = {}
             if not self.recovered:
                 try:
-                    for rec in self._reader.iter_metadata():
+                    for rec in self._indexed()[0].iter_metadata():
                         out.setdefault(rec.name, {}).update(rec.metadata)
                 except Exception as exc:
                     raise SessionDamagedError(
@@ -388,8 +400,7 @@ class SessionReader:
                         "readable record"
                     ) from None
             else:
-                self._full_pass()
-                out = self._pass[2]
+                out = self._full_pass()[2]
             self._metadata = out
         return self._metadata
 
@@ -397,7 +408,7 @@ class SessionReader:
         """(name, media type, data) of every attachment."""
         if not self.recovered:
             try:
-                return [(a.name, a.media_type, a.data) for a in self._reader.iter_attachments()]
+                return [(a.name, a.media_type, a.data) for a in self._indexed()[0].iter_attachments()]
             except Exception as exc:
                 raise SessionDamagedError(
                     f"{self.path} is damaged: an attachment cannot be read ({type(exc).__name__}); run "

@@ -283,21 +283,31 @@ class SessionWriter:
     def add_metadata(self, name: str, data: dict[str, Any]) -> None:
         """A Metadata record (written at once, outside chunks); values are turned into strings."""
         clean = {str(k): "" if v is None else str(v) for k, v in data.items()}
-        self._guard(lambda: (self._writer.add_metadata(name, clean), self._sync()))
+
+        def op() -> None:
+            self._writer.add_metadata(name, clean)
+            self._sync()
+
+        self._guard(op)
 
     def add_attachment(self, name: str, data: bytes, media_type: str, log_time_ns: int) -> None:
         """An Attachment record (e.g. the MOCAP file or a calibration report)."""
         t = int(log_time_ns)
-        self._guard(
-            lambda: (
-                self._writer.add_attachment(create_time=t, log_time=t, name=name, media_type=media_type, data=data),
-                self._sync(),
-            )
-        )
+
+        def op() -> None:
+            self._writer.add_attachment(create_time=t, log_time=t, name=name, media_type=media_type, data=data)
+            self._sync()
+
+        self._guard(op)
 
     def flush(self) -> None:
         """Close the open chunk and make everything so far durable."""
-        self._guard(lambda: (self._writer.flush(), self._sync()))
+
+        def op() -> None:
+            self._writer.flush()
+            self._sync()
+
+        self._guard(op)
 
     def close(self) -> None:
         """Finish the file (summary, index) and close it. Idempotent."""
@@ -305,7 +315,12 @@ class SessionWriter:
             return
         self._closed = True
         try:
-            self._guard(lambda: (self._writer.finish(), self._sync()))
+
+            def op() -> None:
+                self._writer.finish()
+                self._sync()
+
+            self._guard(op)
         finally:
             try:
                 self._fh.close()

@@ -12,9 +12,13 @@ goes quiet; the recording continues.
 from __future__ import annotations
 
 import time
+from typing import TYPE_CHECKING
 
 from capture.mocaplink import MocapLinkError, register_mocap_link
 from capture.records import SyncEvent
+
+if TYPE_CHECKING:
+    from serial import Serial
 
 BAUD = 115200
 PROTOCOL = "kinlab-syncbox"
@@ -59,7 +63,7 @@ class SerialSyncBox:
         self.port = port
         self.read_timeout_s = read_timeout_s
         self.hello_timeout_s = hello_timeout_s
-        self._ser = None
+        self._ser: Serial | None = None
         self._buf = b""
         self.lost = False
         self.hello = ""
@@ -103,6 +107,8 @@ class SerialSyncBox:
         return {"port": self.port, "baud": str(BAUD), "box": self.hello}
 
     def _write(self, data: bytes) -> bool:
+        if self._ser is None:
+            return False
         try:
             self._ser.write(data)
             self._ser.flush()
@@ -135,10 +141,11 @@ class SerialSyncBox:
     def trigger(self) -> SyncEvent:
         t = time.time_ns()
         ok = self._write(b"START\n")
-        try:
-            self._ser.dtr = True
-        except Exception:  # a pseudo-terminal has no modem lines
-            pass
+        if self._ser is not None:
+            try:
+                self._ser.dtr = True
+            except Exception:  # a pseudo-terminal has no modem lines
+                pass
         if not ok:
             self.lost = True
             return SyncEvent("lost", t, -1, -1, f"serial port {self.port}: START could not be sent")
@@ -181,10 +188,11 @@ class SerialSyncBox:
         return out
 
     def _close_port(self) -> None:
-        try:
-            self._ser.close()
-        except Exception:
-            pass
+        if self._ser is not None:
+            try:
+                self._ser.close()
+            except Exception:
+                pass
         self._ser = None
 
     def close(self) -> None:

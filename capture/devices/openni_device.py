@@ -16,6 +16,7 @@ import queue
 import struct
 import threading
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -230,7 +231,7 @@ class OpenNIDevice:
         self.target = target
         self.playback_speed = playback
         self.is_file = target.lower().endswith(".oni") or (bool(target) and Path(target).is_file())
-        self._dev = None
+        self._dev: Any = None  # an openni2.Device once open (the openni package ships no types)
         self._streams: list = []
         self._names: list[str] = []
         self._n_frames: dict[str, int] = {}
@@ -496,7 +497,7 @@ class OpenNIDevice:
 
 
 def _err(exc: Exception) -> str:
-    args = getattr(exc, "args", ())
+    args: tuple[Any, ...] = getattr(exc, "args", ())
     if len(args) >= 2:
         msg = args[1].decode(errors="replace") if isinstance(args[1], bytes) else str(args[1])
         code = getattr(args[0], "name", str(args[0]))

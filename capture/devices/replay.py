@@ -14,12 +14,18 @@ Options after ``?`` (``replay:S1_M02_T1?speed=fast&virtual=1``):
 from __future__ import annotations
 
 import time
+from collections.abc import Iterator
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from capture import topics
 from capture.devices import register_device
 from capture.devices.base import DeviceError, DeviceFrame, DeviceInfo, DeviceNotFoundError, DeviceStopped
 from capture.errors import CaptureError
+
+if TYPE_CHECKING:
+    from capture.records import Message
+    from capture.sessionreader import SessionReader
 
 
 def _floats(s: str) -> tuple[float, ...]:
@@ -32,7 +38,11 @@ class ReplayDevice:
         if not path:
             raise DeviceError("replay device needs a session: replay:SESSION_DIR or replay:FILE.mcap")
         self.path = Path(path)
-        opts = dict(p.split("=", 1) if "=" in p else (p, "1") for p in query.split("&") if p)
+        opts: dict[str, str] = {}
+        for p in query.split("&"):
+            if p:
+                key, eq, value = p.partition("=")
+                opts[key] = value if eq else "1"
         bad = set(opts) - {"speed", "virtual"}
         if bad:
             raise DeviceError(f"replay device: unknown option(s) {sorted(bad)}; use speed=, virtual=")
@@ -42,9 +52,9 @@ class ReplayDevice:
         except ValueError:
             raise DeviceError(f"replay device: speed={sp!r}: use real, fast or a factor like 2") from None
         self.virtual_clock = opts.get("virtual", "0") not in ("0", "false", "")
-        self._reader = None
-        self._it = None
-        self._pending = None
+        self._reader: SessionReader | None = None
+        self._it: Iterator[Message] | None = None
+        self._pending: Message | None = None
         self._t0_wall = 0.0
         self._t0_log: int | None = None
         self._dev_ts: dict[tuple[str, int], int] = {}
@@ -85,13 +95,17 @@ class ReplayDevice:
         self._it = self._frames()
         self._t0_wall = time.monotonic()
 
-    def _frames(self):
+    def _frames(self) -> Iterator[Message]:
+        if self._reader is None:
+            raise DeviceError(f"replay of {self.path}: started before it was opened")
         yield from self._reader.iter_messages([topics.DEPTH, topics.COLOR])
 
     def read(self, timeout_s: float) -> list[DeviceFrame]:
         from capture.images import image_array
 
         if self._pending is None:
+            if self._it is None:
+                raise DeviceError(f"replay of {self.path}: read before it was started")
             self._pending = next(self._it, None)
             if self._pending is None:
                 raise DeviceStopped(f"replay of {self.path}: end of session", expected=True)

@@ -18,11 +18,11 @@ from __future__ import annotations
 import json
 import os
 import shutil
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -31,6 +31,14 @@ from capture.importers.reference import JOINTS14, ReferenceSkeleton
 from capture.sessionfiles import GROUNDTRUTH as GT_FILE
 
 DATASET_INDEX = "import.json"  # written at the top of a dataset folder made by one import
+
+
+class Frames(Protocol):
+    """T images indexable by frame number: an array (T, H, W[, 3]) or a lazy sequence that reads each."""
+
+    def __len__(self) -> int: ...
+
+    def __getitem__(self, i: int, /) -> np.ndarray: ...
 
 
 @dataclass(frozen=True)
@@ -46,7 +54,7 @@ class ImportedSession:
     """
 
     name: str
-    depth: Sequence[np.ndarray] = field(repr=False)
+    depth: Frames = field(repr=False)
     width: int
     height: int
     K: np.ndarray = field(repr=False)
@@ -57,7 +65,7 @@ class ImportedSession:
     provenance: dict[str, str]
     device: dict[str, str]
     segmented: bool
-    colour: Sequence[np.ndarray] | None = field(default=None, repr=False)
+    colour: Frames | None = field(default=None, repr=False)
     reference: ReferenceSkeleton | None = field(default=None, repr=False)
     reference_meta: dict[str, str] = field(default_factory=dict)
 

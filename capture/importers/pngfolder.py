@@ -210,10 +210,10 @@ def read_timestamps(path: Path, files: list[Path]) -> np.ndarray:
             continue
         parts = re.split(r"[,\s]+", s)
         try:
-            t = float(parts[0])
+            secs = float(parts[0])
         except ValueError:
             raise ImportInputError(f"--timestamps {path} line {ln}: {parts[0]!r} is not a time in seconds") from None
-        rows.append((t, Path(parts[1]).name if len(parts) > 1 else None, ln))
+        rows.append((secs, Path(parts[1]).name if len(parts) > 1 else None, ln))
     by_name = all(r[1] is not None for r in rows) and bool(rows)
     if by_name:
         table = {name: (t, ln) for t, name, ln in rows}
@@ -322,7 +322,8 @@ def read_joints(path: Path, numbers: list[int]) -> tuple[np.ndarray, tuple[str, 
 
 def joint_mapping(names: tuple[str, ...]) -> tuple[dict[str, tuple[str, ...]], list[str]]:
     """14-joint mapping from kinlab joint names in ``names``; (mapping, joints that cannot be derived)."""
-    mapping, absent = {}, []
+    mapping: dict[str, tuple[str, ...]] = {}
+    absent: list[str] = []
     for j in JOINTS14:
         if j in names:
             mapping[j] = (j,)

@@ -10,7 +10,9 @@ silently rotated away.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 
@@ -54,7 +56,7 @@ def check_rate(rate: float, path: object, where: str) -> str | None:
 
 
 def check_coordinates(
-    pos_mm: np.ndarray, path: object, units: str, unit_field: str, locate: object
+    pos_mm: np.ndarray, path: object, units: str, unit_field: str, locate: Callable[[int, int, int], str]
 ) -> tuple[str, bool] | None:
     """None when every present sample of ``pos_mm`` is a finite coordinate inside ±MAX_COORD_MM.
 
@@ -169,7 +171,7 @@ class MarkerData:
         except ValueError:
             raise KeyError(label) from None
 
-    def with_positions(self, positions: np.ndarray, **kw: object) -> MarkerData:
+    def with_positions(self, positions: np.ndarray, **kw: Any) -> MarkerData:
         return replace(self, positions=positions, **kw)
 
     def subset(self, labels: list[str] | tuple[str, ...]) -> MarkerData:
@@ -201,7 +203,7 @@ def infer_up_axis(positions: np.ndarray) -> str:
     positions : (T, K, 3) mm.  Returns e.g. '+Z'.
     """
     p = np.asarray(positions, dtype=np.float64)
-    ok = np.isfinite(p).all(axis=2)
+    ok = np.all(np.isfinite(p), axis=2)
     frames = np.flatnonzero(ok.sum(axis=1) >= 2)
     if frames.size == 0:
         return "+Z"

@@ -146,11 +146,11 @@ def read_trc(path: str | Path) -> MarkerData:
     pos[np.isnan(pos).any(axis=2)] = np.nan
     with np.errstate(over="ignore", invalid="ignore"):
         pos *= factor
-    bad = check_coordinates(
+    complaint = check_coordinates(
         pos, path, units, "header line 3 Units", lambda t, k, a: f"line {line_no[t]}: marker '{names[k]}' {'XYZ'[a]}"
     )
-    if bad:
-        raise (UnitsError if bad[1] else MocapFileError)(bad[0])
+    if complaint:
+        raise (UnitsError if complaint[1] else MocapFileError)(complaint[0])
     t0 = arr[0, 1]
     expected_t0 = (frames[0] - 1) / rate
     if np.isfinite(t0) and abs(t0 - expected_t0) > 0.5 / rate:
