@@ -297,8 +297,10 @@ def _asfamc_check(cp: subprocess.CompletedProcess, f: Path) -> str | None:
     trial's MOCAP export exists."""
     text = f.read_bytes().decode("utf-8", errors="replace")
     # values kinlab reads (':version 1.10', ':name' and comments are not read as numbers)
-    text = "\n".join(ln.split("#")[0] for ln in text.splitlines() if not ln.lstrip().startswith(":"))
-    for tok in text.split():
+    lines = [ln.split("#")[0] for ln in text.splitlines() if not ln.lstrip().startswith(":")]
+    if f.suffix.lower() == ".asf":  # the ASF keys the parser reads values of (id, limits, root position: not read)
+        lines = [ln for ln in lines if ln.split()[:1] and ln.split()[0] in ("length", "direction", "axis")]
+    for tok in "\n".join(lines).split():
         low = tok.lower()
         if low in ("nan", "inf", "-inf", "+inf", "infinity") or low.endswith("e999") or low in ("1e308", "-1e308"):
             return f"accepted a value {tok!r}"
