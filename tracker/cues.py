@@ -197,13 +197,15 @@ def cloud_points(depth_mm: np.ndarray, K: np.ndarray, dist: np.ndarray | None, n
     on a regular pixel grid, back-projected (the observed body for :func:`coverage_cue`)."""
     from tracker.detect import backproject
 
-    v, u = np.nonzero(depth_mm)
-    if v.size == 0:
+    count = int(np.count_nonzero(depth_mm))
+    if count == 0:
         return np.zeros((0, 3))
-    stride = max(1, int(np.sqrt(v.size / max(n, 1))))
-    keep = (v % stride == 0) & (u % stride == 0)
-    v, u = v[keep], u[keep]
-    z = depth_mm[v, u].astype(float) / 1000.0
+    stride = max(1, int(np.sqrt(count / max(n, 1))))
+    # the foreground pixels whose row and column are multiples of the stride, in row order
+    sub = depth_mm[::stride, ::stride]
+    vs, us = np.nonzero(sub)
+    z = sub[vs, us].astype(float) / 1000.0
+    v, u = vs * stride, us * stride
     return backproject(u.astype(float), v.astype(float), z, K, dist).reshape(-1, 3)
 
 

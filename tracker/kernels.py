@@ -403,48 +403,50 @@ def capsule_distances(
 
     P (N, 19, 3) model points (m); parent, child (B,) point indices; radius (B,) capsule radius
     (m); cloud (M, 3) points (m); base (M,). A bone whose bounding sphere lies farther than the
-    best distance so far is skipped (same result, less work).
+    best distance so far does not change that point's best (the same result as testing it).
+    Bones outer, points inner, without branches: the compiler vectorises the loop over the points.
     """
     N = P.shape[0]
     B = parent.shape[0]
     M = cloud.shape[0]
     out = np.empty((N, M))
-    cen = np.empty((B, 3))
-    ext = np.empty(B)
+    qx = np.ascontiguousarray(cloud[:, 0])
+    qy = np.ascontiguousarray(cloud[:, 1])
+    qz = np.ascontiguousarray(cloud[:, 2])
+    best = np.empty(M)
     for n in range(N):
-        for b in range(B):
-            for i in range(3):
-                cen[b, i] = 0.5 * (P[n, parent[b], i] + P[n, child[b], i])
-            hx = P[n, child[b], 0] - P[n, parent[b], 0]
-            hy = P[n, child[b], 1] - P[n, parent[b], 1]
-            hz = P[n, child[b], 2] - P[n, parent[b], 2]
-            ext[b] = 0.5 * np.sqrt(hx * hx + hy * hy + hz * hz) + radius[b]
         for m in range(M):
-            qx, qy, qz = cloud[m, 0], cloud[m, 1], cloud[m, 2]
-            best = min(base[m], cap)
-            for b in range(B):
-                cx, cy, cz = qx - cen[b, 0], qy - cen[b, 1], qz - cen[b, 2]
-                lim = best + ext[b]
-                if cx * cx + cy * cy + cz * cz >= lim * lim:
-                    continue
-                ax, ay, az = P[n, parent[b], 0], P[n, parent[b], 1], P[n, parent[b], 2]
-                dx, dy, dz = P[n, child[b], 0] - ax, P[n, child[b], 1] - ay, P[n, child[b], 2] - az
-                wx, wy, wz = qx - ax, qy - ay, qz - az
-                L2 = dx * dx + dy * dy + dz * dz
-                t = 0.0
-                if L2 > 1e-12:
-                    t = (wx * dx + wy * dy + wz * dz) / L2
-                    if t < 0.0:
-                        t = 0.0
-                    elif t > 1.0:
-                        t = 1.0
-                ex, ey, ez = wx - t * dx, wy - t * dy, wz - t * dz
-                d = np.sqrt(ex * ex + ey * ey + ez * ez) - radius[b]
-                if d < 0.0:
-                    d = 0.0
-                if d < best:
-                    best = d
-            out[n, m] = best
+            best[m] = min(base[m], cap)
+        for b in range(B):
+            ax, ay, az = P[n, parent[b], 0], P[n, parent[b], 1], P[n, parent[b], 2]
+            bx, by, bz = P[n, child[b], 0], P[n, child[b], 1], P[n, child[b], 2]
+            c0 = 0.5 * (ax + bx)
+            c1 = 0.5 * (ay + by)
+            c2 = 0.5 * (az + bz)
+            dx, dy, dz = bx - ax, by - ay, bz - az
+            L2 = dx * dx + dy * dy + dz * dz
+            ext = 0.5 * np.sqrt(L2) + radius[b]
+            seg = L2 > 1e-12
+            r = radius[b]
+            for m in range(M):
+                cx = qx[m] - c0
+                cy = qy[m] - c1
+                cz = qz[m] - c2
+                lim = best[m] + ext
+                far = cx * cx + cy * cy + cz * cz >= lim * lim
+                wx = qx[m] - ax
+                wy = qy[m] - ay
+                wz = qz[m] - az
+                t = (wx * dx + wy * dy + wz * dz) / L2 if seg else 0.0
+                t = min(max(t, 0.0), 1.0)
+                ex = wx - t * dx
+                ey = wy - t * dy
+                ez = wz - t * dz
+                d = max(np.sqrt(ex * ex + ey * ey + ez * ez) - r, 0.0)
+                bm = best[m]
+                best[m] = bm if far else min(bm, d)
+        for m in range(M):
+            out[n, m] = best[m]
     return out
 
 
@@ -549,4 +551,234 @@ def sample_points(P: np.ndarray, parent: np.ndarray, child: np.ndarray, t: np.nd
             a, c, f = parent[s], child[s], t[s]
             for i in range(3):
                 out[n, s, i] = P[n, a, i] + (P[n, c, i] - P[n, a, i]) * f
+    return out
+
+
+# --- the particle filter's per-partition work in one compiled call (tracker.pf) -------------------
+# Each kernel below does, in one call, what the NumPy code it names does in many small array
+# operations, with the same floating-point operations in the same order (the results are equal
+# bit for bit; tests/tracker/test_pf_kernels.py compares them with their NumPy references).
+
+
+@numba.njit(cache=True)
+def reflect_into(X: np.ndarray, idx: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> None:
+    """In place, ``X[:, idx] = tracker.skeleton.reflect(X[:, idx], LIMITS, idx)``: X (N, D);
+    idx (k,) columns; lo, hi (k,) their limits."""
+    for n in range(X.shape[0]):
+        for j in range(idx.shape[0]):
+            c = idx[j]
+            x = X[n, c]
+            if x > hi[j]:
+                x = 2 * hi[j] - x
+            if x < lo[j]:
+                x = 2 * lo[j] - x
+            X[n, c] = min(max(x, lo[j]), hi[j])
+
+
+@numba.njit(cache=True)
+def systematic(W: np.ndarray, M: int, u: float) -> np.ndarray:
+    """``tracker.resample.systematic`` with its one uniform draw ``u`` given: (M,) ancestors."""
+    N = W.shape[0]
+    c = np.cumsum(W)
+    p = np.empty(M)
+    for m in range(M):
+        p[m] = (u + m) / M
+    a = np.searchsorted(c, p)
+    for m in range(M):
+        if a[m] > N - 1:
+            a[m] = N - 1
+    return a
+
+
+@numba.njit(cache=True)
+def diffuse(X: np.ndarray, Z: np.ndarray, idx: np.ndarray, sig: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> None:
+    """Zero-order dynamics in place (tracker.pf): ``X[:, idx] += Z * sig`` then reflected at the
+    limits lo, hi (k,); Z (N, k) standard normal draws, sig (k,)."""
+    for n in range(X.shape[0]):
+        for j in range(idx.shape[0]):
+            X[n, idx[j]] = X[n, idx[j]] + Z[n, j] * sig[j]
+    reflect_into(X, idx, lo, hi)
+
+
+@numba.njit(cache=True)
+def _add_rescaled(total: np.ndarray, d: np.ndarray, alpha: float) -> None:
+    """total += alpha · ``tracker.cues.rescale(d)``."""
+    lo = d.min()
+    hi = d.max()
+    if hi - lo < 1e-12:
+        for n in range(d.shape[0]):
+            total[n] = total[n] + alpha * 0.0
+        return
+    for n in range(d.shape[0]):
+        total[n] = total[n] + alpha * ((d[n] - lo) / (hi - lo))
+
+
+@numba.njit(cache=True)
+def weigh(
+    X: np.ndarray,
+    lengths: np.ndarray,
+    gather: np.ndarray,
+    parent: np.ndarray,
+    child: np.ndarray,
+    key: np.ndarray,
+    u: np.ndarray,
+    n_points: int,
+    s_par: np.ndarray,
+    s_chi: np.ndarray,
+    s_t: np.ndarray,
+    s_sup: np.ndarray,
+    s_slot: np.ndarray,
+    n_slots: int,
+    s_low: np.ndarray,
+    K: np.ndarray,
+    dist: np.ndarray,
+    depth: np.ndarray,
+    m1: np.ndarray,
+    step: int,
+    depth_cap: float,
+    alpha_depth: float,
+    alpha_implicit: float,
+    cloud: np.ndarray,
+    alpha_coverage: float,
+    mv_par: np.ndarray,
+    mv_chi: np.ndarray,
+    mv_rad: np.ndarray,
+    ot_par: np.ndarray,
+    ot_chi: np.ndarray,
+    ot_rad: np.ndarray,
+    lo_all: np.ndarray,
+    hi_all: np.ndarray,
+    cov_cap: float,
+    ep_pt: np.ndarray,
+    ep_sup: np.ndarray,
+    ep_obs: np.ndarray,
+    alpha_explicit: float,
+    neg_ln_a: float,
+) -> np.ndarray:
+    """Log-weights (N,) of N particle states X (N, 28): ``tracker.pf.ParticleFilter._weigh_np``
+    (forward kinematics, bone samples, coverage, depth, implicit and explicit cues, each rescaled
+    over the particles, ``log w = −ln A · Σ α_c d_c``) in one call.
+
+    FK arguments as :func:`forward_kinematics`; s_* (S,) the bone samples (parent/child point,
+    fraction, suppression, bone slot, torso flag); cloud (M, 3) (M = 0 or alpha_coverage 0: no
+    coverage term); mv_* the capsules the partition moves, ot_* the others (taken from the
+    particles' mean pose reflected at lo_all, hi_all (28,); none: all bones are tested); ep_pt
+    (E,) model point of each detected endpoint, ep_sup (E,) its suppression, ep_obs (E, 3) the
+    detection (E = 0 or alpha_explicit 0: no explicit term).
+    """
+    N = X.shape[0]
+    P = forward_kinematics(X, lengths, gather, parent, child, key, u, n_points)
+    total = np.zeros(N)
+    terms = 0
+    M = cloud.shape[0]
+    if alpha_coverage > 0 and M > 0:
+        base = np.full(M, np.inf)
+        pts_c = cloud
+        if ot_par.shape[0] > 0:
+            xm = np.zeros((1, X.shape[1]))
+            for n in range(N):
+                for j in range(X.shape[1]):
+                    xm[0, j] += X[n, j]
+            for j in range(X.shape[1]):
+                xm[0, j] = xm[0, j] / N
+            reflect_into(xm, np.arange(X.shape[1]), lo_all, hi_all)
+            Pm = forward_kinematics(xm, lengths, gather, parent, child, key, u, n_points)
+            b_all = capsule_distances(Pm, ot_par, ot_chi, ot_rad, cloud, np.full(M, np.inf), np.inf)[0]
+            nk = 0
+            for m in range(M):
+                if b_all[m] > 0:
+                    nk += 1
+            pts_c = np.empty((nk, 3))
+            base = np.empty(nk)
+            k = 0
+            for m in range(M):
+                if b_all[m] > 0:
+                    pts_c[k, 0] = cloud[m, 0]
+                    pts_c[k, 1] = cloud[m, 1]
+                    pts_c[k, 2] = cloud[m, 2]
+                    base[k] = b_all[m]
+                    k += 1
+        dc = coverage(P, mv_par, mv_chi, mv_rad, pts_c, base, cov_cap)
+        _add_rescaled(total, dc, alpha_coverage)
+        terms += 1
+    want_d = alpha_depth > 0
+    want_i = alpha_implicit > 0
+    if want_d or want_i:
+        pts = sample_points(P, s_par, s_chi, s_t)
+        dd, di = bone_cues(pts, K, dist, depth, m1, step, s_sup, s_slot, n_slots, s_low, depth_cap, want_d, want_i)
+        if want_d:
+            _add_rescaled(total, dd, alpha_depth)
+            terms += 1
+        if want_i:
+            _add_rescaled(total, di, alpha_implicit)
+            terms += 1
+    E = ep_pt.shape[0]
+    if alpha_explicit > 0 and E > 0:
+        de = np.empty(N)
+        for n in range(N):
+            s = 0.0
+            for e in range(E):
+                j = ep_pt[e]
+                dx = P[n, j, 0] - ep_obs[e, 0]
+                dy = P[n, j, 1] - ep_obs[e, 1]
+                dz = (P[n, j, 2] - ep_sup[e]) - ep_obs[e, 2]
+                s += np.sqrt((dx * dx + dy * dy) + dz * dz)
+            de[n] = s
+        _add_rescaled(total, de, alpha_explicit)
+        terms += 1
+    if terms == 0:
+        return np.zeros(N)
+    for n in range(N):
+        total[n] = neg_ln_a * total[n]
+    return total
+
+
+@numba.njit(cache=True)
+def refine_residuals(
+    X: np.ndarray,
+    lengths: np.ndarray,
+    gather: np.ndarray,
+    parent: np.ndarray,
+    child: np.ndarray,
+    key: np.ndarray,
+    u: np.ndarray,
+    n_points: int,
+    c_par: np.ndarray,
+    c_chi: np.ndarray,
+    c_rad: np.ndarray,
+    cloud: np.ndarray,
+    s_par: np.ndarray,
+    s_chi: np.ndarray,
+    s_t: np.ndarray,
+    s_sup: np.ndarray,
+    K: np.ndarray,
+    dist: np.ndarray,
+    depth: np.ndarray,
+    dt_px: np.ndarray,
+    cap: float,
+    x_prior: np.ndarray,
+    w_prior: np.ndarray,
+    act: np.ndarray,
+) -> np.ndarray:
+    """(B, M + S + A) residual vectors of B states X (B, 28) in one call: ``tracker.refine._residuals_np``
+    (capsule distances of the M cloud points / √M, bone-sample residuals / √S, prior
+    ``(X[:, act] − x_prior[act]) · w_prior``)."""
+    B = X.shape[0]
+    M = cloud.shape[0]
+    P = forward_kinematics(X, lengths, gather, parent, child, key, u, n_points)
+    rc = capsule_distances(P, c_par, c_chi, c_rad, cloud, np.full(M, np.inf), cap)
+    pts = sample_points(P, s_par, s_chi, s_t)
+    S = pts.shape[1]
+    rs = sample_residuals(pts, K, dist, depth, dt_px, s_sup, cap)
+    A = act.shape[0]
+    out = np.empty((B, M + S + A))
+    qm = np.sqrt(M)
+    qs = np.sqrt(S)
+    for b in range(B):
+        for m in range(M):
+            out[b, m] = rc[b, m] / qm
+        for s in range(S):
+            out[b, M + s] = rs[b, s] / qs
+        for a in range(A):
+            out[b, M + S + a] = (X[b, act[a]] - x_prior[act[a]]) * w_prior[a]
     return out

@@ -32,7 +32,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from tracker import cues, ik
+from tracker import cues, ik, kernels
 from tracker import resample as rs
 from tracker import skeleton as sk
 from tracker.errors import TrackerError
@@ -260,6 +260,21 @@ class ParticleFilter:
         self._all_low = np.isin(self._all.bone, torso)
         self._torso_s = sk.bone_samples(self.dims, torso, step)
         self._sup = np.asarray(self.dims.suppression)
+        # constant inputs of the compiled weighting (kernels.weigh), per partition and for the
+        # final full-body weighting
+        self._fk = (
+            np.asarray(self.dims.lengths, float),
+            sk._NB_GATHER,
+            sk._NB_PARENT,
+            sk._NB_CHILD,
+            sk._NB_KEY,
+            sk._NB_U,
+            len(sk.POINTS),
+        )
+        self._idx = [np.array(p.dofs, np.int64) for p in PARTITIONS]
+        self._lim = [(sk.LIMITS[i, 0].copy(), sk.LIMITS[i, 1].copy(), self._sig[i].copy()) for i in self._idx]
+        self._pre = [self._prepare(s, lo, m) for s, lo, m in zip(self._samples, self._low, _MOVED)]
+        self._pre_all = self._prepare(self._all, self._all_low, np.arange(sk.NB) if self.cfg.coverage_final else None)
         self.X = np.zeros((0, sk.D))
         self.estimate = np.full(sk.D, np.nan)
         self.velocity = np.zeros(sk.D)
@@ -280,9 +295,87 @@ class ParticleFilter:
         self.velocity = np.zeros(sk.D)
         self.collapsed_run = 0
 
-    def _weigh(
+    def _prepare(self, samples: sk.BoneSamples, low: np.ndarray, moved: np.ndarray | None) -> tuple:
+        """Constant arrays of one weighting for :func:`tracker.kernels.weigh`: bone samples and the
+        coverage cue's moved / other capsules (``moved`` None: no coverage term)."""
+        _, slot = np.unique(samples.bone, return_inverse=True)
+        smp = (
+            sk._PARENT_IDX[samples.bone].astype(np.int64),
+            sk._CHILD_IDX[samples.bone].astype(np.int64),
+            np.asarray(samples.t, float),
+            np.ascontiguousarray(samples.suppression, float),
+            slot.astype(np.int64),
+            int(slot.max()) + 1,
+            np.ascontiguousarray(low, bool),
+        )
+        if moved is None:
+            cov = None
+        else:
+            other = _OTHER[moved.tobytes()] if moved.size < sk.NB else np.zeros(0, np.int64)
+            cov = tuple(
+                np.ascontiguousarray(a[b]) for b in (moved, other) for a in (cues._PAR, cues._CHI, cues._RADIUS)
+            )
+        return smp, cov
+
+    def _weigh(self, X: np.ndarray, pre: tuple, endpoints: tuple[int, ...], obs: cues.Observation) -> np.ndarray:
+        """Log-weights (N,) of particles X (N, 28) with the cues of one partition (``pre`` from
+        :meth:`_prepare`), compiled (:func:`tracker.kernels.weigh`); the same as :meth:`_weigh_np`."""
+        cfg = self.cfg
+        if cfg.elbow_alt:
+            return self._weigh_np_pre(X, pre, endpoints, obs)
+        smp, cov = pre
+        fr = self._frame
+        cloud = fr["cloud"] if cov is not None and cfg.alpha_coverage > 0 else fr["empty"]
+        cov = cov if cov is not None else fr["nocov"]
+        rows = [k for k in endpoints if fr["found"][k]]
+        ep_pt = sk.ENDPOINT_INDEX[rows].astype(np.int64)
+        return kernels.weigh(
+            X,
+            *self._fk,
+            *smp,
+            fr["K"],
+            fr["dist"],
+            obs.depth,
+            obs.m1,
+            int(obs.step),
+            float(cfg.depth_cap),
+            float(cfg.alpha_depth),
+            float(cfg.alpha_implicit),
+            cloud,
+            float(cfg.alpha_coverage),
+            *cov,
+            sk.LIMITS[:, 0],
+            sk.LIMITS[:, 1],
+            float(cfg.coverage_cap),
+            ep_pt,
+            np.ascontiguousarray(self._sup[ep_pt], float),
+            np.ascontiguousarray(obs.endpoints[rows], float).reshape(-1, 3),
+            float(cfg.alpha_explicit),
+            -float(np.log(cfg.A)),
+        )
+
+    def _weigh_np_pre(self, X, pre, endpoints, obs) -> np.ndarray:
+        if pre is self._pre_all:
+            return self._weigh_np(X, self._all, self._all_low, endpoints, obs, coverage=self.cfg.coverage_final)
+        k = next(i for i, p in enumerate(self._pre) if p is pre)
+        return self._weigh_np(X, self._samples[k], self._low[k], endpoints, obs, _MOVED[k])
+
+    def _begin_frame(self, obs: cues.Observation) -> None:
+        """Per-frame inputs of the compiled weighting (contiguous copies made once a frame)."""
+        z = np.zeros(0, np.int64)
+        self._frame = {
+            "K": np.ascontiguousarray(obs.K, float),
+            "dist": np.zeros(5) if obs.dist is None else np.ascontiguousarray(np.asarray(obs.dist, float)[:5]),
+            "cloud": np.zeros((0, 3)) if obs.cloud is None else np.ascontiguousarray(obs.cloud, float).reshape(-1, 3),
+            "empty": np.zeros((0, 3)),
+            "nocov": (z, z, np.zeros(0), z, z, np.zeros(0)),
+            "found": np.all(np.isfinite(obs.endpoints), axis=1),
+        }
+
+    def _weigh_np(
         self, X, samples, low, endpoints, obs, moved: np.ndarray | None = None, coverage: bool = True
     ) -> np.ndarray:
+        """NumPy reference of :meth:`_weigh` (and the path with ``elbow_alt``)."""
         P = sk.forward_kinematics(X, self.dims)
         pts = sk.sample_points(P, samples)
         terms = []
@@ -323,27 +416,35 @@ class ParticleFilter:
         X = self.X
         W = np.full(len(X), 1.0 / len(X))
         drift = self.velocity * cfg.velocity_damp if cfg.velocity else None
+        self._begin_frame(obs)
         for k, part in enumerate(PARTITIONS):
-            idx = np.array(part.dofs)
-            X = X[rs.systematic(W, cfg.particles[k], rng)]
+            idx = self._idx[k]
+            # systematic resampling (rs.systematic), then the dynamics, compiled
+            X = X[kernels.systematic(W, cfg.particles[k], rng.random())]
             if drift is not None:
                 movers = rng.random(len(X)) < cfg.velocity_share
                 X[np.ix_(movers, idx)] += drift[idx]
-            X[:, idx] += rng.normal(0.0, 1.0, (len(X), idx.size)) * self._sig[idx]
-            X[:, idx] = sk.reflect(X[:, idx], sk.LIMITS, idx)
+            lo, hi, sig = self._lim[k]
+            kernels.diffuse(X, rng.normal(0.0, 1.0, (len(X), idx.size)), idx, sig, lo, hi)
             if part.limb is not None and cfg.ik_share > 0:
-                X = self._ik_proposals(X, part, obs)
-            lw = self._weigh(X, self._samples[k], self._low[k], part.endpoints, obs, _MOVED[k])
-            W = rs.normalise_log(lw)
-        lw = self._weigh(X, self._all, self._all_low, tuple(range(5)), obs, coverage=cfg.coverage_final)
-        W = rs.normalise_log(lw)
+                X = np.ascontiguousarray(self._ik_proposals(X, part, obs))
+            W = rs.normalise_log(self._weigh(X, self._pre[k], part.endpoints, obs))
+        W = rs.normalise_log(self._weigh(X, self._pre_all, tuple(range(5)), obs))
         est = W @ X
         est = sk.reflect(est[None])[0]
-        self.X = X[rs.systematic(W, cfg.particles[0], rng)]
+        self.X = X[kernels.systematic(W, cfg.particles[0], rng.random())]
         if cfg.refine_iters > 0:
             from tracker.refine import refine
 
-            ref = refine(est, self.dims, obs, self._all, cfg.refine_iters, w_torso=cfg.refine_torso_prior)
+            ref = refine(
+                est,
+                self.dims,
+                obs,
+                self._all,
+                cfg.refine_iters,
+                w_torso=cfg.refine_torso_prior,
+                dt_px=self._silhouette(obs),
+            )
             self.X = sk.reflect(self.X + (ref - est)[None])
             est = ref
         self.velocity = est - self.estimate if np.all(np.isfinite(self.estimate)) else np.zeros(sk.D)
@@ -361,11 +462,11 @@ class ParticleFilter:
         the estimate's cost), the filter restarts there and that state is returned, else None.
         Catches what the collapse test cannot: an estimate that lies on the body but in the
         wrong pose (arms swapped after a turn, a torso left twisted)."""
-        from tracker.refine import _silhouette_distance, fit_cost, refine_cost
+        from tracker.refine import fit_cost, refine_cost
 
         if not self.initialised or obs.cloud is None or obs.cloud.shape[0] < 10 or not hypotheses:
             return None
-        dt_px = _silhouette_distance(obs.depth)
+        dt_px = self._silhouette(obs)
         c0 = fit_cost(self.estimate, self.dims, obs, self._all, dt_px=dt_px)
         best, cbest = None, c0 * (1.0 - margin)
         for h in hypotheses:
@@ -415,6 +516,17 @@ class ParticleFilter:
             wrist = S + g * max(n - L[hand_bone], 0.05) / max(n, 1e-9)
             out.append(ik.limb_ik(self.estimate[None], limb, wrist, self.dims, self.rng, n_swivel=4)[0])
         return out
+
+    def _silhouette(self, obs: cues.Observation) -> np.ndarray:
+        """The silhouette distance transform of ``obs.depth`` (:func:`tracker.refine._silhouette_distance`),
+        computed once per observation (the refinement and the re-check of a frame share it)."""
+        from tracker.refine import _silhouette_distance
+
+        c = getattr(self, "_dt_cache", None)
+        if c is None or c[0] is not obs.depth:
+            c = (obs.depth, _silhouette_distance(obs.depth))
+            self._dt_cache = c
+        return c[1]
 
     def _on_body(self, P: np.ndarray, obs: cues.Observation) -> float:
         pts = sk.sample_points(P, self._torso_s)

@@ -26,7 +26,7 @@ from tracker import cues
 from tracker import skeleton as sk
 
 #: DOFs the refinement moves (those the filter tracks, Table 6.1).
-_ACT = np.array([i for i in range(sk.D) if sk.DOF_NAMES[i] not in ("back_x", "back_y", "head_y")])
+_ACT = np.array([i for i in range(sk.D) if sk.DOF_NAMES[i] not in ("back_x", "back_y", "head_y")], np.int64)
 _H = 1e-3
 _TORSO_ANG = np.isin(_ACT, [sk.DOF[n] for n in ("root_rx", "root_ry", "root_rz", "back_z", "head_x", "head_z")])
 
@@ -64,6 +64,38 @@ def _silhouette_distance(depth_m: np.ndarray) -> np.ndarray:
     return cv2.distanceTransform(off, cv2.DIST_L2, 3)
 
 
+_CACHE: dict[int, tuple] = {}
+
+
+def _constants(dims: sk.BodyDims, samples: sk.BoneSamples) -> tuple:
+    """Contiguous constant inputs of :func:`tracker.kernels.refine_residuals` for one body and
+    one sample set (cached: the refinement calls the kernel a few dozen times a frame)."""
+    key = (id(dims), id(samples))
+    c = _CACHE.get(key)
+    if c is not None and c[0] is dims and c[1] is samples:
+        return c[2]
+    if len(_CACHE) > 64:
+        _CACHE.clear()
+    fk = (
+        np.asarray(dims.lengths, float),
+        sk._NB_GATHER,
+        sk._NB_PARENT,
+        sk._NB_CHILD,
+        sk._NB_KEY,
+        sk._NB_U,
+        len(sk.POINTS),
+    )
+    smp = (
+        sk._PARENT_IDX[samples.bone].astype(np.int64),
+        sk._CHILD_IDX[samples.bone].astype(np.int64),
+        np.asarray(samples.t, float),
+        np.ascontiguousarray(samples.suppression, float),
+    )
+    out = (fk, (cues._PAR, cues._CHI, np.ascontiguousarray(cues._RADIUS, float)), smp)
+    _CACHE[key] = (dims, samples, out)
+    return out
+
+
 def _residuals(
     X: np.ndarray,
     dims: sk.BodyDims,
@@ -74,7 +106,40 @@ def _residuals(
     w_prior: np.ndarray,
     cap: float,
 ) -> np.ndarray:
-    """(B, R) residual vectors of B states X (B, 28)."""
+    """(B, R) residual vectors of B states X (B, 28), compiled (:func:`tracker.kernels.refine_residuals`;
+    the same as :func:`_residuals_np`)."""
+    from tracker.kernels import refine_residuals
+
+    fk, caps, smp = _constants(dims, samples)
+    dist = np.zeros(5) if obs.dist is None else np.asarray(obs.dist, float)[:5]
+    return refine_residuals(
+        np.ascontiguousarray(X, float),
+        *fk,
+        *caps,
+        np.ascontiguousarray(obs.cloud, float),
+        *smp,
+        np.ascontiguousarray(obs.K, float),
+        np.ascontiguousarray(dist),
+        obs.depth,
+        dt_px,
+        float(cap),
+        np.ascontiguousarray(x_prior, float),
+        np.ascontiguousarray(w_prior, float),
+        _ACT,
+    )
+
+
+def _residuals_np(
+    X: np.ndarray,
+    dims: sk.BodyDims,
+    samples: sk.BoneSamples,
+    obs: cues.Observation,
+    dt_px: np.ndarray,
+    x_prior: np.ndarray,
+    w_prior: np.ndarray,
+    cap: float,
+) -> np.ndarray:
+    """NumPy reference of :func:`_residuals` (test oracle): (B, R)."""
     from tracker.kernels import capsule_residuals, sample_residuals
 
     P = sk.forward_kinematics(X, dims)
