@@ -168,8 +168,9 @@ def real_frames(utd: Path, sessions: list[str], n: int):
             yield s, d, largest_component(d > 0)
 
 
-def sim_frames(trials, n: int, model: kinect.KinectModel, seed: int = 0, seconds: float = 2.0):
-    """Yield (trial, depth (240, 320) uint16, person mask) — n frames of each virtual trial."""
+def sim_frames(trials, n: int, model: kinect.KinectModel, seed: int = 0, seconds: float = 2.0, clothed: bool = True):
+    """Yield (trial, depth (240, 320) uint16, person mask) — n frames of each virtual trial (``clothed``: the
+    Kinect sees the clothes of labsim.body.CLOTHING_CAPS, as kinlab sim does; False: the skin body)."""
     from labsim.world import TrialWorld
     from tracker.detect import background_model
 
@@ -177,6 +178,7 @@ def sim_frames(trials, n: int, model: kinect.KinectModel, seed: int = 0, seconds
         w = TrialWorld(
             subject=subj, motion=mot, trial=1, seed=seed, seconds=seconds, background_seconds=0.2, kinect_model=model
         )
+        w.clothed = clothed
         bg = background_model(np.stack([w.rig.frame(i, None, "background").depth for i in range(w.n_background)]))
         idx = set(w.n_background + np.linspace(0, w.n_trial - 1, n).round().astype(int))
         for i in sorted(idx):
@@ -225,7 +227,9 @@ def main(argv=None) -> int:
     ap.add_argument("--utd", type=Path, default=Path("/tmp/utd"), help="folder of imported UTD-MHAD sessions")
     ap.add_argument("--frames", type=int, default=10, help="frames per sequence / trial")
     ap.add_argument(
-        "--before", action="store_true", help="also the model before the matching outliers (outlier_p = 0) as a column"
+        "--before",
+        action="store_true",
+        help="also the model before issue 10's body/sensor step (no clothing, no gap fill) as a column",
     )
     ap.add_argument("--png", type=Path, default=None, help="write real (top) and virtual (bottom) frames to this PNG")
     ap.add_argument("--write-doc", action="store_true", help="write the table into docs/sensor-model.md")
@@ -243,15 +247,18 @@ def main(argv=None) -> int:
         write_png(
             a.png,
             [d for _, d, _ in real_frames(a.utd, REAL_SESSIONS[1:4], 1)],
-            [d for _, d, _ in sim_frames(SIM_TRIALS[:3], 1, kinect.KinectModel())],
+            [d for _, d, _ in sim_frames(SIM_TRIALS[:3], 1, kinect.KinectModel())]
+            + ([d for _, d, _ in sim_frames(SIM_TRIALS[:3], 1, before_model(), clothed=False)] if a.before else []),
         )
     cols = [("real (UTD-MHAD)", summarise(real) | {"room2": room_outliers(None)}, len(real))]
-    models = [("virtual", kinect.KinectModel())]
+    models = [("virtual", kinect.KinectModel(), True)]
     if a.before:
-        models.insert(0, ("virtual, before", before_model()))
+        models.insert(0, ("virtual, before", before_model(), False))
     fx = kinect_fx() / 2
-    for name, mdl in models:
-        rows = [m for _, d, p in sim_frames(SIM_TRIALS, a.frames, mdl) if (m := frame_metrics(d, p, fx))]
+    for name, mdl, clothed in models:
+        rows = [
+            m for _, d, p in sim_frames(SIM_TRIALS, a.frames, mdl, clothed=clothed) if (m := frame_metrics(d, p, fx))
+        ]
         cols.append((name, summarise(rows) | {"room2": room_outliers(mdl)}, len(rows)))
     load = subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
     head = "| metric | " + " | ".join(f"{n} [{k} frames]" for n, _, k in cols) + " |"
@@ -284,7 +291,7 @@ def main(argv=None) -> int:
 
 
 def write_png(path: Path, real: list[np.ndarray], virtual: list[np.ndarray]) -> None:
-    """Depth (2.2–3.6 m grey, invalid black) of real frames above virtual ones, 2× enlarged."""
+    """Depth (2.2–3.6 m grey, invalid black) of real frames above virtual ones (rows of len(real)), 2× enlarged."""
 
     def grey(d):
         g = np.clip((3600.0 - d.astype(np.float64)) / 1400.0 * 235 + 20, 20, 255).astype(np.uint8)
@@ -292,7 +299,9 @@ def write_png(path: Path, real: list[np.ndarray], virtual: list[np.ndarray]) -> 
         return cv2.resize(g, None, fx=2, fy=2, interpolation=cv2.INTER_NEAREST)
 
     path.parent.mkdir(parents=True, exist_ok=True)
-    cv2.imwrite(str(path), np.vstack([np.hstack([grey(d) for d in real]), np.hstack([grey(d) for d in virtual])]))
+    n = len(real)
+    rows = [real] + [virtual[i : i + n] for i in range(0, len(virtual), n)]
+    cv2.imwrite(str(path), np.vstack([np.hstack([grey(d) for d in r]) for r in rows if len(r) == n]))
 
 
 def kinect_fx() -> float:
@@ -302,8 +311,8 @@ def kinect_fx() -> float:
 
 
 def before_model() -> kinect.KinectModel:
-    """The sensor model as it was before the person comparison (for the before/after column)."""
-    return kinect.KinectModel(outlier_p=0.0)
+    """The sensor model before issue 10's body/sensor step (for the before/after column; with clothed=False)."""
+    return kinect.KinectModel(gap_fill_px=0)
 
 
 if __name__ == "__main__":

@@ -211,6 +211,26 @@ CAPSULES = (
 )
 
 
+#: Clothing the Kinect sees (a loose shirt or jacket, trousers, shoes): metres added to the skin primitives'
+#: radii / semi-axes for a 1.75 m subject (scaled by height). Real people in a Kinect's depth (UTD-MHAD,
+#: docs/sensor-model.md) are wider than the skin: the upper arms lie against the torso, a shirt hangs
+#: straight from the chest over the waist, trouser legs hang straight from thigh to shoe. The MOCAP side keeps
+#: the skin body (markers sit on the skin or a tight suit: their positions and line of sight are unchanged).
+CLOTHING_CAPS = {
+    "upper_arm_r": 0.022,
+    "elbow_r": 0.020,
+    "forearm_r": 0.012,
+    "wrist_r": 0.006,
+    "thigh_r": 0.018,
+    "knee_r": 0.024,
+    "shank_r": 0.022,
+    "ankle_r": 0.030,
+    "foot_r": 0.012,
+}
+#: (x, y, z) added to the chest, abdomen and pelvis ellipsoids (the head and hair: none)
+CLOTHING_ELLS = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.045, 0.030, 0.010), (0.060, 0.035, 0.010), (0.030, 0.030, 0.0))
+
+
 @dataclass(frozen=True)
 class BodyPrims:
     """Body primitives over T frames (world frame, metres).
@@ -226,16 +246,19 @@ class BodyPrims:
     ell_mat: np.ndarray
 
 
-def primitives(s: Subject, pose: Pose) -> BodyPrims:
-    """Capsules and ellipsoids of the body in ``pose`` (shapes in BodyPrims)."""
+def primitives(s: Subject, pose: Pose, clothed: bool = False) -> BodyPrims:
+    """Capsules and ellipsoids of the body in ``pose`` (shapes in BodyPrims): the skin, or with ``clothed``
+    the clothes over it (:data:`CLOTHING_CAPS`, :data:`CLOTHING_ELLS`; what the Kinect sees)."""
     P, W = pose.P, pose.W
     T = P.shape[0]
+    t = s.thoracic
+    sc = s.height / 1.75
+    cl = sc if clothed else 0.0
     caps = np.empty((T, len(CAPSULES), 7))
     for j, (a, b, rf, _m, f0, f1) in enumerate(CAPSULES):
         pa, pb = P[:, IDX[a]], P[:, IDX[b]]
-        caps[:, j, :3], caps[:, j, 3:6], caps[:, j, 6] = pa + f0 * (pb - pa), pa + f1 * (pb - pa), getattr(s, rf)
-    t = s.thoracic
-    sc = s.height / 1.75
+        r = getattr(s, rf) + cl * CLOTHING_CAPS.get(rf, 0.0)
+        caps[:, j, :3], caps[:, j, 3:6], caps[:, j, 6] = pa + f0 * (pb - pa), pa + f1 * (pb - pa), r
     ell_specs = [  # (frame node, anchor node, local offset, semi-axes, material)
         ("headj", "headc", (0, 0, 0), (s.head_x, s.head_y, s.head_z), MAT_SKIN),
         ("headj", "headc", (0, 0.006, 0.016), (s.head_x + 0.005, s.head_y - 0.004, s.head_z - 0.008), MAT_HAIR),
@@ -248,7 +271,7 @@ def primitives(s: Subject, pose: Pose) -> BodyPrims:
         R = W[:, IDX[fn]]
         ells[:, j, :3] = P[:, IDX[an]] + R @ np.asarray(off, float)
         ells[:, j, 3:12] = R.reshape(T, 9)
-        ells[:, j, 12:15] = semi
+        ells[:, j, 12:15] = np.asarray(semi) + cl * np.asarray(CLOTHING_ELLS[j])
     return BodyPrims(caps, ells, np.array([c[3] for c in CAPSULES]), np.array([e[4] for e in ell_specs]))
 
 

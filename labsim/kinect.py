@@ -20,6 +20,10 @@ Depth, from the ideal z-buffer (labsim.raycast) of body + scene, in this order:
    falling from ``shadow_grow_p`` to 0 over ``shadow_grow_px`` pixels (projector shadows only). The window also fattens foreground objects:
    at a depth discontinuity a background pixel next to the foreground takes the
    foreground depth with probability ``edge_fatten``, or is lost with ``edge_hole``.
+   Narrow gaps are not resolved: where a farther surface shows through a gap of at most ``gap_fill_px``
+   pixels (along a row or a column) between two nearer surfaces less than ``gap_fill_dz_m`` apart in
+   depth, the window sees the near pattern on both sides and the gap takes their depth (interpolated):
+   an arm against the torso, the legs at the knees and shoes merge as on real people (bench/sim_vs_real.py).
 4. **Invalid pixels**: outside ``near_m``–``far_m``; on IR-dark or specular materials
    (black screen, glass, dark hair, in blotches); at grazing incidence; outside the
    registration window (the IR camera's field of view mapped into the colour image).
@@ -81,6 +85,8 @@ class KinectModel:
     outlier_p: float = 0.003  # share of pixels in matching-outlier patches (calibrated, bench/sim_vs_real.py)
     outlier_steps: int = 2  # their disparity error, in quanta of disp_step (sign random per patch)
     outlier_cell: int = 3  # patch size (px): the correlation window mislocks over a small block
+    gap_fill_px: int = 6  # gaps up to this wide (px at 640×480) between near surfaces take their depth (0: off)
+    gap_fill_dz_m: float = 0.15  # ... when the two sides lie less than this apart in depth
     registration_window: tuple[int, int, int, int] = (15, 600, 41, 477)  # u0, u1, v0, v1 (calibrated)
     rgb_noise: float = 2.2  # 8-bit levels
     exposure_target: float = 0.20  # mean linear intensity auto-exposure aims at
@@ -104,6 +110,11 @@ class KinectModel:
             raise LabsimError("kinect model: outlier_steps and outlier_cell must be integers (outlier_cell >= 1)")
         if self.edge_fatten + self.edge_hole > 1:
             raise LabsimError("kinect model: edge_fatten + edge_hole must be <= 1")
+        if not (isinstance(self.gap_fill_px, int) and 0 <= self.gap_fill_px <= 32 and self.gap_fill_dz_m >= 0):
+            raise LabsimError(
+                f"kinect model: gap_fill_px must be an integer 0–32 and gap_fill_dz_m >= 0, got "
+                f"{self.gap_fill_px!r}, {self.gap_fill_dz_m!r}"
+            )
 
 
 @dataclass(frozen=True)
@@ -305,6 +316,58 @@ def _depth_kernel(
     return out
 
 
+@nb.njit(cache=True)
+def _fill_line_gaps(z, mat, nrm, g, rel, dz_max, transpose):
+    """In place: along rows (or columns with ``transpose``), runs of ≤ g pixels farther (by ``rel``·z) than the
+    nearer pixels bounding them on both sides, whose depths differ by < dz_max, take the interpolated depth and
+    the material/normal of the nearer side they are closest to."""
+    H, W = z.shape
+    n_lines, n_len = (W, H) if transpose else (H, W)
+    for a in range(n_lines):
+        u = 1
+        while u < n_len - 1:
+            v0, u0 = (u - 1, a) if transpose else (a, u - 1)
+            zl = z[v0, u0]
+            v1, u1 = (u, a) if transpose else (a, u)
+            if not (np.isfinite(zl) and z[v1, u1] > zl * (1.0 + rel)):
+                u += 1
+                continue
+            k = u
+            zmin = np.inf
+            while k < n_len and k - u <= g:
+                vk, uk = (k, a) if transpose else (a, k)
+                if z[vk, uk] <= zl * (1.0 + rel):
+                    break
+                zmin = min(zmin, z[vk, uk])
+                k += 1
+            if k >= n_len or k - u > g or k == u:
+                u = k if k > u else u + 1
+                continue
+            vk, uk = (k, a) if transpose else (a, k)
+            zr = z[vk, uk]
+            if zmin > zr * (1.0 + rel) and abs(zr - zl) < dz_max:
+                n = k - u + 1
+                for j in range(u, k):
+                    f = (j - u + 1) / n
+                    vj, uj = (j, a) if transpose else (a, j)
+                    z[vj, uj] = zl + f * (zr - zl)
+                    vs, us = (v0, u0) if f < 0.5 else (vk, uk)
+                    mat[vj, uj] = mat[vs, us]
+                    for c in range(3):
+                        nrm[vj, uj, c] = nrm[vs, us, c]
+            u = k
+
+
+def fill_gaps(z: np.ndarray, mat: np.ndarray, nrm: np.ndarray, model: KinectModel):
+    """Copies of (z, mat, nrm) with the narrow gaps filled (module docstring, step 3); unchanged if gap_fill_px = 0."""
+    if model.gap_fill_px <= 0:
+        return z, mat, nrm
+    z2, m2, n2 = z.copy(), mat.copy(), np.ascontiguousarray(nrm).copy()
+    for tr in (False, True):
+        _fill_line_gaps(z2, m2, n2, model.gap_fill_px, model.edge_rel, model.gap_fill_dz_m, tr)
+    return z2, m2, n2
+
+
 def depth_artifacts(
     z: np.ndarray,
     mat: np.ndarray,
@@ -325,6 +388,7 @@ def depth_artifacts(
     rng : all randomness of this frame (drawn in a fixed order).
     """
     H, W = z.shape
+    z, mat, nrm = fill_gaps(z, mat, nrm, model)
     x = rays[..., 0]
     shadow = shadow_scan(z, x, model.projector_x_m)
     hidden = shadow | shadow_scan(z, x, model.ir_camera_x_m)

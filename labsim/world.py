@@ -130,6 +130,7 @@ class TrialWorld:
         if markerset not in body.MARKER_SETS:
             raise LabsimError(f"unknown marker set {markerset!r}: choose {', '.join(body.MARKER_SETS)}")
         self.subject = resolve_subject(subject)
+        self.clothed = True  # the Kinect sees the subject's clothes (labsim.body.CLOTHING_CAPS); MOCAP the skin
         self.seed, self.trial = int(seed), int(trial)
         base = (self.seed, self.trial, _key(self.subject.name), _key(str(motion).upper()))
         self._base = base
@@ -216,7 +217,7 @@ class TrialWorld:
     def body_prims_camera(self, t_motion_s: float) -> raycast.CamPrims:
         """Camera-frame primitives of the body at motion time t (s)."""
         pose = self.motion.pose(np.array([t_motion_s]))
-        bp = body.primitives(self.subject, pose)
+        bp = body.primitives(self.subject, pose, clothed=self.clothed)
         caps, ells = scene_mod.to_camera(self.T_world_camera, caps=bp.caps[0], ells=bp.ells[0])
         z = np.zeros(0, np.int32)
         return raycast.CamPrims(

@@ -118,3 +118,18 @@ def test_subject_record_roundtrip_via_json():
     for k in ("shirt_rgb", "trousers_rgb", "skin_rgb", "hair_rgb"):
         d[k] = tuple(d[k])
     assert Subject(**d) == s
+
+
+def test_clothes_widen_what_the_kinect_sees_not_the_markers():
+    """Clothed primitives (what the Kinect renders) are the skin ones plus CLOTHING_* scaled by height; the
+    markers and joints (MOCAP) do not depend on them, and stay outside the skin body."""
+    s, p = _pose("M01", t=np.array([0.0]))
+    skin, cl = body.primitives(s, p), body.primitives(s, p, clothed=True)
+    sc = s.height / 1.75
+    for j, c in enumerate(body.CAPSULES):
+        assert np.isclose(cl.caps[0, j, 6] - skin.caps[0, j, 6], sc * body.CLOTHING_CAPS.get(c[2], 0.0))
+    assert np.array_equal(cl.caps[..., :6], skin.caps[..., :6]) and np.array_equal(
+        cl.ells[..., :12], skin.ells[..., :12]
+    )
+    assert np.allclose(cl.ells[0, :, 12:] - skin.ells[0, :, 12:], sc * np.asarray(body.CLOTHING_ELLS))
+    assert (cl.caps[0, :, 6] >= skin.caps[0, :, 6]).all() and cl.caps[0, :, 6].sum() > skin.caps[0, :, 6].sum()

@@ -172,3 +172,45 @@ def test_bad_outlier_model():
         kinect.KinectModel(outlier_p=1.5)
     with pytest.raises(LabsimError, match="outlier_cell"):
         kinect.KinectModel(outlier_cell=0)
+
+
+def _two_boxes(gap_px, z_left=2.8, z_right=2.8, z_bg=3.5):
+    z, mat, nrm, ir = _scene(z_bg)
+    z[200:300, 250:300] = z_left
+    z[200:300, 300 + gap_px : 350 + gap_px] = z_right
+    mat[200:300, 250:300] = 1
+    mat[200:300, 300 + gap_px : 350 + gap_px] = 1
+    return z, mat, nrm, np.array([1.0, 1.0])
+
+
+def test_narrow_gaps_take_the_near_depth():
+    """A gap of ≤ gap_fill_px between two near surfaces at similar depth is filled with their depth and material
+    (an arm against the torso); a wider gap, or sides far apart in depth, keep the background."""
+    m = kinect.KinectModel()
+    z, mat, nrm, _ = _two_boxes(4)
+    z2, m2, _n2 = kinect.fill_gaps(z, mat, nrm, m)
+    assert np.allclose(z2[250, 300:304], 2.8) and (m2[250, 300:304] == 1).all()
+    assert np.array_equal(z, _two_boxes(4)[0])  # the input is not modified
+    for gap, zr in ((m.gap_fill_px + 4, 2.8), (4, 2.0)):
+        z, mat, nrm, _ = _two_boxes(gap, z_right=zr)
+        z2, _m2, _ = kinect.fill_gaps(z, mat, nrm, m)
+        assert np.allclose(z2[250, 300 : 300 + gap], 3.5), (gap, zr)
+    z, mat, nrm, _ = _two_boxes(4, z_right=2.9)  # sides 10 cm apart: interpolated between them
+    z2, _m2, _ = kinect.fill_gaps(z, mat, nrm, m)
+    assert np.all(np.diff(z2[250, 299:305]) > 0) and 2.8 < z2[250, 302] < 2.9
+    z, mat, nrm, ir = _two_boxes(4)  # through the whole depth model: the gap has the boxes' depth
+    quiet = dict(sigma_disp=0.0, sigma_disp_field=0.0, outlier_p=0.0, shadow_grow_p=0.0, edge_hole=0.0, edge_fatten=0.0)
+    d = kinect.depth_artifacts(z, mat, nrm, RAYS, ir, kinect.KinectModel(**quiet), np.random.default_rng(0))
+    assert (np.abs(d[220:280, 300:304].astype(int) - 2800) < 40).all()
+    d0 = kinect.depth_artifacts(
+        z, mat, nrm, RAYS, ir, kinect.KinectModel(gap_fill_px=0, **quiet), np.random.default_rng(0)
+    )
+    g0 = d0[220:280, 300:304]
+    assert ((g0 == 0) | (g0 > 3000)).all() and (g0 > 3000).any()  # without the fill: background or shadow
+
+
+def test_bad_gap_fill_model():
+    with pytest.raises(LabsimError, match="gap_fill_px"):
+        kinect.KinectModel(gap_fill_px=-1)
+    with pytest.raises(LabsimError, match="gap_fill_px"):
+        kinect.KinectModel(gap_fill_px=2.5)
