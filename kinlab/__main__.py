@@ -44,7 +44,7 @@ def main(argv: list[str] | None = None) -> None:
     app = build_app()
     try:
         app(args=argv, prog_name="kinlab", standalone_mode=False)
-    except errors as exc:  # type: ignore[misc]
+    except errors as exc:
         if os.environ.get("KINLAB_DEBUG"):
             raise
         print(f"kinlab: error: {exc}", file=sys.stderr)

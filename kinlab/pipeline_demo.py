@@ -30,7 +30,7 @@ DEMO_SUBJECT, DEMO_MOTION, DEMO_SECONDS = "S1", "M02", 8.0
 
 
 def _commands(app: typer.Typer) -> set[str]:
-    names = {c.name or c.callback.__name__ for c in app.registered_commands}
+    names = {c.name or getattr(c.callback, "__name__", "") for c in app.registered_commands}  # callback: set by typer
     names |= {g.name for g in app.registered_groups}
     return names
 
