@@ -134,6 +134,11 @@ def fit(
     base = sk.default_dims(h)
     base = sk.BodyDims(base.lengths, base.suppression, subject, f"{source} (stature {h * 1000:.0f} mm)")
     x0 = initpose.from_depth_only(obs[0][2], obs[0][3], base, K, dist)
+    if x0 is None:
+        raise BodyFitError(
+            f"{source}: the first body frame shows too little at the hip row to place the pelvis; bone lengths "
+            "from depth need the subject standing fully in view at the start (or pass --subject FILE)"
+        )
     act = rf._ACT
     lo = np.r_[sk.LIMITS[act, 0], np.full(len(GROUPS), -0.4)]
     hi = np.r_[sk.LIMITS[act, 1], np.full(len(GROUPS), 0.4)]

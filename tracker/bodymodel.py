@@ -69,9 +69,9 @@ def suppression_from_reference(
             if patch.size:
                 vals[j].append(X[2] * 1000.0 - float(np.median(patch)))
     out = {}
-    for j, v in vals.items():
-        if len(v) >= 3:
-            out[j] = float(np.clip(np.median(v), 0.0, 200.0))
+    for j, diffs in vals.items():
+        if len(diffs) >= 3:
+            out[j] = float(np.clip(np.median(diffs), 0.0, 200.0))
     return out
 
 

@@ -169,7 +169,7 @@ def foreground(
     m = cfg.median_ksize + 2
     r0, r1 = max(rows[0] - m, 0), min(rows[-1] + m + 1, H)
     c0, c1 = max(cols[0] - m, 0), min(cols[-1] + m + 1, W)
-    d = np.ascontiguousarray(depth[r0:r1, c0:c1], dtype=np.uint16)
+    d: np.ndarray = np.ascontiguousarray(depth[r0:r1, c0:c1], dtype=np.uint16)
     if cfg.fill_shadows:
         # invalid pixels (the Kinect's projector shadows beside an arm, dark spots) take the
         # farthest valid depth around them: the surface the shadow lies on, so that the shadow
@@ -562,8 +562,8 @@ def identify(
         from itertools import combinations
 
         best, best_rms = None, np.inf
-        for sub in combinations(range(M), 5):
-            sub = np.array(sub)
+        for combo in combinations(range(M), 5):
+            sub = np.array(combo)
             order = sub[np.argsort(cands[sub, 1])]
             head, mid, low = order[0], order[1:3], order[3:5]
             hands = mid[np.argsort(cands[mid, 0])]
@@ -573,7 +573,7 @@ def identify(
             rms = np.sqrt(np.mean(np.sum((Q[:, :2] - layout[:, :2]) ** 2, axis=1)))
             if rms < best_rms:
                 best, best_rms = guess, rms
-        if best_rms <= cfg.heuristic_tol_m:
+        if best is not None and best_rms <= cfg.heuristic_tol_m:
             return best
     if roots is not None and reach is not None and M:
         free_id = [i for i in range(5) if src[i] < 0 and np.all(np.isfinite(prev[i])) and np.all(np.isfinite(roots[i]))]

@@ -115,10 +115,10 @@ def format_table(t: dict) -> str:
             )
             cells.append(f"{'' if v is None else f'{v:.1f}':>6}/{'' if th is None else f'{th:.1f}':<5}")
         mean = np.mean(list(row.values()))
-        th = f"{thesis.motion_mean(m):.1f}" if m in thesis.TABLE_6_3 else ""
+        th_mean = f"{thesis.motion_mean(m):.1f}" if m in thesis.TABLE_6_3 else ""
         srow = t.get("still_cm", {}).get(m, {})
         still = f"   still pose {np.mean(list(srow.values())):.1f}" if srow else ""
-        lines.append(f"{m:<8}" + " ".join(cells) + f" {mean:7.1f} {th:>7}{still}")
+        lines.append(f"{m:<8}" + " ".join(cells) + f" {mean:7.1f} {th_mean:>7}{still}")
     if t["mean_oae_cm"] is not None:
         lines.append(
             f"all {len(t['sessions'])} sessions: mean OAE {t['mean_oae_cm']:.1f} cm (std {t['std_oae_cm']:.1f}); "

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -45,7 +46,8 @@ class Scores:
 
     @classmethod
     def from_dict(cls, d: dict) -> Scores:
-        return cls(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in d.items()})
+        kw: dict[str, Any] = {k: (tuple(v) if isinstance(v, list) else v) for k, v in d.items()}
+        return cls(**kw)
 
 
 def joint_errors(est: np.ndarray, gt: np.ndarray) -> np.ndarray:
@@ -101,7 +103,7 @@ def plot_jae(s: Scores, path: str | Path, title: str = "") -> Path:
     jae, sd = np.array(s.jae) * 100, np.array(s.jae_std) * 100
     ax.bar(x, np.nan_to_num(jae), yerr=np.nan_to_num(sd), capsize=3, color="#4c72b0")
     for i in np.flatnonzero(~np.isfinite(jae)):
-        ax.text(i, 0.5, "no GT", rotation=90, ha="center", va="bottom", fontsize=8, color="0.4")
+        ax.text(int(i), 0.5, "no GT", rotation=90, ha="center", va="bottom", fontsize=8, color="0.4")
     ax.set_ylim(bottom=0)
     ax.set_xticks(x, s.joints)
     ax.set_ylabel("JAE [cm]")

@@ -14,11 +14,15 @@ from __future__ import annotations
 import json
 from dataclasses import asdict
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from capture import sessionfiles, topics
 from tracker import skeleton as sk
+
+if TYPE_CHECKING:
+    import cv2
 
 TRACK_FILE = sessionfiles.TRACKING
 T_JOINTS = topics.TRACK_JOINTS
@@ -172,8 +176,8 @@ class Overlay:
 
     def __init__(self, path: Path, K: np.ndarray, dist: np.ndarray, fps: float = 30.0) -> None:
         self.path, self.K, self.dist, self.fps = Path(path), K, dist, fps
-        self._w = None
-        self.last = None
+        self._w: cv2.VideoWriter | None = None
+        self.last: np.ndarray | None = None
 
     def frame(self, depth: np.ndarray, P: np.ndarray, gt: np.ndarray | None, det_px: np.ndarray, status: int) -> None:
         import cv2
@@ -181,7 +185,7 @@ class Overlay:
         from tracker.detect import project
 
         d = depth.astype(np.float32)
-        img = np.clip(255 - (d - 500) / 4000 * 255, 0, 255).astype(np.uint8)
+        img: np.ndarray = np.clip(255 - (d - 500) / 4000 * 255, 0, 255).astype(np.uint8)
         img[depth == 0] = 0
         img = cv2.cvtColor(img, cv2.COLOR_GRAY2BGR)
 
@@ -209,7 +213,7 @@ class Overlay:
         if self._w is None:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self._w = cv2.VideoWriter(
-                str(self.path), cv2.VideoWriter_fourcc(*"mp4v"), self.fps, (img.shape[1], img.shape[0])
+                str(self.path), cv2.VideoWriter.fourcc(*"mp4v"), self.fps, (img.shape[1], img.shape[0])
             )
         self._w.write(img)
         self.last = img

@@ -29,6 +29,7 @@ Beyond the thesis (both on by default, measured on real depth in docs/tracker.md
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 
@@ -39,6 +40,10 @@ from tracker.errors import TrackerError
 
 _B = {n: i for i, n in enumerate(sk.BONE_NAMES)}
 _E = {n: i for i, n in enumerate(sk.ENDPOINTS)}
+#: bone-sample inputs of kernels.weigh: parent, child, t, suppression, slot, slot count, low
+_Samples = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, int, np.ndarray]
+#: coverage inputs of kernels.weigh: parent, child, radius of the moved capsules, then of the others
+_Coverage = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
 _TORSO_BONES = ("P-RH", "P-LH", "P-N", "N-RS", "N-LS")
 
 
@@ -295,11 +300,13 @@ class ParticleFilter:
         self.velocity = np.zeros(sk.D)
         self.collapsed_run = 0
 
-    def _prepare(self, samples: sk.BoneSamples, low: np.ndarray, moved: np.ndarray | None) -> tuple:
+    def _prepare(
+        self, samples: sk.BoneSamples, low: np.ndarray, moved: np.ndarray | None
+    ) -> tuple[_Samples, _Coverage | None]:
         """Constant arrays of one weighting for :func:`tracker.kernels.weigh`: bone samples and the
         coverage cue's moved / other capsules (``moved`` None: no coverage term)."""
         _, slot = np.unique(samples.bone, return_inverse=True)
-        smp = (
+        smp: _Samples = (
             sk._PARENT_IDX[samples.bone].astype(np.int64),
             sk._CHILD_IDX[samples.bone].astype(np.int64),
             np.asarray(samples.t, float),
@@ -309,15 +316,22 @@ class ParticleFilter:
             np.ascontiguousarray(low, bool),
         )
         if moved is None:
-            cov = None
-        else:
-            other = _OTHER[moved.tobytes()] if moved.size < sk.NB else np.zeros(0, np.int64)
-            cov = tuple(
-                np.ascontiguousarray(a[b]) for b in (moved, other) for a in (cues._PAR, cues._CHI, cues._RADIUS)
-            )
+            return smp, None
+        other = _OTHER[moved.tobytes()] if moved.size < sk.NB else np.zeros(0, np.int64)
+        c = np.ascontiguousarray
+        cov: _Coverage = (
+            c(cues._PAR[moved]),
+            c(cues._CHI[moved]),
+            c(cues._RADIUS[moved]),
+            c(cues._PAR[other]),
+            c(cues._CHI[other]),
+            c(cues._RADIUS[other]),
+        )
         return smp, cov
 
-    def _weigh(self, X: np.ndarray, pre: tuple, endpoints: tuple[int, ...], obs: cues.Observation) -> np.ndarray:
+    def _weigh(
+        self, X: np.ndarray, pre: tuple[_Samples, _Coverage | None], endpoints: tuple[int, ...], obs: cues.Observation
+    ) -> np.ndarray:
         """Log-weights (N,) of particles X (N, 28) with the cues of one partition (``pre`` from
         :meth:`_prepare`), compiled (:func:`tracker.kernels.weigh`); the same as :meth:`_weigh_np`."""
         cfg = self.cfg
@@ -326,7 +340,7 @@ class ParticleFilter:
         smp, cov = pre
         fr = self._frame
         cloud = fr["cloud"] if cov is not None and cfg.alpha_coverage > 0 else fr["empty"]
-        cov = cov if cov is not None else fr["nocov"]
+        cov_in: _Coverage = cov if cov is not None else fr["nocov"]
         rows = [k for k in endpoints if fr["found"][k]]
         ep_pt = sk.ENDPOINT_INDEX[rows].astype(np.int64)
         return kernels.weigh(
@@ -343,7 +357,7 @@ class ParticleFilter:
             float(cfg.alpha_implicit),
             cloud,
             float(cfg.alpha_coverage),
-            *cov,
+            *cov_in,
             sk.LIMITS[:, 0],
             sk.LIMITS[:, 1],
             float(cfg.coverage_cap),
@@ -363,7 +377,7 @@ class ParticleFilter:
     def _begin_frame(self, obs: cues.Observation) -> None:
         """Per-frame inputs of the compiled weighting (contiguous copies made once a frame)."""
         z = np.zeros(0, np.int64)
-        self._frame = {
+        self._frame: dict[str, Any] = {
             "K": np.ascontiguousarray(obs.K, float),
             "dist": np.zeros(5) if obs.dist is None else np.ascontiguousarray(np.asarray(obs.dist, float)[:5]),
             "cloud": np.zeros((0, 3)) if obs.cloud is None else np.ascontiguousarray(obs.cloud, float).reshape(-1, 3),
@@ -535,7 +549,10 @@ class ParticleFilter:
 
     def _ik_proposals(self, X: np.ndarray, part: Partition, obs: cues.Observation) -> np.ndarray:
         """Replace a share of the particles by the limb IK solution for a detected end (§7.2)."""
-        e = _LIMB_END[part.limb]
+        limb = part.limb
+        if limb is None:
+            raise TrackerError(f"partition {part.name}: IK proposals need a limb partition")
+        e = _LIMB_END[limb]
         det = obs.endpoints[e]
         if not np.all(np.isfinite(det)):
             return X
@@ -545,7 +562,7 @@ class ParticleFilter:
             pred = Pe[j] - np.array([0.0, 0.0, self._sup[j]])
             if self.cfg.ik_min_gap > 0 and np.linalg.norm(pred - det) <= self.cfg.ik_min_gap:
                 return X
-            m = sk.PT[ik.LIMBS[part.limb][1]]
+            m = sk.PT[ik.LIMBS[limb][1]]
             mid = Pe[m] - np.array([0.0, 0.0, self._sup[m]])
             if self.cfg.ik_elbow_gate > 0 and np.linalg.norm(mid - det) <= self.cfg.ik_elbow_gate:
                 return X
@@ -553,17 +570,17 @@ class ParticleFilter:
         if n == 0:
             return X
         pick = self.rng.choice(len(X), size=n, replace=False)
-        target = ik.end_target(part.limb, det, X[pick], self.dims)
+        target = ik.end_target(limb, det, X[pick], self.dims)
         Y = ik.limb_ik(
             X[pick],
-            part.limb,
+            limb,
             target,
             self.dims,
             self.rng,
             self.cfg.ik_swivel_sigma,
             uniform_share=self.cfg.ik_swivel_uniform,
         )
-        a = ik.LIMBS[part.limb]
+        a = ik.LIMBS[limb]
         idx = np.r_[a[3] : a[3] + 3, a[4]]
         Y[:, idx] += self.rng.normal(0.0, self.cfg.ik_sigma, (n, idx.size))
         Y[:, idx] = sk.reflect(Y[:, idx], sk.LIMITS, idx)

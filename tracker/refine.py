@@ -64,10 +64,17 @@ def _silhouette_distance(depth_m: np.ndarray) -> np.ndarray:
     return cv2.distanceTransform(off, cv2.DIST_L2, 3)
 
 
-_CACHE: dict[int, tuple] = {}
+#: constant inputs of tracker.kernels.refine_residuals: forward kinematics (lengths, gather, parent, child, key,
+#: u, point count), capsules (parent, child, radius), bone samples (parent, child, t, suppression)
+_Constants = tuple[
+    tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, int],
+    tuple[np.ndarray, np.ndarray, np.ndarray],
+    tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+]
+_CACHE: dict[tuple[int, int], tuple[sk.BodyDims, sk.BoneSamples, _Constants]] = {}
 
 
-def _constants(dims: sk.BodyDims, samples: sk.BoneSamples) -> tuple:
+def _constants(dims: sk.BodyDims, samples: sk.BoneSamples) -> _Constants:
     """Contiguous constant inputs of :func:`tracker.kernels.refine_residuals` for one body and
     one sample set (cached: the refinement calls the kernel a few dozen times a frame)."""
     key = (id(dims), id(samples))
@@ -91,7 +98,7 @@ def _constants(dims: sk.BodyDims, samples: sk.BoneSamples) -> tuple:
         np.asarray(samples.t, float),
         np.ascontiguousarray(samples.suppression, float),
     )
-    out = (fk, (cues._PAR, cues._CHI, np.ascontiguousarray(cues._RADIUS, float)), smp)
+    out: _Constants = (fk, (cues._PAR, cues._CHI, np.ascontiguousarray(cues._RADIUS, float)), smp)
     _CACHE[key] = (dims, samples, out)
     return out
 
@@ -144,6 +151,10 @@ def _residuals_np(
 
     P = sk.forward_kinematics(X, dims)
     cloud = obs.cloud
+    if cloud is None:
+        from tracker.errors import TrackerError
+
+        raise TrackerError("refinement: the observation has no point cloud (cues.cloud_points)")
     rc = capsule_residuals(
         np.ascontiguousarray(P), cues._PAR, cues._CHI, cues._RADIUS, np.ascontiguousarray(cloud, float), cap
     ) / np.sqrt(cloud.shape[0])
