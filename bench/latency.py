@@ -32,7 +32,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 KINLAB = [sys.executable, "-m", "kinlab"]
 
-from bench.latency_lab import CALIB_SEEDS, TRIALS, trial_name  # noqa: E402
+from bench.latency_lab import lab_plan, trial_name  # noqa: E402
 
 
 def _run(args: list[str]) -> subprocess.CompletedProcess:
@@ -86,7 +86,7 @@ def part_a(lab: Path) -> list[dict]:
     import yaml
 
     rows = []
-    for s in CALIB_SEEDS:
+    for s in lab_plan(lab)[0]:
         cdir = lab / f"calib_seed{s}"
         t = time.perf_counter()
         if not (cdir / "extrinsics" / "capture.mcap").exists():
@@ -165,9 +165,10 @@ def _gt_alignment(sess: Path) -> tuple[float, float, int]:
 def part_b(lab: Path, names: list[str] | None, fill_modes: list[str]) -> list[dict]:
     from kinlab.truth_eval import joint_errors
 
-    cal = calibrate(lab / f"calib_seed{CALIB_SEEDS[0]}")
+    calib_seeds, trials = lab_plan(lab)
+    cal = calibrate(lab / f"calib_seed{calib_seeds[0]}")
     rows = []
-    for subj, mot, sec, seed in TRIALS:
+    for subj, mot, sec, seed in trials:
         name = trial_name(subj, mot, sec, seed)
         if names and name not in names:
             continue
@@ -305,7 +306,7 @@ def main() -> int:
     print(f"machine: {os.cpu_count()} cores (shared), load {os.getloadavg()}", flush=True)
     out: dict = {}
     if a.part == "flags":
-        for subj, mot, sec, seed in TRIALS:
+        for subj, mot, sec, seed in lab_plan(a.lab)[1]:
             name = trial_name(subj, mot, sec, seed)
             if (a.trials and name not in a.trials) or not (a.lab / name / "groundtruth.mcap").exists():
                 continue

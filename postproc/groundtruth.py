@@ -106,17 +106,7 @@ def _run(
     gt_tmp: Path | None = None,  # type: ignore[no-untyped-def]
     incomplete: dict | None = None,
 ) -> dict:
-    from capture import topics
-    from capture.sessionwriter import SessionWriter
-    from postproc.calib_io import load_calibration
-    from postproc.clean import clean
-    from postproc.clock import box_fit, first_frame_fit, fit_clock
-    from postproc.markerset import JOINTS, choose_markerset, joint_centres, joint_markers, load_markerset
-    from postproc.mocapfile import read_mocap
-    from postproc.refine import refine_offset
-    from postproc.resample import FLAG_MISSING, interpolate
-    from postproc.subject import bone_lengths, depth_suppression, subject_doc, write_subject
-
+    """The pipeline's steps on an open capture ``reader`` (module docstring); returns the report."""
     t_start = time.perf_counter()
     timings: dict[str, float] = {}
     warnings: list[str] = []
@@ -124,29 +114,130 @@ def _run(
     for _d in incomplete.values():
         warnings.append(f"incomplete input: {_d['problem']}")
     out_path = sdir / GT_FILE
-    if gt_tmp is None:
-        gt_tmp = out_path
     cap_path = reader.path
     mocap_path = Path(opt.mocap) if opt.mocap else find_mocap(sdir)
 
-    # The capture is read in one pass (MOCAP sync events, depth stamps, depth frames for the
-    # refinement — the recorder interleaves them in the same chunks, so a second pass would
-    # decompress the whole file again), in a thread while the MOCAP file is read and cleaned
-    # (chunk decompression releases the GIL).
+    # 1-2. MOCAP file + cleaning, beside the one pass over the capture
+    t_scan = time.perf_counter()
+    raw, ms, cr, long_fill_report, scanned = _read_clean_and_scan(reader, mocap_path, opt, timings)
+    events, seen, kept, fstamps = scanned
+    timings["scan_s"] = time.perf_counter() - t_scan
+    d = cr.data
+    measured = _status_measured(cr.status)
+    t = time.perf_counter()
+    clocks = _fit_clocks(events, d, str(cap_path), mocap_path, warnings)
+    timings["clock_s"] = time.perf_counter() - t
+
+    # 3. calibration
+    calib, sess_meta = _load_checked_calibration(opt, reader.metadata, warnings)
+
+    # 4. Kinect frames, refinement, latency
+    t = time.perf_counter()
+    if not seen:
+        raise PostprocError(f"{cap_path}: no depth frames (topic {topics.DEPTH}); nothing to align to")
+    k_index = np.array([s[0] for s in seen], dtype=np.int64)
+    k_stamp_rec = np.array([s[1] for s in seen], dtype=np.int64)
+    al = _align(
+        d,
+        measured,
+        ms,
+        clocks["final"],
+        calib,
+        k_index,
+        k_stamp_rec,
+        kept,
+        fstamps,
+        sess_meta,
+        opt,
+        str(cap_path),
+        warnings,
+    )
+    del kept
+    fit, k_stamp = al["fit"], al["k_stamp"]
+    timings["refine_s"] = time.perf_counter() - t
+
+    # 5. coverage
+    inside = _check_coverage(fit, d, k_index, k_stamp, mocap_path, str(cap_path), reader.metadata, incomplete, warnings)
+
+    # 6. joints at Kinect times, camera frame
+    t = time.perf_counter()
+    fidx, Jw, Jmeas, Jc, flags = _joints_at_kinect(d, measured, ms, fit, calib, k_stamp)
+    timings["resample_s"] = time.perf_counter() - t
+
+    # 7. subject model
+    _write_subject_file(sdir, sess_meta, d, measured, ms, Jw, Jmeas, mocap_path, cap_path)
+
+    # 8. groundtruth.mcap
+    t = time.perf_counter()
+    meta = {
+        "mocap_file": str(mocap_path),
+        "capture": str(cap_path),
+        "calibration": str(opt.calibration),
+        "markerset": ms.name,
+        "clock": json.dumps(fit.to_dict()),
+        "first_frame_clock": json.dumps(clocks["first_frame"].to_dict()),
+        "frames": str(int(k_index.size)),
+        "incomplete_inputs": json.dumps(incomplete, sort_keys=True),
+    }
+    # JointSet.stamp_ns stays the capture's own frame stamp (what the tracker matches frames by)
+    _write_groundtruth(gt_tmp or out_path, meta, d, cr.status, fit, Jc, flags, k_index, k_stamp_rec, fidx)
+    timings["write_s"] = time.perf_counter() - t
+
+    # 9. report
+    t = time.perf_counter()
+    rep_dir = sdir / "report"
+    report = _report(
+        sdir,
+        out_path,
+        rep_dir,
+        opt,
+        mocap_path,
+        raw,
+        ms,
+        cr,
+        clocks,
+        fit,
+        al,
+        fidx,
+        flags,
+        inside,
+        long_fill_report,
+        k_index,
+        warnings,
+        incomplete,
+    )
+    timings["report_s"] = time.perf_counter() - t
+    timings["total_s"] = time.perf_counter() - t_start
+    report["timings"] = {k: round(v, 3) for k, v in timings.items()}
+    # strict JSON: a non-finite number (an undetermined σ, a check without a V) is written as null
+    from capture.atomic import write_text
+
+    write_text(
+        rep_dir / "quality.json", json.dumps(json_safe(report), indent=2, allow_nan=False, default=_json_default)
+    )
+    return report
+
+
+def _read_clean_and_scan(reader, mocap_path: Path, opt: Options, timings: dict):  # type: ignore[no-untyped-def]
+    """Steps 1-2: the MOCAP file read, its marker set chosen and cleaned (plus the long fill), while the capture
+    is read in one pass in a thread (MOCAP sync events, depth stamps, depth frames for the refinement — the
+    recorder interleaves them in the same chunks, so a second pass would decompress the whole file again;
+    chunk decompression releases the GIL). Returns (raw, marker set, CleanResult, long-fill report,
+    :func:`_scan_capture`'s result)."""
     import threading
     from concurrent.futures import ThreadPoolExecutor
 
+    from postproc.clean import clean, is_unlabelled
+    from postproc.markerset import choose_markerset, load_markerset
+    from postproc.mocapfile import read_mocap
+
     stop = threading.Event()
-    t_scan = time.perf_counter()
     with ThreadPoolExecutor(max_workers=1) as pool:
-        scan = pool.submit(_scan_capture, reader, opt, str(cap_path), stop)
+        scan = pool.submit(_scan_capture, reader, opt, str(reader.path), stop)
         try:
-            # 1. MOCAP file, marker set, cleaning
             t = time.perf_counter()
             raw = read_mocap(mocap_path)
             ms_user = load_markerset(opt.markerset) if opt.markerset else None
-            from postproc.clean import is_unlabelled
-
             ms = choose_markerset(tuple(n for n in raw.labels if not is_unlabelled(n)), str(mocap_path), ms_user)
             cr = clean(raw, ms)
             long_fill_report = None
@@ -158,16 +249,19 @@ def _run(
         except BaseException:
             stop.set()
             raise
-        # 2. the capture pass
-        events, seen, kept, fstamps = scan.result()
-    timings["scan_s"] = time.perf_counter() - t_scan
-    d = cr.data
+        return raw, ms, cr, long_fill_report, scan.result()
+
+
+def _fit_clocks(events, d, cap: str, mocap_path: Path, warnings: list[str]) -> dict:  # type: ignore[no-untyped-def]
+    """The MOCAP clock on the host clock from the sync events: lower envelope, sync-box anchored (used when it is
+    consistent with the link's receive times), first-frame fit beside them; warnings where they disagree or the
+    link reported frames the file does not hold. Returns {'final', 'envelope', 'box', 'first_frame'}."""
+    from postproc.clock import box_fit, first_frame_fit, fit_clock
+
     T = d.n_frames
-    measured = _status_measured(cr.status)
-    t = time.perf_counter()
-    env = fit_clock(events, d.rate_hz, d.first_frame, str(cap_path))
-    ff = first_frame_fit(events, d.rate_hz, d.first_frame, str(cap_path))
-    box = box_fit(events, d.rate_hz, d.first_frame, str(cap_path))
+    env = fit_clock(events, d.rate_hz, d.first_frame, cap)
+    ff = first_frame_fit(events, d.rate_hz, d.first_frame, cap)
+    box = box_fit(events, d.rate_hz, d.first_frame, cap)
     fit = env
     if box is not None:
         gap_ms = (box.offset_ns - env.offset_ns) / 1e6
@@ -176,13 +270,13 @@ def _run(
         else:
             _warn(
                 warnings,
-                f"{cap_path}: the sync box's clock ({gap_ms:+.2f} ms from the lower envelope) is not "
+                f"{cap}: the sync box's clock ({gap_ms:+.2f} ms from the lower envelope) is not "
                 "consistent with the link's receive times; using the lower envelope",
             )
     if abs(fit.offset_ns - ff.offset_ns) > 0.5e9:
         _warn(
             warnings,
-            f"{cap_path}: the first-frame and lower-envelope clock fits differ by "
+            f"{cap}: the first-frame and lower-envelope clock fits differ by "
             f"{(ff.offset_ns - fit.offset_ns) / 1e6:.1f} ms; check the MOCAP link log",
         )
     ev_frames = np.array([e.mocap_frame for e in events if e.kind == "frame" and e.mocap_frame >= 0])
@@ -195,11 +289,15 @@ def _run(
             f"{mocap_path}: the link reported MOCAP frames {ev_frames.min()}..{ev_frames.max()}, "
             f"the file holds {d.first_frame}..{last_file_frame}; is it the file of this trial?",
         )
-    timings["clock_s"] = time.perf_counter() - t
+    return {"final": fit, "envelope": env, "box": box, "first_frame": ff}
 
-    # 3. calibration
+
+def _load_checked_calibration(opt: Options, meta, warnings: list[str]):  # type: ignore[no-untyped-def]
+    """Step 3: calibration.yaml, with warnings where its board or date disagrees with the session's.
+    Returns (calibration, the session's metadata dict)."""
+    from postproc.calib_io import load_calibration
+
     calib = load_calibration(opt.calibration)
-    meta = reader.metadata
     sess_meta = meta.get("session", {}) if isinstance(meta, dict) else {}
     if calib.board_id and sess_meta.get("board_id") and calib.board_id != sess_meta.get("board_id"):
         _warn(
@@ -215,22 +313,25 @@ def _run(
             f"{opt.calibration}: calibration from {calib.date[:10]}, the session was recorded on "
             f"{started}; recalibrate if the Kinect or MOCAP cameras moved",
         )
+    return calib, sess_meta
 
-    # 4. refinement on the kept depth frames
-    t = time.perf_counter()
+
+def _align(  # type: ignore[no-untyped-def]
+    d, measured, ms, fit, calib, k_index, k_stamp_rec, kept, fstamps, sess_meta, opt: Options, cap: str, warnings
+) -> dict:
+    """Step 4: the Kinect frames re-stamped by the whole recording's device clock (postproc/latency.py), the
+    depth-consistency refinement on the kept depth frames, and the Kinect stamp latency (the calibration's or a
+    sync gesture's, checked by the refinement). Returns {'fit' (the clock with the latency applied), 'k_stamp'
+    (re-stamped), 'ref' (the refinement or None), 'latency' (report)}."""
+    from postproc.latency import choose, reconcile, restamp
+    from postproc.refine import refine_offset
+
+    T = d.n_frames
     joint_mk = [d.index(m) for m in ms.markers]
     M_meas = d.positions[:, joint_mk].copy()
     M_meas[~measured[:, joint_mk]] = np.nan
     ref = None
-    if not seen:
-        raise PostprocError(f"{cap_path}: no depth frames (topic {topics.DEPTH}); nothing to align to")
-    k_index = np.array([s[0] for s in seen], dtype=np.int64)
-    k_stamp = np.array([s[1] for s in seen], dtype=np.int64)
-    # the Kinect frames re-stamped by the whole recording's device clock (postproc/latency.py)
-    from postproc.latency import choose, reconcile, restamp
-
-    k_stamp_rec = k_stamp
-    k_stamp, stamp_info = restamp(k_index, k_stamp, fstamps, str(cap_path))
+    k_stamp, stamp_info = restamp(k_index, k_stamp_rec, fstamps, cap)
     _restamped = dict(zip(k_stamp_rec.tolist(), k_stamp.tolist()))
     kept = [(_restamped.get(int(s), int(s)), img) for s, img in kept]
     if opt.refine:
@@ -250,10 +351,9 @@ def _run(
             subsample=SUBSAMPLE,
         )
         del use, kept
-        apply, notes = refinement_verdict(ref, opt, str(cap_path))
+        apply, notes = refinement_verdict(ref, opt, cap)
     else:
         apply, notes = False, []
-    # the Kinect stamp latency: the calibration's (or a sync gesture's), checked by the trial's refinement
     lat_notes: list[str] = []
 
     def _note(m: str) -> None:
@@ -267,7 +367,7 @@ def _run(
         str(opt.calibration),
         lambda m: _warn(warnings, m),
     )
-    dec = reconcile(lat, ref, apply, notes, opt, str(cap_path), fit.method, lambda m: _warn(warnings, m), _note)
+    dec = reconcile(lat, ref, apply, notes, opt, cap, fit.method, lambda m: _warn(warnings, m), _note)
     if dec.source != "none":
         fit = dataclasses.replace(fit, refinement_ns=float(dec.offset_ns), refinement_sigma_ns=float(dec.sigma_ns))
     latency_report = {
@@ -279,15 +379,22 @@ def _run(
         "stamps": stamp_info,
         "notes": lat_notes,
     }
-    timings["refine_s"] = time.perf_counter() - t
+    return {"fit": fit, "k_stamp": k_stamp, "ref": ref, "latency": latency_report}
 
-    # 5. coverage
+
+def _check_coverage(  # type: ignore[no-untyped-def]
+    fit, d, k_index, k_stamp, mocap_path: Path, cap: str, meta, incomplete: dict, warnings: list[str]
+) -> np.ndarray:
+    """Step 5: (N,) bool, the Kinect frames inside the MOCAP recording; CoverageError when none is, warnings for
+    frames outside it and for how much of the trial an incomplete capture lost."""
+    T = d.n_frames
+    last_file_frame = d.first_frame + T - 1
     fidx = fit.mocap_frame(k_stamp) - d.first_frame
     inside = (fidx >= 0) & (fidx <= T - 1)
     if not inside.any():
         raise CoverageError(
             f"{mocap_path}: the MOCAP recording (frames {d.first_frame}..{last_file_frame}) does not "
-            f"overlap the Kinect trial in {cap_path} at all; is it the file of this trial?"
+            f"overlap the Kinect trial in {cap} at all; is it the file of this trial?"
         )
     if not inside.all():
         out_k = k_index[~inside]
@@ -297,7 +404,6 @@ def _run(
             f"{out_k.size} Kinect frames (index {out_k.min()}..{out_k.max()}) lie outside it and get no "
             "ground truth (flagged missing)",
         )
-
     if incomplete:  # how much of the trial the capture lost, measured against the MOCAP recording
         past_s = (float(fit.host_ns(np.array([last_file_frame]))[0]) - float(k_stamp.max())) / 1e9
         try:
@@ -307,22 +413,31 @@ def _run(
         if past_s > 2.0 / fps:
             _warn(
                 warnings,
-                f"{cap_path} is incomplete and the MOCAP recording {mocap_path.name} runs {past_s:.2f} s past "
+                f"{cap} is incomplete and the MOCAP recording {mocap_path.name} runs {past_s:.2f} s past "
                 f"its last readable depth frame: about {int(round(past_s * fps))} Kinect frames of the trial "
                 f"are missing ({k_index.size} readable); the ground truth covers only the readable part",
             )
+    return inside
 
-    # 6. joints at Kinect times, camera frame
-    t = time.perf_counter()
+
+def _joints_at_kinect(d, measured, ms, fit, calib, k_stamp):  # type: ignore[no-untyped-def]
+    """Step 6: joint centres (T, J, 3) world mm, their measured mask (T, J), and at each Kinect frame's aligned
+    time: MOCAP frame index (N,) float, joints (N, J, 3) camera mm, flags (N, J) (postproc/resample.py)."""
+    from postproc.markerset import JOINTS, joint_centres, joint_markers
+    from postproc.resample import interpolate
+
     Jw = joint_centres(d.positions, d.labels, ms)
     jm = joint_markers(ms)
     Jmeas = np.stack([measured[:, [d.index(m) for m in jm[j]]].all(axis=1) for j in JOINTS], axis=1)
     fidx = fit.mocap_frame(k_stamp) - d.first_frame
     Jk, flags = interpolate(Jw, Jmeas, fidx)
-    Jc = calib.world_to_camera(Jk)  # mm
-    timings["resample_s"] = time.perf_counter() - t
+    return fidx, Jw, Jmeas, calib.world_to_camera(Jk), flags
 
-    # 7. subject model
+
+def _write_subject_file(sdir: Path, sess_meta, d, measured, ms, Jw, Jmeas, mocap_path, cap_path) -> None:  # type: ignore[no-untyped-def]
+    """Step 7: SESSION/subject.yaml (bone lengths, depth suppression) for the tracker."""
+    from postproc.subject import bone_lengths, depth_suppression, subject_doc, write_subject
+
     subj = sess_meta.get("subject", "") or "unknown"
     doc = subject_doc(
         subj,
@@ -332,48 +447,66 @@ def _run(
     )
     write_subject(sdir / sessionfiles.SUBJECT, doc)
 
-    # 8. groundtruth.mcap
-    t = time.perf_counter()
-    host_mocap = fit.host_ns(d.first_frame + np.arange(T)).astype(np.int64)
-    with SessionWriter(gt_tmp, compression="zstd", fsync=False) as w:
-        w.add_metadata(
-            "postproc",
-            {
-                "mocap_file": str(mocap_path),
-                "capture": str(cap_path),
-                "calibration": str(opt.calibration),
-                "markerset": ms.name,
-                "clock": json.dumps(fit.to_dict()),
-                "first_frame_clock": json.dumps(ff.to_dict()),
-                "frames": str(int(k_index.size)),
-                "incomplete_inputs": json.dumps(incomplete, sort_keys=True),
-            },
-        )
-        _write_markers(w, d, cr.status, host_mocap)
-        # JointSet.stamp_ns stays the capture's own frame stamp (what the tracker matches frames by)
-        _write_joints(w, Jc, flags, k_index, k_stamp_rec, fidx + d.first_frame)
-    timings["write_s"] = time.perf_counter() - t
 
-    # 9. report
-    t = time.perf_counter()
+def _write_groundtruth(path: Path, meta: dict, d, status, fit, Jc, flags, k_index, k_stamp, fidx) -> None:  # type: ignore[no-untyped-def]
+    """Step 8: groundtruth.mcap at ``path``: metadata, cleaned markers at their host times, joints per Kinect frame."""
+    from capture.session import SessionWriter
+    from postproc.gtwriter import write_joints, write_markers
+
+    host_mocap = fit.host_ns(d.first_frame + np.arange(d.n_frames)).astype(np.int64)
+    with SessionWriter(path, compression="zstd", fsync=False) as w:
+        w.add_metadata("postproc", meta)
+        write_markers(w, d, status, host_mocap)
+        write_joints(w, Jc, flags, k_index, k_stamp, fidx + d.first_frame)
+
+
+def _report(  # type: ignore[no-untyped-def]
+    sdir,
+    out_path,
+    rep_dir,
+    opt,
+    mocap_path,
+    raw,
+    ms,
+    cr,
+    clocks,
+    fit,
+    al,
+    fidx,
+    flags,
+    inside,
+    long_fill_report,
+    k_index,
+    warnings,
+    incomplete,
+) -> dict:
+    """Step 9: report/marker_availability.png and the quality report (returned; written by the caller)."""
     from capture.atomic import oserror_names
+    from postproc.availability import joint_availability, summary_line
+    from postproc.markerset import joint_markers
     from postproc.quality import plot_availability, quality_report
+    from postproc.resample import FLAG_MISSING
 
-    rep_dir = sdir / "report"
+    d = cr.data
+    T = d.n_frames
+    env, box, ff, ref, latency_report = (
+        clocks["envelope"],
+        clocks["box"],
+        clocks["first_frame"],
+        al["ref"],
+        al["latency"],
+    )
     with oserror_names(rep_dir):
         rep_dir.mkdir(exist_ok=True)
     png = rep_dir / "marker_availability.png"
-
     with oserror_names(png):
         plot_availability(cr.status, d.labels, d.rate_hz, png, title=f"{mocap_path.name}: marker status over time")
     q = quality_report(cr, ms)
     jf = flags
-    from postproc.availability import joint_availability, summary_line
-
     ja = joint_availability(cr.status, d.labels, joint_markers(ms), fidx, flags, d.rate_hz, 1.0)
     if opt.progress:
         print(f"kinlab: {summary_line(ja)}", file=sys.stderr)
-    report = {
+    return {
         "session": str(sdir),
         "mocap_file": str(mocap_path),
         "calibration": str(opt.calibration),
@@ -442,16 +575,6 @@ def _run(
         "warnings": warnings,
         "incomplete_inputs": incomplete,
     }
-    timings["report_s"] = time.perf_counter() - t
-    timings["total_s"] = time.perf_counter() - t_start
-    report["timings"] = {k: round(v, 3) for k, v in timings.items()}
-    # strict JSON: a non-finite number (an undetermined σ, a check without a V) is written as null
-    from capture.atomic import write_text
-
-    write_text(
-        rep_dir / "quality.json", json.dumps(json_safe(report), indent=2, allow_nan=False, default=_json_default)
-    )
-    return report
 
 
 _UNREFINED = (
@@ -594,117 +717,3 @@ def _progress(it, total: int | None, what: str, opt: Options):  # type: ignore[n
         for x in it:
             yield x
             p.advance(task)
-
-
-def _write_markers(w, d, status: np.ndarray, host_ns: np.ndarray) -> None:  # type: ignore[no-untyped-def]
-    from capture import msgs
-
-    C = msgs.typestore().types["kinlab_msgs/msg/MarkerFrame"]
-    P = d.positions / 1000.0
-    names = list(d.labels)
-    for i in range(d.n_frames):
-        m = C(
-            mocap_frame=int(d.first_frame + i),
-            stamp_ns=int(host_ns[i]),
-            frame_id="world",
-            names=names,
-            x=np.ascontiguousarray(P[i, :, 0]),
-            y=np.ascontiguousarray(P[i, :, 1]),
-            z=np.ascontiguousarray(P[i, :, 2]),
-            status=np.ascontiguousarray(status[i], dtype=np.uint8),
-        )
-        w.write(
-            TOPIC_MARKERS,
-            "kinlab_msgs/msg/MarkerFrame",
-            m,
-            log_time_ns=int(host_ns[i]),
-            sequence=int(d.first_frame + i),
-        )
-
-
-_COLORS = {0: (0.1, 0.9, 0.2, 1.0), 1: (1.0, 0.7, 0.0, 1.0)}
-
-
-def _write_joints(
-    w,
-    Jc_mm: np.ndarray,
-    flags: np.ndarray,
-    k_index: np.ndarray,
-    k_stamp: np.ndarray,  # type: ignore[no-untyped-def]
-    mocap_frame: np.ndarray,
-) -> None:
-    """JointSet (own type) and a visualization_msgs/MarkerArray (joint spheres coloured by flag, bones)."""
-    from dataclasses import replace
-
-    from capture import msgs, topics
-    from postproc.markerset import BONES, JOINTS
-
-    ts = msgs.typestore().types
-    JS = ts["kinlab_msgs/msg/JointSet"]
-    Pt, Col, Hdr, Time = (
-        ts["geometry_msgs/msg/Point"],
-        ts["std_msgs/msg/ColorRGBA"],
-        ts["std_msgs/msg/Header"],
-        ts["builtin_interfaces/msg/Time"],
-    )
-    MA = ts["visualization_msgs/msg/MarkerArray"]
-    sphere = msgs.build(
-        "visualization_msgs/msg/Marker",
-        {
-            "ns": "joints",
-            "id": 0,
-            "type": 7,
-            "action": 0,
-            "pose": {"orientation": {"w": 1.0}},
-            "scale": {"x": 0.04, "y": 0.04, "z": 0.04},
-            "color": {"r": 0.1, "g": 0.9, "b": 0.2, "a": 1.0},
-        },
-    )
-    lines_t = msgs.build(
-        "visualization_msgs/msg/Marker",
-        {
-            "ns": "bones",
-            "id": 1,
-            "type": 5,
-            "action": 0,
-            "pose": {"orientation": {"w": 1.0}},
-            "scale": {"x": 0.01},
-            "color": {"r": 0.9, "g": 0.9, "b": 0.9, "a": 1.0},
-        },
-    )
-    cols = {k: Col(r=v[0], g=v[1], b=v[2], a=v[3]) for k, v in _COLORS.items()}
-    J = {n: i for i, n in enumerate(JOINTS)}
-    Jm = Jc_mm / 1000.0
-    names = list(JOINTS)
-    for f in range(Jm.shape[0]):
-        st = int(k_stamp[f])
-        js = JS(
-            stamp_ns=st,
-            kinect_frame=int(k_index[f]),
-            mocap_frame=float(mocap_frame[f]),
-            frame_id=topics.COLOR_FRAME,
-            names=names,
-            x=np.ascontiguousarray(Jm[f, :, 0]),
-            y=np.ascontiguousarray(Jm[f, :, 1]),
-            z=np.ascontiguousarray(Jm[f, :, 2]),
-            flags=np.ascontiguousarray(flags[f], dtype=np.uint8),
-        )
-        w.write(TOPIC_JOINTS, "kinlab_msgs/msg/JointSet", js, log_time_ns=st, sequence=int(k_index[f]))
-        hdr = Hdr(stamp=Time(sec=st // 1_000_000_000, nanosec=st % 1_000_000_000), frame_id=topics.COLOR_FRAME)
-        ok = [j for j in range(len(JOINTS)) if flags[f, j] != 2]
-        pts = [Pt(x=float(Jm[f, j, 0]), y=float(Jm[f, j, 1]), z=float(Jm[f, j, 2])) for j in ok]
-        pc = [cols[int(flags[f, j])] for j in ok]
-        lines = []
-        P = 0.5 * (Jm[f, J["RH"]] + Jm[f, J["LH"]])
-        for a, b in BONES:
-            pa = P if a == "P" else Jm[f, J[a]]
-            pb = Jm[f, J[b]]
-            if np.isfinite(pa).all() and np.isfinite(pb).all():
-                lines += [
-                    Pt(x=float(pa[0]), y=float(pa[1]), z=float(pa[2])),
-                    Pt(x=float(pb[0]), y=float(pb[1]), z=float(pb[2])),
-                ]
-        arr = MA(
-            markers=[replace(sphere, header=hdr, points=pts, colors=pc), replace(lines_t, header=hdr, points=lines)]
-        )
-        w.write(TOPIC_VIZ, "visualization_msgs/msg/MarkerArray", arr, log_time_ns=st, sequence=int(k_index[f]))
