@@ -33,6 +33,8 @@ def _record(
     status: bool,
     preview: str | None = None,
     preview_rate: float = 5.0,
+    track: bool = False,
+    track_ref: str = "",
 ) -> None:
     from capture.devices import open_device
     from capture.errors import DiskFullError
@@ -60,6 +62,7 @@ def _record(
         ),
     )
     opts.validate()
+    track_factory = _track_factory(track, preview, track_ref)
     dev_opts: dict = {"playback": playback}
     if fps is not None:
         if fps <= 0:
@@ -75,6 +78,8 @@ def _record(
 
         try:
             pv = Preview(preview, rate_hz=preview_rate)
+            if track_factory is not None:
+                pv.addons.append(track_factory(pv))
             pv.start()
         except BaseException:
             if created and out_dir.is_dir() and not any(out_dir.iterdir()):
@@ -96,6 +101,7 @@ def _record(
     )
     if pv is not None:
         pv.sample = rec.sample
+        pv.camera = lambda: rec.device_info
     try:
         result = rec.run()
     except BaseException:
@@ -111,6 +117,8 @@ def _record(
                 f" median {st['latency_ms_median']:.1f} ms, p95 {st['latency_ms_p95']:.1f} ms",
                 file=sys.stderr,
             )
+            for a in pv.addons:
+                print(f"kinlab record: {a.summary()}", file=sys.stderr)
     w = result.frames_written
     print(
         f"kinlab record: {out_file}: {result.stop_reason}; depth {w.get('depth', 0)} colour {w.get('color', 0)}"
@@ -135,6 +143,24 @@ def _record(
         )
     if result.stop_reason in ("write_error", "grab_error"):
         raise CaptureError(f"recording failed: {result.stop_text}; what was written is in {out_file}")
+
+
+def _track_factory(track: bool, preview: str | None, ref: str):
+    """The live tracker's factory for ``--track`` (registered by the station room; capture never imports it)."""
+    if not track:
+        return None
+    if preview is None:
+        raise CaptureError("--track shows the tracker's live skeleton in the preview: add --preview HOST:PORT")
+    from capture.preview import ADDONS, load_addon_ref
+
+    if ref:
+        return load_addon_ref(ref)
+    if "track" not in ADDONS:
+        raise CaptureError(
+            "--track: the live tracker is not available in this program (the station room registers it;"
+            " run `kinlab record`)"
+        )
+    return ADDONS["track"]
 
 
 def register(app: typer.Typer) -> None:
@@ -169,6 +195,11 @@ def register(app: typer.Typer) -> None:
             help="Serve a live preview to Foxglove (WebSocket) on HOST:PORT, e.g. 127.0.0.1:8765 (docs/recording.md).",
         ),
         preview_rate: float = typer.Option(5.0, "--preview-rate", help="Preview images per second per stream."),
+        track: bool = typer.Option(
+            False,
+            "--track",
+            help="With --preview: also show the tracker's live skeleton (automatic initialisation; docs/recording.md).",
+        ),
     ) -> None:
         """Record a Kinect trial (depth + colour, MOCAP sync events) into OUT_DIR/capture.mcap."""
         from capture.onichild import oni_playback_path, record_in_child, supervised
@@ -178,7 +209,11 @@ def register(app: typer.Typer) -> None:
             kw = dict(seconds=seconds, fps=fps, subject=subject, motion=motion, trial=trial, operator=operator)
             kw.update(buffer_mb=buffer_mb, compression=compression, mocap=mocap, background=background)
             kw.update(policy=policy, playback=playback, stall_timeout=stall_timeout, status=status)
-            record_in_child(oni, out_dir, dict(device=device, **kw, preview=preview, preview_rate=preview_rate))
+            from capture.preview import ADDONS, addon_ref
+
+            ref = addon_ref("track") if track and "track" in ADDONS else ""
+            kw.update(preview=preview, preview_rate=preview_rate, track=track, track_ref=ref)
+            record_in_child(oni, out_dir, dict(device=device, **kw))
             return
         _record(
             out_dir,
@@ -199,6 +234,7 @@ def register(app: typer.Typer) -> None:
             status,
             preview,
             preview_rate,
+            track,
         )
 
     @app.command("info")

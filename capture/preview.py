@@ -14,6 +14,11 @@ Channels: ``/preview/depth`` and ``/preview/color`` (``foxglove.CompressedImage`
 ``/preview/status`` (JSON: phase, elapsed, fps, dropped, late, buffer fill, MB written,
 preview frames sent). The log time of an image is the wall-clock time the recorder
 received the frame, so a client measures the preview latency as its receive time minus it.
+Add-ons (``--track``): a room right of capture registers a factory under a name
+(:func:`register_addon`; the station room registers ``"track"``, the tracker's live skeleton,
+:mod:`station.livetrack`). The preview thread hands each new depth frame it takes to every
+add-on's ``offer(image, t_ns, phase)`` (which must return at once) and never waits for one;
+an add-on logs to its own channels on the same server. capture itself never imports them.
 Open it in Foxglove: *Open connection* → Foxglove WebSocket → ``ws://HOST:PORT``
 (docs/recording.md, layouts in docs/foxglove/).
 """
@@ -34,6 +39,32 @@ if TYPE_CHECKING:
     from foxglove.websocket import WebSocketServer
 
 DEFAULT_ADDRESS = "127.0.0.1:8765"
+#: live add-ons: name -> factory(preview) -> add-on (offer(image, t_ns, phase), start(), stop(), summary() -> str)
+ADDONS: dict[str, Callable] = {}
+
+
+def register_addon(name: str, factory: Callable) -> None:
+    """Make ``factory`` available as the preview add-on ``name`` (called by rooms right of capture)."""
+    ADDONS[name] = factory
+
+
+def addon_ref(name: str) -> str:
+    """'module:qualname' of a registered add-on's factory (to hand it to a child process)."""
+    f = ADDONS[name]
+    return f"{f.__module__}:{f.__qualname__}"
+
+
+def load_addon_ref(ref: str) -> Callable:
+    """The factory named by :func:`addon_ref` (resolved like pickle resolves a function)."""
+    import importlib
+
+    mod, _, qual = ref.partition(":")
+    obj = importlib.import_module(mod)
+    for part in qual.split("."):
+        obj = getattr(obj, part)
+    return obj
+
+
 DEPTH_RANGE_MM = (500.0, 4500.0)
 
 
@@ -91,6 +122,8 @@ class Preview:
         self.yielded = 0  # ticks without images because the recorder's buffer was filling
         self.busy_fill = 0.25  # above this buffer fill the preview sends no images (the writer comes first)
         self.latency_ms: list[float] = []  # tap -> logged, per image (the server's send is on top)
+        self.addons: list = []  # see module docstring; offered each new depth frame the preview takes
+        self.camera: Callable[[], object] | None = None  # -> the device's DeviceInfo once it is open (or None)
 
     # called by the recorder's grab thread: must never block
     def offer(self, stream: str, image: np.ndarray) -> None:
@@ -115,6 +148,8 @@ class Preview:
             "color": CompressedImageChannel("/preview/color"),
         }
         self._status = foxglove.Channel("/preview/status", message_encoding="json")
+        for a in self.addons:
+            a.start()
         self._thread = threading.Thread(target=self._run, name="kinlab-preview", daemon=True)
         self._thread.start()
         return self
@@ -144,6 +179,14 @@ class Preview:
                     s = None
             busy = s is not None and s.get("fill", 0.0) > self.busy_fill
             self.yielded += busy
+            item = None if busy else self._mail.get("depth")
+            if item is not None and last.get("addons") != item[1]:
+                last["addons"] = item[1]
+                for a in self.addons:
+                    try:
+                        a.offer(item[0], item[1], s.get("phase", "") if s else "")
+                    except Exception:
+                        pass
             for stream, ch in () if busy else self._ch.items():
                 item = self._mail.get(stream)
                 if item is None or last.get(stream) == item[1]:
@@ -185,6 +228,11 @@ class Preview:
         self._stop.set()
         if self._thread is not None:
             self._thread.join(2)
+        for a in self.addons:
+            try:
+                a.stop()
+            except Exception:
+                pass
         if self._server is not None:
             self._server.stop()
             self._server = None

@@ -236,6 +236,7 @@ class Station:
         c.print(
             f"output {self.root}"
             + (f"   live preview ws://{self.p.preview} (while recording)" if self.p.preview else "")
+            + (" with the live skeleton" if self.p.preview and self.p.track else "")
         )
         c.print(
             f"[{'#' * fill}{'.' * (bar_w - fill)}] {done}/{n} done, {skipped} skipped,"
@@ -343,6 +344,8 @@ class Station:
             argv += ["--seconds", f"{t.duration_s:g}"]
         if p.preview:
             argv += ["--preview", p.preview]
+            if p.track:
+                argv += ["--track"]
         return argv
 
     def record(self, t: TrialPlan) -> Take | None:

@@ -18,6 +18,11 @@ def _protocol(path: Path | None):
 
 
 def register(app: typer.Typer) -> None:
+    from capture.preview import register_addon
+    from station.livetrack import factory as live_tracker
+
+    register_addon("track", live_tracker)  # `kinlab record --preview … --track` (capture never imports the tracker)
+
     @app.command("check")
     def check_cmd(
         protocol: Path | None = typer.Argument(

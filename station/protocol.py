@@ -19,6 +19,7 @@
     disk_trials: 10              # pre-trial check: free disk for at least this many more trials
     trial_s_estimate: 60         # length assumed for a key-stopped trial in the disk check
     preview: 127.0.0.1:8765      # optional: live preview to Foxglove while recording (kinlab record --preview)
+    track: false                 # with preview: also the tracker's live skeleton (kinlab record --track)
     motions:                     # thesis ids M01..M22 (M2 = M02), each a plain id or a mapping:
       - M01
       - {motion: M02, trials: [1, 3], duration_s: 20, instruction: "..."}
@@ -58,6 +59,7 @@ TOP_KEYS = (
     "disk_trials",
     "trial_s_estimate",
     "preview",
+    "track",
     "motions",
 )
 MOTION_KEYS = ("motion", "trials", "duration_s", "instruction")
@@ -109,6 +111,7 @@ class Protocol:
     trial_s_estimate: float = 60.0
     preview: str = ""
     source: str = ""
+    track: bool = False
 
     def plan(self) -> list[TrialPlan]:
         """Trials in recording order: motion by motion, trial by trial."""
@@ -345,7 +348,19 @@ def protocol_from_mapping(m: _Map, src: str, base: Path) -> Protocol:
         trial_s_estimate=_num(ctx, m, "trial_s_estimate", 60.0, lo=0),
         preview=_preview(ctx, m),
         source=src,
+        track=_track(ctx, m),
     )
+
+
+def _track(ctx: _Ctx, m: _Map) -> bool:
+    if "track" not in m or m["track"] is None:
+        return False
+    v = m["track"]
+    if not isinstance(v, bool):
+        raise ctx.fail(m.lines["track"], "track", f"{v!r}: give true or false")
+    if v and not m.get("preview"):
+        raise ctx.fail(m.lines["track"], "track", "the live skeleton is shown in the preview: set 'preview' too")
+    return v
 
 
 def _preview(ctx: _Ctx, m: _Map) -> str:
