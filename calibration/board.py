@@ -114,7 +114,7 @@ def _num(d: dict, key: str, where: str, default=None, positive: bool = False, no
     return v
 
 
-def board_from_dict(d: dict, source: str = "<dict>") -> BoardSpec:
+def board_from_dict(d: object, source: str = "<dict>") -> BoardSpec:
     """Validate a parsed board YAML mapping and build a :class:`BoardSpec`."""
     if not isinstance(d, dict):
         raise BoardFileError(f"{source}: a board file must be a YAML mapping (see docs/calibration.md)")

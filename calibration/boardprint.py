@@ -21,7 +21,7 @@ def print_board(board: BoardSpec, out: Path, dpi: int = 150) -> Path:
     x0, y0, x1, y1 = board.extent
     w_mm, h_mm = x1 - x0, y1 - y0
     fig = plt.figure(figsize=(w_mm / 25.4, h_mm / 25.4), dpi=dpi)
-    ax = fig.add_axes([0, 0, 1, 1])
+    ax = fig.add_axes((0, 0, 1, 1))
     ax.set_xlim(x0, x1)
     ax.set_ylim(y1, y0)  # board y down
     ax.set_aspect("equal")

@@ -165,8 +165,10 @@ def write_yaml(path: str | Path, d: dict) -> Path:
     return write_text(path, yaml.safe_dump(d, sort_keys=False, default_flow_style=None, width=120))
 
 
-def calibration_from_dict(d: dict, source: str) -> Calibration:
+def calibration_from_dict(d: object, source: str) -> Calibration:
     cam = camera_from_info_dict(d, source)
+    if not isinstance(d, dict):  # camera_from_info_dict accepts only a mapping
+        raise InputError(f"{source}: not a calibration.yaml (a YAML mapping)")
     try:
         M = np.asarray(d["T_world_camera"]["matrix"], float)
         assert M.shape == (4, 4)

@@ -90,8 +90,8 @@ class CameraModel:
             float(K[1, 1]),
             float(K[0, 2]),
             float(K[1, 2]),
-            tuple(float(v) for v in d),
-        )  # type: ignore[arg-type]
+            (float(d[0]), float(d[1]), float(d[2]), float(d[3]), float(d[4])),
+        )
 
     def project(self, points_cam: np.ndarray) -> np.ndarray:
         """(N, 3) camera-frame points (any unit) -> (N, 2) distorted pixels; z <= 0 gives NaN
@@ -123,7 +123,7 @@ def camera_info_dict(cam: CameraModel, camera_name: str = "kinect_color") -> dic
     }
 
 
-def camera_from_info_dict(d: dict, source: str) -> CameraModel:
+def camera_from_info_dict(d: object, source: str) -> CameraModel:
     """Inverse of :func:`camera_info_dict` (also accepts a calibration.yaml that embeds one)."""
     if isinstance(d, dict) and "camera_info" in d and isinstance(d["camera_info"], dict):
         d = d["camera_info"]

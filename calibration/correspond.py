@@ -130,7 +130,7 @@ def match_markers(
             d = np.sqrt(((Q[:, None, :] - Pn[None, :, :]) ** 2).sum(axis=2)).min(axis=1)
             starts.append((int((d < 0.3 * square_mm).sum()), -float(d.mean()), R0, t0))
     starts.sort(key=lambda r: (r[0], r[1]), reverse=True)
-    picked = []
+    picked: list[tuple[int, float, np.ndarray, np.ndarray]] = []
     for st in starts:
         if all(np.degrees(np.arccos(np.clip((np.trace(st[2] @ p[2].T) - 1) / 2, -1, 1))) > 15 for p in picked):
             picked.append(st)

@@ -35,7 +35,7 @@ def board_plane_residuals(
         float,
     )
     uv = cam.project(rect @ np.asarray(R_cb).T + t_cb)
-    mask = np.zeros(depth_mm.shape, np.uint8)
+    mask: np.ndarray = np.zeros(depth_mm.shape, np.uint8)
     cv2.fillPoly(mask, [np.round(uv).astype(np.int32)], 1)
     if erode_px > 0:
         mask = cv2.erode(mask, np.ones((2 * erode_px + 1, 2 * erode_px + 1), np.uint8))
@@ -61,7 +61,7 @@ def session_depth_check(src, res) -> dict:
         lab = p.label
         if lab.startswith("frame "):
             want[int(lab.split()[1])] = p
-    out = {}
+    out: dict[int, dict] = {}
     if not want:
         return out
     with SessionReader(src.path) as r:

@@ -118,7 +118,7 @@ def detect(image: np.ndarray, cols: int, rows: int, fast: bool = True, refine: b
     c = _orient(gray, c.astype(np.float64), cols, rows)
     try:
         sharp = cv2.estimateChessboardSharpness(gray, (cols, rows), c.reshape(-1, 1, 2).astype(np.float32))
-        width = float(sharp[0][0])
+        width = float(sharp[0][0])  # type: ignore[index]  # cv2 stub types Scalar as float | Sequence; it is a 4-tuple
     except cv2.error:
         width = float("nan")
     return Detection(corners=c, edge_width_px=width, spacing_px=spacing, detector=detector)

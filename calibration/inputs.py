@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Generator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -26,7 +26,7 @@ class FrameSource:
     kind: str
     path: Path
     count: int | None
-    open: Callable[[], Iterator[tuple[str, np.ndarray]]]
+    open: Callable[[], Generator[tuple[str, np.ndarray], None, None]]
     session_dir: Path | None = None
 
 

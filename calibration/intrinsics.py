@@ -99,9 +99,9 @@ def _calibrate(obj: np.ndarray, imgs: list[np.ndarray], size: tuple[int, int], k
     crit = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 100, 1e-10)
     O = [obj] * len(imgs)
     I = [c.astype(np.float32).reshape(-1, 1, 2) for c in imgs]
-    rms, K, D, rv, tv, std_in, _, per_view = cv2.calibrateCameraExtended(
+    rms, K, D, rv, tv, std_in, _, per_view = cv2.calibrateCameraExtended(  # type: ignore[call-overload]
         O, I, size, None, None, flags=flags, criteria=crit
-    )
+    )  # cv2 stub: cameraMatrix/distCoeffs typed MatLike, but None (allocate the outputs) is what OpenCV accepts
     return rms, K, D.ravel(), rv, tv, std_in.ravel(), per_view.ravel()
 
 
@@ -164,7 +164,7 @@ def calibrate_intrinsics(
             dets.append((i, d))
         if progress is not None:
             progress(1)
-    if size is None:
+    if size is None or first_image is None:  # both are set by the first view
         raise InputError("no views given")
     n_total = len(results)
     if sequence and dets:  # motion check against the neighbouring frames

@@ -202,7 +202,7 @@ def _plane(P: np.ndarray) -> tuple[np.ndarray, float, np.ndarray] | None:
 class _Grid:
     """Pixel sample grid (every ``step``-th pixel) with its undistorted rays."""
 
-    def __init__(self, camera, shape: tuple[int, int], step: int = 4):  # type: ignore[no-untyped-def]
+    def __init__(self, camera, shape: tuple[int, int], step: int = 4):
         import cv2
 
         H, W = shape
@@ -214,7 +214,7 @@ class _Grid:
         self.rays = np.column_stack([und, np.ones(len(und))]).reshape(uu.shape + (3,))
 
 
-def _frame_residual(inp: _Inputs, k: int, delta_ns: float, camera, grid: _Grid, marker_h: float) -> float:  # type: ignore[no-untyped-def]
+def _frame_residual(inp: _Inputs, k: int, delta_ns: float, camera, grid: _Grid, marker_h: float) -> float:
     """m_k(δ): median depth − board-plane depth (mm) inside the shrunk marker hull; NaN if unusable."""
     import cv2
 
@@ -274,7 +274,7 @@ def estimate(
     camera,
     marker_h: float,
     rng: np.random.Generator,
-    *,  # type: ignore[no-untyped-def]
+    *,
     device_serial: str,
     host: str,
     method: str,
@@ -286,7 +286,7 @@ def estimate(
     F = len(inp.stamps_ns)
     grid = _Grid(camera, inp.depth[0].shape)
 
-    def lat(reason: str, n: int, value=None, sigma=None, boot=None, halves=()) -> KinectLatency:  # type: ignore[no-untyped-def]
+    def lat(reason: str, n: int, value=None, sigma=None, boot=None, halves=()) -> KinectLatency:
         return KinectLatency(value, sigma, device_serial, host, method, n, reason, boot, tuple(halves), clock, session)
 
     # moving frames: the MOCAP centroid speed around each frame's stamp (δ = 0; 20 ms either side)
@@ -339,12 +339,12 @@ def estimate(
     n = len(Mf)
     blk = 5
     starts = np.arange(0, n, blk)
-    boots = []
+    boot_list = []
     for _ in range(200):
         pick = rng.choice(starts, size=starts.size, replace=True)
         rows = np.concatenate([np.arange(s, min(n, s + blk)) for s in pick])
-        boots.append(_argmin(_cost(Mf[rows]), fine)[0])
-    boots = np.array(boots)
+        boot_list.append(_argmin(_cost(Mf[rows]), fine)[0])
+    boots = np.array(boot_list)
     s_boot = float(1.4826 * np.median(np.abs(boots - np.median(boots))))
     h = n // 2
     halves = (_argmin(_cost(Mf[:h]), fine)[0], _argmin(_cost(Mf[h:]), fine)[0])
@@ -367,7 +367,7 @@ def measure_session(
     session: str | Path,
     camera,
     R_world_camera: np.ndarray,
-    t_world_camera_mm: np.ndarray,  # type: ignore[no-untyped-def]
+    t_world_camera_mm: np.ndarray,
     marker_height_mm: float,
     *,
     mocap: str | Path | None = None,
@@ -427,7 +427,7 @@ def measure_session(
     )
 
 
-def session_latency(src, res, board, mocap) -> KinectLatency:  # type: ignore[no-untyped-def]
+def session_latency(src, res, board, mocap) -> KinectLatency:
     """The latency of the extrinsics run ``src`` (calibration.inputs.FrameSource of a session) with the solved
     ``res`` (ExtrinsicsResult: camera, fit.R, fit.t) — "not determined" (with the reason) where the run cannot
     give it (recorded without the MOCAP link, no depth, a board that never moves)."""
