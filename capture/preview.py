@@ -29,7 +29,7 @@ import json
 import threading
 import time
 from collections.abc import Callable
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -59,7 +59,7 @@ def load_addon_ref(ref: str) -> Callable:
     import importlib
 
     mod, _, qual = ref.partition(":")
-    obj = importlib.import_module(mod)
+    obj: Any = importlib.import_module(mod)
     for part in qual.split("."):
         obj = getattr(obj, part)
     return obj

@@ -41,6 +41,10 @@ import os
 import threading
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from multiprocessing.process import BaseProcess
 
 #: trial frames showing a body that the bone-length fit uses
 BODY_FRAMES = 3
@@ -66,7 +70,7 @@ class LiveTracker:
         self._ev = threading.Event()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
-        self._proc = None
+        self._proc: BaseProcess | None = None
         self.offered = 0
         self.tracked = 0  # frames the worker answered in the trial phase
         self.background = 0  # background frames it was given
@@ -211,7 +215,7 @@ class LiveTracker:
         if px is not None:
             self.skeletons += 1
         try:
-            self._ann.log(annotations(px, res.get("status", 0), t_ns, self.pv.scale), log_time=t_ns)
+            self._ann.log(skeleton_annotations(px, res.get("status", 0), t_ns, self.pv.scale), log_time=t_ns)
         except Exception:
             pass
         self.latency_ms.append((time.time_ns() - t_ns) / 1e6)
@@ -234,7 +238,7 @@ class LiveTracker:
         )
 
 
-def annotations(pixels, status: int, t_ns: int, scale: float):  # noqa: ANN001
+def skeleton_annotations(pixels, status: int, t_ns: int, scale: float):  # noqa: ANN001
     """foxglove ImageAnnotations of one skeleton: pixels (19, 2) full-resolution model points (the
     tracker's POINTS order) or None (an empty annotation), drawn at the preview's ``scale``."""
     from foxglove.messages import Color, ImageAnnotations, Point2, PointsAnnotation, PointsAnnotationType, Timestamp
@@ -289,7 +293,7 @@ class _Worker:
         self.D = np.asarray(D, float)
         self.bg_frames: list = []
         self.body_frames: list = []
-        self.background = None
+        self.background: np.ndarray | None = None
         self.body = ""
         self.pending: tuple | None = None  # the trial frame that started tracking, not yet answered
 
