@@ -44,7 +44,7 @@ class BoardRenderer:
         rng = np.random.default_rng([self.seed, 77])
         o = self.optics
         small = rng.uniform(0.25, 0.55, size=(o.height // 16 + 1, o.width // 16 + 1)).astype(np.float32)
-        bg = cv2.resize(small, (o.width, o.height), interpolation=cv2.INTER_CUBIC)
+        bg: np.ndarray = cv2.resize(small, (o.width, o.height), interpolation=cv2.INTER_CUBIC)
         bg += rng.normal(0, 0.02, size=bg.shape).astype(np.float32)
         return np.clip(bg, 0.05, 0.95)
 
@@ -136,7 +136,7 @@ class BoardRenderer:
         rng = np.random.default_rng([self.seed, 1000 + i])
         T = pose_at(i)
         rad, frac, depth = self._render_board(T)
-        img = self._background + frac * (rad - self._background)
+        img: np.ndarray = self._background + frac * (rad - self._background)
         self._draw_markers(img, T)
         img = cv2.GaussianBlur(img, (0, 0), 0.6)
         # motion blur along the image motion of the board centre over the exposure

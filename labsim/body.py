@@ -28,6 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from labsim.errors import LabsimError
 from labsim.subject import Subject
 
 JOINTS = ("H", "N", "RS", "LS", "RE", "LE", "RW", "LW", "RH", "LH", "RK", "LK", "RA", "LA")
@@ -159,6 +160,14 @@ class Pose:
         return self.P[:, IDX[name]]
 
 
+def _parent(n: str) -> str:
+    """The parent of body node ``n`` (every node but the root has one)."""
+    p = PARENT[n]
+    if p is None:
+        raise LabsimError(f"body node {n!r} is the root: it has no parent")
+    return p
+
+
 def fk_world(s: Subject, W: np.ndarray, root_pos: np.ndarray) -> Pose:
     """Positions from world rotations (T, N, 3, 3) and root positions (T, 3)."""
     W = np.asarray(W, dtype=np.float64)
@@ -167,7 +176,7 @@ def fk_world(s: Subject, W: np.ndarray, root_pos: np.ndarray) -> Pose:
     P = np.zeros((T, len(NODES), 3))
     P[:, 0] = root_pos
     for i, n in enumerate(NODES[1:], start=1):
-        p = IDX[PARENT[n]]
+        p = IDX[_parent(n)]
         P[:, i] = P[:, p] + W[:, p] @ off[i]
     return Pose(P, W)
 
@@ -178,7 +187,7 @@ def fk_local(s: Subject, angles: np.ndarray, root_pos: np.ndarray) -> Pose:
     W = np.empty_like(L)
     W[:, 0] = L[:, 0]
     for i, n in enumerate(NODES[1:], start=1):
-        W[:, i] = W[:, IDX[PARENT[n]]] @ L[:, i]
+        W[:, i] = W[:, IDX[_parent(n)]] @ L[:, i]
     return fk_world(s, W, root_pos)
 
 
@@ -291,7 +300,7 @@ class MarkerSet:
     names: tuple[str, ...]
     specs: tuple
     pairs: dict
-    neck: object
+    neck: str | tuple[str, str]
 
     def to_dict(self) -> dict:
         return {

@@ -399,7 +399,8 @@ def depth_artifacts(
     blot = _field(rng, H, W, cell=6)
     # outliers from a jumped copy of the stream: ``rng`` itself is not advanced, so every other draw of this
     # frame (noise, holes, and the colour and timestamps a caller draws next) stays as it was before outliers
-    outl = _outliers(np.random.Generator(rng.bit_generator.jumped()), H, W, model)
+    # numpy stub: bit_generator is typed as the BitGenerator base, which lacks jumped(); PCG64 (default_rng) has it
+    outl = _outliers(np.random.Generator(rng.bit_generator.jumped()), H, W, model)  # type: ignore[attr-defined]
     u0, u1, v0, v1 = model.registration_window
     return _depth_kernel(
         z,
@@ -483,15 +484,15 @@ class ColourRenderer:
         self.L = L.astype(np.float32)
         r2 = rays[..., 0] ** 2 + rays[..., 1] ** 2
         self.vignette = (1.0 - 0.35 * r2).astype(np.float32)[..., None]
-        self.gain = None
+        self.gain: float | None = None
         lut = np.clip((np.arange(4096, dtype=np.float64) / 4095.0) ** (1 / 2.2) * 255.0 + 0.5, 0, 255)
         self.lut = lut.astype(np.uint8)
         nrng = np.random.default_rng(noise_seed)
         self.noise_bank = [
             np.clip(nrng.normal(0.0, model.rgb_noise, (H, W, 3)), -127, 127).astype(np.int16) for _ in range(4)
         ]
-        self.static_rad = None
-        self.static_z = None
+        self.static_rad: np.ndarray | None = None  # set_static() sets both
+        self.static_z: np.ndarray | None = None
 
     def shade(self, mat: np.ndarray, nrm: np.ndarray, tex: np.ndarray | None = None) -> np.ndarray:
         """(…, 3) linear radiance of surface pixels with materials mat, normals nrm."""
@@ -520,8 +521,11 @@ class ColourRenderer:
     ) -> np.ndarray:
         """(H, W, 3) uint8 RGB of one frame; ``body_mask`` marks pixels where a moving object is the nearest
         surface; ``hook(rad, z, mat, nrm)`` may paint into the linear radiance in place."""
+        static_rad = self.static_rad
+        if static_rad is None:
+            raise LabsimError("colour camera: set_static() the room before rendering a frame")
         if hook is not None:
-            rad = self.static_rad.copy()
+            rad = static_rad.copy()
             if body_mask.any():
                 rad[body_mask] = self.shade(mat[body_mask], nrm[body_mask])
             hook(rad, z, mat, nrm)
@@ -529,10 +533,10 @@ class ColourRenderer:
             brad, bmask = rad, np.zeros(body_mask.shape, np.bool_)
         else:
             # composite lazily: static radiance + shaded body pixels (no full-image copy)
-            brad = np.zeros_like(self.static_rad)
+            brad = np.zeros_like(static_rad)
             if body_mask.any():
                 brad[body_mask] = self.shade(mat[body_mask], nrm[body_mask])
-            sub = self.static_rad[::8, ::8].copy()
+            sub = static_rad[::8, ::8].copy()
             ms = body_mask[::8, ::8]
             sub[ms] = brad[::8, ::8][ms]
             mean = float(sub.mean())
@@ -547,6 +551,6 @@ class ColourRenderer:
         bank = self.noise_bank[int(rng.integers(len(self.noise_bank)))]
         H, W = body_mask.shape
         dx, dy = int(rng.integers(0, W)), int(rng.integers(0, H))
-        base = self.static_rad if hook is None else brad
+        base = static_rad if hook is None else brad
         out = _expose(base, brad, bmask, self.vignette[..., 0], np.float32(g), self.lut, bank, dy, dx)
         return cv2.GaussianBlur(out, (3, 3), 0.6)

@@ -84,8 +84,8 @@ def _static_texture(T_wc: RigidTransform, rays: np.ndarray, z: np.ndarray, mat: 
     tex[fl & grout] = 0.6
     import cv2
 
-    g = np.random.default_rng(7).standard_normal((H // 4, W // 4)).astype(np.float32)
-    g = cv2.resize(cv2.GaussianBlur(g, (0, 0), 1.5), (W, H), interpolation=cv2.INTER_LINEAR)
+    noise = np.random.default_rng(7).standard_normal((H // 4, W // 4)).astype(np.float32)
+    g = cv2.resize(cv2.GaussianBlur(noise, (0, 0), 1.5), (W, H), interpolation=cv2.INTER_LINEAR)
     grain = np.isin(mat, [scene_mod.MAT_WALL, scene_mod.MAT_WOOD, scene_mod.MAT_CABINET])
     tex[grain] *= 1.0 + 0.05 * g[grain]
     return tex
@@ -119,7 +119,7 @@ class KinectRig:
             self.rays, albedo, model, noise_seed=np.random.SeedSequence(self.seed + (5,)).generate_state(1)[0]
         )
         self._static = None
-        self._last_n = None
+        self._last_n: int | None = None
 
     def static_buffers(self):
         """Ideal z (H, W) float32 m, mat (H, W) int16, nrm (H, W, 3) float32 of the static scene (cached)."""

@@ -175,7 +175,7 @@ def observe(
             d = rng.normal(size=3)
             d *= rng.uniform(15.0, 60.0) / np.linalg.norm(d)
             col[i0:i1] = X[i0:i1, k] + d
-            where = {"near": names[k]}
+            where: dict[str, str | None] = {"near": names[k]}
         else:
             # stray reflection somewhere in the volume, static with jitter
             pos = centre + rng.uniform([-1500, -1500, -800], [1500, 1500, 1200])

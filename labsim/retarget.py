@@ -133,7 +133,10 @@ class AmcMotion:
         # end effectors and the nodes without a bone of their own follow their parent
         for n in body.NODES[1:]:
             if n not in NODE_TO_BONE:
-                Wn[:, body.IDX[n]] = Wn[:, body.IDX[body.PARENT[n]]]
+                parent = body.PARENT[n]
+                if parent is None:  # only the root has none, and NODES[1:] leaves it out
+                    raise LabsimError(f"body node {n!r} has no parent to follow")
+                Wn[:, body.IDX[n]] = Wn[:, body.IDX[parent]]
         root = (A_CMU @ pos.T).T
         # hip height ratio: CMU leg length (femur + tibia) vs ours
         cmu_leg = (self.asf.bones["rfemur"].length + self.asf.bones["rtibia"].length) * self.asf.length_scale

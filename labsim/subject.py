@@ -27,6 +27,7 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
+from typing import Any
 
 from labsim.errors import LabsimError
 
@@ -199,7 +200,7 @@ class Subject:
             knee_r=0.050 * g,
             ankle_r=0.034 * s,
         )
-        args = dict(name=name, sex=sex, height=H, **L, **R)
+        args: dict[str, Any] = dict(name=name, sex=sex, height=H, **L, **R)
         args.update(kw)
         return cls(**args)
 

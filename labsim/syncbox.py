@@ -74,6 +74,7 @@ class PtySyncBox:
         buf = b""
         frame = self.clock.first_frame
         next_ns = 0.0
+        t_trig = 0  # host time of the START that began the running take (= self.trigger_ns)
         while self._alive:
             timeout = 0.05
             if self._running:
@@ -97,7 +98,7 @@ class PtySyncBox:
                         self._send(HELLO)
                     elif cmd == "START" and not self._running:
                         frame = self.clock.first_frame  # every MOCAP take numbers its frames from the first
-                        self.trigger_ns = now
+                        self.trigger_ns = t_trig = now
                         self._send(f"T {self._box_us(now)}")
                         self._running = True
                         next_ns = float(self.clock.frame_host_ns(now, np.array([frame]))[0])
@@ -111,7 +112,7 @@ class PtySyncBox:
                 self._send(f"F {frame} {self._box_us(next_ns)}")
                 self.frames_sent += 1
                 frame += 1
-                next_ns = float(self.clock.frame_host_ns(self.trigger_ns, np.array([frame]))[0])
+                next_ns = float(self.clock.frame_host_ns(t_trig, np.array([frame]))[0])
 
     def close(self) -> None:
         with self._lock:

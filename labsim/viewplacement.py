@@ -142,10 +142,10 @@ def place_in_view(
             return deg, np.array([xs[ix[k]], ys[iy[k]]]) - c, 1.0
         # share of the path in view for the best shift (correlation count)
         cnt = ndimage.correlate(ok.astype(np.int64), cnt_se, mode="constant", cval=0)
-        iy, ix = np.unravel_index(int(np.argmax(cnt)), cnt.shape)
-        share = cnt[iy, ix] / len(cells)
+        jy, jx = np.unravel_index(int(np.argmax(cnt)), cnt.shape)
+        share = cnt[jy, jx] / len(cells)
         if share > best[0]:
-            best = (float(share), deg, np.array([xs[ix], ys[iy]]) - c)
+            best = (float(share), deg, np.array([xs[jx], ys[jy]]) - c)
     share, deg, shift = best
     return deg, shift, share
 

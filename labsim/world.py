@@ -190,7 +190,7 @@ class TrialWorld:
         self.t0_motion_ns = self.rig.exposure_ns(self.n_background)
         self.trigger_ns: int | None = None
         self.stop_ns: int | None = None
-        self._mocap = None
+        self._mocap: dict | None = None
         self.mocap_cameras = mocapcams.room_cameras(scene_mod.ROOM)
 
     # ------------------------------------------------------------------ public facts
@@ -211,7 +211,7 @@ class TrialWorld:
         }
 
     # ------------------------------------------------------------------ Kinect
-    def _motion_time(self, t_ns: np.ndarray) -> np.ndarray:
+    def _motion_time(self, t_ns: np.ndarray | float) -> np.ndarray:
         return (np.asarray(t_ns, float) - self.t0_motion_ns) / 1e9
 
     def body_prims_camera(self, t_motion_s: float) -> raycast.CamPrims:
@@ -291,6 +291,8 @@ class TrialWorld:
         frames = self.mocap_frames()
         if len(frames) == 0:
             raise LabsimError("MOCAP data: the recording stopped before the MOCAP clock started")
+        if self.trigger_ns is None:  # mocap_frames() refused that already
+            raise LabsimError("MOCAP data: trigger() the MOCAP system first")
         t_ns = self.mocap_clock.frame_host_ns(self.trigger_ns, frames)
         tm = self._motion_time(t_ns)
         pose = self.motion.pose(tm)
