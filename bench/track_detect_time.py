@@ -2,7 +2,8 @@
 
 Each frame is detected with every configuration in turn inside one process (so the shared
 machine's load hits all alike); CPU time (``time.process_time``) per call, medians printed,
-with the ratio. Default configurations: ``new`` (DetectConfig()) and ``lsc`` (the thesis'
+with the ratio. Default configurations: ``new`` (DetectConfig(): hands from the body-part forest), ``shape``
+(hand_source="shape": the geodesic detector's own hands) and ``lsc`` (the thesis'
 Tier-1/Tier-2 path on the 4-pixel grid: method=lsc, cell_mm=0).
 
     .venv/bin/python bench/track_detect_time.py [--utd ../shared/data/utd_mhad] [--sim DATASET]
@@ -25,7 +26,11 @@ import utd_load  # noqa: E402
 
 from tracker import detect as dt  # noqa: E402
 
-CONFIGS = {"new": dt.DetectConfig(), "lsc": dt.DetectConfig(method="lsc", cell_mm=0.0)}
+CONFIGS = {
+    "new": dt.DetectConfig(),  # hands from the body-part forest (tracker/parts_forest.py)
+    "shape": dt.DetectConfig(hand_source="shape"),  # the geodesic detector's own hands (before the forest)
+    "lsc": dt.DetectConfig(method="lsc", cell_mm=0.0),
+}
 
 
 def time_frames(frames, K, bg, dist=None) -> dict[str, np.ndarray]:
@@ -45,7 +50,7 @@ def report(label: str, t: dict[str, np.ndarray]) -> None:
     print(
         f"{label}: "
         + ", ".join(f"{k} median {med[k]:.2f} ms (p90 {np.percentile(t[k], 90):.2f})" for k in t)
-        + f"; new/lsc {med['new'] / med['lsc']:.2f}; {len(t['new'])} frames",
+        + f"; new/shape {med['new'] / med['shape']:.2f}, new/lsc {med['new'] / med['lsc']:.2f}; {len(t['new'])} frames",
         flush=True,
     )
 
