@@ -67,6 +67,11 @@ def track_cmd(
         help="A hand detection may be the elbow (explicit cue; default: a hand only, as in the thesis).",
     ),
     max_frames: int | None = typer.Option(None, "--max-frames", help="Track only the first N depth frames."),
+    static_background: bool = typer.Option(
+        False,
+        "--static-background/--no-static-background",
+        help="Without a background clip (imported datasets): estimate the static scene from the sequence and remove it (tracker/staticbg.py; opt-in, docs/tracker.md).",
+    ),
     video: bool = typer.Option(True, "--video/--no-video", help="Write report/overlay.mp4."),
     force: bool = typer.Option(False, "--force", help="Replace an existing tracking.mcap."),
     as_json: bool = typer.Option(False, "--json", help="Print metrics as JSON."),
@@ -92,6 +97,7 @@ def track_cmd(
         progress=not as_json,
         force=force,
         subject_from=subject_from,
+        static_background=static_background,
     )
     if as_json:
         import json

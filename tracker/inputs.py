@@ -10,12 +10,16 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from capture import sessionfiles, topics
 from tracker import skeleton as sk
 from tracker.errors import TrackerError
+
+if TYPE_CHECKING:
+    from tracker.staticbg import StaticScene
 
 GT_FILE = sessionfiles.GROUNDTRUTH
 GT_TOPIC = topics.GT_JOINTS
@@ -44,6 +48,7 @@ class Inputs:
     calibration: str
     subject_file: str
     segmented: bool = False  # the depth holds the person only (imported, background removed)
+    static_scene: StaticScene | None = field(default=None, repr=False)  # tracker.staticbg: no background clip
 
 
 def _reader(session: Path, name: str = sessionfiles.CAPTURE):
@@ -148,6 +153,7 @@ def load(
     subject: Path | None = None,
     need_gt: bool = False,
     subject_from: str = "auto",
+    static_background: bool = False,
 ) -> Inputs:
     """Check and load a session's inputs (module docstring). Raises :class:`InputError`.
 
@@ -156,7 +162,10 @@ def load(
     ``subject_from`` "file" (``--subject`` or ``SESSION/subject.yaml``), "reference" (bone
     lengths and depth suppression from the reference skeleton in groundtruth.mcap,
     :mod:`tracker.bodymodel`), "depth" (from depth alone, :mod:`tracker.bodyfit`), "auto" (the
-    file if there is one, else the reference skeleton of an imported session).
+    file if there is one, else the reference skeleton of an imported session). Background: the
+    session's background clip; without one (an imported dataset), and with ``static_background``
+    (opt-in), the static scene estimated from the sequence itself (:mod:`tracker.staticbg`), which
+    the tracker removes from the frames it sees.
     """
     session = Path(session)
     if subject_from not in SUBJECT_SOURCES:
@@ -238,8 +247,24 @@ def load(
             frames = [f.image for f in r.iter_frames(topics.BG_DEPTH)]
             if frames:
                 bg = background_model(np.stack(frames))
+    scene = None
+    if bg is None and static_background:
+        from tracker import staticbg
+
+        with _reader(session) as r:
+            scene = staticbg.from_frames(r.iter_frames(topics.DEPTH), n, segmented)
     return Inputs(
-        session, np.asarray(K, float), np.asarray(dist, float), dims, bg, gt, n, camera, subject_file, segmented
+        session,
+        np.asarray(K, float),
+        np.asarray(dist, float),
+        dims,
+        bg,
+        gt,
+        n,
+        camera,
+        subject_file,
+        segmented,
+        scene,
     )
 
 

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from capture import sessionfiles
-from tracker import inputs, metrics, outputs, runner
+from tracker import inputs, metrics, outputs, runner, staticbg
 from tracker import pf as pfm
 from tracker import skeleton as sk
 from tracker.errors import TrackerError
@@ -61,6 +61,7 @@ def run(
     force: bool = False,
     subject_from: str = "auto",
     pf_overrides: dict | None = None,
+    static_background: bool = False,
 ) -> dict:
     """Track ``session``; returns the metrics document (also written to report/metrics.json)."""
     session = Path(session)
@@ -76,7 +77,14 @@ def run(
         raise TrackerError(f"--init {init!r}: use truth or auto")
     if runs < 1:
         raise TrackerError(f"--runs {runs}: must be at least 1")
-    inp = inputs.load(session, calibration, subject, need_gt=(init == "truth"), subject_from=subject_from)
+    inp = inputs.load(
+        session,
+        calibration,
+        subject,
+        need_gt=(init == "truth"),
+        subject_from=subject_from,
+        static_background=static_background,
+    )
     for w in inp.dims.warnings:
         print(f"kinlab: warning: {inp.subject_file}: {w}", file=sys.stderr)
     cfg = pfm.PFConfig() if particles is None else pfm.PFConfig(particles=tuple(particles))
@@ -96,6 +104,7 @@ def run(
     with oserror_names(rep):
         rep.mkdir(exist_ok=True)
     results, scores = [], []
+    removed_px: list[int] = []
     total = inp.n_depth if max_frames is None else min(inp.n_depth, max_frames)
     for i in range(runs):
         opts = runner.TrackOptions(pf=cfg, init=init, seed=seed + i, max_frames=max_frames, reach_gate=ik)
@@ -106,9 +115,12 @@ def run(
                 g = None if inp.gt is None else inp.gt.get(int(f.sequence))
                 ov.frame(f.image, P, g, det.endpoint_px, st)
 
+        removed: list[int] = []
         res = runner.track(
             inp,
-            _frames(session, progress, total, f"track {session.name} seed {seed + i}"),
+            staticbg.cleaned(
+                _frames(session, progress, total, f"track {session.name} seed {seed + i}"), inp.static_scene, removed
+            ),
             opts,
             on_frame if ov is not None else None,
         )
@@ -119,6 +131,8 @@ def run(
 
                 cv2.imwrite(str(rep / "overlay_last.png"), ov.last)
         results.append(res)
+        if i == 0:
+            removed_px = removed
         scores.append(metrics.score(res.joints, runner.gt_array(inp, res.frames)))
     res, s = results[0], scores[0]
     meta = {
@@ -183,6 +197,19 @@ def run(
         if have_gt
         else {k: None for k in ("oae_still", "oae_ref_still", "oae_moving", "oae_still_moving", "oae_ref_still_moving")}
     )
+    sc = inp.static_scene
+    doc["static_background"] = (
+        None
+        if sc is None
+        else {
+            "source": "estimated from the sequence (no background clip; tracker/staticbg.py)",
+            "frames_used": sc.n_frames,
+            "static_pixels": sc.n_candidates,
+            "removed_px_mean": float(np.mean(removed_px)) if removed_px else 0.0,
+            "removed_px_max": int(max(removed_px, default=0)),
+            "frames_with_removal": int(sum(k > 0 for k in removed_px)),
+        }
+    )
     doc["camera"] = inp.calibration
     doc["subject_from"] = inp.subject_file
     doc["subject_warnings"] = list(inp.dims.warnings)
@@ -200,6 +227,13 @@ def summary(doc: dict) -> str:
     ]
     for n in doc.get("subject_notes", []):
         lines.append(f"note: {n}")
+    sb = doc.get("static_background")
+    if sb:
+        lines.append(
+            f"no background clip: static scene estimated from the sequence ({sb['static_pixels']} static pixels), "
+            f"removed {sb['removed_px_mean']:.1f} pixels per frame (max {sb['removed_px_max']}, "
+            f"in {sb['frames_with_removal']} frames)"
+        )
     sc = doc["status_counts"]
     lines.append("frames: " + ", ".join(f"{k} {v}" for k, v in sc.items() if v))
     if doc.get("out_of_view_frames"):
