@@ -46,6 +46,11 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", type=Path)
     ap.add_argument(
+        "--static-background",
+        action="store_true",
+        help="remove the static scene estimated from each sequence (kinlab track --static-background)",
+    )
+    ap.add_argument(
         "--sdk-factors",
         type=Path,
         help="with --subject-from depth: JSON {subject: Kinect SDK joint-convention factors} used for that "
@@ -82,6 +87,7 @@ def main(argv=None) -> int:
         return 2
     print(
         f"# bench/track_real.py {args.root} init={args.init} subject-from={args.subject_from} seed={args.seed} "
+        f"static-background={args.static_background} "
         f"set={over}; "
         f"{machine()}",
         flush=True,
@@ -106,6 +112,7 @@ def main(argv=None) -> int:
                 force=True,
                 subject_from=args.subject_from,
                 pf_overrides=over or None,
+                static_background=args.static_background,
             )
             frames, J = read_tracked_joints(s)
             gt = tin.read_ground_truth(s) or {}
