@@ -103,7 +103,7 @@ def _run(
     reader,
     sdir: Path,
     opt: Options,
-    gt_tmp: Path | None = None,  # type: ignore[no-untyped-def]
+    gt_tmp: Path | None = None,
     incomplete: dict | None = None,
 ) -> dict:
     """The pipeline's steps on an open capture ``reader`` (module docstring); returns the report."""
@@ -218,7 +218,7 @@ def _run(
     return report
 
 
-def _read_clean_and_scan(reader, mocap_path: Path, opt: Options, timings: dict):  # type: ignore[no-untyped-def]
+def _read_clean_and_scan(reader, mocap_path: Path, opt: Options, timings: dict):
     """Steps 1-2: the MOCAP file read, its marker set chosen and cleaned (plus the long fill), while the capture
     is read in one pass in a thread (MOCAP sync events, depth stamps, depth frames for the refinement — the
     recorder interleaves them in the same chunks, so a second pass would decompress the whole file again;
@@ -252,7 +252,7 @@ def _read_clean_and_scan(reader, mocap_path: Path, opt: Options, timings: dict):
         return raw, ms, cr, long_fill_report, scan.result()
 
 
-def _fit_clocks(events, d, cap: str, mocap_path: Path, warnings: list[str]) -> dict:  # type: ignore[no-untyped-def]
+def _fit_clocks(events, d, cap: str, mocap_path: Path, warnings: list[str]) -> dict:
     """The MOCAP clock on the host clock from the sync events: lower envelope, sync-box anchored (used when it is
     consistent with the link's receive times), first-frame fit beside them; warnings where they disagree or the
     link reported frames the file does not hold. Returns {'final', 'envelope', 'box', 'first_frame'}."""
@@ -292,11 +292,13 @@ def _fit_clocks(events, d, cap: str, mocap_path: Path, warnings: list[str]) -> d
     return {"final": fit, "envelope": env, "box": box, "first_frame": ff}
 
 
-def _load_checked_calibration(opt: Options, meta, warnings: list[str]):  # type: ignore[no-untyped-def]
+def _load_checked_calibration(opt: Options, meta, warnings: list[str]):
     """Step 3: calibration.yaml, with warnings where its board or date disagrees with the session's.
     Returns (calibration, the session's metadata dict)."""
     from postproc.calib_io import load_calibration
 
+    if opt.calibration is None:  # run() refused that before any step
+        raise PostprocError("no calibration: pass --calibration calibration.yaml (from `kinlab calibrate`)")
     calib = load_calibration(opt.calibration)
     sess_meta = meta.get("session", {}) if isinstance(meta, dict) else {}
     if calib.board_id and sess_meta.get("board_id") and calib.board_id != sess_meta.get("board_id"):
@@ -316,7 +318,7 @@ def _load_checked_calibration(opt: Options, meta, warnings: list[str]):  # type:
     return calib, sess_meta
 
 
-def _align(  # type: ignore[no-untyped-def]
+def _align(
     d, measured, ms, fit, calib, k_index, k_stamp_rec, kept, fstamps, sess_meta, opt: Options, cap: str, warnings
 ) -> dict:
     """Step 4: the Kinect frames re-stamped by the whole recording's device clock (postproc/latency.py), the
@@ -382,7 +384,7 @@ def _align(  # type: ignore[no-untyped-def]
     return {"fit": fit, "k_stamp": k_stamp, "ref": ref, "latency": latency_report}
 
 
-def _check_coverage(  # type: ignore[no-untyped-def]
+def _check_coverage(
     fit, d, k_index, k_stamp, mocap_path: Path, cap: str, meta, incomplete: dict, warnings: list[str]
 ) -> np.ndarray:
     """Step 5: (N,) bool, the Kinect frames inside the MOCAP recording; CoverageError when none is, warnings for
@@ -420,7 +422,7 @@ def _check_coverage(  # type: ignore[no-untyped-def]
     return inside
 
 
-def _joints_at_kinect(d, measured, ms, fit, calib, k_stamp):  # type: ignore[no-untyped-def]
+def _joints_at_kinect(d, measured, ms, fit, calib, k_stamp):
     """Step 6: joint centres (T, J, 3) world mm, their measured mask (T, J), and at each Kinect frame's aligned
     time: MOCAP frame index (N,) float, joints (N, J, 3) camera mm, flags (N, J) (postproc/resample.py)."""
     from postproc.markerset import JOINTS, joint_centres, joint_markers
@@ -434,7 +436,7 @@ def _joints_at_kinect(d, measured, ms, fit, calib, k_stamp):  # type: ignore[no-
     return fidx, Jw, Jmeas, calib.world_to_camera(Jk), flags
 
 
-def _write_subject_file(sdir: Path, sess_meta, d, measured, ms, Jw, Jmeas, mocap_path, cap_path) -> None:  # type: ignore[no-untyped-def]
+def _write_subject_file(sdir: Path, sess_meta, d, measured, ms, Jw, Jmeas, mocap_path, cap_path) -> None:
     """Step 7: SESSION/subject.yaml (bone lengths, depth suppression) for the tracker."""
     from postproc.subject import bone_lengths, depth_suppression, subject_doc, write_subject
 
@@ -448,7 +450,7 @@ def _write_subject_file(sdir: Path, sess_meta, d, measured, ms, Jw, Jmeas, mocap
     write_subject(sdir / sessionfiles.SUBJECT, doc)
 
 
-def _write_groundtruth(path: Path, meta: dict, d, status, fit, Jc, flags, k_index, k_stamp, fidx) -> None:  # type: ignore[no-untyped-def]
+def _write_groundtruth(path: Path, meta: dict, d, status, fit, Jc, flags, k_index, k_stamp, fidx) -> None:
     """Step 8: groundtruth.mcap at ``path``: metadata, cleaned markers at their host times, joints per Kinect frame."""
     from capture.session import SessionWriter
     from postproc.gtwriter import write_joints, write_markers
@@ -460,7 +462,7 @@ def _write_groundtruth(path: Path, meta: dict, d, status, fit, Jc, flags, k_inde
         write_joints(w, Jc, flags, k_index, k_stamp, fidx + d.first_frame)
 
 
-def _report(  # type: ignore[no-untyped-def]
+def _report(
     sdir,
     out_path,
     rep_dir,
@@ -583,7 +585,7 @@ _UNREFINED = (
 )
 
 
-def refinement_verdict(ref, opt: Options, where: str) -> tuple[bool, list[str]]:  # type: ignore[no-untyped-def]
+def refinement_verdict(ref, opt: Options, where: str) -> tuple[bool, list[str]]:
     """Whether the refinement ``ref`` (:class:`postproc.refine.Refinement`) is applied under ``opt``'s gate
     (σ ≤ ``refine_max_sigma_ms``, a warning above ``refine_warn_sigma_ms``), and the warnings to give
     (each naming ``where``, the capture file)."""
@@ -627,7 +629,7 @@ def refinement_verdict(ref, opt: Options, where: str) -> tuple[bool, list[str]]:
     return True, out
 
 
-def _sigma_parts(ref) -> str:  # type: ignore[no-untyped-def]
+def _sigma_parts(ref) -> str:
     """The refinement's σ and what it is made of, for a warning."""
     h = ", ".join(f"{x / 1e6:+.1f}" for x in ref.halves_offset_ns)
     return (
@@ -639,7 +641,7 @@ def _sigma_parts(ref) -> str:  # type: ignore[no-untyped-def]
 SUBSAMPLE = 1  #: depth frames kept for the refinement at this subsampling (2 halves memory but costs accuracy)
 
 
-def _scan_capture(reader, opt: Options, where: str, stop=None):  # type: ignore[no-untyped-def]
+def _scan_capture(reader, opt: Options, where: str, stop=None):
     """One pass over /mocap/sync and the depth topic.
 
     Returns (sync events, [(device frame index, stamp_ns)] of every depth frame, [(stamp_ns,
@@ -688,7 +690,7 @@ class _FpsColumn:
         from rich.progress import ProgressColumn
 
         class _C(ProgressColumn):
-            def render(self, task):  # type: ignore[no-untyped-def]
+            def render(self, task):
                 from rich.text import Text
 
                 return Text(f"{task.speed:5.0f} fps" if task.speed else "    - fps")
@@ -696,7 +698,7 @@ class _FpsColumn:
         self.col = _C()
 
 
-def _progress(it, total: int | None, what: str, opt: Options):  # type: ignore[no-untyped-def]
+def _progress(it, total: int | None, what: str, opt: Options):
     """Yield from ``it`` with a rich progress bar on stderr (frames, fps, ETA)."""
     if not opt.progress:
         yield from it

@@ -12,7 +12,7 @@ TOPIC_JOINTS = topics.GT_JOINTS
 TOPIC_VIZ = topics.GT_JOINTS_VIZ
 
 
-def write_markers(w, d, status: np.ndarray, host_ns: np.ndarray) -> None:  # type: ignore[no-untyped-def]
+def write_markers(w, d, status: np.ndarray, host_ns: np.ndarray) -> None:
     from capture import msgs
 
     C = msgs.typestore().types["kinlab_msgs/msg/MarkerFrame"]
@@ -46,7 +46,7 @@ def write_joints(
     Jc_mm: np.ndarray,
     flags: np.ndarray,
     k_index: np.ndarray,
-    k_stamp: np.ndarray,  # type: ignore[no-untyped-def]
+    k_stamp: np.ndarray,
     mocap_frame: np.ndarray,
 ) -> None:
     """JointSet (own type) and a visualization_msgs/MarkerArray (joint spheres coloured by flag, bones)."""

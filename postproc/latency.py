@@ -71,7 +71,7 @@ def choose(
     calib_latency: dict | None,
     latency_file,
     sess_meta: dict,
-    calib_source: str,  # type: ignore[no-untyped-def]
+    calib_source: str,
     warn,
 ) -> tuple[object | None, dict]:
     """The latency to apply (calibration.latency.KinectLatency) or None, and a report. ``warn(msg)`` is
@@ -121,7 +121,7 @@ def reconcile(
     trial_notes: list[str],
     opt,
     where: str,
-    base: str,  # type: ignore[no-untyped-def]
+    base: str,
     warn,
     note,
 ) -> Decision:

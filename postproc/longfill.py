@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -42,7 +43,7 @@ class LongFillParams:
 MIN_REFS = 1  #: measured edges of the gap needed (1: a gap may run to the end of the recording)
 
 
-def _fill_one(P: np.ndarray, k: int, a: int, b: int, rate_hz: float, fp):  # type: ignore[no-untyped-def]
+def _fill_one(P: np.ndarray, k: int, a: int, b: int, rate_hz: float, fp):
     """PCA fill of gap [a, b) of marker k with the whole trial as the window: (est (n, 3), ext) or None."""
     from postproc.gapfill.context import _context
     from postproc.gapfill.pca import _pca_fill
@@ -62,7 +63,7 @@ def _fill_one(P: np.ndarray, k: int, a: int, b: int, rate_hz: float, fp):  # typ
 def fill_long_gaps(
     cr,
     markers: tuple[str, ...],
-    params: LongFillParams = LongFillParams(),  # type: ignore[no-untyped-def]
+    params: LongFillParams = LongFillParams(),
     fill_params=None,
     rng: np.random.Generator | None = None,
 ):
@@ -77,7 +78,7 @@ def fill_long_gaps(
     d = cr.data
     T = d.n_frames
     rate = d.rate_hz
-    rep = {"gaps": 0, "filled": 0, "frames_filled": 0, "declined": {}}
+    rep: dict[str, Any] = {"gaps": 0, "filled": 0, "frames_filled": 0, "declined": {}}
     if T / rate < params.min_trial_s:
         rep["skipped"] = f"trial shorter than {params.min_trial_s:g} s"
         return cr, rep

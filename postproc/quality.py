@@ -35,7 +35,7 @@ def availability_summary(d: MarkerData) -> dict:
     }
 
 
-def quality_report(cr, ms=None) -> dict:  # type: ignore[no-untyped-def]
+def quality_report(cr, ms=None) -> dict:
     """Quality summary of a cleaned trial (:class:`postproc.clean.CleanResult`): per marker percent
     measured / filled / missing, longest gap left, phantoms rejected, and the trial score."""
     from postproc.status import FILLED, MEASURED_LIKE, Status
@@ -68,7 +68,7 @@ def quality_report(cr, ms=None) -> dict:  # type: ignore[no-untyped-def]
     }
 
 
-def trial_score(cr, ms=None) -> float:  # type: ignore[no-untyped-def]
+def trial_score(cr, ms=None) -> float:
     """Best-of-trials score (higher is better): percent of joint-marker samples measured after
     cleaning, minus 10 points per second of the longest unfilled joint-marker gap."""
     from postproc.status import MEASURED_LIKE, Status
@@ -84,7 +84,7 @@ def trial_score(cr, ms=None) -> float:  # type: ignore[no-untyped-def]
     return round(100.0 * float(meas.mean()) - 10.0 * longest / cr.data.rate_hz, 3)
 
 
-def plot_availability(status: np.ndarray, labels: tuple[str, ...], rate_hz: float, path, title: str = "") -> None:  # type: ignore[no-untyped-def]
+def plot_availability(status: np.ndarray, labels: tuple[str, ...], rate_hz: float, path, title: str = "") -> None:
     """PNG of per-marker sample status over time (measured / filled by method / rejected / missing)."""
     import matplotlib
 

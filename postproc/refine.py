@@ -85,7 +85,7 @@ def residuals(
     frames,
     grid_ns: np.ndarray,
     subsample: int = 1,
-) -> np.ndarray:  # type: ignore[no-untyped-def]
+) -> np.ndarray:
     """Depth residuals ``D(u, v) - z`` of every marker, frame and candidate offset.
 
     markers : (T, K, 3) world mm, NaN where not measured; frames : iterable of (stamp_ns, depth (H, W) uint16 mm),
@@ -307,7 +307,7 @@ def refine_offset(
     n_boot: int = 200,
     trunc_mm: float = 15.0,
     subsample: int = 1,
-) -> Refinement:  # type: ignore[no-untyped-def]
+) -> Refinement:
     """Search the residual offset (see module docstring). ``markers`` must hold measured samples only.
 
     :func:`residuals` on :func:`offset_grid` then :func:`refine_from_residuals`.

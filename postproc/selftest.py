@@ -73,7 +73,7 @@ class SelftestRow:
 
 def _cut_sites(valid: np.ndarray, n: int, ctx: int, n_gaps: int, rng: np.random.Generator) -> list[tuple[int, int]]:
     T, K = valid.shape
-    ok = []
+    ok: list[tuple[int, int]] = []
     taken = np.zeros_like(valid)
     for _ in range(n_gaps * 50):
         if len(ok) >= n_gaps:
@@ -124,7 +124,7 @@ def selftest_gaps(
     params: FillParams = FillParams(),
     markers: list[str] | None = None,
     progress=None,
-) -> list[GapResult]:  # type: ignore[no-untyped-def]
+) -> list[GapResult]:
     """Cut, fill and score every gap; see the module docstring. ``markers`` restricts the cut markers."""
     if n_gaps < 1:
         raise PostprocError(f"{d.source}: --gaps {n_gaps}: the number of gaps cut per length must be at least 1")
@@ -179,7 +179,7 @@ def selftest(
     params: FillParams = FillParams(),
     markers: list[str] | None = None,
     progress=None,
-) -> list[SelftestRow]:  # type: ignore[no-untyped-def]
+) -> list[SelftestRow]:
     """:func:`selftest_gaps` summarised per gap length and method (:func:`summarize`)."""
     return summarize(selftest_gaps(d, rng, gaps_s, n_gaps, params, markers, progress))
 

@@ -71,7 +71,7 @@ def depth_suppression(
     """Per-joint depth suppression (mm). positions (T, K, 3) mm; measured (T, K) bool."""
     idx = {n: i for i, n in enumerate(labels)}
     pairs = ms.pairs()
-    out = {}
+    out: dict[str, dict] = {}
     for j in JOINTS:
         mk = pairs.get(j) if j != "N" else (None if isinstance(ms.neck, str) else tuple(ms.neck))
         if not mk or len(mk) < 2:

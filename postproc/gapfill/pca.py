@@ -20,7 +20,7 @@ except ImportError:  # pragma: no cover - threadpoolctl missing: same results, o
 _POOLS: list = []
 
 
-def _one_blas_thread():  # type: ignore[no-untyped-def]
+def _one_blas_thread():
     """Context limiting BLAS to one thread (the controller's library scan is done once)."""
     if ThreadpoolController is None:
         return nullcontext()
@@ -46,7 +46,7 @@ def pca_basis(X: np.ndarray, w: np.ndarray, var: float, max_rank: int) -> tuple[
 
 def pca_reconstruct(
     O: np.ndarray, Y: np.ndarray, train: np.ndarray, w: np.ndarray, var: float, max_rank: int, leverage: bool = False
-):  # type: ignore[no-untyped-def]
+):
     """Low-rank reconstruction of Y from O (Federolf 2013; weights as Gløersen & Federolf 2016).
 
     O : (W, Do) observed coordinates per frame (NaN rows = incomplete); Y : (W, Dy) the gapped marker's

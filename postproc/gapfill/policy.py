@@ -7,6 +7,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from postproc.errors import PostprocError
 from postproc.gapfill.context import _Context, _context
 from postproc.gapfill.params import FillParams, GapFill
 from postproc.gapfill.pca import _pca_site_errors
@@ -58,6 +59,8 @@ def fill_all(
         for m in names:
             c = get_method(m)(P, k, a, b, ctx, params)
             if c is not None:
+                if c.local is None:  # every method but the spline gives it (registry.Candidate)
+                    raise PostprocError(f"gap-fill method {m!r} gave no local trajectory for the policy to check")
                 out[m], errs[m] = c.fill, c.local
                 if m == "pca":
                     errs["pca_ext"] = np.array(c.extrapolation)

@@ -32,7 +32,7 @@ def fill_rigid(
     return None if r is None else r[0]
 
 
-def _rigid(sizes: tuple[int, ...], kind: str | None):  # type: ignore[no-untyped-def]
+def _rigid(sizes: tuple[int, ...], kind: str | None):
     def method(P: np.ndarray, k: int, a: int, b: int, ctx: _Context | None, params: FillParams) -> Candidate | None:
         if ctx is None or len(ctx.cand) < 2:
             return None
