@@ -79,9 +79,12 @@ def record_in_child(oni: Path, out_dir: Path, record_kwargs: dict) -> None:
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
         )
+        child_out, child_err = p.stdout, p.stderr
+        if child_out is None or child_err is None:  # stdout=PIPE, stderr=PIPE above
+            raise CaptureError("the .oni playback child has no output pipes")
         relays = [
-            threading.Thread(target=_relay, args=(p.stdout.fileno(), sys.stdout), daemon=True),  # type: ignore[union-attr]
-            threading.Thread(target=_relay, args=(p.stderr.fileno(), sys.stderr), daemon=True),  # type: ignore[union-attr]
+            threading.Thread(target=_relay, args=(child_out.fileno(), sys.stdout), daemon=True),
+            threading.Thread(target=_relay, args=(child_err.fileno(), sys.stderr), daemon=True),
         ]
         for t in relays:
             t.start()
@@ -97,8 +100,8 @@ def record_in_child(oni: Path, out_dir: Path, record_kwargs: dict) -> None:
                 signal.signal(s, h)
             for t in relays:
                 t.join(timeout=5.0)
-            p.stdout.close()  # type: ignore[union-attr]
-            p.stderr.close()  # type: ignore[union-attr]
+            child_out.close()
+            child_err.close()
         doc = json.loads(status.read_text()) if status.is_file() else {}
     if rc < 0 and doc.get("done"):
         print(

@@ -17,10 +17,11 @@ class _MsgRecord:
     TYPENAME: ClassVar[str]
 
     def to_msg(self) -> dict:
-        return asdict(self)  # type: ignore[call-overload]
+        return asdict(self)  # type: ignore[call-overload]  # the subclasses are dataclasses, this mixin is not
 
     @classmethod
     def from_msg(cls, msg: Any):
+        # the ignore: fields() of the dataclass subclass, but mypy sees only the mixin
         return cls(**{f.name: _plain(getattr(msg, f.name)) for f in fields(cls)})  # type: ignore[arg-type]
 
 

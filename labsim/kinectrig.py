@@ -67,7 +67,7 @@ class KinectFrame:
             and np.array_equal(self.rgb, other.rgb)
         )
 
-    __hash__ = None  # type: ignore[assignment]
+    __hash__ = None  # type: ignore[assignment]  # unhashable (__eq__ compares arrays); typeshed wants a method
 
 
 def _static_texture(T_wc: RigidTransform, rays: np.ndarray, z: np.ndarray, mat: np.ndarray) -> np.ndarray:

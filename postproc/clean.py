@@ -90,11 +90,13 @@ def swap_pairs(labels: tuple[str, ...], ms: MarkerSet | None) -> list[tuple[int,
             for i in range(len(mk)):
                 for j in range(i + 1, len(mk)):
                     if mk[i] in idx and mk[j] in idx:
-                        out.add(tuple(sorted((idx[mk[i]], idx[mk[j]]))))  # type: ignore[arg-type]
+                        a, b = sorted((idx[mk[i]], idx[mk[j]]))
+                        out.add((a, b))
     for n, i in idx.items():
         m = _mirror(n)
         if m is not None and m in idx:
-            out.add(tuple(sorted((i, idx[m]))))  # type: ignore[arg-type]
+            a, b = sorted((i, idx[m]))
+            out.add((a, b))
     return sorted(out)
 
 

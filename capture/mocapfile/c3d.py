@@ -432,6 +432,7 @@ def _up_axis(c: object, xyz: np.ndarray) -> tuple[str, str]:
     'data (file says ..)' when it does not (Qualisys writes Y_SCREEN '-Z' for a +Z-up world).
     """
     try:
+        # c: an ezc3d object (no type information) or anything else (the except below)
         ys = c["parameters"]["POINT"]["Y_SCREEN"]["value"][0].strip().upper()  # type: ignore[index]
     except (KeyError, IndexError, AttributeError, TypeError):  # TypeError: no ezc3d object (raw read)
         ys = ""
