@@ -7,7 +7,10 @@
 #   bash scripts/build_freenect_driver.sh            # build in a temporary folder and install
 #   KEEP_BUILD=/tmp/fn bash scripts/build_freenect_driver.sh   # keep the build folder
 #   BUILD_ONLY=1 KEEP_BUILD=/tmp/fn bash scripts/build_freenect_driver.sh   # build, install nothing
+#   FAKENECT=1 ...   # also runs under fakenect playback (scripts/freenect_fakenect_patch.py; every change
+#                    # is guarded by $FAKENECT_PATH, so a real Kinect sees the original driver)
 set -euo pipefail
+here=$(dirname "$(readlink -f "$0")")
 
 if [ "$(id -u)" -ne 0 ]; then
   echo "build_freenect_driver: run as root (it installs Debian packages and the driver)" >&2
@@ -48,6 +51,10 @@ if [ -z "$src" ]; then
   src=$(find . -maxdepth 1 -type d -name 'libfreenect*' | head -n 1)
 fi
 [ -n "$src" ] || { echo "build_freenect_driver: apt-get source libfreenect gave no source folder" >&2; exit 1; }
+# 3b. fakenect support (a Kinect v1 without hardware: tests/capture/test_kinect_fakenect.py)
+if [ -n "${FAKENECT:-}" ]; then
+  python3 "$here/freenect_fakenect_patch.py" "$src"
+fi
 # 4. only the OpenNI2 driver; g++ >= 12 needs -fpermissive for this source
 cmake -S "$src" -B build -DBUILD_OPENNI2_DRIVER=ON -DBUILD_EXAMPLES=OFF -DBUILD_FAKENECT=OFF \
       -DBUILD_C_SYNC=OFF -DBUILD_CPP=OFF -DBUILD_PYTHON=OFF -DCMAKE_BUILD_TYPE=Release \
