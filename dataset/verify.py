@@ -20,6 +20,7 @@ import json
 import re
 from pathlib import Path
 
+from capture import topics
 from capture.sessionfiles import CALIBRATION_YAML, CAPTURE, GROUNDTRUTH, SUBJECT, TRACKING
 from dataset import faceblur
 from dataset.deident import DENY_KEYS, FREE_TEXT_FIELDS, secret_re, strings_of
@@ -83,11 +84,7 @@ def _check_mcap(p: Path, secrets, problems: list[str], colour_check) -> None:
                     _check_names(f"{p}: metadata {name}.{k}", f"{k} {v}", secrets, problems)
             exp = r.metadata.get("export", {})
             if "colour_frames_published" in exp:
-                n = sum(
-                    r.topics[t].count
-                    for t in ("/kinect/color/image_raw", "/kinect/background/color/image_raw")
-                    if t in r.topics
-                )
+                n = sum(r.topics[t].count for t in (topics.COLOR, topics.BG_COLOR) if t in r.topics)
                 if str(n) != exp["colour_frames_published"]:
                     problems.append(
                         f"{p}: {n} colour frames, the export wrote {exp['colour_frames_published']} (frames lost or added)"
