@@ -209,20 +209,44 @@ def extrema(
     ``n_max`` times. Returns (flat node indices (E,), separations (E,), geodesic distance from the
     seed (E,)) in the order found, plus nothing else; distances in metres.
     """
+    idx, sep, geo, n = _extrema(P, valid, int(seed), float(jump), int(n_max), float(min_sep), float(wz))
+    return idx[:n].copy(), sep[:n].copy(), geo[:n].copy()
+
+
+@numba.njit(cache=True)
+def _extrema(
+    P: np.ndarray, valid: np.ndarray, seed: int, jump: float, n_max: int, min_sep: float, wz: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """The loop of :func:`extrema`, compiled: (n_max,) indices, separations, distances from the
+    seed, and how many were found. The farthest node is the first maximum (np.argmax's rule)
+    of the finite distances (unreached nodes count as −1)."""
     dist = np.full(valid.shape, np.inf)
-    relax(P, valid, dist, np.array([seed], np.int64), jump, np.inf, wz)
-    g0 = dist.copy()
-    idx, sep, geo = [], [], []
+    src = np.empty(1, np.int64)
+    src[0] = seed
+    relax(P, valid, dist, src, jump, np.inf, wz)
+    g0 = dist.copy().ravel()
+    flat = dist.reshape(dist.size)  # a view: relax updates dist in place
+    idx = np.empty(n_max, np.int64)
+    sep = np.empty(n_max)
+    geo = np.empty(n_max)
+    found = 0
     for _ in range(n_max):
-        d = np.where(np.isfinite(dist), dist, -1.0)
-        n = int(np.argmax(d))
-        if d.flat[n] < min_sep:
+        best = -np.inf
+        n = 0
+        for i in range(flat.shape[0]):
+            v = flat[i] if np.isfinite(flat[i]) else -1.0
+            if v > best:
+                best = v
+                n = i
+        if best < min_sep:
             break
-        idx.append(n)
-        sep.append(float(d.flat[n]))
-        geo.append(float(g0.flat[n]))
-        relax(P, valid, dist, np.array([n], np.int64), jump, np.inf, wz)
-    return np.array(idx, np.int64), np.array(sep), np.array(geo)
+        idx[found] = n
+        sep[found] = best
+        geo[found] = g0[n]
+        found += 1
+        src[0] = n
+        relax(P, valid, dist, src, jump, np.inf, wz)
+    return idx, sep, geo, found
 
 
 def ball(P: np.ndarray, valid: np.ndarray, tip: int, jump: float, radius: float, wz: float = 1.0) -> np.ndarray:

@@ -273,7 +273,11 @@ def forward_kinematics(
             ax = X[n, gather[k, 0]] if gather[k, 0] >= 0 else 0.0
             ay = X[n, gather[k, 1]] if gather[k, 1] >= 0 else 0.0
             az = X[n, gather[k, 2]] if gather[k, 2] >= 0 else 0.0
-            cx, sx, cy, sy, cz, sz = np.cos(ax), np.sin(ax), np.cos(ay), np.sin(ay), np.cos(az), np.sin(az)
+            # cos(±0) = 1 and sin(±0) = ±0 exactly: absent and unused axes (an elbow's y and z,
+            # the back's x and y) need no trigonometry
+            cx, sx = (1.0, ax) if ax == 0.0 else (np.cos(ax), np.sin(ax))
+            cy, sy = (1.0, ay) if ay == 0.0 else (np.cos(ay), np.sin(ay))
+            cz, sz = (1.0, az) if az == 0.0 else (np.cos(az), np.sin(az))
             Rj[k, 0, 0] = cz * cy
             Rj[k, 0, 1] = cz * sy * sx - sz * cx
             Rj[k, 0, 2] = cz * sy * cx + sz * sx

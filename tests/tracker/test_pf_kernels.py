@@ -29,15 +29,20 @@ def scene():
     x[sk.DOF["rsho_z"]] = 1.1
     x[sk.DOF["lelb_x"]] = -1.0
     P = sk.forward_kinematics(x[None], DIMS)[0]
-    det = dt.detect(render.render(P), render.K, render.background(), P[sk.ENDPOINT_INDEX])
+    depth = render.render(P, wall_mm=9000)
+    depth[depth >= 9000] = 0  # the person only
+    m1 = kernels.m_maps(depth, float(render.K[0, 0]), 4, 36, 180.0, 80.0, False)[0]
+    # detections near the model's endpoints (not the detector's: this compares the weighting alone)
+    ep = P[sk.ENDPOINT_INDEX] + np.random.default_rng(7).normal(0.0, 0.03, (5, 3))
+    ep[4] = np.nan  # one endpoint not detected
     obs = cues.Observation(
-        det.depth.astype(np.float32) * np.float32(0.001),
-        det.m1,
-        det.step,
-        det.endpoints,
+        depth.astype(np.float32) * np.float32(0.001),
+        m1,
+        4,
+        ep,
         render.K,
         None,
-        cues.cloud_points(det.depth, render.K, None, 160),
+        cues.cloud_points(depth, render.K, None, 160),
     )
     return x, obs
 
@@ -141,3 +146,38 @@ def test_cloud_points_match_the_full_scan(rng):
             for dist in (None, np.array([0.1, -0.2, 0.001, 0.002, 0.05])):
                 got = cues.cloud_points(d, render.K, dist, n)
                 assert np.array_equal(got, _cloud_points_slow(d, render.K, dist, n))
+
+
+def _extrema_np(P, valid, seed, jump, n_max, min_sep):
+    """The former Python loop of geodesic.extrema (np.argmax over the finite distances)."""
+    from tracker import geodesic as geo
+
+    dist = np.full(valid.shape, np.inf)
+    geo.relax(P, valid, dist, np.array([seed], np.int64), jump, np.inf, 1.0)
+    g0 = dist.copy()
+    idx, sep, gd = [], [], []
+    for _ in range(n_max):
+        d = np.where(np.isfinite(dist), dist, -1.0)
+        n = int(np.argmax(d))
+        if d.flat[n] < min_sep:
+            break
+        idx.append(n)
+        sep.append(float(d.flat[n]))
+        gd.append(float(g0.flat[n]))
+        geo.relax(P, valid, dist, np.array([n], np.int64), jump, np.inf, 1.0)
+    return np.array(idx, np.int64), np.array(sep), np.array(gd)
+
+
+def test_geodesic_extrema_match_the_python_loop(scene):
+    from tracker import geodesic as geo
+
+    _, obs = scene
+    depth = np.rint(obs.depth * 1000).astype(np.uint16)
+    for step in (2, 4):
+        P, valid, _ = geo.surface_grid(depth, render.K, step)
+        seed, _ = geo.centre_seed(P, valid, 0.08)
+        for n_max, sep in ((10, 0.25), (3, 0.25), (10, 5.0)):
+            got = geo.extrema(P, valid, seed, 0.08, n_max, sep)
+            want = _extrema_np(P, valid, seed, 0.08, n_max, sep)
+            assert all(np.array_equal(a, b) and a.dtype == b.dtype for a, b in zip(got, want))
+        assert len(geo.extrema(P, valid, seed, 0.08, 10, 0.25)[0]) >= 4  # head, hands, feet
