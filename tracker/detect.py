@@ -16,8 +16,9 @@ Pipeline of one frame (:func:`detect`):
    thin extrema with m1 ≥ ``t_end`` that pass the terminal-point test), hand slots the extrema
    left empty filled from the Tier-2 points; identities per class (:func:`identify_classes`).
    Hands first come from the per-pixel body-part forest (:mod:`tracker.parts_forest`,
-   ``hand_source``: "both" by default, the shape hands fill the slots the forest left; "forest";
-   "shape"): a hand hanging at the thigh is no geodesic extremum, but the forest labels it.
+   ``hand_source="both"``: the shape hands fill the slots the forest left; "forest"; "shape", the
+   default — the tracker is more accurate and faster without the forest today, docs/tracker.md):
+   a hand hanging at the thigh is no geodesic extremum, but the forest labels it.
    ``method="lsc"`` is the thesis' path, steps 3–5 below:
 3. Tier-1 points: grid pixels with m1 ≥ 0.85 (endpoint body parts); limbs are 0.5 ≤ m1 < 0.85;
 4. Tier-2 points: bottom-up agglomerative clustering (average linkage) of the Tier-1 points'
@@ -95,7 +96,7 @@ class DetectConfig:
     hand_lsc: bool = True  # Tier-2 points (lsc path) fill the hand slots the geodesic extrema left
     # hands from the body-part forest (tracker.parts_forest, trained on the virtual lab): "both" (default:
     # forest hands first, the shape hands below fill), "forest" (forest only), "shape" (geodesic extrema + Tier-2)
-    hand_source: str = "both"
+    hand_source: str = "shape"
     forest_p_min: float = 0.4  # pixels with P(hand) at least this are hand pixels
     forest_precision_m: float = 0.10  # ... clustered (average linkage) up to this distance
     forest_min_cm2: float = 20.0  # a hand: its cluster's Σ P(hand)·area at least this (cm²)

@@ -116,7 +116,7 @@ def test_virtual_lab_hands_held_out_subject(lab_s5, arms):
     for k, v in {**INIT, **arms}.items():
         ch[CH[k]] = v
     depth, lab, H = r.frame(ch, np.array([0.05, 0.1, 0.0]), 0.0, np.random.default_rng(3))
-    det = dt.detect(depth, r.K, r.bg)
+    det = dt.detect(depth, r.K, r.bg, cfg=dt.DetectConfig(hand_source="both"))
     E = det.endpoints[1:3] + SUP[1:3]
     assert np.all(np.isfinite(E)), E
     D = np.linalg.norm(E[:, None] - H[None], axis=2)
@@ -139,7 +139,7 @@ def test_real_kinect_hands_at_the_side(shared_file):
     prev = np.full((5, 3), np.nan)
     hit, ok = [], []
     for t in range(len(depth)):
-        r = dt.detect(depth[t], utd_load.K, None, prev)
+        r = dt.detect(depth[t], utd_load.K, None, prev, cfg=dt.DetectConfig(hand_source="both"))
         prev = np.where(np.isfinite(r.endpoints), r.endpoints, prev)
         E = r.endpoints + SUP
         for j in (1, 2):
