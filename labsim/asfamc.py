@@ -168,14 +168,28 @@ def parse_asf(path: str | Path) -> Asf:
     for sec in (":root", ":bonedata", ":hierarchy"):
         if sec not in seen:
             raise LabsimError(f"{path}: not an ASF skeleton (no {sec} section)")
-    parent = {}
+    parent: dict[str, str] = {}
     for p, cs in children.items():
         if p != "root" and p not in bones:
             raise LabsimError(f"{path}: hierarchy names bone {p!r} that :bonedata does not define")
         for c in cs:
             if c not in bones:
                 raise LabsimError(f"{path}: hierarchy names bone {c!r} that :bonedata does not define")
+            if c in parent:
+                raise LabsimError(f"{path}: hierarchy gives bone {c!r} two parents ({parent[c]!r}, {p!r})")
             parent[c] = p
+    reached, todo = set(), ["root"]
+    while todo:  # every bone hangs from root (a dropped hierarchy line leaves bones without a place)
+        for c in children.get(todo.pop(), []):
+            if c not in reached:
+                reached.add(c)
+                todo.append(c)
+    loose = [b for b in bones if b not in reached]
+    if loose:
+        raise LabsimError(
+            f"{path}: bone(s) {', '.join(loose[:5])}{' …' if len(loose) > 5 else ''} defined in :bonedata are not "
+            "connected to root by the :hierarchy section (a line of it missing?); fix or re-export the skeleton"
+        )
     if not root_order:
         root_order = ["TX", "TY", "TZ", "RX", "RY", "RZ"]
     return Asf(path, INCH / length_unit, angle_deg, root_order, root_axis, bones, children, parent)

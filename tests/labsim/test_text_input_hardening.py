@@ -58,3 +58,18 @@ def test_subject_yaml_non_number_named(capsys, tmp_path, line, key):
     p.write_bytes(b"name: P\nsex: male\nheight_m: 1.8\n" + line)
     err = _run(capsys, [str(tmp_path / "o"), "--subject", str(p)])
     assert "p.yaml" in err and f"{key} must be a number" in err
+
+
+@pytest.mark.parametrize(
+    "drop,named",
+    [("thorax lowerneck", "lowerneck, upperneck, head"), ("rwrist rhand", "rhand, rfingers, rthumb")],
+)
+def test_asf_hierarchy_line_missing(capsys, tmp_path, test_data, drop, named):
+    """Found by bench/fuzz_text.py: a dropped :hierarchy line left bones without a parent
+    (`KeyError: 'lowerneck'` in retargeting); now the bones that hang from nothing are named."""
+    for f in ("35.asf", "35_01.amc"):
+        shutil.copy(test_data / "cmu" / f, tmp_path / f)
+    asf = tmp_path / "35.asf"
+    asf.write_text("\n".join(ln for ln in asf.read_text().splitlines() if not ln.strip().startswith(drop)) + "\n")
+    err = _run(capsys, [str(tmp_path / "o"), "--motion", f"amc:{asf}:{tmp_path / '35_01.amc'}", "--seconds", "0.05"])
+    assert "35.asf" in err and named in err and "not connected to root" in err
