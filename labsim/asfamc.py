@@ -111,7 +111,7 @@ def parse_asf(path: str | Path) -> Asf:
             if tok[0] == "order":
                 root_order = [t.upper() for t in tok[1:]]
             elif tok[0] == "axis":
-                root_axis = tok[1].upper() if len(tok) > 1 else "XYZ"
+                root_axis = _order(path, ln, tok[1] if len(tok) > 1 else "XYZ")
         elif section == ":bonedata":
             if tok[0] == "begin":
                 if cur is not None:
@@ -149,8 +149,10 @@ def parse_asf(path: str | Path) -> Asf:
                 if cur["length"] < 0:
                     raise _err(path, ln, f"negative bone length {cur['length']}")
             elif tok[0] == "axis":
+                if len(tok) not in (4, 5):  # a split number ('-6.5 583e-016') shifted the order into the angles
+                    raise _err(path, ln, f"'axis' needs three angles and an order like XYZ, got {len(tok) - 1} values")
                 cur["axis"] = _floats(path, ln, tok[1:4], 3)
-                cur["axis_order"] = tok[4].upper() if len(tok) > 4 else "XYZ"
+                cur["axis_order"] = _order(path, ln, tok[4] if len(tok) > 4 else "XYZ")
             elif tok[0] == "dof":
                 d = [t.lower() for t in tok[1:]]
                 for t in d:
@@ -193,6 +195,13 @@ def parse_asf(path: str | Path) -> Asf:
     if not root_order:
         root_order = ["TX", "TY", "TZ", "RX", "RY", "RZ"]
     return Asf(path, INCH / length_unit, angle_deg, root_order, root_axis, bones, children, parent)
+
+
+def _order(path: Path, ln: int, tok: str) -> str:
+    """An Euler axis order (a permutation of XYZ)."""
+    if sorted(tok.upper()) != ["X", "Y", "Z"]:
+        raise _err(path, ln, f"axis order {tok!r} is not a permutation of XYZ")
+    return tok.upper()
 
 
 @dataclass

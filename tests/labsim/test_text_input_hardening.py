@@ -73,3 +73,23 @@ def test_asf_hierarchy_line_missing(capsys, tmp_path, test_data, drop, named):
     asf.write_text("\n".join(ln for ln in asf.read_text().splitlines() if not ln.strip().startswith(drop)) + "\n")
     err = _run(capsys, [str(tmp_path / "o"), "--motion", f"amc:{asf}:{tmp_path / '35_01.amc'}", "--seconds", "0.05"])
     assert "35.asf" in err and named in err and "not connected to root" in err
+
+
+@pytest.mark.parametrize(
+    "old,new,named",
+    [
+        ("axis 0 0 -20   XYZ", "axis 0 0 -2\t0   XYZ", "'axis' needs three angles and an order like XYZ, got 5"),
+        ("axis 0 0 -20   XYZ", "axis 0 0 -20   XQZ", "axis order 'XQZ' is not a permutation of XYZ"),
+    ],
+)
+def test_asf_axis_line_damaged(capsys, tmp_path, test_data, old, new, named):
+    """Found by bench/fuzz_text.py: a tab splitting a number of an 'axis' line shifted '-90' into the Euler
+    order (`KeyError: '-'`, after three wrong angles were taken)."""
+    for f in ("35.asf", "35_01.amc"):
+        shutil.copy(test_data / "cmu" / f, tmp_path / f)
+    asf = tmp_path / "35.asf"
+    text = asf.read_text()
+    assert old in text
+    asf.write_text(text.replace(old, new, 1))
+    err = _run(capsys, [str(tmp_path / "o"), "--motion", f"amc:{asf}:{tmp_path / '35_01.amc'}", "--seconds", "0.05"])
+    assert "35.asf:" in err and named in err
