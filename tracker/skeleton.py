@@ -386,6 +386,11 @@ class BodyDims:
             return v
 
         for group in ("bones", "depth_suppression"):
+            if group in doc and not doc[group]:  # a key left without its entries: a cut or hand-damaged file
+                raise SubjectFileError(
+                    f"subject file {path}: '{group}' is present but empty (a truncated file?); "
+                    "restore it or re-run `kinlab postproc`"
+                )
             if not isinstance(doc.get(group) or {}, dict):
                 raise SubjectFileError(f"subject file {path}: '{group}' must be a mapping; re-run `kinlab postproc`")
         bones = {k: val(v, "length", "bones", k) for k, v in (doc.get("bones") or {}).items()}

@@ -144,3 +144,17 @@ def test_one_sided_bone_takes_the_other_side_and_says_so(tmp_path):
     p.write_text(yaml.safe_dump(d))
     with pytest.raises(sk.SubjectFileError, match=r"RH-RK has no length.*so was LH-LK.*--subject"):
         sk.BodyDims.from_yaml(p)
+
+
+def test_subject_file_cut_after_a_section_key_is_refused(tmp_path):
+    """A subject.yaml cut right after 'depth_suppression:' (found by bench/fuzz_text.py subject.track):
+    the empty section must not silently become the default suppression."""
+    text = yaml.safe_dump(sk.default_dims().to_yaml_doc(), sort_keys=False)
+    cut = text[: text.index("depth_suppression:") + len("depth_suppression:")] + "\n"
+    p = tmp_path / "subject.yaml"
+    p.write_text(cut)
+    with pytest.raises(sk.SubjectFileError, match=r"'depth_suppression' is present but empty"):
+        sk.BodyDims.from_yaml(p)
+    full = tmp_path / "full.yaml"
+    full.write_text(text)
+    sk.BodyDims.from_yaml(full)  # the whole file still reads
