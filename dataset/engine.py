@@ -87,6 +87,10 @@ def start_client(opt: RunOptions):
             "distributed.scheduler.allowed-failures": 0,
             "distributed.nanny.pre-spawn-environ": env,
             "distributed.worker.daemon": False,
+            # Dask's statistical profiler samples every worker thread's stack every 10 ms; on a
+            # one-thread worker that holds the GIL against the stage itself (bench/dataset_batch.py:
+            # stages 1.46x slower and 1.74x the CPU time of a plain process pool with it on)
+            "distributed.worker.profile.enabled": False,
         }
     ):
         try:
