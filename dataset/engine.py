@@ -82,6 +82,12 @@ def start_client(opt: RunOptions):
         raise DatasetError(f"--workers {opt.workers}: need at least 1")
     env = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}))
     env.update({"OMP_NUM_THREADS": 1, "MKL_NUM_THREADS": 1, "OPENBLAS_NUM_THREADS": 1, "NUMBA_NUM_THREADS": 1})
+    # Dask's default MALLOC_TRIM_THRESHOLD_=65536 makes glibc hand freed memory back to the OS at once
+    # and turns off its adaptive mmap threshold: every depth-frame-sized array is then a fresh mmap and
+    # its page faults (bench/dataset_batch.py: the stages 1.3x slower, in CPU time too). glibc's own
+    # adaptive default suits kinlab's frame-by-frame work; a user's own setting is kept.
+    if "MALLOC_TRIM_THRESHOLD_" not in os.environ:
+        env["MALLOC_TRIM_THRESHOLD_"] = None  # None unsets it (distributed.nanny._get_env_variables)
     with dask.config.set(
         {
             "distributed.scheduler.allowed-failures": 0,

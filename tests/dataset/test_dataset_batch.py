@@ -261,6 +261,7 @@ def test_local_cluster_listens_on_loopback_only() -> None:
 
     from dataset.engine import RunOptions, start_client
 
+    user_trim = "MALLOC_TRIM_THRESHOLD_" in os.environ  # before the nannies touch os.environ
     client, cluster = start_client(RunOptions(workers=2))
     try:
         procs = [psutil.Process()] + psutil.Process().children(recursive=True)
@@ -271,6 +272,9 @@ def test_local_cluster_listens_on_loopback_only() -> None:
         assert client.run(lambda: os.environ.get("OMP_NUM_THREADS")) and set(
             client.run(lambda: os.environ.get("OMP_NUM_THREADS")).values()
         ) == {"1"}
+        if not user_trim:
+            # Dask's default (65536) makes every frame-sized array a fresh mmap: stages 1.3x slower
+            assert set(client.run(lambda: os.environ.get("MALLOC_TRIM_THRESHOLD_")).values()) == {None}
     finally:
         client.close()
         cluster.close()
