@@ -62,8 +62,8 @@ def record_in_child(oni: Path, out_dir: Path, record_kwargs: dict) -> None:
     """Run ``capture.cli._record(out_dir, **record_kwargs)`` in a child Python and take on its outcome.
 
     A child killed by a signal is ``CaptureError`` naming ``oni`` and the signal; its ``CaptureError``
-    (or OSError) is re-raised here with the same message; Ctrl-C reaches the child (same process group)
-    and stops its recording as without a child.
+    (or OSError) is re-raised here with the same message; SIGINT (Ctrl-C, or the station's stop key, which
+    signals this process only) is passed on to the child and stops its recording as without a child.
     """
     out_file = out_dir / CAPTURE_FILE
     had_dir, had_file = out_dir.exists(), out_file.exists()
@@ -90,8 +90,10 @@ def record_in_child(oni: Path, out_dir: Path, record_kwargs: dict) -> None:
             t.start()
         main = threading.current_thread() is threading.main_thread()
         old = {}
-        if main:  # Ctrl-C goes to the whole process group: the child stops its recording, we wait for it
-            old[signal.SIGINT] = signal.signal(signal.SIGINT, signal.SIG_IGN)
+        if main:  # SIGINT / SIGTERM are passed on: the child stops its recording, we wait for it
+            # (a terminal's Ctrl-C reaches the child twice, from the terminal and from here: the recorder's
+            # stop is idempotent; the station signals only this process, so without this the child recorded on)
+            old[signal.SIGINT] = signal.signal(signal.SIGINT, lambda s, f: p.send_signal(signal.SIGINT))
             old[signal.SIGTERM] = signal.signal(signal.SIGTERM, lambda s, f: p.terminate())
         try:
             rc = p.wait()
@@ -118,9 +120,10 @@ def record_in_child(oni: Path, out_dir: Path, record_kwargs: dict) -> None:
         if not had_dir and out_dir.is_dir() and not any(out_dir.iterdir()):
             out_dir.rmdir()
         raise CaptureError(
-            f"recording {oni}: the OpenNI2 runtime crashed ({_signame(rc)}) while playing it back — the file is"
-            f" damaged or truncated;{removed} nothing was recorded. The .oni is unchanged: re-export or copy"
-            " the recording again"
+            f"recording {oni}: the OpenNI2 runtime crashed ({_signame(rc)}) while playing it back;{removed}"
+            " nothing was recorded. The .oni is unchanged. Record it again: the runtime also crashes now and then"
+            " on an intact file at --playback real on a busy machine; if it crashes every time (or at"
+            " --playback fast), the file is damaged or truncated: re-export or copy the recording again"
         )
     if rc == 0:
         return

@@ -237,6 +237,10 @@ class OpenNIDevice:
         self._n_frames: dict[str, int] = {}
         self._delivered: dict[str, int] = {"depth": 0, "color": 0}  # handed to the recorder
         self._read: dict[str, int] = {"depth": 0, "color": 0}  # read from the runtime
+        # the highest frame index read / handed on: a playback at real speed skips frames the reader was late
+        # for, so its last frame (index = the file's frame count) ends the file, not the count of frames read
+        self._last_read: dict[str, int] = {"depth": 0, "color": 0}
+        self._last_delivered: dict[str, int] = {"depth": 0, "color": 0}
 
     def _spec(self) -> str:
         return f"openni:{self.target}" if self.target else "openni"
@@ -419,6 +423,7 @@ class OpenNIDevice:
                 finally:
                     frame.close()
                 self._read[name] += 1
+                self._last_read[name] = max(self._last_read[name], out.frame_index)
                 if self.is_file:  # a file can wait for the recorder: no frame of a recording is skipped
                     while not self._stopping.is_set():
                         try:
@@ -435,7 +440,9 @@ class OpenNIDevice:
             self._pump_done.set()
 
     def _finished_reading(self) -> bool:
-        return bool(self._n_frames) and all(self._read[n] >= c for n, c in self._n_frames.items())
+        return bool(self._n_frames) and all(
+            self._read[n] >= c or self._last_read[n] >= c for n, c in self._n_frames.items()
+        )
 
     def read(self, timeout_s: float) -> list[DeviceFrame]:
         import queue
@@ -455,10 +462,13 @@ class OpenNIDevice:
                 break
         for f in frames:
             self._delivered[f.stream] += 1
+            self._last_delivered[f.stream] = max(self._last_delivered[f.stream], f.frame_index)
         return frames
 
     def _finished(self) -> bool:
-        return bool(self._n_frames) and all(self._delivered[n] >= c for n, c in self._n_frames.items())
+        return bool(self._n_frames) and all(
+            self._delivered[n] >= c or self._last_delivered[n] >= c for n, c in self._n_frames.items()
+        )
 
     def begin_trial(self) -> str | None:
         return "background clip done: the subject may now enter the scene" if not self.is_file else None
