@@ -28,7 +28,7 @@ is reflected back into the range by the same amount (:func:`reflect`).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -248,7 +248,9 @@ class BodyDims:
     suppression : (19,) tuple in :data:`POINTS` order: how far the visible surface lies in
         front of each model point along the camera ray (§6.3 "depth suppression").
     subject : the subject's name; source : file it came from (or ""); notes : what was filled
-    in (a bone measured on one side only takes the other side's length, and says so).
+    in (a bone measured on one side only takes the other side's length, and says so);
+    file_warnings : what the subject file lacks that post-processing always writes (a cut file), said
+    loudly by :attr:`warnings`.
     """
 
     lengths: tuple[float, ...]
@@ -256,6 +258,7 @@ class BodyDims:
     subject: str = ""
     source: str = ""
     notes: tuple[str, ...] = ()
+    file_warnings: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         if len(self.lengths) != NB or len(self.suppression) != len(POINTS):
@@ -280,8 +283,8 @@ class BodyDims:
     def warnings(self) -> tuple[str, ...]:
         """Plausibility warnings: bones outside the usual adult range (:data:`_LENGTH_RANGE`),
         with the measured value — real people and the Kinect SDK's bones fall outside it at
-        times (a 237 mm SDK shin), so these are reported, not refused."""
-        out = []
+        times (a 237 mm SDK shin), so these are reported, not refused; and :attr:`file_warnings`."""
+        out = list(self.file_warnings)
         for name, L in zip(BONE_NAMES, self.lengths):
             lo, hi = _LENGTH_RANGE[name]
             if not (lo <= L <= hi):
@@ -395,9 +398,26 @@ class BodyDims:
                 raise SubjectFileError(f"subject file {path}: '{group}' must be a mapping; re-run `kinlab postproc`")
         bones = {k: val(v, "length", "bones", k) for k, v in (doc.get("bones") or {}).items()}
         sup = {k: val(v, "value", "depth_suppression", k) for k, v in (doc.get("depth_suppression") or {}).items()}
-        return cls.from_mm(
+        dims = cls.from_mm(
             bones, {k: v for k, v in sup.items() if v is not None}, str(doc.get("subject", "")), str(path)
         )
+        # post-processing writes every bone and every joint's suppression (null where it measured none):
+        # an entry that is not there at all is a cut or edited file, and what fills it in must be said
+        lacking = []
+        absent = [n for n in BONE_NAMES if n not in DEFAULT_EXTRA and n not in bones]
+        if absent:
+            lacking.append(f"bones {', '.join(absent)} (the other side's length used)")
+        if "depth_suppression" not in doc:
+            lacking.append("the depth_suppression section (the default suppression used)")
+        elif absent_sup := [p for p in EVAL_JOINTS if p not in sup]:
+            lacking.append(f"depth_suppression of {', '.join(absent_sup)} (the other side's or the default used)")
+        if not lacking:
+            return dims
+        msg = (
+            f"lacks {'; '.join(lacking)}, which post-processing always writes (null where unmeasured): "
+            "a truncated or edited file? Re-run `kinlab postproc` on the trial for a complete one"
+        )
+        return replace(dims, file_warnings=(msg,))
 
     def to_yaml_doc(self) -> dict:
         """The subject-file form (mm) that :meth:`from_yaml` reads back."""

@@ -158,3 +158,26 @@ def test_subject_file_cut_after_a_section_key_is_refused(tmp_path):
     full = tmp_path / "full.yaml"
     full.write_text(text)
     sk.BodyDims.from_yaml(full)  # the whole file still reads
+
+
+def test_subject_file_cut_inside_the_bones_is_said_loudly(tmp_path):
+    """A subject.yaml cut inside 'bones' (found by bench/fuzz_text.py subject.track, truncated at byte 816 of
+    postproc's file): the last bones and the whole depth_suppression section are gone, which the tracker
+    fills in (the other side's bone, the default suppression) — not silently: the warning names what the
+    file lacks. A complete file gives no such warning."""
+    text = yaml.safe_dump(sk.default_dims().to_yaml_doc(), sort_keys=False)
+    cut = text[: text.index("  LK-LA:")]
+    p = tmp_path / "subject.yaml"
+    p.write_text(cut)
+    dims = sk.BodyDims.from_yaml(p)
+    w = [x for x in dims.warnings if "lacks" in x]
+    assert len(w) == 1 and "bones LK-LA" in w[0] and "depth_suppression section" in w[0], dims.warnings
+    assert "kinlab postproc" in w[0]
+    doc = yaml.safe_load(text)
+    del doc["depth_suppression"]["RW"]
+    p.write_text(yaml.safe_dump(doc))
+    w = [x for x in sk.BodyDims.from_yaml(p).warnings if "lacks" in x]
+    assert len(w) == 1 and "depth_suppression of RW" in w[0], w
+    full = tmp_path / "full.yaml"
+    full.write_text(text)
+    assert not [x for x in sk.BodyDims.from_yaml(full).warnings if "lacks" in x]
