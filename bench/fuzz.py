@@ -262,13 +262,14 @@ def machine() -> str:
 def format_table(res: dict[str, dict]) -> str:
     head = (
         f"{'target':<22}{'inputs':>7}{'ok':>6}{'clean':>7}{'wrong':>7}{'unhandled':>10}{'hang':>6}{'native':>8}"
-        f"{'modified':>9}{'contained':>10}{'wall s':>8}"
+        f"{'modified':>9}{'contained':>10}{'wall s':>8}{'cpu s':>8}"
     )
     lines = [head]
     for name, r in res.items():
         lines.append(
             f"{name:<22}{r['inputs']:>7}{r['ok']:>6}{r['clean']:>7}{r['wrong']:>7}{r['unhandled']:>10}"
             f"{r['hang']:>6}{r['native']:>8}{r['modified']:>9}{r.get('contained', 0):>10}{r['wall_s']:>8}"
+            f"{r.get('cpu_s', '-'):>8}"
         )
     return "\n".join(lines)
 

@@ -544,6 +544,13 @@ def _argv_trk_subject(f: Path, w: Path) -> list[str]:
     ]
 
 
+_TRK_NAMES = {  # what post-processing writes into every subject.yaml (null where unmeasured)
+    "bones": ("P-RH", "P-LH", "P-N", "N-H", "N-RS", "N-LS", "RS-RE", "RE-RW", "LS-LE", "LE-LW")
+    + ("RH-RK", "RK-RA", "LH-LK", "LK-LA"),
+    "depth_suppression": ("H", "N", "RS", "LS", "RE", "LE", "RW", "LW", "RH", "LH", "RK", "LK", "RA", "LA"),
+}
+
+
 def _trk_subject_check(cp: subprocess.CompletedProcess, f: Path) -> str | None:
     """Exit 0: the file is a YAML mapping in mm whose every bone length and depth suppression present is a
     finite number of human size (a bone 10-1000 mm, a suppression 0-250 mm), read here independently."""
@@ -552,10 +559,16 @@ def _trk_subject_check(cp: subprocess.CompletedProcess, f: Path) -> str | None:
         return "exit 0 but the file is not a YAML mapping"
     if doc.get("units", "mm") != "mm":
         return f"accepted units {doc.get('units')!r}"
+    warned = "lacks" in cp.stderr and "warning" in cp.stderr.lower()  # a loud "file lacks …" (a cut file)
     for group, key, lo, hi in (("bones", "length", 10.0, 1000.0), ("depth_suppression", "value", 0.0, 250.0)):
         sec = doc.get(group)
+        if sec is None and group == "depth_suppression" and warned and group in cp.stderr:
+            continue
         if not isinstance(sec, dict):
             return f"accepted a {group} section {type(sec).__name__}"
+        names = _TRK_NAMES[group]
+        if any(n not in sec for n in names) and not (warned and group in cp.stderr):
+            return f"{group} lacks {[n for n in names if n not in sec]} and no warning said so"
         for k, v in sec.items():
             x = v.get(key) if isinstance(v, dict) else v
             if x is None:
@@ -668,11 +681,47 @@ def _prewarm() -> None:
         "tracker.runner",
         "postproc.cli",
         "matplotlib.pyplot",
+        "tracker.kernels",
+        "tracker.geodesic",
+        "tracker.parts_forest",
+        "tracker.staticbg",
+        "tracker.skeleton",
+        "postproc.refine",
+        "postproc.gapfill.rigidfit",
+        "labsim.kinect",
+        "labsim.raycast",
+        "labsim.mocapcams",
     ):
         try:
             importlib.import_module(m)
         except Exception:  # noqa: BLE001 — a missing optional module only costs start-up in the child
             pass
+    _prewarm_numba()
+
+
+def _prewarm_numba() -> None:
+    """Load every numba kernel of kinlab's rooms from numba's on-disk cache, once, before forking.
+
+    The same machine code a fresh ``kinlab`` process loads on first call (only the cache's entries for
+    this CPU, never a new compilation); done per child it was ~0.8 s of CPU per tracking case."""
+    try:
+        from numba.core.registry import CPUDispatcher
+    except ImportError:
+        return
+    rooms = ("tracker.", "postproc.", "labsim.", "capture.", "calibration.", "station.")
+    for name, mod in list(sys.modules.items()):
+        if mod is None or not name.startswith(rooms):
+            continue
+        for v in list(vars(mod).values()):
+            if not isinstance(v, CPUDispatcher) or getattr(v, "__module__", None) != name:
+                continue
+            try:
+                magic = v.targetctx.codegen().magic_tuple()
+                for key in v._cache._cache_file._load_index():
+                    if key[1] == magic:
+                        v.compile(key[0])
+            except Exception:  # noqa: BLE001 — no cache (yet): the child compiles, as a fresh process would
+                pass
 
 
 def _child(argv: list[str], cdir: Path) -> None:
@@ -729,12 +778,14 @@ def run_forked(
     results: dict[str, dict] = {}
     for ti, t in enumerate(targets):
         seeds = t.seeds(work / "seeds")
+        _prewarm_numba()  # the seed commands may have just compiled (and cached) the kernels
         ss = np.random.SeedSequence([seed, ti, sum(map(ord, t.name))])
         rngs = [np.random.default_rng(s) for s in ss.spawn(n)]
         counts: Counter = Counter()
         examples: dict[str, list] = {}
         n_mod = 0
         n_contained = 0  # clean errors that say a native crash (in a child of kinlab) was contained
+        cpu = 0.0
         t0 = time.perf_counter()
         running: dict[int, dict] = {}
         nxt = 0
@@ -768,7 +819,7 @@ def run_forked(
                 "seed": sf.name,
             }
 
-        def finish(pid: int, status: int | None) -> dict:
+        def finish(pid: int, status: int | None, cpu_s: float) -> dict:
             c = running.pop(pid)
             wall = time.perf_counter() - c["t0"]
             out = (c["cdir"] / ".stdout").read_text(errors="replace")
@@ -799,6 +850,7 @@ def run_forked(
                 "modified": modified,
                 "note": note,
                 "wall_s": round(wall, 2),
+                "cpu_s": round(cpu_s, 2),  # the child's user + system CPU (os.wait4's rusage)
                 "argv": c["argv"],
             }
             if not keep and outcome in ("ok", "clean") and not modified:
@@ -812,18 +864,19 @@ def run_forked(
                 nxt += 1
             time.sleep(0.005)
             for pid in list(running):
-                r_pid, status = os.waitpid(pid, os.WNOHANG)
+                r_pid, status, ru = os.wait4(pid, os.WNOHANG)
                 if r_pid == 0:
                     if time.perf_counter() - running[pid]["t0"] > t.timeout_s:
                         os.kill(pid, signal.SIGKILL)
-                        os.waitpid(pid, 0)
-                        rec = finish(pid, None)
+                        _, _, ru = os.wait4(pid, 0)
+                        rec = finish(pid, None, ru.ru_utime + ru.ru_stime)
                     else:
                         continue
                 else:
-                    rec = finish(pid, status)
+                    rec = finish(pid, status, ru.ru_utime + ru.ru_stime)
                 done += 1
                 counts[rec["outcome"]] += 1
+                cpu += rec["cpu_s"]
                 n_mod += bool(rec["modified"])
                 n_contained += rec["outcome"] == "clean" and CONTAINED in str(rec["note"])
                 if rec["outcome"] not in ("ok", "clean") or rec["modified"]:
@@ -845,6 +898,7 @@ def run_forked(
             "modified": n_mod,
             "contained": n_contained,
             "wall_s": round(time.perf_counter() - t0, 1),
+            "cpu_s": round(cpu, 1),
             "examples": examples,
         }
     return results
@@ -865,6 +919,7 @@ def tally(log: Path) -> dict[str, dict]:
         d["modified"] += bool(r["modified"])
         d["contained"] += r["outcome"] == "clean" and fuzz.CONTAINED in str(r["note"])
         d["wall_s"] = round(d["wall_s"] + r["wall_s"], 1)  # summed per case (not the run's wall time)
+        d["cpu_s"] = round(d.get("cpu_s", 0.0) + r.get("cpu_s", 0.0), 1)  # the children's CPU, summed
     return res
 
 
