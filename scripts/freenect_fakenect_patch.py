@@ -22,6 +22,17 @@ fakenect, libfreenect-bin 0.5.3, under OpenNI2 2.2.0.33):
    first frame comes ~0.1 s or more after the start); about every second start then crashed in
    ``populateFrame`` (SIGSEGV / heap corruption). Under fakenect: a stream ignores frames for its
    first 1 s (kinlab sets up both streams meanwhile; at load ~60 that took more than 0.3 s).
+7. Always: the event thread's frame callback read ``depth``/``color`` while ``destroyStream`` deleted the
+   stream (fakenect's stop only clears a flag the thread tested before its sleep). The callbacks now load
+   the stream pointer atomically inside an in-flight count; ``destroyStream`` unpublishes the pointer,
+   waits (at most 2 s) until no callback is in flight, then deletes it (if one is still in flight, the
+   stream is leaked rather than freed under it). With a real Kinect the same window exists, shorter.
+8. Always: ``VideoStream::running`` was never initialised (the constructor's list leaves it out), and the
+   constructors of the depth and colour streams start libfreenect's streams, so a stream that OpenNI2 had
+   created but not started built frames whenever the heap left a non-zero byte there: under fakenect,
+   where frames flow at once, 9 of 20 check/record runs crashed (SIGSEGV in
+   ``DepthStream::populateFrame`` called from the event thread during ``create_color_stream``, or
+   ``malloc(): invalid size``, heap corruption; load ~15, 2026-12-17 11:27). Initialised to false.
 
 Usage: python3 scripts/freenect_fakenect_patch.py LIBFREENECT_SOURCE_DIR
 """
@@ -43,6 +54,18 @@ static inline uint16_t kinlab_fakenect_raw_to_mm(uint16_t raw)
 }
 """
 
+INFLIGHT = """    // kinlab fakenect (scripts/freenect_fakenect_patch.py, 7.): callbacks in flight on the event thread
+    int kinlab_inflight = 0;
+    void kinlab_enter() { __atomic_add_fetch(&kinlab_inflight, 1, __ATOMIC_SEQ_CST); }
+    void kinlab_leave() { __atomic_sub_fetch(&kinlab_inflight, 1, __ATOMIC_SEQ_CST); }
+    bool kinlab_quiet()  // true once no callback is in flight (<= 2 s); false: keep the stream (a leak, not a crash)
+    {
+      for (int i = 0; i < 2000 && __atomic_load_n(&kinlab_inflight, __ATOMIC_SEQ_CST) > 0; i++)
+        usleep(1000);
+      return __atomic_load_n(&kinlab_inflight, __ATOMIC_SEQ_CST) == 0;
+    }
+"""
+
 EDITS = [
     (
         "OpenNI2-FreenectDriver/src/DeviceDriver.cpp",
@@ -54,9 +77,51 @@ EDITS = [
             ),
             (
                 "      depth->buildFrame(data, timestamp);",
-                "      if (depth) depth->buildFrame(data, timestamp);  // kinlab fakenect: not created yet",
+                "      kinlab_enter();  // kinlab fakenect: a stream not created yet or being destroyed (7.)\n"
+                "      DepthStream* d = __atomic_load_n(&depth, __ATOMIC_SEQ_CST);\n"
+                "      if (d) d->buildFrame(data, timestamp);\n"
+                "      kinlab_leave();",
             ),
-            ("      color->buildFrame(data, timestamp);", "      if (color) color->buildFrame(data, timestamp);"),
+            (
+                "      color->buildFrame(data, timestamp);",
+                "      kinlab_enter();\n"
+                "      ColorStream* c = __atomic_load_n(&color, __ATOMIC_SEQ_CST);\n"
+                "      if (c) c->buildFrame(data, timestamp);\n"
+                "      kinlab_leave();",
+            ),
+            (
+                "    ColorStream* color;\n    DepthStream* depth;\n",
+                "    ColorStream* color;\n    DepthStream* depth;\n" + INFLIGHT,
+            ),
+            (
+                """      if (pStream == color)
+      {
+        Freenect::FreenectDevice::stopVideo();
+        delete color;
+        color = NULL;
+      }
+      if (pStream == depth)
+      {
+        Freenect::FreenectDevice::stopDepth();
+        delete depth;
+        depth = NULL;
+      }""",
+                """      if (pStream == color)  // kinlab fakenect (7.): unpublish, wait for a callback in flight, then delete
+      {
+        Freenect::FreenectDevice::stopVideo();
+        ColorStream* c = color;
+        __atomic_store_n(&color, (ColorStream*)NULL, __ATOMIC_SEQ_CST);
+        if (kinlab_quiet()) delete c;
+      }
+      if (pStream == depth)
+      {
+        Freenect::FreenectDevice::stopDepth();
+        DepthStream* d = depth;
+        __atomic_store_n(&depth, (DepthStream*)NULL, __ATOMIC_SEQ_CST);
+        if (kinlab_quiet()) delete d;
+      }""",
+            ),
+            ('#include "ColorStream.hpp"', '#include "ColorStream.hpp"\n#include <unistd.h>'),
         ],
     ),
     (
@@ -98,6 +163,10 @@ EDITS = [
                 "      running = true;",
             ),
             ('#include "Utility.hpp"', '#include "Utility.hpp"\n#include <cstdlib>\n#include <ctime>'),
+            (
+                "      frame_id(1),\n      device(device),\n",
+                "      frame_id(1),\n      device(device),\n      running(false),  // kinlab fakenect (8.): was never initialised\n",
+            ),
         ],
     ),
     (

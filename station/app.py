@@ -358,9 +358,11 @@ class Station:
         while rec.proc.poll() is None:
             self.header(st)
             self.show_trial(t, name, k)
-            self.console.print(
-                f"[bold red]RECORDING[/] {time.monotonic() - t0:5.1f} s  {rec.status or 'starting the recorder ...'}"
-            )
+            from rich.markup import escape
+
+            # the child's text is not markup (fakenect writes "Warning: No more lines in [PATH]" into it)
+            status = escape(rec.status) if rec.status else "starting the recorder ..."
+            self.console.print(f"[bold red]RECORDING[/] {time.monotonic() - t0:5.1f} s  {status}")
             self.footer("[space] stop the trial" if not t.duration_s else "(fixed length; [space] stops early)")
             key = self.keys.get(0.5)
             if key == " " and rec.started and not stop_sent:

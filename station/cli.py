@@ -5,6 +5,7 @@ Module-level imports stay light so ``kinlab --help`` is fast.
 
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
 
@@ -15,6 +16,13 @@ def _protocol(path: Path | None):
     from station.protocol import default_protocol, load_protocol
 
     return load_protocol(path) if path is not None else default_protocol()
+
+
+def _is_fd(stream, fd: int) -> bool:  # noqa: ANN001 — a text stream (a test's capture has no descriptor)
+    try:
+        return stream.fileno() == fd
+    except (AttributeError, OSError, ValueError):
+        return False
 
 
 def register(app: typer.Typer) -> None:
@@ -46,10 +54,18 @@ def register(app: typer.Typer) -> None:
         if window <= 0 or timeout <= 0:
             raise StationError(f"--window {window} / --timeout {timeout}: must be > 0")
         p = _protocol(protocol)
+        json_out = sys.stdout
+        if as_json and _is_fd(sys.stdout, 1):  # the JSON alone on stdout: native drivers print there
+            # (libfreenect's OpenNI2 driver "OpenNI2-FreenectDriver: Using libfreenect ...", fakenect at the
+            # dump's end, also at exit), so file descriptor 1 becomes stderr for everything else here
+            sys.stdout.flush()
+            json_out = os.fdopen(os.dup(1), "w")
+            os.dup2(2, 1)
         res = checks.fast_checks(p) if fast else checks.all_checks(p, device=device, window_s=window, timeout_s=timeout)
         failed = any(r.status == "fail" for r in res)
         if as_json:
-            print(json.dumps({"ok": not failed, "checks": [r.to_dict() for r in res]}, indent=1))
+            print(json.dumps({"ok": not failed, "checks": [r.to_dict() for r in res]}, indent=1), file=json_out)
+            json_out.flush()
         else:
             from rich.console import Console
 

@@ -36,21 +36,34 @@ def raw_to_mm(raw: np.ndarray) -> np.ndarray:
     return np.where(ok, np.floor(mm + 0.5), 0).astype(np.uint16)
 
 
-def write_dump(folder: Path, depth_mm: np.ndarray, color: np.ndarray | None = None, fps: float = 30.0) -> int:
-    """depth_mm (T, 480, 640) uint16 mm; color (T, 480, 640, 3) uint8 RGB or None. Returns frames written."""
+def write_dump(
+    folder: Path, depth_mm: np.ndarray, color: np.ndarray | None = None, fps: float = 30.0, repeat: int = 1
+) -> int:
+    """depth_mm (T, 480, 640) uint16 mm; color (T, 480, 640, 3) uint8 RGB or None; the T frames played
+    ``repeat`` times in a row (the repeats are hard links: fakenect takes each frame's time from its name,
+    so every frame needs a name of its own). Returns frames written (T x repeat)."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     lines = []
+    first: dict[tuple[str, int], Path] = {}
     t0 = 1_000_000.0
-    for i, d in enumerate(depth_mm):
-        assert d.shape == (480, 640), d.shape
-        t, ts = t0 + i / fps, int(round(i * 1e6 / fps)) + 1
-        name = f"d-{t:f}-{ts}.pgm"
-        (folder / name).write_bytes(b"P5 640 480 65535\n" + mm_to_raw(d).astype("<u2").tobytes())
-        lines.append(name)
-        if color is not None:
-            name = f"r-{t + 0.002:f}-{ts}.ppm"
-            (folder / name).write_bytes(b"P6 640 480 255\n" + np.ascontiguousarray(color[i], np.uint8).tobytes())
+    n = len(depth_mm)
+    for j in range(n * repeat):
+        i = j % n
+        t, ts = t0 + j / fps, int(round(j * 1e6 / fps)) + 1
+        for kind, name in (("d", f"d-{t:f}-{ts}.pgm"), ("r", f"r-{t + 0.002:f}-{ts}.ppm")):
+            if kind == "r" and color is None:
+                continue
+            path = folder / name
+            if (kind, i) in first:
+                path.hardlink_to(first[kind, i])
+            elif kind == "d":
+                assert depth_mm[i].shape == (480, 640), depth_mm[i].shape
+                path.write_bytes(b"P5 640 480 65535\n" + mm_to_raw(depth_mm[i]).astype("<u2").tobytes())
+            else:
+                assert color is not None
+                path.write_bytes(b"P6 640 480 255\n" + np.ascontiguousarray(color[i], np.uint8).tobytes())
+            first.setdefault((kind, i), path)
             lines.append(name)
     (folder / "INDEX.txt").write_text("\n".join(lines) + "\n")
-    return len(depth_mm)
+    return n * repeat

@@ -3,9 +3,12 @@ built with FAKENECT=1: scripts/freenect_fakenect_patch.py) inside the real OpenN
 own playback library fakenect (Debian libfreenect-bin), fed a dump made from real Kinect depth and colour
 (the carried kinect_room_12frames.oni, depth converted to the Kinect's raw 11-bit disparity).
 
-`kinlab check` finds the Kinect, `kinlab record --device openni` records from it, and the dump's end is
-reported as the device stopping. Skipped (with the reason) where the patched driver or fakenect is not
-there: building the driver takes minutes (2 min 25 s here at load ~60), so CI does not build it.
+`kinlab check` finds the Kinect, `kinlab record --device openni` and the station record from it, and the
+dump's end is reported as the device stopping. The driver is built once by the session fixture
+(``FAKENECT=1 BUILD_ONLY=1 CACHE=.venv/kinlab-freenect bash scripts/build_freenect_driver.sh``: about
+2 min 20 s the first time, then cached under .venv, so a second run takes no time); the tests are skipped,
+with the script's own message, only where it cannot be built (not root, no Debian source or packages).
+``KINLAB_FREENECT_DRIVER=PATH`` uses a driver built elsewhere instead.
 """
 
 from __future__ import annotations
@@ -25,26 +28,41 @@ from capture.info import summarise
 from capture.sessionreader import SessionReader
 
 FAKENECT_LIB = Path("/usr/lib/x86_64-linux-gnu/fakenect/libfreenect.so.0.5")
-INSTALLED = Path("/usr/lib/x86_64-linux-gnu/OpenNI2/Drivers/libFreenectDriver.so.0")
 RUNTIME = Path("/usr/lib/x86_64-linux-gnu/libOpenNI2.so.0")
-HOWTO = "build it: FAKENECT=1 BUILD_ONLY=1 KEEP_BUILD=/tmp/fn bash scripts/build_freenect_driver.sh, then set KINLAB_FREENECT_DRIVER=/tmp/fn/build/lib/OpenNI2-FreenectDriver/libFreenectDriver.so.0.5.3"
+CACHE = Path(os.environ.get("KINLAB_FREENECT_CACHE", REPO / ".venv" / "kinlab-freenect"))
+BUILD = f"FAKENECT=1 BUILD_ONLY=1 CACHE={CACHE} bash scripts/build_freenect_driver.sh"
+BUILD_TIMEOUT_S = 1800  # 2 min 17 s - 2 min 25 s at load ~50 on the 2-core machine
 
 
-def _driver() -> Path:
-    p = Path(os.environ.get("KINLAB_FREENECT_DRIVER", INSTALLED))
-    if not p.is_file():
-        pytest.skip(f"libfreenect's OpenNI2 driver is not built ({p} missing); {HOWTO}")
-    if b"FAKENECT_PATH" not in p.read_bytes():
-        pytest.skip(f"{p} was built without fakenect support; {HOWTO}")
-    if not FAKENECT_LIB.is_file():
+@pytest.fixture(scope="session")
+def freenect_driver() -> Path:
+    """The fakenect-capable driver: $KINLAB_FREENECT_DRIVER, else built (or found cached) in CACHE."""
+    if os.environ.get("KINLAB_FREENECT_DRIVER"):
+        p = Path(os.environ["KINLAB_FREENECT_DRIVER"])
+        if not p.is_file():
+            pytest.fail(f"KINLAB_FREENECT_DRIVER={p}: no such file; unset it to build the driver ({BUILD})")
+    else:
+        r = subprocess.run(
+            ["bash", str(REPO / "scripts" / "build_freenect_driver.sh")],
+            env=dict(os.environ, FAKENECT="1", BUILD_ONLY="1", CACHE=str(CACHE)),
+            cwd=REPO,
+            capture_output=True,
+            text=True,
+            timeout=BUILD_TIMEOUT_S,
+        )
+        if r.returncode != 0:
+            why = " | ".join((r.stderr.strip() or r.stdout.strip()).splitlines()[-3:])
+            pytest.skip(f"libfreenect's OpenNI2 driver cannot be built here ({BUILD}: exit {r.returncode}: {why})")
+        p = CACHE / "libFreenectDriver.so.0"
+    assert b"FAKENECT_PATH" in p.read_bytes(), f"{p} was built without fakenect support ({BUILD})"
+    if not FAKENECT_LIB.is_file():  # the build script installs it (libfreenect-bin)
         pytest.skip(f"fakenect is not installed ({FAKENECT_LIB} missing): apt-get install libfreenect-bin")
     return p
 
 
-@pytest.fixture
-def kinect(tmp_path, test_data):
-    """(environment with the fakenect Kinect, the dump's expected depth frames in mm)."""
-    drv = _driver()
+def make_kinect(tmp_path: Path, test_data: Path, drv: Path, repeat: int) -> tuple[dict, np.ndarray]:
+    """(environment with the fakenect Kinect, the dump's expected depth frames in mm); the 12 real frames
+    played ``repeat`` times (at 30 Hz: 0.4 s each time)."""
     redist = tmp_path / "redist"  # a runtime folder holding only the freenect driver (OPENNI2_REDIST64)
     (redist / "OpenNI2" / "Drivers").mkdir(parents=True)
     (redist / "libOpenNI2.so").symlink_to(RUNTIME)
@@ -54,8 +72,7 @@ def kinect(tmp_path, test_data):
     subprocess.run([sys.executable, str(REPO / "tests/capture/oni_dump.py"), str(oni), str(npz)], check=True)
     z = np.load(npz)
     depth, color = z["depth_img"], z["color_img"]
-    k = 5  # 12 real frames played 5 times: 2 s at 30 Hz
-    write_dump(tmp_path / "dump", np.concatenate([depth] * k), np.concatenate([color] * k))
+    write_dump(tmp_path / "dump", depth, color, repeat=repeat)
     env = dict(
         os.environ,
         PYTHONPATH=str(REPO),
@@ -64,6 +81,22 @@ def kinect(tmp_path, test_data):
         LD_PRELOAD=str(FAKENECT_LIB),
     )
     return env, np.stack([raw_to_mm(mm_to_raw(d)) for d in depth])
+
+
+@pytest.fixture
+def kinect(tmp_path, test_data, freenect_driver):
+    """The fakenect Kinect with a 2 s dump (12 real frames played 5 times)."""
+    return make_kinect(tmp_path, test_data, freenect_driver, repeat=5)
+
+
+def _few_device_gaps(summary: dict, n: int) -> None:
+    """No frame lost by kinlab; the device may skip a few. OpenNI2 keeps one frame per stream: a frame the
+    recorder's pump thread has not read when the next arrives (33 ms later; seen at load ~20 on the 2-core
+    machine) is replaced, and the recorder counts the skipped device index as a device gap, as it must."""
+    reasons = {r for by_reason in summary["drops"].values() for r in by_reason}
+    assert reasons <= {"device_gap"}, summary["drops"]
+    gaps = max((sum(d.values()) for d in summary["drops"].values()), default=0)
+    assert gaps <= max(2, n // 10), summary["drops"]
 
 
 def _kinlab(args, env, timeout=120):
@@ -80,9 +113,9 @@ def _kinlab(args, env, timeout=120):
 def test_kinlab_check_finds_the_kinect(kinect, tmp_path):
     env, _ = kinect
     r = _kinlab(["check", "--device", "openni", "--json"], env)
-    assert r.returncode == 0 and "{" in r.stdout, f"exit {r.returncode}: {r.stdout} {r.stderr}"
-    out = r.stdout[r.stdout.index("{") :]
-    sensor = next(c for c in json.loads(out)["checks"] if c["name"] == "sensor")
+    assert r.returncode == 0, f"exit {r.returncode}: {r.stdout} {r.stderr}"
+    assert "OpenNI2-FreenectDriver: Using libfreenect" in r.stderr  # the driver's own chatter, not in the JSON
+    sensor = next(c for c in json.loads(r.stdout)["checks"] if c["name"] == "sensor")
     assert sensor["status"] == "pass" and "Kinect" in sensor["detail"] and "30" in sensor["detail"], r.stdout + r.stderr
 
 
@@ -96,7 +129,8 @@ def test_record_from_the_kinect_and_the_dump_end_is_the_device_stopping(kinect, 
     stops = [e for e in s["events"] if "device_stalled" in str(e)]
     assert stops, s["events"]  # the session itself records why it ended
     n = s["streams"]["depth"]["count"]
-    assert 20 <= n <= 60 and s["drops"] == {} and s["pairing"]["unpaired_depth"] == 0
+    assert 20 <= n <= 60 and s["pairing"]["unpaired_depth"] == 0
+    _few_device_gaps(s, n)
     with SessionReader(out) as rd:
         frames = [f.image for f in rd.iter_frames("/kinect/depth/image_raw")]
     assert len(frames) == n
@@ -104,3 +138,43 @@ def test_record_from_the_kinect_and_the_dump_end_is_the_device_stopping(kinect, 
         err = [np.abs(img.astype(int) - e.astype(int)).max() for e in expected]
         assert min(err) <= 1, min(err)
     assert (frames[0] > 0).mean() > 0.7  # ~76 % valid depth in the real recording
+
+
+def test_the_station_records_from_the_kinect_until_the_dump_ends(tmp_path, test_data, freenect_driver, monkeypatch):
+    """The station (through a pseudo-terminal) checks the fakenect Kinect, records a trial from it that the
+    operator never stops: the dump's end stops the recorder, the take is kept and the QC line says why."""
+    sys.path.insert(0, str(REPO / "tests" / "station"))
+    from station_helpers import Terminal, write_protocol
+
+    env, _ = make_kinect(tmp_path, test_data, freenect_driver, repeat=10)  # 4 s of frames per process
+    for k in ("OPENNI2_REDIST64", "FAKENECT_PATH", "LD_PRELOAD"):
+        monkeypatch.setenv(k, env[k])  # the station's children (check, record) inherit the Kinect
+    proto = write_protocol(tmp_path / "day.yaml", device="openni", background_s=0.5, motions=["M02"], trials=1)
+    term = Terminal(["station", proto, "--window", "0.4"], tmp_path)
+    try:
+        term.expect(r"NEXT  M02 trial 1 .*-> S1_M02_T1\n", timeout=120)
+        term.expect(r"checks: \d+ pass, \d+ warn, 0 fail")  # the sensor check passed on the Kinect
+        term.expect(r"\[space\] start")
+        term.send(" ")
+        term.expect(r"RECORDING")
+        m = term.expect(r"DONE  S1_M02_T1  .*\nQC    ([^\n]*(\n [^\n]*)*)\n", timeout=120)
+        qc = m.group(1).replace("\n", "")
+        assert "recording stopped early" in qc and "delivered no frame for 2 s" in qc, qc
+        term.expect(r"\[enter\] accept")
+        term.send("\r")
+        term.expect(r"PROTOCOL COMPLETE: 1 trials accepted", timeout=60)
+        assert term.wait() == 0
+    finally:
+        term.close()
+    session = tmp_path / "out" / "S1_M02_T1"
+    s = summarise(session)
+    assert any("device_stalled" in str(e) for e in s["events"]), s["events"]
+    n = s["streams"]["depth"]["count"]
+    assert n >= 20 and s["pairing"]["unpaired_depth"] == 0, s
+    _few_device_gaps(s, n)
+    with SessionReader(session) as rd:
+        md = rd.metadata
+        assert (md["session"]["subject"], md["session"]["motion"]) == ("S1", "M02")
+        assert "Kinect" in json.dumps(md["device"]), md["device"]
+        assert rd.topics["/kinect/background/depth/image_raw"].count >= 5  # the background clip (0.5 s)
+    assert json.loads((session / "qc.json").read_text())["verdict"] in ("ok", "redo")
