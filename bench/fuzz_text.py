@@ -235,6 +235,8 @@ def _mocap_check(cp: subprocess.CompletedProcess, f: Path) -> str | None:
             keys = [k.strip() for k in raw[1].split("\t") if k.strip()]
             vals = [v.strip() for v in raw[2].split("\t") if v.strip()]
             hdr = dict(zip(keys, vals))
+            if len(keys) != len(vals):  # a field left empty (not an empty tab column): the columns pair up
+                hdr = {k.strip(): v.strip() for k, v in zip(raw[1].split("\t"), raw[2].split("\t")) if k.strip()}
             names = [s.strip() for s in raw[3].split("\t")[2:] if s.strip()]
             try:
                 if abs(float(hdr["DataRate"]) - float(out["rate_hz"])) > 1e-9:
@@ -923,6 +925,15 @@ def tally(log: Path) -> dict[str, dict]:
     return res
 
 
+def markdown_table(res: dict[str, dict]) -> str:
+    """The results of :func:`tally` as the Markdown table of docs/robustness.md."""
+    cols = ("inputs", "ok", "clean", "contained", "wrong", "unhandled", "hang", "native", "modified", "cpu_s")
+    out = ["| target | " + " | ".join(c.replace("_s", " s") for c in cols) + " |", "|---" * (len(cols) + 1) + "|"]
+    for name, r in res.items():
+        out.append(f"| {name} | " + " | ".join(str(r.get(c, "")) for c in cols) + " |")
+    return "\n".join(out)
+
+
 def main(argv: list[str] | None = None) -> int:
     import argparse
 
@@ -939,10 +950,22 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--log", type=Path, default=None)
     ap.add_argument("--json", type=Path, default=None)
     ap.add_argument("--cases", default="", help="comma-separated case numbers to replay (of --n, same --seed)")
-    ap.add_argument("--tally", type=Path, default=None, help="only print the table of a --log file (a stopped run)")
+    ap.add_argument(
+        "--tally", default=None, help="only print the table of --log files (comma-separated; e.g. a stopped run)"
+    )
+    ap.add_argument("--markdown", action="store_true", help="with --tally: a Markdown table (docs/robustness.md)")
     a = ap.parse_args(argv)
     if a.tally is not None:
-        print(fuzz.format_table(tally(a.tally)))
+        res: dict[str, dict] = {}
+        for log in (Path(x) for x in a.tally.split(",") if x.strip()):
+            for name, d in tally(log).items():
+                if name in res:
+                    res[name] = {
+                        k: round(v + d[k], 1) if isinstance(v, float) else v + d[k] for k, v in res[name].items()
+                    }
+                else:
+                    res[name] = d
+        print(markdown_table(res) if a.markdown else fuzz.format_table(res))
         return 0
     names = list(TARGETS) if a.targets == "all" else [s.strip() for s in a.targets.split(",") if s.strip()]
     unknown = [s for s in names if s not in known]
