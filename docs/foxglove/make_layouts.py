@@ -15,8 +15,11 @@ import foxglove.layouts as fl
 HERE = Path(__file__).resolve().parent
 
 
-def image(topic: str, title: str, calib: str | None = None, colormap: bool = False) -> fl.ImagePanel:
-    mode = fl.ImageModeConfig(image_topic=topic, calibration_topic=calib)
+def image(
+    topic: str, title: str, calib: str | None = None, colormap: bool = False, annotations: tuple[str, ...] = ()
+) -> fl.ImagePanel:
+    ann = {t: fl.ImageAnnotationSettings(visible=True) for t in annotations} or None
+    mode = fl.ImageModeConfig(image_topic=topic, calibration_topic=calib, annotations=ann)
     if colormap:  # depth 16UC1 in mm: a colour map over 0.5-4.5 m
         mode = fl.ImageModeConfig(
             image_topic=topic,
@@ -96,11 +99,18 @@ LAYOUTS = {
             proportions=[2, 1],
         )
     ),
-    # the live preview of kinlab record --preview / kinlab station
+    # the live preview of kinlab record --preview [--track] / kinlab station (the skeleton, /preview/track,
+    # drawn over the live depth; its channels exist only with --track)
     "live-preview": fl.Layout(
         content=col(
-            row(image("/preview/color", "live colour"), image("/preview/depth", "live depth (colour-mapped)")),
-            raw("/preview/status", "recorder status (frames, drops, buffer)"),
+            row(
+                image("/preview/color", "live colour"),
+                image("/preview/depth", "live depth (colour-mapped) + live skeleton", annotations=("/preview/track",)),
+            ),
+            row(
+                raw("/preview/status", "recorder status (frames, drops, buffer)"),
+                raw("/preview/track/status", "live tracker (--track): state, joints, rate, latency"),
+            ),
             proportions=[3, 1],
         )
     ),
