@@ -202,9 +202,9 @@ def register(app: typer.Typer) -> None:
         ),
     ) -> None:
         """Record a Kinect trial (depth + colour, MOCAP sync events) into OUT_DIR/capture.mcap."""
-        from capture.onichild import oni_playback_path, record_in_child, supervised
+        from capture.onichild import openni_source, record_in_child, supervised
 
-        oni = oni_playback_path(device)
+        oni = openni_source(device)  # an .oni or a live sensor: through the native OpenNI2 runtime
         if oni is not None and not supervised():  # a crash of the native runtime must not end kinlab
             kw = dict(seconds=seconds, fps=fps, subject=subject, motion=motion, trial=trial, operator=operator)
             kw.update(buffer_mb=buffer_mb, compression=compression, mocap=mocap, background=background)

@@ -1,4 +1,4 @@
-"""``kinlab record --device openni:FILE.oni`` runs the recording in a child process.
+"""``kinlab record --device openni:FILE.oni`` (and a live ``openni`` sensor) runs the recording in a child process.
 
 The OpenNI2 runtime can crash (SIGSEGV) on a damaged ``.oni``, and whether it does depends on the
 timing of its playback thread: a first read of the file (``probe_recording``) can pass and the
@@ -25,6 +25,8 @@ from capture.errors import CaptureError
 from capture.sessionfiles import CAPTURE as CAPTURE_FILE
 
 CHILD_ENV = "KINLAB_ONI_CHILD"
+_ROOMS = {"labsim", "capture", "calibration", "postproc", "tracker", "station", "dataset"}  #: kinlab's rooms
+STATUS_TTY_ENV = "KINLAB_STATUS_TTY"  #: set for the child when our stderr is a terminal (capture/statusline.py)
 _CODE = "import sys; from capture.onichild import child_main; child_main(sys.argv[1], sys.argv[2])"
 
 
@@ -34,6 +36,15 @@ def oni_playback_path(device: str) -> Path | None:
     if prefix.strip() != "openni" or not rest:
         return None
     return Path(rest) if rest.lower().endswith(".oni") or Path(rest).is_file() else None
+
+
+def openni_source(device: str) -> Path | str | None:
+    """What a ``--device`` records through the OpenNI2 runtime: the .oni's path (:func:`oni_playback_path`),
+    the device spec for a live sensor (``openni`` / ``openni:URI``), else None (no native runtime)."""
+    oni = oni_playback_path(device)
+    if oni is not None:
+        return oni
+    return device.strip() if device.partition(":")[0].strip() == "openni" else None
 
 
 def supervised() -> bool:
@@ -58,10 +69,13 @@ def _relay(fd: int, out) -> None:  # noqa: ANN001 — a text stream
         out.flush()
 
 
-def record_in_child(oni: Path, out_dir: Path, record_kwargs: dict) -> None:
+def record_in_child(oni: Path | str, out_dir: Path, record_kwargs: dict) -> None:
     """Run ``capture.cli._record(out_dir, **record_kwargs)`` in a child Python and take on its outcome.
 
-    A child killed by a signal is ``CaptureError`` naming ``oni`` and the signal; its ``CaptureError``
+    ``oni``: the .oni played back, or the spec of a live OpenNI2 sensor (a str, e.g. ``"openni"``).
+    A child killed by a signal is ``CaptureError`` naming ``oni`` and the signal (a playback's partial
+    capture is removed: the file is still there to record again; a live sensor's is kept, unclosed, for
+    ``kinlab repair``: those frames cannot be recorded again); its ``CaptureError``
     (or OSError) is re-raised here with the same message; SIGINT (Ctrl-C, or the station's stop key, which
     signals this process only) is passed on to the child and stops its recording as without a child.
     """
@@ -69,6 +83,8 @@ def record_in_child(oni: Path, out_dir: Path, record_kwargs: dict) -> None:
     had_dir, had_file = out_dir.exists(), out_file.exists()
     root = str(Path(__file__).resolve().parents[1])
     env = dict(os.environ, **{CHILD_ENV: "1", "KINLAB_ONI_PROBE": "0"})
+    if sys.stderr.isatty():  # the child's stderr is a pipe to us: draw its status line as on our terminal
+        env[STATUS_TTY_ENV] = "1"
     env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
     kw = {"out_dir": str(out_dir), **record_kwargs}
     with tempfile.TemporaryDirectory(prefix="kinlab-oni-") as td:
@@ -112,6 +128,20 @@ def record_in_child(oni: Path, out_dir: Path, record_kwargs: dict) -> None:
             file=sys.stderr,
         )
         return
+    if rc < 0 and not isinstance(oni, Path):  # a live sensor: keep what was recorded
+        if out_file.exists() and not had_file:
+            raise CaptureError(
+                f"recording from device '{oni}': the OpenNI2 runtime crashed ({_signame(rc)}) during the recording;"
+                f" {out_file} holds the frames written before the crash but was not closed (every later stage"
+                f" calls it incomplete): `kinlab repair {out_dir} -o NEW_FOLDER` makes a complete copy of them."
+                " Check the sensor (and its driver) and record the trial again"
+            )
+        if not had_dir and out_dir.is_dir() and not any(out_dir.iterdir()):
+            out_dir.rmdir()
+        raise CaptureError(
+            f"recording from device '{oni}': the OpenNI2 runtime crashed ({_signame(rc)}) before the recording"
+            " began; nothing was recorded. Check the sensor (and its driver) and try again"
+        )
     if rc < 0:
         removed = ""
         if out_file.exists() and not had_file:
@@ -155,9 +185,6 @@ def child_main(kwargs_json: str, status_path: str) -> None:
             _record(out_dir, **kw)
             status.write_text(json.dumps({"done": True}))
             code = 0
-        except CaptureError as exc:
-            status.write_text(json.dumps({"error": str(exc)}))
-            code = 2
         except OSError as exc:  # as the dispatcher says it
             where = f" ({exc.filename})" if getattr(exc, "filename", None) else ""
             status.write_text(
@@ -165,6 +192,12 @@ def child_main(kwargs_json: str, status_path: str) -> None:
                     {"error": f"{exc.strerror or exc}{where}; check the disk, the folder's permissions and the path"}
                 )
             )
+            code = 2
+        except Exception as exc:
+            # a room's own error (the --track add-on's is the station's): its message, as the dispatcher says it
+            if not isinstance(exc, CaptureError) and type(exc).__module__.partition(".")[0] not in _ROOMS:
+                raise
+            status.write_text(json.dumps({"error": str(exc)}))
             code = 2
         except KeyboardInterrupt:
             code = 130

@@ -8,6 +8,7 @@ writer threads, so it cannot slow the recording.
 
 from __future__ import annotations
 
+import os
 import sys
 import threading
 import time
@@ -21,7 +22,8 @@ class StatusLine:
     ) -> None:
         self.sample = sample
         self.stream = stream or sys.stderr
-        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        # KINLAB_STATUS_TTY=1: our stderr is a pipe to a parent that relays it to a terminal (capture/onichild.py)
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)()) or os.environ.get("KINLAB_STATUS_TTY") == "1"
         self.period_s = period_s if self.tty else log_every_s
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="kinlab-status", daemon=True)
