@@ -1,11 +1,13 @@
 """Post-processing speed on a 90 s trial (200 Hz MOCAP = 18000 frames, 2700 Kinect depth frames).
 
-Target (issue 5): ``kinlab postproc`` in < 10 s on this machine. The trial is the virtual lab's
-when given (``--session DIR`` with capture.mcap, mocap.*, calibration.yaml), else a synthetic
+Target (issue 5, again issue 15 item 5): ``kinlab postproc`` in < 10 s (median of 3) on this machine. The trial
+is the virtual lab's when given (``--session DIR`` with capture.mcap, mocap.*, calibration.yaml), else a synthetic
 one from tests/postproc/postproc_synth.py (spheres in front of a wall; generation not timed).
-Prints the median of ``--runs`` runs and the per-stage split of the last.
+Prints the median wall and CPU time (every thread, user + system) of ``--runs`` runs, the load before, after each
+run and after, and the per-stage wall split of the last. On a shared machine the wall time measures the load:
+compare CPU times, and wall times only at a low load.
 
-    .venv/bin/python bench/postproc_speed.py [--runs 3] [--session DIR]
+    .venv/bin/python bench/postproc_speed.py [--runs 3] [--session DIR] [--calibration calibration.yaml]
 """
 
 from __future__ import annotations
@@ -49,14 +51,21 @@ def main() -> None:
         else:
             sess = a.session
             calib = a.calibration or sess / "calibration.yaml"
-        times, cpus = [], []
+        times, cpus, loads = [], [], [os.getloadavg()[0]]
         rep = {}
+        user = system = 0.0
         for _i in range(a.runs):
-            t, c = time.perf_counter(), time.process_time()
+            t, c, o = time.perf_counter(), time.process_time(), os.times()
             rep = run(sess, Options(calibration=calib, force=True, progress=False))
             times.append(time.perf_counter() - t)
             cpus.append(time.process_time() - c)  # every thread of the process: what the stage costs, whatever the load
-        print(f"machine: {os.cpu_count()} cores, load {os.getloadavg()[0]:.2f} (uptime load, shared)")
+            e = os.times()
+            user, system = user + e.user - o.user, system + e.system - o.system
+            loads.append(os.getloadavg()[0])
+        print(
+            f"machine: {os.cpu_count()} cores, load {loads[0]:.2f} before, {loads[-1]:.2f} after "
+            f"(after each run: {', '.join(f'{x:.1f}' for x in loads[1:])}; uptime load, shared)"
+        )
         print(
             f"MOCAP {rep['mocap']['frames']} frames @ {rep['mocap']['rate_hz']:g} Hz, Kinect {rep['kinect']['frames']} frames"
         )
@@ -65,7 +74,8 @@ def main() -> None:
             f"(all: {', '.join(f'{x:.2f}' for x in times)}); target < 10 s"
         )
         print(
-            f"CPU time (all threads): median {statistics.median(cpus):.2f} s (all: {', '.join(f'{x:.2f}' for x in cpus)})"
+            f"CPU time (all threads): median {statistics.median(cpus):.2f} s (all: {', '.join(f'{x:.2f}' for x in cpus)}); "
+            f"user {user / a.runs:.2f} s + system {system / a.runs:.2f} s a run"
         )
         print("stages (last run, wall):", rep["timings"])
     finally:
