@@ -5,8 +5,11 @@ skip and a resume after SIGKILL; the sessions have the format of `kinlab record`
 from __future__ import annotations
 
 import json
+import os
+import signal
 import time
 
+import pytest
 from station_helpers import Terminal, recorder_pids, run_sub, sim_device, write_protocol
 
 from capture.sessionreader import SessionReader
@@ -29,6 +32,17 @@ def _take(term: Terminal, motion: str, trial: int, session: str, key: str = "\r"
     return m.group(1)
 
 
+def _signal(pids: list[int], sig: int) -> None:
+    for pid in pids:
+        try:
+            os.kill(pid, sig)
+        except ProcessLookupError:  # it had ended already
+            pass
+
+
+# 13 recordings in child processes: ~50 s alone, 200 s at load 20 on 2 cores; the default 300 s would fail it
+# on a shared machine although every step is waited for with its own timeout
+@pytest.mark.timeout(900)
 def test_a_whole_protocol_with_redo_skip_note_and_resume_after_sigkill(tmp_path):
     with PtySyncBox(MocapClock(rate_hz=200.0)) as box:
         proto = write_protocol(
@@ -66,8 +80,14 @@ def test_a_whole_protocol_with_redo_skip_note_and_resume_after_sigkill(tmp_path)
             term.expect(r"\[space\] start")
             term.send(" ")
             term.expect(r"RECORDING\s+\S+ s  (background|trial) ", timeout=60)
+            # the take is 0.6 s of virtual time: on a loaded machine it could end, and the station journal it,
+            # between this screen and the kill. Frozen (SIGSTOP), the recorder cannot end the take before the
+            # station dies; the SIGTERM the dying station sends it waits for SIGCONT, then it closes as usual
+            frozen = recorder_pids(root / "S1_M03_T1")
+            _signal(frozen, signal.SIGSTOP)
             term.kill()
-            t_end = time.monotonic() + 30  # the recorder gets SIGTERM from the dying station and closes
+            _signal(frozen, signal.SIGCONT)
+            t_end = time.monotonic() + 90  # the recorder gets SIGTERM from the dying station and closes
             while recorder_pids(root / "S1_M03_T1") and time.monotonic() < t_end:
                 time.sleep(0.1)
             assert not recorder_pids(root / "S1_M03_T1")
@@ -85,7 +105,7 @@ def test_a_whole_protocol_with_redo_skip_note_and_resume_after_sigkill(tmp_path)
             term.expect(r"\[space\] start")
             term.send("s")
             term.expect(r"PROTOCOL COMPLETE: 10 trials accepted, 1 skipped, 1 redo takes, 1 interrupted takes kept")
-            assert term.wait() == 0
+            assert term.wait(timeout=90) == 0
         finally:
             term.close()
 
