@@ -35,6 +35,7 @@ fi
 export DEBIAN_FRONTEND=noninteractive
 if [ -n "$cached" ]; then lib=$cached; fi
 
+if [ -z "$cached" ]; then  # (to "built (not cached)" below)
 # 1. a deb-src entry, so `apt-get source` finds Debian's libfreenect (0.5.x) source
 if ! grep -rqs '^deb-src' /etc/apt/sources.list /etc/apt/sources.list.d/ && \
    ! grep -rqs 'Types:.*deb-src' /etc/apt/sources.list.d/ ; then
@@ -50,7 +51,6 @@ if ! grep -rqs '^deb-src' /etc/apt/sources.list /etc/apt/sources.list.d/ && \
     [ -f "$key" ] && echo "Signed-By: $key"
   } > /etc/apt/sources.list.d/kinlab-deb-src.sources
 fi
-if [ -z "$cached" ]; then
 apt-get update -qq
 # 2. build tools; OpenNI2 runtime + headers (the driver loads into it); fakenect for FAKENECT=1
 apt-get install -y -qq dpkg-dev cmake g++ make pkg-config libusb-1.0-0-dev libopenni2-0 libopenni2-dev \
