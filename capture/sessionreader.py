@@ -9,6 +9,8 @@ reads any of them — also a file whose writer was killed, and one with damaged 
 from __future__ import annotations
 
 import os
+import struct
+import zlib
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -35,6 +37,106 @@ def resolve(path: str | os.PathLike, name: str = sessionfiles.CAPTURE) -> Path:
     if not p.is_file():
         raise SessionNotFoundError(f"no session file at {p}: give a session folder holding {name}, or an .mcap file")
     return p
+
+
+_RECORD = struct.Struct("<BQ")  #: opcode, length
+_CHUNK_HEAD = struct.Struct("<QQQII")  #: message start/end time, uncompressed size, CRC, compression length
+_MESSAGE_HEAD = struct.Struct("<HIQQ")  #: channel id, sequence, log time, publish time
+_OP_CHUNK, _OP_MESSAGE = 0x06, 0x05
+
+
+class _Decompressors:
+    """One zstd decompression context for a whole pass (made on first use)."""
+
+    def __init__(self) -> None:
+        self._zstd: Any = None
+
+    def decompress(self, compression: str, data: memoryview, size: int) -> bytes | memoryview:
+        if compression == "zstd":
+            if self._zstd is None:
+                import zstandard
+
+                self._zstd = zstandard.ZstdDecompressor()
+            return self._zstd.decompress(data, max_output_size=size)
+        if compression == "lz4":
+            import lz4.frame
+
+            return lz4.frame.decompress(data)
+        if compression == "":
+            return data
+        raise ValueError(f"unknown chunk compression {compression!r}")
+
+
+def _chunk_messages(
+    fh: Any,
+    ci: Any,
+    dctx: _Decompressors,
+    info: dict[int, tuple[str, str]],
+    chans: dict,
+    start_ns: int | None,
+    end_ns: int | None,
+    copy: bool,
+) -> list[tuple]:
+    """The wanted messages of the chunk that chunk index ``ci`` points at, as heap items
+    (log time, chunk offset, place in the chunk, channel id, sequence, publish time, data).
+
+    The chunk record is checked against its index entry, decompressed (size-guarded), checked against its
+    length and CRC, and its records walked in place; any inconsistency raises ValueError."""
+    from capture.mcapscan import MAX_CHUNK_UNCOMPRESSED
+
+    off = ci.chunk_start_offset
+    fh.seek(off)
+    head = fh.read(_RECORD.size)
+    if len(head) < _RECORD.size:
+        raise ValueError(f"the chunk index points past the end of the file (byte {off})")
+    op, length = _RECORD.unpack(head)
+    if op != _OP_CHUNK or _RECORD.size + length != ci.chunk_length:
+        raise ValueError(f"no chunk at byte {off} where the chunk index puts one")
+    body = memoryview(fh.read(length))
+    if len(body) < length or length < _CHUNK_HEAD.size + 8:
+        raise ValueError(f"the chunk at byte {off} runs past the end of the file")
+    _t0, _t1, usize, crc, clen = _CHUNK_HEAD.unpack_from(body, 0)
+    p = _CHUNK_HEAD.size + clen
+    if p + 8 > length:
+        raise ValueError("chunk header runs past the chunk")
+    compression = bytes(body[_CHUNK_HEAD.size : p]).decode("utf-8")
+    (dlen,) = struct.unpack_from("<Q", body, p)
+    p += 8
+    if p + dlen > length:
+        raise ValueError("chunk data runs past the chunk")
+    if usize > MAX_CHUNK_UNCOMPRESSED:
+        raise ValueError(f"chunk claims {usize} bytes uncompressed")
+    data = dctx.decompress(compression, body[p : p + dlen], usize)
+    n = len(data)
+    if n != usize:
+        raise ValueError(f"chunk decompressed to {n} bytes, its header says {usize}")
+    if crc != 0 and zlib.crc32(data) != crc:
+        raise ValueError("chunk CRC mismatch (its content is corrupted)")
+    mv = memoryview(data)
+    out: list[tuple] = []
+    unpack_rec, unpack_msg = _RECORD.unpack_from, _MESSAGE_HEAD.unpack_from
+    rec_size, msg_size = _RECORD.size, _MESSAGE_HEAD.size
+    pos = i = 0
+    while pos < n:
+        if pos + rec_size > n:
+            raise ValueError("record header inside the chunk runs past its end")
+        op, length = unpack_rec(mv, pos)
+        start = pos + rec_size
+        pos = start + length
+        if pos > n:
+            raise ValueError("record inside the chunk runs past its end")
+        if op == _OP_MESSAGE:
+            if length < msg_size:
+                raise ValueError("message record shorter than its header")
+            cid, seq, lt, pt = unpack_msg(mv, start)
+            if cid in info:
+                if (start_ns is None or lt >= start_ns) and (end_ns is None or lt < end_ns):
+                    payload = mv[start + msg_size : pos]
+                    out.append((lt, off, i, cid, seq, pt, bytes(payload) if copy else payload))
+            elif cid not in chans:
+                raise ValueError(f"a message on channel {cid}, which the summary does not have")
+        i += 1
+    return out
 
 
 @dataclass
@@ -195,20 +297,89 @@ class SessionReader:
                 pass
         return self._truncated_at
 
-    def _iter_raw(self, topics_: Iterable[str] | None, start_ns: int | None, end_ns: int | None):
+    def _iter_indexed(
+        self, want: set[str] | None, start_ns: int | None, end_ns: int | None, copy: bool
+    ) -> Iterator[tuple[str, int, str, Any]]:
+        """(typename, channel id, topic, mcap Message) of a complete file through its chunk index, in log-time order.
+
+        The order of the mcap library's ``iter_messages(log_time_order=True)``: log time, then the chunk's
+        offset, then the message's place in its chunk (a stable sort of the file order by log time), built by
+        the same lazy merge (a chunk is read when its first log time comes up; a message is given once no
+        chunk still to read can hold an earlier one), but with tuple keys instead of the library's Python
+        comparison objects. Each chunk is read once: decompressed, its length and CRC checked, its message
+        records parsed in place; only the messages of the wanted channels are made, the other bytes are not
+        copied. ``copy=False`` gives each message's data as a view into its chunk's decompressed buffer
+        (postproc's one pass decodes and drops them); ``copy=True`` as its own bytes, like the library.
+        Damage raises (ValueError or the decompressor's error) for :meth:`_damaged`.
+        """
+        import heapq
+
+        from mcap.records import Message as McapMessage
+
+        _reader, summary = self._indexed()
+        chans = summary.channels
+        info: dict[int, tuple[str, str]] = {}
+        for cid, ch in chans.items():
+            if want is None or ch.topic in want:
+                sc = summary.schemas.get(ch.schema_id) if ch.schema_id != 0 else None
+                info[cid] = ("" if sc is None else sc.name, ch.topic)
+        cis = []
+        for ci in summary.chunk_indexes:  # mcap.reader._chunks_matching_topics' rule
+            if start_ns is not None and ci.message_end_time < start_ns:
+                continue
+            if end_ns is not None and ci.message_start_time >= end_ns:
+                continue
+            if want is not None and ci.message_index_offsets and not any(c in info for c in ci.message_index_offsets):
+                continue
+            cis.append(ci)
+        cis.sort(key=lambda c: (c.message_start_time, c.chunk_start_offset))
+        heap: list[tuple] = []
+        with open(self.path, "rb") as fh:  # its own handle: a pass may run in a thread beside other reads
+            dctx = _Decompressors()
+            for ci in cis:
+                key = (ci.message_start_time, ci.chunk_start_offset, -1)
+                while heap and heap[0] < key:
+                    lt, _off, _i, cid, seq, pt, data = heapq.heappop(heap)
+                    typename, topic = info[cid]
+                    yield (
+                        typename,
+                        cid,
+                        topic,
+                        McapMessage(channel_id=cid, sequence=seq, log_time=lt, publish_time=pt, data=data),
+                    )
+                for item in _chunk_messages(fh, ci, dctx, info, chans, start_ns, end_ns, copy):
+                    heapq.heappush(heap, item)
+            while heap:
+                lt, _off, _i, cid, seq, pt, data = heapq.heappop(heap)
+                typename, topic = info[cid]
+                yield (
+                    typename,
+                    cid,
+                    topic,
+                    McapMessage(channel_id=cid, sequence=seq, log_time=lt, publish_time=pt, data=data),
+                )
+
+    def _iter_raw(
+        self, topics_: Iterable[str] | None, start_ns: int | None, end_ns: int | None, copy: bool = True
+    ) -> Iterator[tuple[str, str, Any]]:
         """Yield (typename, channel topic, mcap Message) in file order (streaming) or log-time order (indexed)."""
         want = None if topics_ is None else set(topics_)
         if not self.recovered and not self.tolerant:
             got: dict[int, int] = {}
             try:
-                for schema, channel, message in self._indexed()[0].iter_messages(
-                    topics=None if want is None else list(want),
-                    starting_at=start_ns,
-                    ending_before=end_ns,
-                    log_time_order=True,
-                ):
-                    got[channel.id] = got.get(channel.id, 0) + 1
-                    yield ("" if schema is None else schema.name), channel.topic, message
+                if self._indexed()[1].chunk_indexes:
+                    for typename, cid, topic, message in self._iter_indexed(want, start_ns, end_ns, copy):
+                        got[cid] = got.get(cid, 0) + 1
+                        yield typename, topic, message
+                else:  # an indexed file without chunks: the mcap library streams its messages
+                    for schema, channel, message in self._indexed()[0].iter_messages(
+                        topics=None if want is None else list(want),
+                        starting_at=start_ns,
+                        ending_before=end_ns,
+                        log_time_order=True,
+                    ):
+                        got[channel.id] = got.get(channel.id, 0) + 1
+                        yield ("" if schema is None else schema.name), channel.topic, message
             except SessionDamagedError:
                 raise
             except Exception as exc:
@@ -249,10 +420,19 @@ class SessionReader:
                 yield ("" if sc is None else sc.name), ch.topic, rec
 
     def iter_messages(
-        self, topics: Iterable[str] | None = None, start_ns: int | None = None, end_ns: int | None = None
+        self,
+        topics: Iterable[str] | None = None,
+        start_ns: int | None = None,
+        end_ns: int | None = None,
+        *,
+        borrow: bool = False,
     ) -> Iterator[Message]:
-        """Decoded messages of ``topics`` (all if None) with ``start_ns <= log_time < end_ns``."""
-        for typename, topic, m in self._iter_raw(topics, start_ns, end_ns):
+        """Decoded messages of ``topics`` (all if None) with ``start_ns <= log_time < end_ns``, in log-time order.
+
+        ``borrow=True`` (a one-pass reader of a complete file): a message's arrays (an image's pixels) may be
+        read-only views into its chunk's decompressed buffer instead of its own bytes — no copy of each
+        payload, but a caller that keeps a message keeps the whole chunk: copy what you keep."""
+        for typename, topic, m in self._iter_raw(topics, start_ns, end_ns, copy=not borrow):
             try:
                 decoded = msgs.deserialize(typename, m.data)
             except Exception as exc:

@@ -655,7 +655,8 @@ def _scan_capture(reader, opt: Options, where: str, stop=None):
     n_depth = int(info.count) if info is not None and info.count else 0
     every = max(1, -(-n_depth // max(1, opt.refine_max_frames))) if n_depth else 2
     events, seen, kept, fstamps = [], [], [], []
-    it = reader.iter_messages([topics.SYNC, topics.DEPTH, topics.FRAME_STAMPS])
+    # borrow: the depth images are views into their chunks' buffers; only the kept ones are copied (image_array)
+    it = reader.iter_messages([topics.SYNC, topics.DEPTH, topics.FRAME_STAMPS], borrow=True)
     for m in _progress(it, None, "reading capture", opt):
         if stop is not None and stop.is_set():
             break
