@@ -13,6 +13,11 @@ reference skeleton it carries (the Kinect SDK's, ``groundtruth.mcap``). Beside e
 
     .venv/bin/python bench/track_real.py /tmp/utd [--init truth|auto] [--subject-from reference|depth]
         [--sessions S1_A05_T1,...] [--json out.json] [--seed 0]
+    .venv/bin/python bench/track_real.py --compare BEFORE.json AFTER.json [BEFORE2.json AFTER2.json ...]
+
+``--compare`` tracks nothing: it prints the per-action table (OAE before → after per subject, for
+each pair of ``--json`` outputs, e.g. one pair per seed), each pair's means, wins over the still
+pose and worst action, and the actions above 12 cm.
 
 ``/tmp/utd`` from ``kinlab import utd-mhad ../shared/data/utd_mhad -o /tmp/utd``. Prints the machine
 and its load; speed is frames per CPU second of detection + filter (one thread).
@@ -37,9 +42,58 @@ def machine() -> str:
     return f"{platform.node()} {os.cpu_count()} cores, load {os.getloadavg()[0]:.1f}"
 
 
+def compare(paths: list[Path], bound: float = 0.12) -> int:
+    """Per-action table of pairs of ``--json`` outputs (before, after); see the module docstring."""
+    if not paths or len(paths) % 2:
+        print("--compare needs pairs of JSON files: BEFORE AFTER [BEFORE AFTER ...]", file=sys.stderr)
+        return 2
+    runs = []
+    for p in paths:
+        try:
+            doc = json.loads(Path(p).read_text())
+            rows = {(r["subject"], r["motion"]): r for r in doc["rows"]}
+        except (OSError, ValueError, KeyError, TypeError) as e:
+            print(f"{p}: not a bench/track_real.py --json output ({e})", file=sys.stderr)
+            return 2
+        seed = doc.get("args", {}).get("seed", "?")
+        runs.append((Path(p).name, seed, rows))
+    pairs = [(runs[i], runs[i + 1]) for i in range(0, len(runs), 2)]
+    subs = sorted({k[0] for _, _, rows in runs for k in rows})
+    motions = sorted({k[1] for _, _, rows in runs for k in rows})
+    cm = lambda r: "-" if r is None or r.get("oae") is None else f"{r['oae'] * 100:.1f}"  # noqa: E731
+    head = [f"{sub} seed {b[1]}" for b, _ in pairs for sub in subs]
+    print("| action | " + " | ".join(head) + " |")
+    print("|---|" + "---|" * len(head))
+    for m in motions:
+        cells = []
+        for b, a in pairs:
+            for sub in subs:
+                rb, ra = b[2].get((sub, m)), a[2].get((sub, m))
+                mark = " **>12**" if ra is not None and ra.get("oae") is not None and ra["oae"] > bound else ""
+                cells.append(f"{cm(rb)} → {cm(ra)}{mark}")
+        print(f"| {m} | " + " | ".join(cells) + " |")
+    print()
+    for b, a in pairs:
+        for sub in subs:
+            for name, seed, rows in (b, a):
+                R = [r for (s_, _m), r in rows.items() if s_ == sub and r.get("oae") is not None]
+                if not R:
+                    continue
+                wins = sum(r["oae"] < r["oae_still"] for r in R)
+                worst = max(R, key=lambda r: r["oae"])
+                over = [r["motion"] for r in R if r["oae"] > bound]
+                print(
+                    f"{name} (seed {seed}) {sub}: mean OAE {np.mean([r['oae'] for r in R]) * 100:.2f} cm, "
+                    f"beats the still pose {wins}/{len(R)}, worst {worst['motion']} {worst['oae'] * 100:.1f}, "
+                    f"above {bound * 100:.0f} cm: {', '.join(over) or 'none'}"
+                )
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("root", type=Path)
+    ap.add_argument("root", type=Path, nargs="?")
+    ap.add_argument("--compare", type=Path, nargs="+", metavar="JSON", help="per-action table of --json pairs")
     ap.add_argument("--init", default="truth", choices=("truth", "auto"))
     ap.add_argument("--subject-from", default="reference", choices=("reference", "depth"))
     ap.add_argument("--sessions", default="")
@@ -65,6 +119,10 @@ def main(argv=None) -> int:
         help="a PFConfig field for this run, e.g. --set coverage_points=160 (repeatable)",
     )
     args = ap.parse_args(argv)
+    if args.compare:
+        return compare(args.compare)
+    if args.root is None:
+        ap.error("the session folder (root) is needed unless --compare is given")
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     from threadpoolctl import threadpool_limits
 

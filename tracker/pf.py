@@ -163,7 +163,9 @@ class PFConfig:
         swapped, the first frame's pose at the current place, the limbs on an upright trunk, the
         default standing pose) are
         refined with this many iterations and replace the estimate when they fit the depth
-        clearly better (:meth:`ParticleFilter.recheck`).
+        clearly better (:meth:`ParticleFilter.recheck`). ``recheck_placed``: also those poses
+        with their root where the depth puts an upright body's pelvis (:mod:`tracker.placed`:
+        an estimate left below a person who rose from a chair).
     reinit_after : re-initialise after this many consecutive collapsed frames (0: never);
         a frame has collapsed when fewer than ``collapse_on_body`` of the estimate's torso
         samples fall on the body foreground.
@@ -198,6 +200,7 @@ class PFConfig:
     refine_torso_prior: float = 0.05
     recheck_every: int = 5
     recheck_iters: int = 2
+    recheck_placed: bool = True
 
     def __post_init__(self) -> None:
         if len(self.particles) != len(PARTITIONS) or min(self.particles) < 1:

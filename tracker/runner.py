@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from tracker import cues, initpose
+from tracker import cues, initpose, placed
 from tracker import detect as dt
 from tracker import pf as pfm
 from tracker import skeleton as sk
@@ -255,6 +255,8 @@ def track(
                         up[3:12] = 0.0
                         hyps.append(up)
                         hyps.append(sk.rest_state(tz=float(x[2]), ty=float(x[1]), tx=float(x[0])))
+                        if opts.pf.recheck_placed:  # the same at the pelvis the depth gives (tracker/placed.py)
+                            hyps += placed.hypotheses(x, x_first, det.mask, det.depth, inp.dims, inp.K, inp.dist)
                     xb = filt.recheck(obs, hyps)
                     if xb is not None:
                         x = xb
