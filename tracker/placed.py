@@ -4,18 +4,20 @@ The re-check (:meth:`tracker.pf.ParticleFilter.recheck`) compares the estimate w
 poses — limbs swapped, the first frame's pose, the limbs on an upright trunk, the default
 standing pose — all at the *estimate's* root position. When the whole body moves faster than
 the filter's root dynamics (σ = 2 cm per frame) follow, e.g. a person rising from a chair
-(≈ 4 cm per frame at 30 Hz), the estimate lags below the body and explains the legs' depth with
+(≈ 4 cm per frame), the estimate lags below the body and explains the legs' depth with
 bent legs; hypotheses at that lagging root are as low as the estimate and lose the comparison,
-so the filter never recovers (UTD-MHAD A24, sit-to-stand: the estimate's pelvis stayed 20–26 cm
-below the reference for the rest of the sequence, while the default pose placed at the right
-height fits the depth better, fit cost 0.0014–0.0024 against the estimate's 0.0025–0.0045).
+so the filter does not recover (UTD-MHAD S1 A24, sit-to-stand, seed 0: the estimate's pelvis
+20–26 cm below the reference at frames 22–30, its joints 18–29 cm off to the end, while the default pose placed at the right
+height fits the depth better, fit cost 0.0014–0.0024 against the estimate's 0.0038–0.0045 at
+frames 26–40).
 
 :func:`hypotheses` gives the same poses with their root moved to where the depth alone puts an
 upright body's pelvis (the silhouette's hip row, :func:`tracker.initpose._pelvis_surface`, the
 place the automatic initialisation uses, §7.2 future work), when that place is farther than
 ``min_shift`` from the estimate's root. They are proposals only: the re-check refines each and
-keeps the estimate unless one explains the depth clearly better, so a pose that is not upright
-(seated, bent over: the hip row is elsewhere) simply loses the comparison.
+keeps the estimate unless one explains the depth clearly better, so for a body that is not
+upright (seated, squatting, bent over: the hip row is elsewhere) they lose the comparison unless
+the estimate fits worse still (docs/tracker.md, the real-data section, for what they change).
 """
 
 from __future__ import annotations
