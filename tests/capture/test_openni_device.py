@@ -101,7 +101,8 @@ def test_record_oni_independent_reader_gives_same_pixels(tmp_path, oni12, capsys
 
 
 def test_oni_real_speed_playback_keeps_timing(tmp_path, oni12, capsys):
-    assert run_cli(["record", tmp_path / "s", "--device", f"openni:{oni12}", "--no-status"], capsys)[0] == 0
+    code, _, err = run_cli(["record", tmp_path / "s", "--device", f"openni:{oni12}", "--no-status"], capsys)
+    assert code == 0, err  # failed once at load 37 with status 2; the message says why next time
     with SessionReader(tmp_path / "s") as r:
         st = r.frame_stamps("depth")
     host_span = (st[-1].host_receive_ns - st[0].host_receive_ns) / 1e3
