@@ -46,18 +46,21 @@ _OP_CHUNK, _OP_MESSAGE = 0x06, 0x05
 
 
 class _Decompressors:
-    """One zstd decompression context for a whole pass (made on first use)."""
+    """zstd decompression contexts for a whole pass, one per thread that uses it (made on first use)."""
 
     def __init__(self) -> None:
-        self._zstd: Any = None
+        import threading
+
+        self._local = threading.local()
 
     def decompress(self, compression: str, data: memoryview, size: int) -> bytes | memoryview:
         if compression == "zstd":
-            if self._zstd is None:
+            z = getattr(self._local, "zstd", None)
+            if z is None:
                 import zstandard
 
-                self._zstd = zstandard.ZstdDecompressor()
-            return self._zstd.decompress(data, max_output_size=size)
+                z = self._local.zstd = zstandard.ZstdDecompressor()
+            return z.decompress(data, max_output_size=size)
         if compression == "lz4":
             import lz4.frame
 
@@ -67,23 +70,8 @@ class _Decompressors:
         raise ValueError(f"unknown chunk compression {compression!r}")
 
 
-def _chunk_messages(
-    fh: Any,
-    ci: Any,
-    dctx: _Decompressors,
-    info: dict[int, tuple[str, str]],
-    chans: dict,
-    start_ns: int | None,
-    end_ns: int | None,
-    copy: bool,
-) -> list[tuple]:
-    """The wanted messages of the chunk that chunk index ``ci`` points at, as heap items
-    (log time, chunk offset, place in the chunk, channel id, sequence, publish time, data).
-
-    The chunk record is checked against its index entry, decompressed (size-guarded), checked against its
-    length and CRC, and its records walked in place; any inconsistency raises ValueError."""
-    from capture.mcapscan import MAX_CHUNK_UNCOMPRESSED
-
+def _read_chunk(fh: Any, ci: Any) -> memoryview:
+    """The body of the chunk record that chunk index ``ci`` points at (checked against the index entry)."""
     off = ci.chunk_start_offset
     fh.seek(off)
     head = fh.read(_RECORD.size)
@@ -95,6 +83,28 @@ def _chunk_messages(
     body = memoryview(fh.read(length))
     if len(body) < length or length < _CHUNK_HEAD.size + 8:
         raise ValueError(f"the chunk at byte {off} runs past the end of the file")
+    return body
+
+
+def _chunk_messages(
+    body: memoryview,
+    off: int,
+    dctx: _Decompressors,
+    info: dict[int, tuple[str, str]],
+    chans: dict,
+    start_ns: int | None,
+    end_ns: int | None,
+    copy: bool,
+) -> list[tuple]:
+    """The wanted messages of the chunk record ``body`` (at byte ``off``), as heap items
+    (log time, chunk offset, place in the chunk, channel id, sequence, publish time, data).
+
+    The chunk is decompressed (size-guarded), checked against its length and CRC, and its records walked
+    in place; any inconsistency raises ValueError. Runs in a worker thread when the pass has some (the
+    decompression and the CRC release the GIL)."""
+    from capture.mcapscan import MAX_CHUNK_UNCOMPRESSED
+
+    length = len(body)
     _t0, _t1, usize, crc, clen = _CHUNK_HEAD.unpack_from(body, 0)
     p = _CHUNK_HEAD.size + clen
     if p + 8 > length:
@@ -137,6 +147,51 @@ def _chunk_messages(
                 raise ValueError(f"a message on channel {cid}, which the summary does not have")
         i += 1
     return out
+
+
+def _decoded_chunks(
+    fh: Any,
+    cis: list,
+    dctx: _Decompressors,
+    info: dict[int, tuple[str, str]],
+    chans: dict,
+    start_ns: int | None,
+    end_ns: int | None,
+    copy: bool,
+    threads: int,
+) -> Iterator[tuple[Any, list[tuple]]]:
+    """(chunk index, :func:`_chunk_messages` of it) for each of ``cis`` in that order: in this thread, or
+    with ``threads`` workers decoding up to ``2 * threads`` chunks ahead (the file is read here, in order)."""
+    if threads <= 0:
+        for ci in cis:
+            yield (
+                ci,
+                _chunk_messages(_read_chunk(fh, ci), ci.chunk_start_offset, dctx, info, chans, start_ns, end_ns, copy),
+            )
+        return
+    from collections import deque
+    from concurrent.futures import ThreadPoolExecutor
+
+    pool = ThreadPoolExecutor(max_workers=threads, thread_name_prefix="kinlab-chunks")
+    try:
+        pending: deque = deque()
+        todo = iter(cis)
+
+        def submit() -> None:
+            ci = next(todo, None)
+            if ci is not None:
+                body = _read_chunk(fh, ci)
+                args = (body, ci.chunk_start_offset, dctx, info, chans, start_ns, end_ns, copy)
+                pending.append((ci, pool.submit(_chunk_messages, *args)))
+
+        for _ in range(2 * threads):
+            submit()
+        while pending:
+            ci, fut = pending.popleft()
+            submit()
+            yield ci, fut.result()
+    finally:  # the caller stopped early or met damage: drop what is queued, wait for what runs (one chunk)
+        pool.shutdown(wait=True, cancel_futures=True)
 
 
 @dataclass
@@ -298,7 +353,7 @@ class SessionReader:
         return self._truncated_at
 
     def _iter_indexed(
-        self, want: set[str] | None, start_ns: int | None, end_ns: int | None, copy: bool
+        self, want: set[str] | None, start_ns: int | None, end_ns: int | None, copy: bool, threads: int = 0
     ) -> Iterator[tuple[str, int, str, Any]]:
         """(typename, channel id, topic, mcap Message) of a complete file through its chunk index, in log-time order.
 
@@ -310,7 +365,9 @@ class SessionReader:
         records parsed in place; only the messages of the wanted channels are made, the other bytes are not
         copied. ``copy=False`` gives each message's data as a view into its chunk's decompressed buffer
         (postproc's one pass decodes and drops them); ``copy=True`` as its own bytes, like the library.
-        Damage raises (ValueError or the decompressor's error) for :meth:`_damaged`.
+        ``threads`` > 0: that many worker threads decompress, check and parse the next chunks while the
+        caller works on this one (the same messages in the same order; the CPU time is the same, the wall
+        time shorter where a core is free). Damage raises (ValueError or the decompressor's error) for :meth:`_damaged`.
         """
         import heapq
 
@@ -334,9 +391,9 @@ class SessionReader:
             cis.append(ci)
         cis.sort(key=lambda c: (c.message_start_time, c.chunk_start_offset))
         heap: list[tuple] = []
+        dctx = _Decompressors()
         with open(self.path, "rb") as fh:  # its own handle: a pass may run in a thread beside other reads
-            dctx = _Decompressors()
-            for ci in cis:
+            for ci, batch in _decoded_chunks(fh, cis, dctx, info, chans, start_ns, end_ns, copy, threads):
                 key = (ci.message_start_time, ci.chunk_start_offset, -1)
                 while heap and heap[0] < key:
                     lt, _off, _i, cid, seq, pt, data = heapq.heappop(heap)
@@ -347,7 +404,7 @@ class SessionReader:
                         topic,
                         McapMessage(channel_id=cid, sequence=seq, log_time=lt, publish_time=pt, data=data),
                     )
-                for item in _chunk_messages(fh, ci, dctx, info, chans, start_ns, end_ns, copy):
+                for item in batch:
                     heapq.heappush(heap, item)
             while heap:
                 lt, _off, _i, cid, seq, pt, data = heapq.heappop(heap)
@@ -360,7 +417,12 @@ class SessionReader:
                 )
 
     def _iter_raw(
-        self, topics_: Iterable[str] | None, start_ns: int | None, end_ns: int | None, copy: bool = True
+        self,
+        topics_: Iterable[str] | None,
+        start_ns: int | None,
+        end_ns: int | None,
+        copy: bool = True,
+        threads: int = 0,
     ) -> Iterator[tuple[str, str, Any]]:
         """Yield (typename, channel topic, mcap Message) in file order (streaming) or log-time order (indexed)."""
         want = None if topics_ is None else set(topics_)
@@ -368,7 +430,7 @@ class SessionReader:
             got: dict[int, int] = {}
             try:
                 if self._indexed()[1].chunk_indexes:
-                    for typename, cid, topic, message in self._iter_indexed(want, start_ns, end_ns, copy):
+                    for typename, cid, topic, message in self._iter_indexed(want, start_ns, end_ns, copy, threads):
                         got[cid] = got.get(cid, 0) + 1
                         yield typename, topic, message
                 else:  # an indexed file without chunks: the mcap library streams its messages
@@ -426,13 +488,15 @@ class SessionReader:
         end_ns: int | None = None,
         *,
         borrow: bool = False,
+        threads: int = 0,
     ) -> Iterator[Message]:
         """Decoded messages of ``topics`` (all if None) with ``start_ns <= log_time < end_ns``, in log-time order.
 
         ``borrow=True`` (a one-pass reader of a complete file): a message's arrays (an image's pixels) may be
         read-only views into its chunk's decompressed buffer instead of its own bytes — no copy of each
-        payload, but a caller that keeps a message keeps the whole chunk: copy what you keep."""
-        for typename, topic, m in self._iter_raw(topics, start_ns, end_ns, copy=not borrow):
+        payload, but a caller that keeps a message keeps the whole chunk: copy what you keep.
+        ``threads`` > 0 (a complete file): that many threads decompress the next chunks meanwhile."""
+        for typename, topic, m in self._iter_raw(topics, start_ns, end_ns, copy=not borrow, threads=threads):
             try:
                 decoded = msgs.deserialize(typename, m.data)
             except Exception as exc:

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import sys
 import time
 from dataclasses import dataclass
@@ -638,6 +639,9 @@ def _sigma_parts(ref) -> str:
     )
 
 
+#: threads that decompress the capture's chunks during the scan: the scan is decompression (~60 %) and CRC (~25 %),
+#: which release the GIL, so on 2 cores the scan and the cleaning share both instead of the scan keeping one
+SCAN_THREADS = max(1, min(2, os.cpu_count() or 1))
 SUBSAMPLE = 1  #: depth frames kept for the refinement at this subsampling (2 halves memory but costs accuracy)
 
 
@@ -655,8 +659,9 @@ def _scan_capture(reader, opt: Options, where: str, stop=None):
     n_depth = int(info.count) if info is not None and info.count else 0
     every = max(1, -(-n_depth // max(1, opt.refine_max_frames))) if n_depth else 2
     events, seen, kept, fstamps = [], [], [], []
-    # borrow: the depth images are views into their chunks' buffers; only the kept ones are copied (image_array)
-    it = reader.iter_messages([topics.SYNC, topics.DEPTH, topics.FRAME_STAMPS], borrow=True)
+    # borrow: the depth images are views into their chunks' buffers; only the kept ones are copied (image_array).
+    # SCAN_THREADS decompress and CRC-check the next chunks meanwhile (beside the cleaning in the main thread)
+    it = reader.iter_messages([topics.SYNC, topics.DEPTH, topics.FRAME_STAMPS], borrow=True, threads=SCAN_THREADS)
     for m in _progress(it, None, "reading capture", opt):
         if stop is not None and stop.is_set():
             break

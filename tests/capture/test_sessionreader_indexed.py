@@ -54,12 +54,12 @@ def _library(path: Path, tops, start, end) -> list[tuple]:
         ]
 
 
-def _ours(path: Path, tops, start, end, copy: bool) -> list[tuple]:
+def _ours(path: Path, tops, start, end, copy: bool, threads: int = 0) -> list[tuple]:
     with SessionReader(path) as r:
         assert not r.recovered
         return [
             (topic, tn, m.log_time, m.publish_time, m.sequence, bytes(m.data))
-            for tn, topic, m in r._iter_raw(tops, start, end, copy=copy)
+            for tn, topic, m in r._iter_raw(tops, start, end, copy=copy, threads=threads)
         ]
 
 
@@ -80,8 +80,8 @@ def test_same_messages_in_the_same_order_as_the_mcap_library(tmp_path, compressi
         assert ref, (tops, start, end)
         times = [x[2] for x in ref]
         assert times == sorted(times)
-        for copy in (True, False):
-            assert _ours(p, tops, start, end, copy) == ref, (tops, start, end, copy)
+        for copy, threads in ((True, 0), (False, 0), (False, 1), (True, 2), (False, 3)):
+            assert _ours(p, tops, start, end, copy, threads) == ref, (tops, start, end, copy, threads)
     # the file really has chunks overlapping in time (else the merge is not exercised)
     with SessionReader(p) as r:
         cis = sorted(r._indexed()[1].chunk_indexes, key=lambda c: c.chunk_start_offset)
@@ -120,12 +120,26 @@ def test_a_chunk_whose_content_fails_its_crc_is_damage(tmp_path):
     b[_chunk_offsets(p)[2] + 2000] ^= 0x10
     p.write_bytes(bytes(b))
     assert hashlib.sha256(p.read_bytes()).hexdigest() != digest
+    for threads in (0, 2):  # raised in a worker thread, met by the caller
+        with SessionReader(p) as r:
+            assert not r.recovered  # the summary is intact: read through the index
+            with pytest.raises(SessionDamagedError) as ei:
+                list(r.iter_messages([topics.DEPTH], borrow=True, threads=threads))
+        msg = str(ei.value)
+        assert str(p) in msg and "chunk at byte" in msg and "CRC" in msg and "kinlab repair" in msg
+
+
+def test_a_threaded_pass_stopped_early_leaves_no_thread(tmp_path):
+    import threading
+
+    p = tmp_path / "capture.mcap"
+    _write(p, "zstd", np.random.default_rng(8))
     with SessionReader(p) as r:
-        assert not r.recovered  # the summary is intact: read through the index
-        with pytest.raises(SessionDamagedError) as ei:
-            list(r.iter_messages([topics.DEPTH], borrow=True))
-    msg = str(ei.value)
-    assert str(p) in msg and "chunk at byte" in msg and "CRC" in msg and "kinlab repair" in msg
+        it = r.iter_messages([topics.DEPTH], threads=2)
+        first = next(it)
+        it.close()
+    assert first.sequence == 100
+    assert not [t for t in threading.enumerate() if t.name.startswith("kinlab-chunks")]
 
 
 def test_a_chunk_index_pointing_at_no_chunk_is_damage(tmp_path):
