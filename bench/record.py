@@ -14,6 +14,13 @@ Three measurements, each in its own process (so peak RSS figures do not mix):
 
     .venv/bin/python bench/record.py --minutes 10          # the full run
     .venv/bin/python bench/record.py --minutes 1 --burst-seconds 10 --thesis-seconds 20   # short
+    .venv/bin/python bench/record.py --minutes 10 --only-realtime --preview --track   # + live skeleton
+    .venv/bin/python bench/record.py --minutes 10 --only-realtime --loop-sim          # its baseline
+
+``--preview`` adds the live preview (5 Hz per stream) and a Foxglove WebSocket client in another
+process; ``--track`` also the station room's live tracker (``kinlab record --track``), on a 30 Hz
+device that loops a short virtual-lab trial (a person to track; ``--loop-sim`` is that device without
+any preview); ``--codec-cost`` only compares the two kinds of frames' zstd cost.
 
 The burst is measured for ``zstd`` (as shipped: level 1), ``zstd:3`` (mcap's
 own default level, for comparison), ``lz4`` and ``none``; ``--compression``
@@ -120,47 +127,144 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def _client(port: int, seconds: float) -> subprocess.Popen:
+PREVIEW_TOPICS = ["/preview/depth", "/preview/color", "/preview/status"]
+TRACK_TOPICS = ["/preview/track", "/preview/track/status"]
+
+
+def _client(port: int, seconds: float, topics: list[str]) -> subprocess.Popen:
     """A Foxglove WebSocket client in a process of its own (tests/capture/foxglove_client.py) that
-    subscribes to the preview and prints counts and latency (its receive time - the frame's log time)."""
+    subscribes to the preview and prints, per topic, the count, the rate (messages per second over the
+    span it received) and the latency (its receive time - the message's log time: the time the recorder
+    received the frame, for the images and the skeleton annotations)."""
     code = (
         "import json, sys, numpy as np; sys.path.insert(0, sys.argv[1]); from foxglove_client import collect;"
-        "r = collect(f'ws://127.0.0.1:{sys.argv[2]}', ['/preview/depth', '/preview/color', '/preview/status'],"
-        " float(sys.argv[3]));"
-        "m = r['messages']; lat = np.array([(a - b) / 1e6 for a, b, _ in m['/preview/depth'] + m['/preview/color']]);"
+        "r = collect(f'ws://127.0.0.1:{sys.argv[2]}', sys.argv[4].split(','), float(sys.argv[3]));"
+        "m = r['messages'];"
+        "st = lambda v: {'n': len(v), 'rate_hz': (len(v) - 1) / ((v[-1][0] - v[0][0]) / 1e9) if len(v) > 1 else 0.0,"
+        " 'latency_ms_median': float(np.median([(a - b) / 1e6 for a, b, _ in v])) if v else None,"
+        " 'latency_ms_p95': float(np.percentile([(a - b) / 1e6 for a, b, _ in v], 95)) if v else None};"
+        "out = {'topics': {k: st(v) for k, v in m.items()}};"
+        "lat = np.array([(a - b) / 1e6 for a, b, _ in m['/preview/depth'] + m['/preview/color']]);"
         "span = [(x[-1][0] - x[0][0]) / 1e9 for x in m.values() if len(x) > 1];"
+        "ts = [json.loads(p) for _, _, p in m.get('/preview/track/status', [])];"
+        "out['track_states'] = {s: sum(t['state'] == s for t in ts) for s in {t['state'] for t in ts}};"
+        "out['track_last'] = {k: ts[-1].get(k) for k in ('state', 'offered', 'tracked', 'skeletons', 'dropped', 'fps',"
+        " 'body', 'error')} if ts else None;"
         "print(json.dumps({'n': {k: len(v) for k, v in m.items()}, 'span_s': max(span) if span else 0,"
         " 'latency_ms_median': float(np.median(lat)) if lat.size else None,"
-        " 'latency_ms_p95': float(np.percentile(lat, 95)) if lat.size else None}))"
+        " 'latency_ms_p95': float(np.percentile(lat, 95)) if lat.size else None, **out}))"
     )
     return subprocess.Popen(
-        [sys.executable, "-c", code, str(REPO / "tests" / "capture"), str(port), str(seconds)],
+        [sys.executable, "-c", code, str(REPO / "tests" / "capture"), str(port), str(seconds), ",".join(topics)],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
     )
 
 
-def worker_realtime(minutes: float, out: Path, compression: str = "zstd", preview: bool = False) -> dict:
+#: the virtual lab's trial looped by the --track run (a person who moves, for the live tracker)
+TRACK_SIM = dict(subject="S1", motion="M02", trial=1, seconds=4.0, background=1.0, seed=3)
+
+
+def _loop_device():
+    """A 30 Hz device (the pattern device's real-time pacing and fresh buffers) whose frames are a short
+    virtual-lab trial rendered once: its empty room until the trial starts (the background clip), then
+    the trial's frames in a loop. The sim device itself renders ~6 frames/s here, too slow for 30 Hz."""
+    import dataclasses
+
+    import numpy as np
+
+    from capture.devices.pattern import PatternDevice
+    from capture.devices.sim import SimDevice, make_trial_world
+
+    class LoopDevice(PatternDevice):
+        def open(self):
+            super().open()
+            world = make_trial_world(**TRACK_SIM)
+            sim = SimDevice(world)
+            info = sim.open()
+            pools: dict[str, tuple[list, list]] = {"background": ([], []), "trial": ([], [])}
+            for kf in world.kinect_frames():
+                d, c = pools["background" if kf.phase == "background" else "trial"]
+                d.append(kf.depth)
+                c.append(kf.rgb)
+            self.pools = {k: (np.stack(d), np.stack(c)) for k, (d, c) in pools.items() if d}
+            for d, c in self.pools.values():
+                d.setflags(write=False)
+                c.setflags(write=False)
+            self._use("background" if "background" in self.pools else "trial")
+            spec = ",".join(f"{k}={v}" for k, v in TRACK_SIM.items())
+            return dataclasses.replace(info, uri=f"loop of sim:{spec} at 30 Hz", fps=30.0)
+
+        def _use(self, phase: str) -> None:
+            self._depth, self._color = self.pools[phase]
+            self.pool_n = len(self._depth)
+
+        def begin_trial(self):
+            self._use("trial")
+            return None
+
+    return LoopDevice("fps=30")
+
+
+def codec_cost(passes: int = 3) -> dict[str, dict[str, float]]:
+    """zstd level 1 (as shipped) CPU ms per depth + colour pair and size ratio: the pattern device's frames
+    vs the looped virtual-lab trial's (--loop-sim / --track), compressed directly, 30 pairs x ``passes``."""
+    import numpy as np
+    import zstandard
+
+    from capture.devices.pattern import render_pool
+    from capture.devices.sim import make_trial_world
+
+    d, c = render_pool(8, np.random.default_rng(0))
+    world = make_trial_world(**{**TRACK_SIM, "background": 0.0, "seconds": 1.0})
+    sim = [(kf.depth, kf.rgb) for kf in world.kinect_frames()][:30]
+    cz = zstandard.ZstdCompressor(level=1)
+    out = {}
+    for name, pairs in (("pattern", [(d[i % 8], c[i % 8]) for i in range(30)]), ("loop-sim", sim)):
+        t0, n, raw = time.process_time(), 0, 0
+        for a, b in pairs * passes:
+            n += len(cz.compress(a.tobytes())) + len(cz.compress(b.tobytes()))
+            raw += a.nbytes + b.nbytes
+        out[name] = {"cpu_ms_per_pair": 1000 * (time.process_time() - t0) / (len(pairs) * passes), "ratio": n / raw}
+    return out
+
+
+def worker_realtime(
+    minutes: float,
+    out: Path,
+    compression: str = "zstd",
+    preview: bool = False,
+    track: bool = False,
+    loop_sim: bool = False,
+) -> dict:
     from capture.devices import open_device
     from capture.recorder import Recorder, RecordOptions
 
-    dev = open_device("pattern:fps=30")
+    loop_sim = loop_sim or track
+    dev = _loop_device() if loop_sim else open_device("pattern:fps=30")
+    background_s = TRACK_SIM["background"] if loop_sim else 0.0
     pv = client = None
     if preview:
         from capture.preview import Preview
 
-        pv = Preview(f"127.0.0.1:{_free_port()}", rate_hz=5.0).start()
-        client = _client(pv.port, minutes * 60 + 5)
+        pv = Preview(f"127.0.0.1:{_free_port()}", rate_hz=5.0)
+        if track:  # what `kinlab record --preview ... --track` adds (the station room's add-on)
+            from station.livetrack import factory
+
+            pv.addons.append(factory(pv))
+        pv.start()
+        client = _client(pv.port, minutes * 60 + background_s + 5, PREVIEW_TOPICS + (TRACK_TOPICS if track else []))
     rec = Recorder(
         dev,
         out,
-        options=RecordOptions(seconds=minutes * 60, status=False, compression=compression),
-        device_spec="pattern:fps=30",
+        options=RecordOptions(seconds=minutes * 60, status=False, compression=compression, background_s=background_s),
+        device_spec="loop:sim" if loop_sim else "pattern:fps=30",
         tap=None if pv is None else pv.offer,
     )
     if pv is not None:
         pv.sample = rec.sample
+        pv.camera = lambda: rec.device_info
     sampler = _Sampler(1.0)
     tc = _ThreadCPU(rec)
     if pv is not None:
@@ -173,6 +277,7 @@ def worker_realtime(minutes: float, out: Path, compression: str = "zstd", previe
     extra: dict = {}
     if pv is not None:
         extra["preview_server"] = pv.stats()
+        extra["addons"] = [a.summary() for a in pv.addons]
         pv.stop()
         o, e = client.communicate(timeout=60)
         extra["preview_client"] = json.loads(o.strip().splitlines()[-1]) if o.strip() else {"error": e[-500:]}
@@ -298,13 +403,38 @@ def main() -> None:
         action="store_true",
         help="30 Hz run with the live preview (5 Hz) and a Foxglove WebSocket client connected",
     )
+    ap.add_argument(
+        "--track",
+        action="store_true",
+        help="with --preview: the live skeleton too (station/livetrack.py), on a looped virtual-lab trial at 30 Hz",
+    )
+    ap.add_argument(
+        "--loop-sim",
+        action="store_true",
+        help="30 Hz run on the looped virtual-lab trial that --track uses (the baseline of a --track run)",
+    )
+    ap.add_argument(
+        "--codec-cost",
+        action="store_true",
+        help="only: zstd-1 CPU ms per pair of the pattern frames vs the looped virtual-lab frames",
+    )
     ap.add_argument("--worker", nargs="+", help=argparse.SUPPRESS)
     a = ap.parse_args()
+    if a.track and not a.preview:
+        ap.error("--track needs --preview (the skeleton is shown in the preview)")
     if a.worker:
         kind, *rest = a.worker
         out = Path(rest[-1])
         if kind == "realtime":
-            res = worker_realtime(float(rest[0]), out, rest[1], rest[2] == "preview")
+            mode = rest[2]  # "plain" | "preview" | "track", "+loop" when --loop-sim
+            res = worker_realtime(
+                float(rest[0]),
+                out,
+                rest[1],
+                mode.startswith(("preview", "track")),
+                mode.startswith("track"),
+                mode.endswith("+loop"),
+            )
         elif kind == "burst":
             res = worker_burst(float(rest[0]), rest[1], out)
         else:
@@ -313,6 +443,10 @@ def main() -> None:
         return
 
     print(f"machine: {_machine()}")
+    if a.codec_cost:
+        for name, r in codec_cost().items():
+            print(f"[zstd level 1] {name:<9} {r['cpu_ms_per_pair']:.1f} CPU ms per pair, size {r['ratio']:.3f} of raw")
+        return
     print(f"python {platform.python_version()}, started {time.strftime('%Y-%m-%d %H:%M:%S UTC', time.gmtime())}")
     with tempfile.TemporaryDirectory(prefix="kinlab-bench-") as tmp:
         tmp = Path(tmp)
@@ -345,7 +479,13 @@ def main() -> None:
             )
         if not a.skip_realtime:
             rt = _run_worker(
-                ["realtime", str(a.minutes), a.compression, "preview" if a.preview else "-", str(tmp / "realtime.mcap")]
+                [
+                    "realtime",
+                    str(a.minutes),
+                    a.compression,
+                    ("track" if a.track else "preview" if a.preview else "plain") + ("+loop" if a.loop_sim else ""),
+                    str(tmp / "realtime.mcap"),
+                ]
             )
             results["realtime"] = rt
             print(
@@ -374,6 +514,17 @@ def main() -> None:
                     f" buffer); preview thread"
                     f" {100 * rt['preview_cpu_share']:.1f}% of a core"
                 )
+                for t, v in c.get("topics", {}).items():
+                    print(
+                        f"   client {t}: {v['n']} messages, {v['rate_hz']:.2f} /s, latency median"
+                        f" {v['latency_ms_median']} ms, p95 {v['latency_ms_p95']} ms"
+                    )
+                if a.track:
+                    print(
+                        f"   live tracker states seen by the client: {c.get('track_states')}; last {c.get('track_last')}"
+                    )
+                    for line in rt.get("addons", []):
+                        print(f"   {line}")
             print(
                 f"   side by side: peak RSS kinlab {rt['peak_rss_mb_until'][f'{a.minutes:g} min']:.0f} MB for"
                 f" {a.minutes:g} min vs thesis design {th['peak_rss_mb']:.0f} MB for {a.thesis_seconds:g} s"
