@@ -35,7 +35,7 @@ MCAP_OUT = (
 TIMING_KEYS = {"timings", "fps", "fps_cpu", "detect_ms", "filter_ms"}
 # the module fixture (3 simulated trials, a killed and a resumed batch) takes ~1 min on an idle 2-core
 # machine and many more when it is shared: the default 300 s limit would count all of it against one test
-pytestmark = pytest.mark.timeout(1500)
+pytestmark = pytest.mark.timeout(2400)  # the fixture may wait 1000 s for each of its two batches
 
 
 def _strip(d):  # type: ignore[no-untyped-def]
@@ -69,7 +69,7 @@ def ds(tmp_path_factory: pytest.TempPathFactory) -> dict:
     try:
         _wait(
             lambda: any((root / s / ".kinlab" / "postproc.json").exists() for s in GOOD),
-            400,
+            1000,
             "a first finished stage",
             proc,
         )
@@ -83,7 +83,8 @@ def ds(tmp_path_factory: pytest.TempPathFactory) -> dict:
             rec = root / s / ".kinlab" / f"{g}.json"
             killed[(s, g)] = json.loads(rec.read_text()) if rec.exists() else None
     killed_status = _status(root)
-    p = run_sub(["dataset", "run", str(root), "--workers", "2", "--no-video"], timeout=400)
+    # ~1 min on an idle 2-core machine; 400 s was too short at load 33-39 (TimeoutExpired, every test an error)
+    p = run_sub(["dataset", "run", str(root), "--workers", "2", "--no-video"], timeout=1000)
     return {"root": root, "first": p, "killed": killed, "killed_status": killed_status}
 
 
