@@ -15,6 +15,13 @@ within 20 cm of an in-view reference part of their class / all detections of tha
 
     .venv/bin/python bench/track_detect_real.py [--data ../shared/data/utd_mhad] [--subjects 1,2]
         [--actions 1-27] [--set KEY=VALUE ...] [--per-action] [--png DIR]
+
+Scored hands (tracker/hands.py), cross-subject: fit the scorer on one subject, score the other
+(``--set hand_model=`` a scorer file written by scripts/train_hand_scorer.py; no subject is
+scored with a scorer fitted on itself — the shipped tracker/hand_scorer.npz is fitted on 1–2):
+
+    .venv/bin/python scripts/train_hand_scorer.py --subjects 1 --out /tmp/hs_s1.npz
+    .venv/bin/python bench/track_detect_real.py --subjects 2 --set hand_source=scored --set hand_model=/tmp/hs_s1.npz
 """
 
 from __future__ import annotations

@@ -19,6 +19,9 @@ Pipeline of one frame (:func:`detect`):
    ``hand_source="both"``: the shape hands fill the slots the forest left; "forest"; "shape", the
    default — the tracker is more accurate and faster without the forest today, docs/tracker.md):
    a hand hanging at the thigh is no geodesic extremum, but the forest labels it.
+   ``hand_source="scored"`` (:mod:`tracker.hands`): the forest's hand clusters, each with a
+   confidence from its surroundings (forearm next to it, legs, place on the body, silhouette
+   ring), the two surest above the scorer's threshold — fewer, surer hands.
    ``method="lsc"`` is the thesis' path, steps 3–5 below:
 3. Tier-1 points: grid pixels with m1 ≥ 0.85 (endpoint body parts); limbs are 0.5 ≤ m1 < 0.85;
 4. Tier-2 points: bottom-up agglomerative clustering (average linkage) of the Tier-1 points'
@@ -94,14 +97,21 @@ class DetectConfig:
     same_part_m: float = 0.12  # two extrema of one class closer than this are one part
     hand_branch_test: bool = True  # hands also pass the terminal-point test (branch_* above)
     hand_lsc: bool = True  # Tier-2 points (lsc path) fill the hand slots the geodesic extrema left
-    # hands from the body-part forest (tracker.parts_forest, trained on the virtual lab): "both" (default:
-    # forest hands first, the shape hands below fill), "forest" (forest only), "shape" (geodesic extrema + Tier-2)
+    # hands: "shape" (default: geodesic extrema + Tier-2), from the body-part forest (tracker.parts_forest,
+    # trained on the virtual lab): "both" (forest hands first, the shape hands fill), "forest" (forest only),
+    # "scored" (forest hand clusters scored by tracker.hands, fitted on real depth: the two surest, nothing fills)
     hand_source: str = "shape"
     forest_p_min: float = 0.4  # pixels with P(hand) at least this are hand pixels
     forest_precision_m: float = 0.10  # ... clustered (average linkage) up to this distance
     forest_min_cm2: float = 20.0  # a hand: its cluster's Σ P(hand)·area at least this (cm²)
     forest_keep_cm2: float = 8.0  # ... or this, within gate_m of the previous frame's hand
     forest_mode_m: float = 0.0  # a hand's position: the cluster's densest point (mean shift, this radius; 0: mean)
+    # "scored" (tracker.hands): forest hand clusters of at least scored_min_cm2, each scored by the
+    # candidate scorer (hand_model: '' the shipped tracker/hand_scorer.npz); the two best above the
+    # scorer's own threshold (hand_min_score < 0) or above hand_min_score are the hands, nothing fills
+    scored_min_cm2: float = 4.0
+    hand_model: str = ""
+    hand_min_score: float = -1.0
 
 
 @dataclass(frozen=True)
@@ -621,10 +631,10 @@ def detect(
         from tracker.errors import TrackerError
 
         raise TrackerError(f"detector method {cfg.method!r}: use 'geodesic' or 'lsc'")
-    if cfg.hand_source not in ("forest", "shape", "both"):
+    if cfg.hand_source not in ("forest", "shape", "both", "scored"):
         from tracker.errors import TrackerError
 
-        raise TrackerError(f"detector hand_source {cfg.hand_source!r}: use 'forest', 'shape' or 'both'")
+        raise TrackerError(f"detector hand_source {cfg.hand_source!r}: use 'forest', 'shape', 'both' or 'scored'")
     mask, dfg = foreground(depth, background, cfg)
     nan5 = np.full((5, 3), np.nan)
     if not mask.any():
@@ -649,11 +659,20 @@ def detect(
     prev = nan5 if prev is None else prev
     if cfg.method == "geodesic":
         C, px, cls, centre = geodesic_parts(dfg, K, step, cfg, dist, m1)
-        if cfg.hand_source != "shape":
+        if cfg.hand_source == "scored":
+            from tracker.hands import scored_hands
+
+            C, px, cls = scored_hands(dfg, K, step, cfg, dist, C, px, cls, centre)
+        elif cfg.hand_source != "shape":
             from tracker.parts_forest import merge_forest_hands
 
             C, px, cls = merge_forest_hands(dfg, K, step, cfg, dist, C, px, cls, prev)
-        if cfg.hand_source != "forest" and cfg.hand_lsc and np.sum(cls == 1) < 2 and np.all(np.isfinite(centre)):
+        if (
+            cfg.hand_source in ("shape", "both")
+            and cfg.hand_lsc
+            and np.sum(cls == 1) < 2
+            and np.all(np.isfinite(centre))
+        ):
             # Tier-2 points of §6.1 (terminal-point tested) as hands where the geodesic extrema
             # gave fewer than two: a fist held in front of the chest is an m1 blob of its own
             C2, px2 = tier2(m1, dfg, K, cfg, runs, dist, C, cfg.same_part_m)

@@ -1,0 +1,212 @@
+"""Fit the hand-candidate scorer of tracker/hands.py on real Kinect v1 depth (UTD-MHAD + its SDK skeleton).
+
+For every frame of the given subjects' sequences the detector's own steps run (foreground, grid,
+m1 map, geodesic parts for the body's centre, head and feet) and :func:`tracker.hands.frame_candidates`
+gives the forest's hand clusters and their features. A candidate is a hand when it lies within
+20 cm of an in-view SDK hand joint (the candidate moved back by the tracker's default hand depth
+suppression, as bench/track_detect_real.py scores). The scorer is a small gradient-boosted tree
+ensemble (scikit-learn, training only; depth 2, 150 trees, ≥ 40 candidates a leaf, seeded; the
+tracker evaluates the stored arrays itself). Its selection threshold is chosen out-of-fold:
+the actions are split into ``--folds`` folds (action mod folds), each fold scored by a model
+fitted on the others, and the threshold is the smallest score (grid of 0.025) at which the
+out-of-fold hands (two best a frame, :func:`tracker.hands.select`) reach ``--target-precision``.
+The model written is then fitted on all the given sequences.
+
+Cross-subject figures (docs/tracker.md) fit on one subject and score the other:
+
+    .venv/bin/python scripts/train_hand_scorer.py --subjects 1 --out /tmp/hs_s1.npz
+    .venv/bin/python bench/track_detect_real.py --subjects 2 --set hand_source=scored --set hand_model=/tmp/hs_s1.npz
+
+    .venv/bin/python scripts/train_hand_scorer.py [--data ../shared/data/utd_mhad] [--subjects 1,2]
+        [--actions 1-27] [--out tracker/hand_scorer.npz] [--folds 3] [--target-precision 0.9]
+        [--cache FILE.npz]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "tests" / "tracker"))
+import utd_load  # noqa: E402
+
+from tracker import detect as dt  # noqa: E402
+from tracker import hands  # noqa: E402
+from tracker import skeleton as sk  # noqa: E402
+
+HAND_SUPPRESSION = float(np.asarray(sk.default_dims().suppression)[sk.ENDPOINT_INDEX][1])
+RULE_M = 0.20
+GBM = dict(max_depth=2, max_iter=150, min_samples_leaf=40, learning_rate=0.1, early_stopping=False, random_state=0)
+
+
+def extract(data: Path, subjects: list[int], actions: list[int], cfg: dt.DetectConfig) -> dict:
+    """Candidates of every frame: dict of arrays (frame-major), see the module docstring."""
+    X, pos, frame, ys = [], [], [], []
+    refs, vis, fseq = [], [], []
+    nf = 0
+    for s in subjects:
+        for a in actions:
+            depth, cam = utd_load.load(data, a, s)
+            ref = utd_load.reference_parts(cam)[:, 1:3]
+            v = utd_load.in_view(ref)
+            for t in range(len(depth)):
+                mask, dfg = dt.foreground(depth[t], None, cfg)
+                refs.append(ref[t])
+                vis.append(v[t])
+                fseq.append((s, a))
+                if mask.any():
+                    step = dt.grid_step(dfg, mask, utd_load.K[0, 0], cfg)
+                    c2 = replace(cfg, step=step)
+                    m1, _, _, _ = dt.m_maps(dfg, utd_load.K[0, 0], c2)
+                    C, _, cls, centre = dt.geodesic_parts(dfg, utd_load.K, step, c2, None, m1)
+                    P, F = hands.frame_candidates(dfg, utd_load.K, step, centre, C[cls != 1], c2)
+                    for p, f in zip(P, F):
+                        q = p + np.array([0.0, 0.0, HAND_SUPPRESSION])
+                        d = [np.linalg.norm(q - ref[t, k]) for k in (0, 1) if v[t, k]]
+                        X.append(f)
+                        pos.append(p)
+                        frame.append(nf)
+                        ys.append(bool(d) and min(d) <= RULE_M)
+                nf += 1
+            print(f"  s{s} a{a:2d}: {len(depth)} frames, {len(X)} candidates so far", file=sys.stderr, flush=True)
+    return dict(
+        X=np.asarray(X, np.float64).reshape(-1, len(hands.FEATURES)),
+        pos=np.asarray(pos, np.float64).reshape(-1, 3),
+        frame=np.asarray(frame, np.int64),
+        y=np.asarray(ys, bool),
+        ref=np.asarray(refs, np.float64).reshape(-1, 2, 3),
+        vis=np.asarray(vis, bool).reshape(-1, 2),
+        seq=np.asarray(fseq, np.int64).reshape(-1, 2),
+    )
+
+
+def pr_at(D: dict, score: np.ndarray, thr: float, frames: np.ndarray, same_m: float) -> tuple[float, float]:
+    """Hand precision / recall (class rule, 20 cm) of the frames ``frames`` when each takes its two best
+    candidates above ``thr`` (:func:`tracker.hands.select`)."""
+    det = ok = ref = found = 0
+    starts = np.searchsorted(D["frame"], frames)
+    ends = np.searchsorted(D["frame"], frames, side="right")
+    for f, a, b in zip(frames, starts, ends):
+        idx = a + hands.select(D["pos"][a:b], score[a:b], thr, same_m)
+        Q = D["pos"][idx] + np.array([0.0, 0.0, HAND_SUPPRESSION])
+        R, v = D["ref"][f], D["vis"][f]
+        for k in (0, 1):
+            if v[k]:
+                ref += 1
+                found += bool(len(Q)) and float(np.min(np.linalg.norm(Q - R[k], axis=1))) <= RULE_M
+        for q in Q:
+            det += 1
+            ok += any(v[k] and np.linalg.norm(q - R[k]) <= RULE_M for k in (0, 1))
+    return ok / max(det, 1), found / max(ref, 1)
+
+
+def to_scorer(model, threshold: float, about: str) -> hands.Scorer:
+    """The fitted HistGradientBoostingClassifier as :class:`tracker.hands.Scorer` arrays."""
+    feat, thr, left, right, val, roots = [], [], [], [], [], []
+    off = 0
+    for it in model._predictors:
+        nodes = it[0].nodes
+        roots.append(off)
+        leaf = nodes["is_leaf"].astype(bool)
+        feat.append(np.where(leaf, -1, nodes["feature_idx"]))
+        thr.append(nodes["num_threshold"])
+        left.append(np.where(leaf, 0, nodes["left"].astype(np.int64) + off))
+        right.append(np.where(leaf, 0, nodes["right"].astype(np.int64) + off))
+        val.append(np.where(leaf, nodes["value"], 0.0))
+        off += len(nodes)
+    return hands.Scorer(
+        np.concatenate(feat).astype(np.int32),
+        np.concatenate(thr).astype(np.float64),
+        np.concatenate(left).astype(np.int32),
+        np.concatenate(right).astype(np.int32),
+        np.concatenate(val).astype(np.float64),
+        np.asarray(roots, np.int32),
+        float(np.ravel(model._baseline_prediction)[0]),
+        float(threshold),
+        hands.FEATURES,
+        about,
+    )
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--data", type=Path, default=ROOT.parent / "shared" / "data" / "utd_mhad")
+    ap.add_argument("--subjects", default="1,2")
+    ap.add_argument("--actions", default="1-27")
+    ap.add_argument("--out", type=Path, default=ROOT / "tracker" / "hand_scorer.npz")
+    ap.add_argument("--folds", type=int, default=3)
+    ap.add_argument("--target-precision", type=float, default=0.9)
+    ap.add_argument(
+        "--cache", type=Path, default=None, help="features of the candidates (read if present, else written)"
+    )
+    a = ap.parse_args()
+    if not a.data.is_dir():
+        sys.exit(f"train_hand_scorer: {a.data} not found (UTD-MHAD, ../shared/data/SOURCES.md); pass --data")
+    if a.folds < 2:
+        sys.exit(f"train_hand_scorer: --folds {a.folds}: at least 2 (the threshold is chosen out-of-fold)")
+    os.environ.setdefault("OMP_NUM_THREADS", "1")  # one thread: on a shared machine OpenMP's spinning threads crawl
+    from sklearn.ensemble import HistGradientBoostingClassifier
+
+    lo, _, hi = a.actions.partition("-")
+    actions = list(range(int(lo), int(hi or lo) + 1))
+    subjects = [int(s) for s in a.subjects.split(",")]
+    cfg = dt.DetectConfig()
+    print(f"machine: {os.cpu_count()} cores, load {os.getloadavg()[0]:.2f} (shared)")
+    c0 = time.process_time()
+    if a.cache and a.cache.exists():
+        with np.load(a.cache) as z:
+            D = {k: z[k] for k in z.files}
+    else:
+        D = extract(a.data, subjects, actions, cfg)
+        if a.cache:
+            np.savez_compressed(a.cache, **D)
+    X, y = np.nan_to_num(D["X"], nan=0.0, posinf=2.0, neginf=-2.0), D["y"]
+    nfr = len(D["ref"])
+    print(
+        f"{nfr} frames, {len(X)} candidates ({int(y.sum())} within {RULE_M * 100:.0f} cm of an SDK hand); CPU {time.process_time() - c0:.0f} s"
+    )
+    if y.all() or not y.any():
+        sys.exit("train_hand_scorer: the candidates are all of one kind; nothing to fit")
+    fold_of_frame = D["seq"][:, 1] % a.folds
+    oof = np.zeros(len(X))
+    for f in range(a.folds):
+        te = fold_of_frame[D["frame"]] == f
+        if te.all() or not te.any():
+            sys.exit(
+                f"train_hand_scorer: fold {f} of {a.folds} is empty or everything; use more actions or fewer folds"
+            )
+        m = HistGradientBoostingClassifier(**GBM).fit(X[~te], y[~te])
+        oof[te] = m.predict_proba(X[te])[:, 1]
+    frames = np.arange(nfr)
+    grid = np.round(np.arange(0.05, 0.951, 0.025), 3)
+    curve = [(t, *pr_at(D, oof, t, frames, cfg.same_part_m)) for t in grid]
+    ok = [c for c in curve if c[1] >= a.target_precision]
+    thr, p, r = ok[0] if ok else curve[-1]
+    print("out-of-fold P / R:", "  ".join(f"{t:.3f}: {pp:.3f}/{rr:.3f}" for t, pp, rr in curve[::4]))
+    print(f"threshold {thr:.3f}: out-of-fold hand P {p:.3f} R {r:.3f} (target P >= {a.target_precision})")
+    m = HistGradientBoostingClassifier(**GBM).fit(X, y)
+    about = (
+        f"UTD-MHAD subjects {a.subjects} actions {a.actions} (SDK hand joints, 20 cm rule); GBM {GBM}; "
+        f"threshold {thr:.3f} chosen out-of-fold ({a.folds} action folds, target P {a.target_precision}: P {p:.3f} R {r:.3f})"
+    )
+    sc = to_scorer(m, thr, about)
+    err = float(np.max(np.abs(sc.score(X) - m.predict_proba(X)[:, 1])))
+    if err > 1e-9:
+        sys.exit(f"train_hand_scorer: exported trees disagree with scikit-learn by {err:g}")
+    a.out.parent.mkdir(parents=True, exist_ok=True)
+    sc.save(a.out)
+    print(
+        f"wrote {a.out} ({len(sc.roots)} trees, {len(sc.feature)} nodes); CPU {time.process_time() - c0:.0f} s; load {os.getloadavg()[0]:.2f}"
+    )
+
+
+if __name__ == "__main__":
+    main()
