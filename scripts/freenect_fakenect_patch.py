@@ -1,9 +1,10 @@
 """Patch libfreenect 0.5.x's OpenNI2 driver so it also runs under fakenect (libfreenect's playback library).
 
-Used by ``FAKENECT=1 bash scripts/build_freenect_driver.sh``. Every change is guarded at run time by the
-``FAKENECT_PATH`` environment variable (set only for fakenect playback), so the patched driver behaves
-exactly like the original with a real Kinect. Why each change is needed (found by running Debian's
-fakenect, libfreenect-bin 0.5.3, under OpenNI2 2.2.0.33):
+Used by ``FAKENECT=1 bash scripts/build_freenect_driver.sh``. The fakenect changes (1-4, 6) are guarded at
+run time by the ``FAKENECT_PATH`` environment variable (set only for fakenect playback), so with a real
+Kinect the driver does what the original does; 5, 7 and 8 (marked "Always") fix the driver's own races
+and an uninitialised member, which a real Kinect meets too, only less often. Why each change is needed
+(found by running Debian's fakenect, libfreenect-bin 0.5.3, under OpenNI2 2.2.0.33):
 
 1. ``Driver::initialize`` reads ``dev->usb_cam.VID/PID`` of the opened device: fakenect's device handle
    is a dummy pointer (``(freenect_device *)1234``) -> SIGSEGV. Under fakenect: the Kinect v1's ids.
@@ -27,6 +28,7 @@ fakenect, libfreenect-bin 0.5.3, under OpenNI2 2.2.0.33):
    the stream pointer atomically inside an in-flight count; ``destroyStream`` unpublishes the pointer,
    waits (at most 2 s) until no callback is in flight, then deletes it (if one is still in flight, the
    stream is leaked rather than freed under it). With a real Kinect the same window exists, shorter.
+   Found by reading the code after 8., not seen crashing on its own.
 8. Always: ``VideoStream::running`` was never initialised (the constructor's list leaves it out), and the
    constructors of the depth and colour streams start libfreenect's streams, so a stream that OpenNI2 had
    created but not started built frames whenever the heap left a non-zero byte there: under fakenect,
