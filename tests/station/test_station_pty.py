@@ -1,5 +1,5 @@
 """The station driven through a pseudo-terminal like an operator at an SSH terminal: a whole protocol of
-4 motions x 2 trials (+1 skipped) against the sim device and the virtual sync box, with a redo, a note, a
+5 motions x 2 trials (+1 skipped) against the sim device and the virtual sync box, with a redo, a note, a
 skip and a resume after SIGKILL; the sessions have the format of `kinlab record`'s."""
 
 from __future__ import annotations
@@ -17,9 +17,7 @@ from labsim.mocapclock import MocapClock
 from labsim.syncbox import PtySyncBox
 from station.journal import read_take_file
 
-# every step once (accept, redo, note, kill, resume, skip) and a whole motion after the resume; each more
-# motion is 2 more recordings (~8 s CPU) of the same steps
-MOTIONS = ["M01", "M02", "M03", "M05"]
+MOTIONS = ["M01", "M02", "M03", "M05", "M13"]
 
 
 def _take(term: Terminal, motion: str, trial: int, session: str, key: str = "\r", seen: bool = False) -> str:
@@ -42,7 +40,7 @@ def _signal(pids: list[int], sig: int) -> None:
             pass
 
 
-# 11 recordings in child processes: ~45 s alone, 200 s at load 20-37 on 2 cores; the default 300 s would fail it
+# 13 recordings in child processes: ~50 s alone, 200 s at load 20 on 2 cores; the default 300 s would fail it
 # on a shared machine although every step is waited for with its own timeout
 @pytest.mark.timeout(900)
 def test_a_whole_protocol_with_redo_skip_note_and_resume_after_sigkill(tmp_path):
@@ -100,12 +98,13 @@ def test_a_whole_protocol_with_redo_skip_note_and_resume_after_sigkill(tmp_path)
             term.expect(r"resumed: take S1_M03_T1 was interrupted \(kept, marked interrupted\)")
             _take(term, "M03", 1, "S1_M03_T1_take2", seen=True)
             _take(term, "M03", 2, "S1_M03_T2")
-            for trial in (1, 2):  # a new motion after the resume
-                _take(term, "M05", trial, f"S1_M05_T{trial}")
+            for motion in ("M05", "M13"):
+                for trial in (1, 2):
+                    _take(term, motion, trial, f"S1_{motion}_T{trial}")
             term.expect(r"NEXT  M22 trial 1\b")
             term.expect(r"\[space\] start")
             term.send("s")
-            term.expect(r"PROTOCOL COMPLETE: 8 trials accepted, 1 skipped, 1 redo takes, 1 interrupted takes kept")
+            term.expect(r"PROTOCOL COMPLETE: 10 trials accepted, 1 skipped, 1 redo takes, 1 interrupted takes kept")
             assert term.wait(timeout=90) == 0
         finally:
             term.close()
@@ -139,11 +138,11 @@ def test_a_whole_protocol_with_redo_skip_note_and_resume_after_sigkill(tmp_path)
                 "record",
                 ref,
                 "--device",
-                sim_device(0.4, 0.2, "S1").format(motion="M05", trial=2),
+                sim_device(0.4, 0.2, "S1").format(motion="M13", trial=2),
                 "--subject",
                 "S1",
                 "--motion",
-                "M05",
+                "M13",
                 "--trial",
                 "2",
                 "--operator",
@@ -156,7 +155,7 @@ def test_a_whole_protocol_with_redo_skip_note_and_resume_after_sigkill(tmp_path)
             ]
         )
         assert r.returncode == 0, r.stderr
-    with SessionReader(ref) as a, SessionReader(root / "S1_M05_T2") as b:
+    with SessionReader(ref) as a, SessionReader(root / "S1_M13_T2") as b:
         assert {t: i.typename for t, i in a.topics.items()} == {t: i.typename for t, i in b.topics.items()}
         assert {k: sorted(v) for k, v in a.metadata.items()} == {k: sorted(v) for k, v in b.metadata.items()}
         for t in ("/kinect/depth/image_raw", "/kinect/color/image_raw", "/kinect/frame_stamps"):
@@ -167,8 +166,8 @@ def test_a_whole_protocol_with_redo_skip_note_and_resume_after_sigkill(tmp_path)
     # kinlab ls shows them, newest first, with the QC verdict and the take status
     r = run_sub(["ls", root, "--json"])
     rows = json.loads(r.stdout)
-    assert len(rows) == 10 and {x["take"] for x in rows} == {"accepted", "redo", "interrupted"}
-    assert sum(x["qc"] == "OK" for x in rows) >= 8
+    assert len(rows) == 12 and {x["take"] for x in rows} == {"accepted", "redo", "interrupted"}
+    assert sum(x["qc"] == "OK" for x in rows) >= 10
 
 
 def test_sensor_unplugged_the_station_says_so_and_waits(tmp_path):
