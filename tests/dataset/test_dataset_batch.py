@@ -47,12 +47,12 @@ def _strip(d):  # type: ignore[no-untyped-def]
 
 
 @pytest.fixture(scope="module")
-def ds(tmp_path_factory: pytest.TempPathFactory) -> dict:
+def ds(tmp_path_factory: pytest.TempPathFactory, sim_s1_m02_t1: Path) -> dict:
     """The dataset, after a batch that was SIGKILLed (whole process group) once its first stage had
     finished, then run again to the end."""
     root = tmp_path_factory.mktemp("dsroot") / "ds"
     root.mkdir()
-    sim_trial(root, GOOD[0], "M02", 1)
+    shutil.copytree(sim_s1_m02_t1, root / GOOD[0])  # sim_trial(root, GOOD[0], "M02", 1), made once (conftest.py)
     sim_trial(root, GOOD[1], "M02", 2)
     bad = sim_trial(root, BAD, "M16", 1)
     calibration_yaml(root / CAL, truth_json=root / GOOD[0] / "truth" / "truth.json")

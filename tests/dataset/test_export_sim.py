@@ -17,7 +17,7 @@ import cv2
 import numpy as np
 import pytest
 import yaml
-from dataset_helpers import KINLAB, REPO, calibration_yaml, run_cli, sim_trial
+from dataset_helpers import KINLAB, REPO, calibration_yaml, run_cli
 from export_helpers import report
 
 from dataset import faceblur
@@ -54,11 +54,11 @@ def true_head_box(truth_dir: Path, frame_index: int) -> tuple[int, int, int, int
 
 
 @pytest.fixture(scope="module")
-def ds(tmp_path_factory: pytest.TempPathFactory) -> dict:
+def ds(tmp_path_factory: pytest.TempPathFactory, sim_s1_m02_t1: Path) -> dict:
     base = tmp_path_factory.mktemp("export_sim")
     root = base / "ds"
     root.mkdir()
-    sdir = sim_trial(root, "S1_M02_T1", "M02", 1, seconds=1.0)
+    sdir = Path(shutil.copytree(sim_s1_m02_t1, root / "S1_M02_T1"))  # the 1 s trial, simulated once (conftest.py)
     cal = calibration_yaml(root / "calibration" / "calibration.yaml", truth_json=sdir / "truth" / "truth.json")
     code, _, err = run_cli(["postproc", str(sdir), "--calibration", str(cal)])
     assert code == 0, err[-3000:]
