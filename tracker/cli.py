@@ -66,6 +66,11 @@ def track_cmd(
         "--elbow",
         help="A hand detection may be the elbow (explicit cue; default: a hand only, as in the thesis).",
     ),
+    stance: bool = typer.Option(
+        False,
+        "--stance",
+        help="Stance-foot prior: a foot the depth shows standing on the floor stays put (tracker/stance.py; opt-in, docs/tracker.md, CMU motions).",
+    ),
     max_frames: int | None = typer.Option(None, "--max-frames", help="Track only the first N depth frames."),
     static_background: bool = typer.Option(
         False,
@@ -92,6 +97,7 @@ def track_cmd(
         velocity=velocity,
         no_reinit=no_reinit,
         elbow=elbow,
+        stance=stance,
         max_frames=max_frames,
         video=video,
         progress=not as_json,

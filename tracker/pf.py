@@ -37,6 +37,7 @@ from tracker import cues, ik, kernels
 from tracker import resample as rs
 from tracker import skeleton as sk
 from tracker.errors import TrackerError
+from tracker.stance import Stance
 
 _B = {n: i for i, n in enumerate(sk.BONE_NAMES)}
 _E = {n: i for i, n in enumerate(sk.ENDPOINTS)}
@@ -107,6 +108,7 @@ def _moved_bones(part: Partition) -> np.ndarray:
 _ELBOW_ALT = {_E["RHd"]: sk.PT["RE"], _E["LHd"]: sk.PT["LE"]}
 _MOVED = tuple(_moved_bones(p) for p in PARTITIONS)
 _OTHER = {m.tobytes(): np.setdiff1d(np.arange(sk.NB), m) for m in _MOVED}
+_FIRST_LEG = next(i for i, p in enumerate(PARTITIONS) if p.name == "r_thigh")  # leg partitions: the stance prior
 _LIMB_END = {"rarm": _E["RHd"], "larm": _E["LHd"], "rleg": _E["RFt"], "lleg": _E["LFt"]}
 
 
@@ -166,6 +168,8 @@ class PFConfig:
         clearly better (:meth:`ParticleFilter.recheck`). ``recheck_placed``: also those poses
         with their root where the depth puts an upright body's pelvis (:mod:`tracker.placed`:
         an estimate left below a person who rose from a chair).
+    stance, stance_refine : the stance-foot prior (:mod:`tracker.stance`): its exponent in the leg
+        partitions' weighting (0 disables) and its residual weight in the local refinement.
     reinit_after : re-initialise after this many consecutive collapsed frames (0: never);
         a frame has collapsed when fewer than ``collapse_on_body`` of the estimate's torso
         samples fall on the body foreground.
@@ -201,6 +205,8 @@ class PFConfig:
     recheck_every: int = 5
     recheck_iters: int = 2
     recheck_placed: bool = True
+    stance: float = 0.0
+    stance_refine: float = 1.0
 
     def __post_init__(self) -> None:
         if len(self.particles) != len(PARTITIONS) or min(self.particles) < 1:
@@ -227,6 +233,7 @@ class PFConfig:
             alpha_coverage=0.0,
             refine_iters=0,
             recheck_every=0,
+            stance=0.0,
         )
 
 
@@ -257,8 +264,10 @@ class ParticleFilter:
     estimate: np.ndarray = field(init=False, repr=False)
     velocity: np.ndarray = field(init=False, repr=False)
     collapsed_run: int = 0
+    stance: Stance | None = field(init=False, default=None)
 
     def __post_init__(self) -> None:
+        self.stance = Stance() if self.cfg.stance > 0 else None
         self._sig = np.asarray(self.cfg.sigma, float)
         step = self.cfg.sample_step
         self._samples = [sk.bone_samples(self.dims, p.bones, step) for p in PARTITIONS]
@@ -302,6 +311,8 @@ class ParticleFilter:
         self.estimate = np.asarray(x0, float).copy()
         self.velocity = np.zeros(sk.D)
         self.collapsed_run = 0
+        if self.stance is not None:  # anchors the new state's feet have left go
+            self.stance.keep_near(sk.forward_kinematics(self.estimate[None], self.dims)[0])
 
     def _prepare(
         self, samples: sk.BoneSamples, low: np.ndarray, moved: np.ndarray | None
@@ -445,7 +456,10 @@ class ParticleFilter:
             kernels.diffuse(X, rng.normal(0.0, 1.0, (len(X), idx.size)), idx, sig, lo, hi)
             if part.limb is not None and cfg.ik_share > 0:
                 X = np.ascontiguousarray(self._ik_proposals(X, part, obs))
-            W = rs.normalise_log(self._weigh(X, self._pre[k], part.endpoints, obs))
+            lw = self._weigh(X, self._pre[k], part.endpoints, obs)
+            if self.stance is not None and k >= _FIRST_LEG:
+                lw = lw + self.stance.log_weight(X, self.dims, cfg.stance, cfg.A)
+            W = rs.normalise_log(lw)
         W = rs.normalise_log(self._weigh(X, self._pre_all, tuple(range(5)), obs))
         est = W @ X
         est = sk.reflect(est[None])[0]
@@ -461,6 +475,7 @@ class ParticleFilter:
                 cfg.refine_iters,
                 w_torso=cfg.refine_torso_prior,
                 dt_px=self._silhouette(obs),
+                extra=self._stance_residuals(),
             )
             self.X = sk.reflect(self.X + (ref - est)[None])
             est = ref
@@ -471,6 +486,13 @@ class ParticleFilter:
         collapsed = on < cfg.collapse_on_body
         self.collapsed_run = self.collapsed_run + 1 if collapsed else 0
         return StepResult(est, P[0], rs.ess(W), on, collapsed)
+
+    def _stance_residuals(self):
+        """The stance prior's residuals for the refinement (:meth:`tracker.stance.Stance.residuals`), or None."""
+        st, w = self.stance, self.cfg.stance_refine
+        if st is None or not st.active or w <= 0:
+            return None
+        return lambda X: st.residuals(X, self.dims, w)
 
     def recheck(self, obs: cues.Observation, hypotheses: list[np.ndarray], margin: float = 0.15) -> np.ndarray | None:
         """Re-initialisation without detections (beyond the thesis): refine each hypothesis
@@ -484,7 +506,12 @@ class ParticleFilter:
         if not self.initialised or obs.cloud is None or obs.cloud.shape[0] < 10 or not hypotheses:
             return None
         dt_px = self._silhouette(obs)
-        c0 = fit_cost(self.estimate, self.dims, obs, self._all, dt_px=dt_px)
+        extra = self._stance_residuals()  # a hypothesis that moves a standing foot pays for it
+
+        def prior(x: np.ndarray) -> float:
+            return 0.0 if extra is None else float(np.sum(extra(x[None]) ** 2))
+
+        c0 = fit_cost(self.estimate, self.dims, obs, self._all, dt_px=dt_px) + prior(self.estimate)
         best, cbest = None, c0 * (1.0 - margin)
         for h in hypotheses:
             x, c = refine_cost(
@@ -494,7 +521,9 @@ class ParticleFilter:
                 self._all,
                 iters=self.cfg.recheck_iters,
                 dt_px=dt_px,
+                extra=extra,
             )
+            c += prior(x)
             if c < cbest:
                 best, cbest = x, c
         if best is not None:

@@ -184,14 +184,17 @@ def refine(
     w_trans: float = 0.3,
     dt_px: np.ndarray | None = None,
     w_torso: float | None = None,
+    extra=None,
 ) -> np.ndarray:
     """Refined state (28,) from the filter's estimate x0 (28,); see the module docstring.
 
     ``obs.cloud`` (M, 3) must hold the foreground points; without them x0 is returned.
     w_angle, w_trans: prior weight on the change, metres of residual per radian / per metre.
     dt_px: the silhouette distance transform of ``obs.depth`` if already computed.
+    extra: a function of states (B, 28) giving more residual columns (B, k) to minimise, a prior
+    (the stance feet, :mod:`tracker.stance`); not part of the returned fit cost.
     """
-    return refine_cost(x0, dims, obs, samples, iters, cap, w_angle, w_trans, dt_px, w_torso)[0]
+    return refine_cost(x0, dims, obs, samples, iters, cap, w_angle, w_trans, dt_px, w_torso, extra)[0]
 
 
 def fit_cost(
@@ -222,6 +225,7 @@ def refine_cost(
     w_trans: float = 0.3,
     dt_px: np.ndarray | None = None,
     w_torso: float | None = None,
+    extra=None,
 ) -> tuple[np.ndarray, float]:
     """:func:`refine` and the refined state's :func:`fit_cost`. ``w_torso``: the prior weight of
     the torso's and head's angles (default ``w_angle``): a stiffer torso lets an arm the
@@ -236,10 +240,15 @@ def refine_cost(
     n = _ACT.size
     E = np.zeros((n + 1, sk.D))
     E[np.arange(1, n + 1), _ACT] = _H
-    r = _residuals(x[None], dims, samples, obs, dt_px, x0, w, cap)[0]
+
+    def res(X: np.ndarray) -> np.ndarray:
+        r = _residuals(X, dims, samples, obs, dt_px, x0, w, cap)
+        return r if extra is None else np.concatenate([r, extra(X)], axis=1)
+
+    r = res(x[None])[0]
     cost = float(r @ r)
     for _ in range(iters):
-        R = _residuals(x[None] + E, dims, samples, obs, dt_px, x0, w, cap)
+        R = res(x[None] + E)
         J = (R[1:] - R[0][None]).T / _H  # (R, n)
         g = J.T @ R[0]
         A = J.T @ J
@@ -249,7 +258,7 @@ def refine_cost(
             xn = x.copy()
             xn[_ACT] += delta
             xn = sk.reflect(xn[None])[0]
-            rn = _residuals(xn[None], dims, samples, obs, dt_px, x0, w, cap)[0]
+            rn = res(xn[None])[0]
             cn = float(rn @ rn)
             if cn < cost:
                 x, cost, mu, improved = xn, cn, mu * 0.3, True

@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from tracker import cues, initpose, placed
+from tracker import cues, initpose, placed, stance
 from tracker import detect as dt
 from tracker import pf as pfm
 from tracker import skeleton as sk
@@ -147,6 +147,8 @@ def track(
     """Run the tracker over ``frames`` (capture ``Frame`` records: sequence, stamp_ns, image)."""
     rng = np.random.default_rng(opts.seed)
     filt = pfm.ParticleFilter(inp.dims, opts.pf, rng)
+    if filt.stance is not None:
+        filt.stance.up = stance.floor_up(inp.background, inp.K)
     layout = dt.initial_layout(inp.dims)
     reach = _reach(inp.dims)
     out_f, out_s, pts, sts, status, eps, cands, cpx, tdet, tpf = [], [], [], [], [], [], [], [], [], []
@@ -262,6 +264,8 @@ def track(
                         x = xb
                         P = sk.forward_kinematics(xb[None], inp.dims)[0]
                         st = 3
+                if filt.stance is not None:
+                    filt.stance.update(P, int(f.stamp_ns) * 1e-9, obs.depth, inp.K)
                 n_steps += 1
                 if x_first is None:
                     x_first = x.copy()

@@ -55,6 +55,7 @@ def run(
     velocity: bool = False,
     no_reinit: bool = False,
     elbow: bool = False,
+    stance: bool = False,
     max_frames: int | None = None,
     video: bool = True,
     progress: bool = True,
@@ -98,6 +99,8 @@ def run(
         cfg = replace(cfg, reinit_after=0)
     if elbow:
         cfg = replace(cfg, elbow_alt=True)
+    if stance:
+        cfg = replace(cfg, stance=1.0)
     if pf_overrides:  # benchmarks' variants of the filter configuration (PFConfig field -> value)
         cfg = replace(cfg, **pf_overrides)
     rep = session / "report"
