@@ -21,6 +21,7 @@ numbers contradict.
 
 from __future__ import annotations
 
+from itertools import chain
 from pathlib import Path
 
 import numpy as np
@@ -113,20 +114,14 @@ def read_trc(path: str | Path) -> MarkerData:
     notes = []
     if len(rows) > n_frames:
         notes.append(f"file holds {len(rows)} rows, header says {n_frames}; read all rows")
-    arr = np.empty((len(rows), width), dtype=np.float64)
-    for r, parts in enumerate(rows):
-        try:
-            arr[r] = [float(p) if p.strip() else np.nan for p in parts]
-        except ValueError:
-            bad = next(j for j, p in enumerate(parts) if p.strip() and not _isfloat(p))
-            where = (
-                "Frame#"
-                if bad == 0
-                else "Time"
-                if bad == 1
-                else f"marker '{names[(bad - 2) // 3]}' {'XYZ'[(bad - 2) % 3]}"
-            )
-            raise _fail(path, f"line {line_no[r]}: non-numeric value {parts[bad]!r} in {where}") from None
+    try:
+        # fast path: one float() per field over the whole block (empty fields = gaps); a field that
+        # float() refuses (whitespace-only, non-numeric) sends the block to the per-row loop below,
+        # which reads whitespace-only fields as gaps and names the line of a non-numeric value
+        flat = [p if p else "nan" for p in chain.from_iterable(rows)]
+        arr = np.array(list(map(float, flat)), dtype=np.float64).reshape(len(rows), width)
+    except ValueError:
+        arr = _parse_rows(path, rows, line_no, names, width)
     if np.isnan(arr[:, 0]).any():
         r = int(np.flatnonzero(np.isnan(arr[:, 0]))[0])
         raise _fail(path, f"line {line_no[r]}: empty Frame# field")
@@ -170,6 +165,25 @@ def read_trc(path: str | Path) -> MarkerData:
         up_axis_source="data",
         notes=tuple(notes),
     )
+
+
+def _parse_rows(path: Path, rows: list[list[str]], line_no: list[int], names: list[str], width: int) -> np.ndarray:
+    """Row by row: whitespace-only fields are gaps; a non-numeric value is refused naming its line and column."""
+    arr = np.empty((len(rows), width), dtype=np.float64)
+    for r, parts in enumerate(rows):
+        try:
+            arr[r] = [float(p) if p.strip() else np.nan for p in parts]
+        except ValueError:
+            bad = next(j for j, p in enumerate(parts) if p.strip() and not _isfloat(p))
+            where = (
+                "Frame#"
+                if bad == 0
+                else "Time"
+                if bad == 1
+                else f"marker '{names[(bad - 2) // 3]}' {'XYZ'[(bad - 2) % 3]}"
+            )
+            raise _fail(path, f"line {line_no[r]}: non-numeric value {parts[bad]!r} in {where}") from None
+    return arr
 
 
 def _isfloat(s: str) -> bool:
