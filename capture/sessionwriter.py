@@ -136,7 +136,28 @@ class SessionWriter:
         """Write one message; ``msg`` is a rosbags message object or a dict of its fields."""
         if self._closed:
             raise CaptureError(f"{self.path} is closed")
-        data = msgs.serialize(typename, msg)
+        self.write_cdr(
+            topic,
+            typename,
+            msgs.serialize(typename, msg),
+            log_time_ns=log_time_ns,
+            publish_time_ns=publish_time_ns,
+            sequence=sequence,
+        )
+
+    def write_cdr(
+        self,
+        topic: str,
+        typename: str,
+        data: bytes | memoryview,
+        *,
+        log_time_ns: int,
+        publish_time_ns: int | None = None,
+        sequence: int = 0,
+    ) -> None:
+        """Write one message already serialised as CDR bytes of ``typename`` (as :func:`capture.msgs.serialize` gives)."""
+        if self._closed:
+            raise CaptureError(f"{self.path} is closed")
 
         def add():
             cid = self._channel(topic, typename)

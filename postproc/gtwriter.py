@@ -3,6 +3,8 @@ Kinect frame (``kinlab_msgs/JointSet`` + a ``visualization_msgs/MarkerArray`` of
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from capture import topics
@@ -12,14 +14,79 @@ TOPIC_JOINTS = topics.GT_JOINTS
 TOPIC_VIZ = topics.GT_JOINTS_VIZ
 
 
+class _FixedCdr:
+    """CDR (little-endian, ROS 2) bytes of one message type whose layout is the same in every frame.
+
+    ``fields`` lists the message's fields in order as ``(kind, value)``: ``"i64"``/``"f64"`` scalars, ``"str"``,
+    ``"strs"`` (string[]), ``"f64s"``/``"u8s"`` (sequences of ``n`` values); ``value`` is the constant of a field
+    that does not change from frame to frame, or ``n`` (the length) for a sequence filled per frame, or ``None`` for a
+    scalar filled per frame. :meth:`rows` gives a ``(T, size)`` byte array, one message per row.
+    """
+
+    _ALIGN = {"i64": 8, "f64": 8, "f64s": 8, "u8s": 1}
+
+    def __init__(self, fields: list[tuple[str, str, Any]]) -> None:
+        import struct
+
+        out = bytearray()
+
+        def pad(n: int) -> None:
+            out.extend(b"\0" * (-len(out) % n))
+
+        def string(v: str) -> None:
+            pad(4)
+            b = v.encode() + b"\0"
+            out.extend(struct.pack("<I", len(b)) + b)
+
+        self.slots: dict[str, tuple[int, str, int]] = {}
+        for name, kind, value in fields:
+            if kind in ("i64", "f64"):
+                pad(8)
+                self.slots[name] = (len(out), "<i8" if kind == "i64" else "<f8", 1)
+                out.extend(b"\0" * 8)
+            elif kind == "str":
+                string(str(value))
+            elif kind == "strs":
+                pad(4)
+                out.extend(struct.pack("<I", len(value)))
+                for v in value:
+                    string(v)
+            else:
+                n = int(value)
+                pad(4)
+                out.extend(struct.pack("<I", n))
+                if n:
+                    pad(self._ALIGN[kind])
+                self.slots[name] = (len(out), "<f8" if kind == "f64s" else "u1", n)
+                out.extend(b"\0" * (n * (8 if kind == "f64s" else 1)))
+        self.template = np.frombuffer(b"\x00\x01\x00\x00" + bytes(out), dtype=np.uint8)
+
+    def rows(self, T: int, values: dict[str, np.ndarray]) -> np.ndarray:
+        buf = np.tile(self.template, (T, 1))
+        for name, (off, dt, n) in self.slots.items():
+            v = np.ascontiguousarray(np.asarray(values[name]).reshape(T, n), dtype=dt)
+            buf[:, 4 + off : 4 + off + v.dtype.itemsize * n] = v.view(np.uint8).reshape(T, -1)
+        return buf
+
+
+def _same_as_rosbags(typename: str, rows: np.ndarray, msg_of) -> bool:
+    """Whether the pre-built rows equal rosbags' serialisation (checked on the first and the last frame)."""
+    from capture import msgs
+
+    return all(bytes(msgs.serialize(typename, msg_of(i))) == rows[i].tobytes() for i in {0, len(rows) - 1})
+
+
 def write_markers(w, d, status: np.ndarray, host_ns: np.ndarray) -> None:
     from capture import msgs
 
-    C = msgs.typestore().types["kinlab_msgs/msg/MarkerFrame"]
+    typename = "kinlab_msgs/msg/MarkerFrame"
+    C = msgs.typestore().types[typename]
     P = d.positions / 1000.0
     names = list(d.labels)
-    for i in range(d.n_frames):
-        m = C(
+    T, K = d.n_frames, d.n_markers
+
+    def msg_of(i: int):
+        return C(
             mocap_frame=int(d.first_frame + i),
             stamp_ns=int(host_ns[i]),
             frame_id="world",
@@ -29,13 +96,39 @@ def write_markers(w, d, status: np.ndarray, host_ns: np.ndarray) -> None:
             z=np.ascontiguousarray(P[i, :, 2]),
             status=np.ascontiguousarray(status[i], dtype=np.uint8),
         )
-        w.write(
-            TOPIC_MARKERS,
-            "kinlab_msgs/msg/MarkerFrame",
-            m,
-            log_time_ns=int(host_ns[i]),
-            sequence=int(d.first_frame + i),
-        )
+
+    if T == 0:
+        return
+    layout = _FixedCdr(
+        [
+            ("mocap_frame", "i64", None),
+            ("stamp_ns", "i64", None),
+            ("frame_id", "str", "world"),
+            ("names", "strs", names),
+            ("x", "f64s", K),
+            ("y", "f64s", K),
+            ("z", "f64s", K),
+            ("status", "u8s", K),
+        ]
+    )
+    seq = d.first_frame + np.arange(T, dtype=np.int64)
+    rows = layout.rows(
+        T,
+        {
+            "mocap_frame": seq,
+            "stamp_ns": np.asarray(host_ns, dtype=np.int64),
+            "x": P[:, :, 0],
+            "y": P[:, :, 1],
+            "z": P[:, :, 2],
+            "status": np.asarray(status).astype(np.uint8),
+        },
+    )
+    if not _same_as_rosbags(typename, rows, msg_of):  # a layout this builder does not know: let rosbags do it
+        for i in range(T):
+            w.write(TOPIC_MARKERS, typename, msg_of(i), log_time_ns=int(host_ns[i]), sequence=int(seq[i]))
+        return
+    for i in range(T):
+        w.write_cdr(TOPIC_MARKERS, typename, rows[i].tobytes(), log_time_ns=int(host_ns[i]), sequence=int(seq[i]))
 
 
 _COLORS = {0: (0.1, 0.9, 0.2, 1.0), 1: (1.0, 0.7, 0.0, 1.0)}
@@ -92,10 +185,11 @@ def write_joints(
     J = {n: i for i, n in enumerate(JOINTS)}
     Jm = Jc_mm / 1000.0
     names = list(JOINTS)
-    for f in range(Jm.shape[0]):
-        st = int(k_stamp[f])
-        js = JS(
-            stamp_ns=st,
+    jtype = "kinlab_msgs/msg/JointSet"
+
+    def js_of(f: int):
+        return JS(
+            stamp_ns=int(k_stamp[f]),
             kinect_frame=int(k_index[f]),
             mocap_frame=float(mocap_frame[f]),
             frame_id=topics.COLOR_FRAME,
@@ -105,7 +199,43 @@ def write_joints(
             z=np.ascontiguousarray(Jm[f, :, 2]),
             flags=np.ascontiguousarray(flags[f], dtype=np.uint8),
         )
-        w.write(TOPIC_JOINTS, "kinlab_msgs/msg/JointSet", js, log_time_ns=st, sequence=int(k_index[f]))
+
+    F = Jm.shape[0]
+    js_rows = None
+    if F:
+        NJ = len(names)
+        js_rows = _FixedCdr(
+            [
+                ("stamp_ns", "i64", None),
+                ("kinect_frame", "i64", None),
+                ("mocap_frame", "f64", None),
+                ("frame_id", "str", topics.COLOR_FRAME),
+                ("names", "strs", names),
+                ("x", "f64s", NJ),
+                ("y", "f64s", NJ),
+                ("z", "f64s", NJ),
+                ("flags", "u8s", NJ),
+            ]
+        ).rows(
+            F,
+            {
+                "stamp_ns": np.asarray(k_stamp).astype(np.int64),
+                "kinect_frame": np.asarray(k_index).astype(np.int64),
+                "mocap_frame": np.asarray(mocap_frame).astype(np.float64),
+                "x": Jm[:, :, 0],
+                "y": Jm[:, :, 1],
+                "z": Jm[:, :, 2],
+                "flags": np.asarray(flags).astype(np.uint8),
+            },
+        )
+        if not _same_as_rosbags(jtype, js_rows, js_of):  # a layout this builder does not know: rosbags does it
+            js_rows = None
+    for f in range(F):
+        st = int(k_stamp[f])
+        if js_rows is not None:
+            w.write_cdr(TOPIC_JOINTS, jtype, js_rows[f].tobytes(), log_time_ns=st, sequence=int(k_index[f]))
+        else:
+            w.write(TOPIC_JOINTS, jtype, js_of(f), log_time_ns=st, sequence=int(k_index[f]))
         hdr = Hdr(stamp=Time(sec=st // 1_000_000_000, nanosec=st % 1_000_000_000), frame_id=topics.COLOR_FRAME)
         ok = [j for j in range(len(JOINTS)) if flags[f, j] != 2]
         pts = [Pt(x=float(Jm[f, j, 0]), y=float(Jm[f, j, 1]), z=float(Jm[f, j, 2])) for j in ok]
