@@ -76,6 +76,78 @@ def _same_as_rosbags(typename: str, rows: np.ndarray, msg_of) -> bool:
     return all(bytes(msgs.serialize(typename, msg_of(i))) == rows[i].tobytes() for i in {0, len(rows) - 1})
 
 
+class _Cdr:
+    """A little-endian CDR body (alignment counted from the body's start, as after ROS 2's 4-byte header)."""
+
+    def __init__(self) -> None:
+        self.b = bytearray()
+
+    def pad(self, n: int) -> None:
+        self.b += b"\0" * (-len(self.b) % n)
+
+    def pack(self, fmt: str, *v: Any) -> None:
+        import struct
+
+        self.pad(struct.calcsize(fmt.lstrip("0123456789")[0]))
+        self.b += struct.pack("<" + fmt, *v)
+
+    def string(self, v: str) -> None:
+        e = v.encode() + b"\0"
+        self.pack("I", len(e))
+        self.b += e
+
+    def array(self, a: np.ndarray, dtype: str) -> None:
+        """A sequence of ``len(a)`` fixed-size records of one float type (Point: 3 float64, ColorRGBA: 4 float32)."""
+        self.pack("I", len(a))
+        if len(a):
+            self.pad(np.dtype(dtype).itemsize)
+            self.b += np.ascontiguousarray(a, dtype=dtype).tobytes()
+
+    def header(self, sec: int, nanosec: int, frame_id: str) -> None:
+        self.pack("iI", sec, nanosec)
+        self.string(frame_id)
+
+    def marker(self, m: Any, sec: int, nanosec: int, frame_id: str, points: np.ndarray, colors: np.ndarray) -> None:
+        """visualization_msgs/Marker: the template ``m``'s fields with this header, points (n, 3) and colors (n, 4)."""
+        self.header(sec, nanosec, frame_id)
+        self.string(m.ns)
+        self.pack("iii", m.id, m.type, m.action)
+        o, q = m.pose.position, m.pose.orientation
+        self.pack("7d", o.x, o.y, o.z, q.x, q.y, q.z, q.w)
+        self.pack("3d", m.scale.x, m.scale.y, m.scale.z)
+        self.pack("4f", m.color.r, m.color.g, m.color.b, m.color.a)
+        self.pack("iI", m.lifetime.sec, m.lifetime.nanosec)
+        self.pack("?", m.frame_locked)
+        self.array(points, "<f8")
+        self.array(colors, "<f4")
+        self.string(m.texture_resource)
+        t = m.texture
+        self.header(t.header.stamp.sec, t.header.stamp.nanosec, t.header.frame_id)
+        self.string(t.format)
+        self.pack("I", len(t.data))
+        self.b += bytes(np.asarray(t.data, dtype=np.uint8))
+        self.array(np.array([(u.u, u.v) for u in m.uv_coordinates], dtype=np.float64).reshape(-1, 2), "<f4")
+        self.string(m.text)
+        self.string(m.mesh_resource)
+        self.string(m.mesh_file.filename)
+        self.pack("I", len(m.mesh_file.data))
+        self.b += bytes(np.asarray(m.mesh_file.data, dtype=np.uint8))
+        self.pack("?", m.mesh_use_embedded_materials)
+
+    def message(self) -> bytes:
+        return b"\x00\x01\x00\x00" + bytes(self.b)
+
+
+def _joint_viz_cdr(sphere: Any, bones: Any, st: int, frame_id: str, pts, pcol, lines) -> bytes:
+    """CDR of the MarkerArray [joint spheres, bones] of one Kinect frame (what rosbags gives for the same message)."""
+    c = _Cdr()
+    c.pack("I", 2)
+    sec, nsec = st // 1_000_000_000, st % 1_000_000_000
+    c.marker(sphere, sec, nsec, frame_id, pts, pcol)
+    c.marker(bones, sec, nsec, frame_id, lines, np.zeros((0, 4)))
+    return c.message()
+
+
 def write_markers(w, d, status: np.ndarray, host_ns: np.ndarray) -> None:
     from capture import msgs
 
@@ -141,8 +213,12 @@ def write_joints(
     k_index: np.ndarray,
     k_stamp: np.ndarray,
     mocap_frame: np.ndarray,
-) -> None:
-    """JointSet (own type) and a visualization_msgs/MarkerArray (joint spheres coloured by flag, bones)."""
+) -> bool:
+    """JointSet (own type) and a visualization_msgs/MarkerArray (joint spheres coloured by flag, bones).
+
+    Both are built as CDR bytes here (fixed-layout rows for JointSet, :class:`_Cdr` for the MarkerArray), each
+    layout checked once against rosbags' serialiser (rosbags writes the rest where one differs). Returns whether
+    every message took the pre-built path."""
     from dataclasses import replace
 
     from capture import msgs, topics
@@ -200,6 +276,25 @@ def write_joints(
             flags=np.ascontiguousarray(flags[f], dtype=np.uint8),
         )
 
+    vtype = "visualization_msgs/msg/MarkerArray"
+    col_arr = {k: np.array(v, dtype=np.float64) for k, v in _COLORS.items()}
+    viz_fast, viz_checked = True, set()
+
+    def _viz_msg(f: int, st: int, ok: list[int], ends: list[np.ndarray]):
+        hdr = Hdr(stamp=Time(sec=st // 1_000_000_000, nanosec=st % 1_000_000_000), frame_id=topics.COLOR_FRAME)
+        pts = [Pt(x=float(Jm[f, j, 0]), y=float(Jm[f, j, 1]), z=float(Jm[f, j, 2])) for j in ok]
+        pc = [cols[int(flags[f, j])] for j in ok]
+        lines = [Pt(x=float(p[0]), y=float(p[1]), z=float(p[2])) for p in ends]
+        return MA(
+            markers=[replace(sphere, header=hdr, points=pts, colors=pc), replace(lines_t, header=hdr, points=lines)]
+        )
+
+    def _viz_cdr(f: int, ok: list[int], ends: list[np.ndarray]) -> bytes:
+        pts = Jm[f, ok].reshape(-1, 3)
+        pcol = np.array([col_arr[int(flags[f, j])] for j in ok]).reshape(-1, 4)
+        lines = np.array(ends, dtype=np.float64).reshape(-1, 3)
+        return _joint_viz_cdr(sphere, lines_t, int(k_stamp[f]), topics.COLOR_FRAME, pts, pcol, lines)
+
     F = Jm.shape[0]
     js_rows = None
     if F:
@@ -236,21 +331,18 @@ def write_joints(
             w.write_cdr(TOPIC_JOINTS, jtype, js_rows[f].tobytes(), log_time_ns=st, sequence=int(k_index[f]))
         else:
             w.write(TOPIC_JOINTS, jtype, js_of(f), log_time_ns=st, sequence=int(k_index[f]))
-        hdr = Hdr(stamp=Time(sec=st // 1_000_000_000, nanosec=st % 1_000_000_000), frame_id=topics.COLOR_FRAME)
         ok = [j for j in range(len(JOINTS)) if flags[f, j] != 2]
-        pts = [Pt(x=float(Jm[f, j, 0]), y=float(Jm[f, j, 1]), z=float(Jm[f, j, 2])) for j in ok]
-        pc = [cols[int(flags[f, j])] for j in ok]
-        lines = []
         P = 0.5 * (Jm[f, J["RH"]] + Jm[f, J["LH"]])
+        ends = []
         for a, b in BONES:
             pa = P if a == "P" else Jm[f, J[a]]
             pb = Jm[f, J[b]]
             if np.isfinite(pa).all() and np.isfinite(pb).all():
-                lines += [
-                    Pt(x=float(pa[0]), y=float(pa[1]), z=float(pa[2])),
-                    Pt(x=float(pb[0]), y=float(pb[1]), z=float(pb[2])),
-                ]
-        arr = MA(
-            markers=[replace(sphere, header=hdr, points=pts, colors=pc), replace(lines_t, header=hdr, points=lines)]
-        )
-        w.write(TOPIC_VIZ, "visualization_msgs/msg/MarkerArray", arr, log_time_ns=st, sequence=int(k_index[f]))
+                ends += [pa, pb]
+        shape = (len(ok), len(ends))
+        if viz_fast and shape not in viz_checked:  # each new (points, bone ends) shape checked against rosbags once
+            viz_checked.add(shape)
+            viz_fast = _viz_cdr(f, ok, ends) == bytes(msgs.serialize(vtype, _viz_msg(f, st, ok, ends)))
+        data = _viz_cdr(f, ok, ends) if viz_fast else msgs.serialize(vtype, _viz_msg(f, st, ok, ends))
+        w.write_cdr(TOPIC_VIZ, vtype, data, log_time_ns=st, sequence=int(k_index[f]))
+    return js_rows is not None and viz_fast
