@@ -153,7 +153,7 @@ def _kin(argv: list, cwd: Path | None = None) -> None:
     env = dict(os.environ, PYTHONPATH=str(REPO))
     kinlab = REPO / ".venv" / "bin" / "kinlab"
     cp = subprocess.run(
-        [str(kinlab if kinlab.exists() else "kinlab"), *map(str, argv)],
+        [str(kinlab if kinlab.exists() else Path(sys.executable).with_name("kinlab")), *map(str, argv)],
         cwd=cwd,
         env=env,
         capture_output=True,
