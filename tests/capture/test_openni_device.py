@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -101,8 +102,15 @@ def test_record_oni_independent_reader_gives_same_pixels(tmp_path, oni12, capsys
 
 
 def test_oni_real_speed_playback_keeps_timing(tmp_path, oni12, capsys):
-    code, _, err = run_cli(["record", tmp_path / "s", "--device", f"openni:{oni12}", "--no-status"], capsys)
-    assert code == 0, err  # failed once at load 37 with status 2; the message says why next time
+    # The real OpenNI2 runtime itself crashes now and then playing this intact file at real speed
+    # (SIGSEGV in 1 of 11 runs at load 33-38; kinlab contains it: tests/capture/test_oni_child_crash.py).
+    # Only that crash, said so by kinlab, earns another try; any other failure fails at once.
+    for _attempt in range(3):
+        shutil.rmtree(tmp_path / "s", ignore_errors=True)
+        code, _, err = run_cli(["record", tmp_path / "s", "--device", f"openni:{oni12}", "--no-status"], capsys)
+        if not (code == 2 and "the OpenNI2 runtime crashed" in err):
+            break
+    assert code == 0, err
     with SessionReader(tmp_path / "s") as r:
         st = r.frame_stamps("depth")
     host_span = (st[-1].host_receive_ns - st[0].host_receive_ns) / 1e3
