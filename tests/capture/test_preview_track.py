@@ -38,15 +38,24 @@ def test_live_skeleton_reaches_a_foxglove_client_and_the_recorder_drops_nothing(
     try:  # read in windows (a client that reconnects) until 3 skeletons came, then stop the recording (Ctrl-C)
         deadline = time.monotonic() + 200
         while time.monotonic() < deadline and p.poll() is None:
-            g = collect(f"ws://127.0.0.1:{port}", topics, 5.0)
+            # the first connection waits for the recorder to start (from a fresh clone it first compiles
+            # the tracker's numba kernels, ~20 s CPU, longer on a loaded machine)
+            g = collect(f"ws://127.0.0.1:{port}", topics, 5.0, connect_timeout=180.0)
             got["channels"].update(g["channels"])
             for t in topics:
                 got["messages"][t] += g["messages"][t]
             if sum(json.loads(m[2])["state"] == "tracking" for m in got["messages"]["/preview/track/status"]) >= 3:
                 break
         p.send_signal(signal.SIGINT)
-    finally:
+    except OSError as exc:  # no preview server came up: say what the recorder said
+        p.send_signal(signal.SIGINT)
         _, err = p.communicate(timeout=120)
+        raise AssertionError(f"no preview server on port {port} ({exc}); recorder said: {err[-3000:]}") from None
+    except BaseException:
+        p.kill()
+        p.communicate(timeout=120)
+        raise
+    _, err = p.communicate(timeout=120)
     assert p.returncode == 0, err
     assert got["channels"]["/preview/track"]["schemaName"] == "foxglove.ImageAnnotations"
     status = [json.loads(m[2]) for m in got["messages"]["/preview/track/status"]]
