@@ -32,6 +32,14 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "tests" / "dataset"))
 
 
+def _rusage() -> tuple[float, float]:
+    """CPU s (user + system) of this process, and of its reaped children (the worker processes)."""
+    import resource
+
+    a, b = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return a.ru_utime + a.ru_stime, b.ru_utime + b.ru_stime
+
+
 def _load() -> str:
     return " ".join(f"{x:.1f}" for x in os.getloadavg())
 
@@ -124,6 +132,7 @@ def main() -> None:
     for cfg in a.configs.split(","):
         _clean(a.data)
         l0 = _load()
+        u0 = _rusage()
         if cfg == "seq":
             sc = scan(a.data, progress=False)
             t = time.perf_counter()
@@ -190,10 +199,18 @@ def main() -> None:
                 "inner": inner,
             }
         r = res[cfg]
+        u1 = _rusage()
+        r["cpu_main"], r["cpu_children"] = u1[0] - u0[0], u1[1] - u0[1]
         print(
             f"{cfg:7s} wall {r['wall']:7.1f} s  (cluster start {r['start']:4.1f} s, sum of stage times "
             f"{r['stage_s']:7.1f} s (CPU {r['cpu_s']:7.1f} s), in-worker bookkeeping {r['inner']:.2f} s)  load before {l0}, after {_load()}"
         )
+        if cfg != "seq":
+            print(
+                f"{'':7s} CPU outside the stage functions: this process (scheduler, nannies, client / pool parent) "
+                f"{r['cpu_main']:.1f} s, the worker processes {r['cpu_children'] - r['cpu_s']:.1f} s "
+                f"(of {r['cpu_children']:.1f} s in all)"
+            )
     n = len(names)
     if "dask-1" in res and "dask-2" in res:
         print(

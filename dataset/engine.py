@@ -97,6 +97,14 @@ def start_client(opt: RunOptions):
             # one-thread worker that holds the GIL against the stage itself (bench/dataset_batch.py:
             # stages 1.46x slower and 1.74x the CPU time of a plain process pool with it on)
             "distributed.worker.profile.enabled": False,
+            # Dask's periodic callbacks, each one a wake-up that takes the GIL from the stage (worker)
+            # or a core from the workers (scheduler and nannies in this process): a kinlab task runs
+            # seconds to minutes, so checking the event loop every 20 ms, the worker's memory every
+            # 100 ms and its system metrics every 500 ms buys nothing
+            "distributed.admin.tick.interval": "500ms",
+            "distributed.admin.tick.limit": "30s",
+            "distributed.worker.memory.monitor-interval": "1s",
+            "distributed.admin.system-monitor.interval": "2s",
         }
     ):
         try:
@@ -270,6 +278,8 @@ def _execute(root: Path, jobs: list[_Job], opt: RunOptions) -> dict:
                     f"workers {', '.join(blind)} cannot see {root}: the dataset must be on a file "
                     "system shared at the same path by every worker (docs/dataset.md)"
                 )
+        # exactly one task per worker thread: a task queued behind another on a worker that dies
+        # would be charged that death (allowed-failures 0) without having run
         slots = max(1, sum(client.nthreads().values()))
         ver = stg.version()
         queue = list(jobs)
