@@ -42,6 +42,9 @@ class QCLimits:
     max_border_share: float = 0.05  # of the checked frames, the body touching the image border
     max_absent_s: float = 1.0  # longest stretch without a person in view
     max_sync_missing_share: float = 0.02  # MOCAP frame reports missing
+    # reports still on their way over the serial link when the trial stopped (no gap in their frame
+    # numbers, just not yet received): a short take on a busy host ended 2 of ~66 short
+    sync_in_flight: int = 3
     min_mocap_coverage: float = 0.90  # share of marker samples present in the vendor file
     border_px: int = 3  # a body pixel this close to an edge touches the border
     qc_rate_hz: float = 10.0  # frames checked per second of trial
@@ -236,7 +239,9 @@ def quick_qc(session: str | Path, limits: QCLimits = QCLimits(), mocap_rate_hz: 
             reasons.append(f"MOCAP link lost during the trial ({lost.text})")
         elif not frames:
             reasons.append("MOCAP: the sync box sent no frame reports (is the MOCAP system running and armed?)")
-        elif sync_expected and (sync_expected - len(frames)) > limits.max_sync_missing_share * sync_expected:
+        elif sync_expected and (sync_expected - len(frames)) > max(
+            limits.max_sync_missing_share * sync_expected, limits.sync_in_flight
+        ):
             reasons.append(f"MOCAP: {len(frames)} of ≈{sync_expected} frame reports received")
         elif missing > limits.max_sync_missing_share * (len(frames) + missing):
             reasons.append(f"MOCAP: {missing} frame reports missing")
