@@ -312,15 +312,9 @@ def merge_forest_hands(depth_fg, K, step, cfg, dist, C, px, cls, prev=None):
     shape_hands = cls == 1
     keepC, keeppx, keepcls = C[~shape_hands], px[~shape_hands], cls[~shape_hands]
     n = 0
-    for c, p in zip(Cf, pxf):
-        if n == 2:
-            break
-        if len(keepC) and np.min(np.linalg.norm(keepC - c, axis=1)) < cfg.same_part_m:
-            continue
-        keepC, keeppx, keepcls = np.vstack([keepC, c]), np.vstack([keeppx, p]), np.append(keepcls, 1)
-        n += 1
-    if cfg.hand_source == "both":
-        for c, p in zip(C[shape_hands], px[shape_hands]):
+    sources = [(Cf, pxf)] + ([(C[shape_hands], px[shape_hands])] if cfg.hand_source == "both" else [])
+    for cands, cpx in sources:  # forest hands first, then the shape path's fill the slots left
+        for c, p in zip(cands, cpx):
             if n == 2:
                 break
             if len(keepC) and np.min(np.linalg.norm(keepC - c, axis=1)) < cfg.same_part_m:
