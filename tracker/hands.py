@@ -25,13 +25,13 @@ Units: depth mm; positions metres (camera frame); areas cm².
 from __future__ import annotations
 
 import functools
-import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from tracker.errors import TrackerError
+from tracker.npzmodel import check_names, load_npz
 
 FEATURES = (
     "conf",  # Σ P(hand)·area of the cluster, cm²
@@ -110,27 +110,24 @@ class Scorer:
 
     @staticmethod
     def load(path: Path) -> Scorer:
-        try:
-            with open(path, "rb") as fh, np.load(fh) as z:
-                s = Scorer(
-                    z["feature"].astype(np.int32),
-                    z["threshold"].astype(np.float64),
-                    z["left"].astype(np.int32),
-                    z["right"].astype(np.int32),
-                    z["value"].astype(np.float64),
-                    z["roots"].astype(np.int32),
-                    float(z["baseline"]),
-                    float(z["threshold_score"]),
-                    tuple(str(c) for c in z["features"]),
-                    str(z["about"]),
-                )
-        except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile) as exc:
-            raise TrackerError(
-                f"hand scorer {path}: cannot be read ({exc}); regenerate it with "
-                "`.venv/bin/python scripts/train_hand_scorer.py`"
-            ) from None
-        if s.features != FEATURES:
-            raise TrackerError(f"hand scorer {path}: features {s.features}, expected {FEATURES}; regenerate it")
+        s = load_npz(
+            path,
+            "hand scorer",
+            "scripts/train_hand_scorer.py",
+            lambda z: Scorer(
+                z["feature"].astype(np.int32),
+                z["threshold"].astype(np.float64),
+                z["left"].astype(np.int32),
+                z["right"].astype(np.int32),
+                z["value"].astype(np.float64),
+                z["roots"].astype(np.int32),
+                float(z["baseline"]),
+                float(z["threshold_score"]),
+                tuple(str(c) for c in z["features"]),
+                str(z["about"]),
+            ),
+        )
+        check_names(path, "hand scorer", "features", s.features, FEATURES)
         n = len(s.feature)
         if (
             not all(len(a) == n for a in (s.threshold, s.left, s.right, s.value))

@@ -19,14 +19,13 @@ Units: depth mm; offsets, positions metres (camera frame); areas cm².
 from __future__ import annotations
 
 import functools
-import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numba as nb
 import numpy as np
 
-from tracker.errors import TrackerError
+from tracker.npzmodel import check_names, load_npz
 
 CLASSES = ("head", "torso", "upper_arm", "forearm", "hand", "leg", "foot", "other")
 HAND = CLASSES.index("hand")
@@ -69,25 +68,22 @@ class Forest:
 
     @staticmethod
     def load(path: Path) -> Forest:
-        try:
-            with open(path, "rb") as fh, np.load(fh) as z:
-                f = Forest(
-                    z["offsets"].astype(np.float32),
-                    z["feature"].astype(np.int32),
-                    z["threshold"].astype(np.float32),
-                    z["left"].astype(np.int32),
-                    z["right"].astype(np.int32),
-                    z["prob"].astype(np.float32) / 255.0,
-                    z["roots"].astype(np.int32),
-                    tuple(str(c) for c in z["classes"]),
-                )
-        except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile) as exc:
-            raise TrackerError(
-                f"body-part forest {path}: cannot be read ({exc}); regenerate it with "
-                "`.venv/bin/python scripts/train_parts_forest.py`"
-            ) from None
-        if f.classes != CLASSES:
-            raise TrackerError(f"body-part forest {path}: classes {f.classes}, expected {CLASSES}; regenerate it")
+        f = load_npz(
+            path,
+            "body-part forest",
+            "scripts/train_parts_forest.py",
+            lambda z: Forest(
+                z["offsets"].astype(np.float32),
+                z["feature"].astype(np.int32),
+                z["threshold"].astype(np.float32),
+                z["left"].astype(np.int32),
+                z["right"].astype(np.int32),
+                z["prob"].astype(np.float32) / 255.0,
+                z["roots"].astype(np.int32),
+                tuple(str(c) for c in z["classes"]),
+            ),
+        )
+        check_names(path, "body-part forest", "classes", f.classes, CLASSES)
         return f
 
 
