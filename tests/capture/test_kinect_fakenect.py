@@ -149,7 +149,7 @@ def test_the_station_records_from_the_kinect_until_the_dump_ends(tmp_path, test_
     """The station (through a pseudo-terminal) checks the fakenect Kinect, records a trial from it that the
     operator never stops: the dump's end stops the recorder, the take is kept and the QC line says why."""
     sys.path.insert(0, str(REPO / "tests" / "station"))
-    from station_helpers import Terminal, write_protocol
+    from station_helpers import Terminal, accept_and_complete, write_protocol
 
     env, _ = make_kinect(tmp_path, test_data, freenect_driver, repeat=10)  # 4 s of frames per process
     for k in ("OPENNI2_REDIST64", "FAKENECT_PATH", "LD_PRELOAD"):
@@ -165,10 +165,7 @@ def test_the_station_records_from_the_kinect_until_the_dump_ends(tmp_path, test_
         m = term.expect(r"DONE  S1_M02_T1  .*\nQC    ([^\n]*(\n [^\n]*)*)\n", timeout=120)
         qc = m.group(1).replace("\n", "")
         assert "recording stopped early" in qc and "delivered no frame for 2 s" in qc, qc
-        term.expect(r"\[enter\] accept")
-        term.send("\r")
-        term.expect(r"PROTOCOL COMPLETE: 1 trials accepted", timeout=60)
-        assert term.wait() == 0
+        accept_and_complete(term)
     finally:
         term.close()
     session = tmp_path / "out" / "S1_M02_T1"

@@ -171,3 +171,43 @@ def recorder_pids(session: Path) -> list[int]:
         if b"record" in cmd and str(session).encode() in cmd:
             out.append(int(p.name))
     return out
+
+
+# -- steps of the station's screen that several tests drive the same way
+
+
+def failed_take(term: Terminal, motion: str, session: str, timeout: float = 120.0) -> str:
+    """The operator starts trial 1 of ``motion`` and the take fails: the station offers the same trial again
+    under the same name and says why; returns the ``NOT RECORDED:`` message."""
+    term.expect(rf"NEXT  {motion} trial 1 .*-> {session}\n", timeout=90)
+    term.expect(r"\[space\] start")
+    term.send(" ")
+    term.expect(rf"NEXT  {motion} trial 1 .*-> {session}\n", timeout=timeout)  # the same trial again, same name
+    return term.expect(r"NOT RECORDED: ([^\n]*)\n", timeout=60).group(1)
+
+
+def quit_station(term: Terminal) -> None:
+    """At the next trial's prompt the operator quits (q); the station keeps its state and exits 0."""
+    term.expect(r"\[space\] start")
+    term.send("q")
+    term.expect(r"station stopped; the state is in the output folder")
+    assert term.wait() == 0
+
+
+def accept_and_complete(term: Terminal, accepted: int = 1) -> None:
+    """The operator accepts the take on screen (Enter); it was the protocol's last: the station says so, exits 0."""
+    term.expect(r"\[enter\] accept")
+    term.send("\r")
+    term.expect(rf"PROTOCOL COMPLETE: {accepted} trials accepted", timeout=60)
+    assert term.wait() == 0
+
+
+def nothing_recorded(root: Path, session: str) -> list[dict]:
+    """After a failed take: no session folder a later stage could take for a recording, and the station's
+    journal has the take and its failed 'recorded' entry only; returns the journal's events."""
+    import json
+
+    assert not (root / session).exists()
+    evs = [json.loads(x) for x in (root / "station.jsonl").read_text().splitlines()]
+    assert [e["ev"] for e in evs] == ["take", "recorded"] and evs[1]["created"] is False, evs
+    return evs

@@ -5,9 +5,7 @@ station goes on, no session folder is left, the .oni is unchanged — and a good
 
 from __future__ import annotations
 
-import json
-
-from station_helpers import Terminal, write_protocol
+from station_helpers import Terminal, accept_and_complete, failed_take, nothing_recorded, quit_station, write_protocol
 
 
 def _damaged(test_data, tmp_path):
@@ -25,23 +23,15 @@ def test_a_runtime_crash_on_the_protocols_oni_is_a_failed_take_and_the_station_g
     proto = write_protocol(tmp_path / "day.yaml", device=f"openni:{bad}", motions=["M02"], trials=1, background_s=0)
     term = Terminal(["station", proto, "--no-checks"], tmp_path, cols=400)
     try:
-        term.expect(r"NEXT  M02 trial 1 .*-> S1_M02_T1\n", timeout=90)
-        term.expect(r"\[space\] start")
-        term.send(" ")
-        term.expect(r"NEXT  M02 trial 1 .*-> S1_M02_T1\n", timeout=120)  # the same trial again, same name
-        m = term.expect(r"NOT RECORDED: (kinlab: error: [^\n]*)\n", timeout=30)
-        assert f"recording {bad}: the OpenNI2 runtime crashed (SIGSEGV)" in m.group(1), m.group(1)
-        term.expect(r"\[space\] start")
-        term.send("q")
-        term.expect(r"station stopped; the state is in the output folder")
-        assert term.wait() == 0
+        msg = failed_take(term, "M02", "S1_M02_T1")
+        assert msg.startswith("kinlab: error: ") and f"recording {bad}: the OpenNI2 runtime crashed (SIGSEGV)" in msg, (
+            msg
+        )
+        quit_station(term)
         assert "Traceback" not in term.text and "core dumped" not in term.text, term.text[-3000:]
     finally:
         term.close()
-    root = tmp_path / "out"
-    assert not (root / "S1_M02_T1").exists()  # no partial capture a later stage could take for a recording
-    evs = [json.loads(x) for x in (root / "station.jsonl").read_text().splitlines()]
-    assert [e["ev"] for e in evs] == ["take", "recorded"] and evs[1]["created"] is False
+    evs = nothing_recorded(tmp_path / "out", "S1_M02_T1")
     assert "OpenNI2 runtime crashed (SIGSEGV)" in evs[1]["error"]
     assert bad.read_bytes() == content
 
@@ -66,10 +56,7 @@ def test_a_good_oni_is_an_ordinary_take(tmp_path, test_data):
         else:
             raise AssertionError("4 takes of an intact .oni crashed the runtime")
         assert "stopped early" not in term.text and "no frame for" not in term.text, term.text[-2000:]
-        term.expect(r"\[enter\] accept")
-        term.send("\r")
-        term.expect(r"PROTOCOL COMPLETE: 1 trials accepted", timeout=60)
-        assert term.wait() == 0
+        accept_and_complete(term)
     finally:
         term.close()
     from mcap.reader import make_reader

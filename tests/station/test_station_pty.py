@@ -6,11 +6,21 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import time
 
 import pytest
-from station_helpers import Terminal, recorder_pids, run_sub, sim_device, write_protocol
+from station_helpers import (
+    Terminal,
+    failed_take,
+    nothing_recorded,
+    quit_station,
+    recorder_pids,
+    run_sub,
+    sim_device,
+    write_protocol,
+)
 
 from capture.sessionreader import SessionReader
 from labsim.mocapclock import MocapClock
@@ -174,19 +184,10 @@ def test_sensor_unplugged_the_station_says_so_and_waits(tmp_path):
     proto = write_protocol(tmp_path / "day.yaml", device="openni", motions=["M02"], trials=1)  # no sensor here
     term = Terminal(["station", proto, "--no-checks"], tmp_path)
     try:
-        term.expect(r"NEXT  M02 trial 1 .*-> S1_M02_T1\n", timeout=60)
-        term.expect(r"\[space\] start")
-        term.send(" ")
-        term.expect(r"NEXT  M02 trial 1 .*-> S1_M02_T1\n", timeout=60)  # still the same trial, same name
-        term.expect(r"NOT RECORDED: kinlab: error: .*no OpenNI2 device found")
+        msg = failed_take(term, "M02", "S1_M02_T1", timeout=60)
+        assert re.match(r"kinlab: error: .*no OpenNI2 device found", msg), msg
         term.expect(r"press \[space\] to try again")
-        term.expect(r"\[space\] start")
-        term.send("q")
-        term.expect(r"station stopped; the state is in the output folder")
-        assert term.wait() == 0
+        quit_station(term)
     finally:
         term.close()
-    root = tmp_path / "out"
-    assert not (root / "S1_M02_T1").exists()
-    evs = [json.loads(x) for x in (root / "station.jsonl").read_text().splitlines()]
-    assert [e["ev"] for e in evs] == ["take", "recorded"] and evs[1]["created"] is False
+    nothing_recorded(tmp_path / "out", "S1_M02_T1")
