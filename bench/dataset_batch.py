@@ -153,7 +153,15 @@ def main() -> None:
                     stage_s += r.stage_s
                     cpu_s += r.cpu_s
             wall = time.perf_counter() - t
-            res[cfg] = {"wall": wall, "stage_s": stage_s, "cpu_s": cpu_s, "start": 0.0, "inner": 0.0}
+            res[cfg] = {
+                "wall": wall,
+                "stage_s": stage_s,
+                "cpu_s": cpu_s,
+                "start": 0.0,
+                "stop": 0.0,
+                "scan": 0.0,
+                "inner": 0.0,
+            }
         elif cfg.startswith("procs-"):
             import multiprocessing as mp
             from concurrent.futures import ProcessPoolExecutor
@@ -176,6 +184,8 @@ def main() -> None:
                 "stage_s": sum(o[0] for o in outs),
                 "cpu_s": sum(o[1] for o in outs),
                 "start": 0.0,
+                "stop": 0.0,
+                "scan": 0.0,
                 "inner": 0.0,
             }
         else:
@@ -196,6 +206,8 @@ def main() -> None:
                 "stage_s": sum(x["stage_s"] for x in s["tasks"]),
                 "cpu_s": sum(x.get("cpu_s", 0.0) for x in s["tasks"]),
                 "start": s["cluster_start_s"],
+                "stop": s["cluster_stop_s"],
+                "scan": s["scan_s"],
                 "inner": inner,
             }
         r = res[cfg]
@@ -225,11 +237,16 @@ def main() -> None:
         )
     if "dask-1" in res:
         r = res["dask-1"]
-        over = (r["wall"] - r["start"] - r["stage_s"]) / n
+        work = r["stage_s"] / n
+        over = (r["wall"] - r["start"] - r["stop"] - r["stage_s"]) / n
+        allin = (r["wall"] - r["stage_s"]) / n
         print(
-            f"engine overhead per session (1 worker: wall - cluster start - time inside the stage functions): "
-            f"{over:.2f} s against {r['stage_s'] / n:.2f} s of stage work per session ({100 * over / (r['stage_s'] / n):.1f} %; "
-            f"target < 2 %); cluster start {r['start']:.1f} s once per run"
+            f"engine overhead per session (1 worker: wall - cluster start and stop - time inside the stage "
+            f"functions; the catalog scans before and after, dispatch and in-worker bookkeeping count): "
+            f"{over:.3f} s against {work:.2f} s of stage work per session ({100 * over / work:.2f} %; target < 2 %); "
+            f"once per run: cluster start {r['start']:.2f} s, stop {r['stop']:.2f} s (all in, spread over these "
+            f"{n} sessions: {allin:.3f} s, {100 * allin / work:.2f} %); scans {r['scan']:.2f} s, "
+            f"in-worker bookkeeping {1000 * r['inner'] / n:.0f} ms per session"
         )
     if "seq" in res and "dask-1" in res:
         work = res["seq"]["wall"] / n

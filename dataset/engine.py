@@ -3,13 +3,16 @@
 - A ``LocalCluster`` of N worker processes, one thread each, everything bound to 127.0.0.1 (no
   dashboard unless ``--dashboard``, then on 127.0.0.1 too); or ``--scheduler ADDRESS`` for an existing
   cluster (``tcp://`` or ``tls://`` with Dask's security configuration, docs/dataset.md).
-- One Dask task per stage of a session (:func:`dataset.stages.run_stage`: the same public stage
-  function as the one-session CLI; BLAS single-threaded); a session's track is submitted when its
-  postproc finished. At most one task per worker thread is in flight, so memory stays bounded by the
-  workers' limits and the progress knows what is running.
-- A failing stage fails its session alone (later stages of it are not run); a worker that dies while
-  running a stage (killed, over its memory limit) gets the stage retried once, then it is failed;
-  a full disk stops the batch cleanly (running stages finish or fail, nothing new starts).
+- One Dask task per session: its stages to do, in order (:func:`run_chain` →
+  :func:`dataset.stages.run_stage` for each: the same public stage function as the one-session CLI;
+  BLAS single-threaded), so a session costs one round trip to the cluster, not one per stage, and its
+  track reuses the signatures postproc just recorded for its outputs instead of hashing them again.
+  At most one task per worker thread is in flight, so memory stays bounded by the workers' limits and
+  the progress knows what is running.
+- A failing stage fails its session alone (its later stages are not run); a worker that dies while
+  running a session (killed, over its memory limit) gets the session retried once — the stages it
+  finished before dying have their records and are not redone — then it is failed; a full disk stops
+  the batch cleanly (running sessions finish or fail, nothing new starts).
 - Idempotent and resumable: what is done is decided from the provenance records in the session
   folders (a killed run leaves none for unfinished stages), so a second run does nothing.
 """
@@ -153,7 +156,9 @@ def run_dataset(root: Path, opt: RunOptions) -> dict:
     lock = _lock(root)
     try:
         con = open_catalog(root)
+        t_scan = time.perf_counter()
         res = scan(root, con, progress=opt.progress)
+        scan_s = time.perf_counter() - t_scan
         jobs, blocked, known_failed = _plan(res, opt)
         t_all = time.perf_counter()
         n_up = sum(
@@ -183,7 +188,9 @@ def run_dataset(root: Path, opt: RunOptions) -> dict:
                 "nothing_to_do": True,
             }
         summ = _execute(root, jobs, opt)
+        t_scan = time.perf_counter()
         res2 = scan(root, con, progress=False)
+        summ["scan_s"] = scan_s + time.perf_counter() - t_scan  # before and after the run
         con.close()
         summ["failed"] = summ["failed"] + known_failed + blocked
         summ["wall_s"] = time.perf_counter() - t_all
@@ -263,6 +270,7 @@ def _execute(root: Path, jobs: list[_Job], opt: RunOptions) -> dict:
 
     t_start = time.perf_counter()
     client, cluster = start_client(opt)
+    summ: dict = {}
     try:
         t_cluster = time.perf_counter() - t_start
         if opt.scheduler:
@@ -293,12 +301,14 @@ def _execute(root: Path, jobs: list[_Job], opt: RunOptions) -> dict:
         per_task: list[dict] = []
 
         def submit(job: _Job) -> None:
-            st = job.chain[0]
-            task = stg.StageTask(str(root), job.session, st, job.calibration, job.inputs.get(st, {}), opt.video, ver)
+            tasks = [
+                stg.StageTask(str(root), job.session, st, job.calibration, job.inputs.get(st, {}), opt.video, ver)
+                for st in job.chain
+            ]
             fut = client.submit(
-                _remote,
-                task.to_dict(),
-                key=f"{st}-{job.session}-{job.attempts}-{time.time_ns()}",
+                run_chain,
+                [t.to_dict() for t in tasks],
+                key=f"{'+'.join(job.chain)}-{job.session}-{job.attempts}-{time.time_ns()}",
                 pure=False,
                 retries=0,
             )
@@ -312,55 +322,50 @@ def _execute(root: Path, jobs: list[_Job], opt: RunOptions) -> dict:
             prog.update(done_sessions, len(running), len(failed), frames_done)
             for fut in ac:
                 job = running.pop(fut)
-                st = job.chain[0]
                 try:
-                    r = stg.StageResult.from_dict(fut.result())
+                    results = [stg.StageResult.from_dict(d) for d in fut.result()]
                 except Exception as exc:  # noqa: BLE001 - the worker died (KilledWorker) or the link broke
                     job.attempts += 1
                     if job.attempts <= 1 and not stopped:
                         prog.log(
-                            f"[yellow]worker died[/] while running {st} of {job.session} ({type(exc).__name__}); "
-                            "retrying once"
+                            f"[yellow]worker died[/] while running {'+'.join(job.chain)} of {job.session} "
+                            f"({type(exc).__name__}); retrying once"
                         )
                         queue.insert(0, job)
                     else:
-                        failed.append(
-                            {
-                                "session": job.session,
-                                "stage": st,
-                                "kind": "worker_died",
-                                "message": f"the worker running it died {job.attempts} times "
-                                f"({type(exc).__name__}: {str(exc)[:160]}); killed, or over its "
-                                "memory limit (--memory-per-worker)",
-                            }
-                        )
-                        prog.log(f"[red]failed[/] {job.session} {st}: worker died twice")
+                        for st in job.chain:
+                            failed.append(
+                                {
+                                    "session": job.session,
+                                    "stage": st,
+                                    "kind": "worker_died",
+                                    "message": f"the worker running it died {job.attempts} times "
+                                    f"({type(exc).__name__}: {str(exc)[:160]}); killed, or over its "
+                                    "memory limit (--memory-per-worker)",
+                                }
+                            )
+                        prog.log(f"[red]failed[/] {job.session} {'+'.join(job.chain)}: worker died twice")
                 else:
-                    per_task.append(r.to_dict())
-                    if r.status in ("done", "skipped"):
-                        done_stages += r.status == "done"
-                        frames_done += r.frames
-                        prog.log(
-                            f"{r.status} {job.session} {st}: {r.frames} frames, {r.stage_s:.1f} s"
-                            if r.status == "done"
-                            else f"{job.session} {st}: {r.message}"
-                        )
-                        job.chain.pop(0)
-                        job.attempts = 0
-                        if job.chain:
-                            queue.insert(0, job)
-                        else:
-                            done_sessions += 1
-                    else:
-                        failed.append({"session": job.session, "stage": st, "kind": r.kind, "message": r.message})
-                        prog.log(f"[red]failed[/] {job.session} {st}: {r.message.splitlines()[0][:200]}")
-                        for later in job.chain[1:]:
+                    for r in results:
+                        per_task.append(r.to_dict())
+                        if r.status in ("done", "skipped"):
+                            done_stages += r.status == "done"
+                            frames_done += r.frames
+                            prog.log(
+                                f"{r.status} {job.session} {r.stage}: {r.frames} frames, {r.stage_s:.1f} s"
+                                if r.status == "done"
+                                else f"{job.session} {r.stage}: {r.message}"
+                            )
+                            continue
+                        failed.append({"session": job.session, "stage": r.stage, "kind": r.kind, "message": r.message})
+                        prog.log(f"[red]failed[/] {job.session} {r.stage}: {r.message.splitlines()[0][:200]}")
+                        for later in job.chain[job.chain.index(r.stage) + 1 :]:
                             failed.append(
                                 {
                                     "session": job.session,
                                     "stage": later,
                                     "kind": "not_run",
-                                    "message": f"not run: {st} failed",
+                                    "message": f"not run: {r.stage} failed",
                                 }
                             )
                         if r.kind == "disk_full" and not stopped:
@@ -369,6 +374,8 @@ def _execute(root: Path, jobs: list[_Job], opt: RunOptions) -> dict:
                                 "finished stages are kept, nothing half-written counts as finished"
                             )
                             prog.log(f"[red]stopping the batch[/]: {stopped}")
+                    if all(r.status in ("done", "skipped") for r in results):
+                        done_sessions += 1
                 while not stopped and queue and len(running) < slots:
                     submit(queue.pop(0))
                 prog.update(done_sessions, len(running), len({f["session"] for f in failed}), frames_done)
@@ -384,27 +391,48 @@ def _execute(root: Path, jobs: list[_Job], opt: RunOptions) -> dict:
                         }
                     )
         run_s = time.perf_counter() - t_start
-        return {
-            "ran": len(per_task),
-            "done": done_stages,
-            "failed": failed,
-            "frames": frames_done,
-            "run_s": run_s,
-            "cluster_start_s": t_cluster,
-            "workers": slots,
-            "stopped": stopped,
-            "tasks": per_task,
-            "nothing_to_do": False,
-        }
+        summ.update(
+            {
+                "ran": len(per_task),
+                "done": done_stages,
+                "failed": failed,
+                "frames": frames_done,
+                "run_s": run_s,
+                "cluster_start_s": t_cluster,
+                "workers": slots,
+                "stopped": stopped,
+                "tasks": per_task,
+                "nothing_to_do": False,
+            }
+        )
     finally:
+        t_stop = time.perf_counter()
         client.close()
         if cluster is not None:
             cluster.close()
+        summ["cluster_stop_s"] = time.perf_counter() - t_stop
+    return summ
 
 
-def _remote(task: dict) -> dict:
-    """The Dask task: run one stage (plain dicts in and out)."""
-    return stg.run_stage(stg.StageTask.from_dict(task)).to_dict()
+def run_chain(tasks: list[dict]) -> list[dict]:
+    """The Dask task: one session's stages in order (plain dicts in and out, one result per stage run).
+
+    Stops at the first stage that does not finish (its later stages depend on it). A later stage's
+    inputs that an earlier one of the chain just wrote take their signatures from that stage's
+    provenance record (:func:`dataset.stages.chained_inputs`), so they are not hashed twice.
+    """
+    out: list[dict] = []
+    prev: stg.StageTask | None = None
+    for d in tasks:
+        task = stg.StageTask.from_dict(d)
+        if prev is not None:
+            task = stg.chained_inputs(task, prev)
+        r = stg.run_stage(task)
+        out.append(r.to_dict())
+        if r.status not in ("done", "skipped"):
+            break
+        prev = task
+    return out
 
 
 def _failure_table(fails: list[dict], opt: RunOptions) -> None:

@@ -19,7 +19,7 @@ import socket
 import time
 import traceback
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -72,7 +72,7 @@ class StageTask:
 
 @dataclass(frozen=True)
 class StageResult:
-    """What a worker returns. status: 'done', 'failed' or 'skipped' (done meanwhile by another run).
+    """What a worker returns. status: 'done', 'failed' or 'skipped' (already done: by another run, or before a worker died).
     kind (failed): 'input' (the stage rejected its input: the room's own error), 'disk_full', 'crash'."""
 
     session: str
@@ -251,7 +251,9 @@ def run_stage(task: StageTask) -> StageResult:
             and rec.get("calibration") == task.calibration
             and _outputs_match(sdir, task.stage, rec) is None
         ):
-            return StageResult(status="skipped", message="done meanwhile by another run", **base)
+            return StageResult(
+                status="skipped", message="already done: its record matches its inputs and outputs", **base
+            )
         started = time.time()
         try:
             for suffix in ("", ".failed"):
@@ -318,6 +320,18 @@ def run_stage(task: StageTask) -> StageResult:
                 record_path(sdir, task.stage, ".running").unlink()
             except OSError:
                 pass
+
+
+def chained_inputs(task: StageTask, prev: StageTask) -> StageTask:
+    """``task`` with the signatures of the inputs ``prev`` (the stage before it, same session) just
+    recorded — its inputs and its outputs — added where the plan had none: a file whose size and
+    mtime still match its record is then not hashed again (:func:`_input_sigs`)."""
+    rec = read_record(Path(prev.root) / prev.session, prev.stage)
+    if not rec or rec.get("corrupt"):
+        return task
+    known = {**(rec.get("inputs") or {}), **(rec.get("outputs") or {})}
+    add = {k: v for k, v in known.items() if k not in task.inputs and isinstance(v, dict)}
+    return replace(task, inputs={**task.inputs, **add}) if add else task
 
 
 def _input_sigs(task: StageTask) -> dict[str, dict]:

@@ -230,6 +230,43 @@ def test_worker_death_is_retried_once_then_failed(ds: dict, tmp_path: Path) -> N
     assert not (root / GOOD[1] / ".kinlab" / "postproc.json").exists()
 
 
+def test_worker_death_in_track_keeps_the_sessions_postproc(ds: dict, tmp_path: Path) -> None:
+    """A session's stages run as one task: a worker killed during track (after the same task finished
+    postproc) gets the session retried; postproc, already recorded, is not redone, track is."""
+    root = _clone(ds["root"], tmp_path / "wdt", GOOD[:1])
+    s = GOOD[0]
+    proc = subprocess.Popen(
+        KINLAB + ["dataset", "run", str(root), "--workers", "1", "--no-video"],
+        cwd=REPO,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+
+    def running():  # type: ignore[no-untyped-def]
+        try:
+            return json.loads((root / s / ".kinlab" / "track.running.json").read_text())["pid"]
+        except (OSError, ValueError, KeyError):
+            return None
+
+    try:
+        pid = _wait(running, 600, f"{s} track running", proc)
+        pp = json.loads((root / s / ".kinlab" / "postproc.json").read_text())
+        os.kill(pid, signal.SIGKILL)
+        _, err = proc.communicate(timeout=600)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 0, err[-3000:]
+    said = " ".join(err.split())  # the progress console wraps long lines
+    assert "worker died while running postproc+track" in said and "retrying once" in said, err[-3000:]
+    assert "postproc: already done" in said  # postproc, on the retry
+    assert json.loads((root / s / ".kinlab" / "postproc.json").read_text()) == pp  # not redone
+    tr = json.loads((root / s / ".kinlab" / "track.json").read_text())
+    assert tr["pid"] != pid and tr["inputs"]["groundtruth.mcap"] == pp["outputs"]["groundtruth.mcap"]
+
+
 def _limit_file_size() -> None:
     signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # a write past the limit fails with EFBIG instead
     resource.setrlimit(resource.RLIMIT_FSIZE, (150_000, 150_000))
