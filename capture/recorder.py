@@ -519,8 +519,12 @@ class Recorder:
         try:
             if self.link is not None:
                 self._link_info = self.link.open() or {}
-            w = SessionWriter(
-                self.out_file, compression=self.opts.compression, chunk_size=self.opts.chunk_size, fsync=self.opts.fsync
+            w = SessionWriter(  # image topics in chunks of their own: a reader skips the streams it does not want
+                self.out_file,
+                compression=self.opts.compression,
+                chunk_size=self.opts.chunk_size,
+                fsync=self.opts.fsync,
+                split_images=True,
             )
             w.add_metadata("device", {"spec": self.device_spec, **self._info.metadata()})
             w.add_metadata("mocap", {"spec": self.mocap_spec, **self._link_info})

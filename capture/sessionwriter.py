@@ -13,7 +13,11 @@ Conventions (docs/session-format.md):
   the file is flushed and ``fsync``-ed, so a writer that is killed loses at most the
   open chunk (:class:`capture.sessionreader.SessionReader` still reads every complete
   chunk of such a file, and :func:`capture.repair.repair` rewrites it into a complete
-  indexed file).
+  indexed file);
+* ``split_images=True`` (the recorder's capture.mcap): each image topic gets chunks of its
+  own and the small topics (sync events, frame stamps, camera info, events) share
+  theirs, so a reader that wants the sync events and the depth frames decompresses
+  neither the colour frames nor anything else (:meth:`SessionWriter._close_lanes`).
 
 The writer is not thread-safe: one writer thread owns it.
 """
@@ -35,6 +39,9 @@ from capture.images import image_fields
 from capture.records import DropRecord, FrameStamp, SessionEvent, SyncEvent
 
 PROFILE = "ros2"
+_IMAGE_TYPES = frozenset({"sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage"})  #: topics with a lane each
+_MESSAGE_RECORD = 9 + 22  #: an MCAP message record's bytes besides its data (opcode, length; its header)
+_NEVER = 2**62  #: the library's chunk size when this class sets the boundaries
 
 
 class SessionWriter:
@@ -46,6 +53,15 @@ class SessionWriter:
     compression : ``"zstd"`` (default, level 1), ``"zstd:N"`` (level N), ``"lz4"`` or ``"none"``.
     chunk_size : bytes of uncompressed messages per chunk.
     fsync : flush and ``fsync`` at every chunk boundary (crash safety).
+    split_images : one *lane* per image topic (``sensor_msgs/msg/Image``) and one for every other topic, each
+        written as chunks of its own. The boundary is shared: once the lanes together hold more than
+        ``chunk_size`` bytes of messages, every lane is written as one chunk (image lanes first, in the order
+        their topics appeared, then the small topics) and the file ``fsync``-ed once — the same bytes between
+        two boundaries as without lanes, so a killed writer loses no more than before (the open lanes; killed
+        between two lanes' writes at a boundary, the lanes not yet written lose that boundary's messages). Each
+        topic's messages keep their order in the file; only the interleaving across topics changes, which an
+        indexed reader undoes (log-time order). Readers need nothing new: a chunk of one topic is an ordinary
+        chunk. Off by default (the stages' own outputs keep their layout, byte for byte).
     """
 
     def __init__(
@@ -54,6 +70,7 @@ class SessionWriter:
         compression: str = "zstd",
         chunk_size: int = 4 * 2**20,
         fsync: bool = True,
+        split_images: bool = False,
     ) -> None:
         from mcap.writer import Writer
 
@@ -73,7 +90,13 @@ class SessionWriter:
         except FileNotFoundError:
             raise CaptureError(f"cannot create {self.path}: its folder does not exist") from None
         self._fsync = fsync
-        self._writer = Writer(self._fh, chunk_size=chunk_size, compression=comp)
+        self._split = bool(split_images)
+        self._chunk_size = int(chunk_size)
+        #: lane ('' for the small topics, else the image topic) -> pending (channel, log, data, publish, sequence)
+        self._lanes: dict[str, list[tuple[int, int, bytes, int, int]]] = {}
+        self._pending = 0  #: message record bytes in the lanes
+        # with lanes the boundaries are this class's: the library never closes a chunk on its own
+        self._writer = Writer(self._fh, chunk_size=_NEVER if self._split else chunk_size, compression=comp)
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, tuple[int, str]] = {}
         self._closed = False
@@ -159,6 +182,11 @@ class SessionWriter:
         if self._closed:
             raise CaptureError(f"{self.path} is closed")
 
+        if self._split:
+            self._guard(lambda: self._add_to_lane(topic, typename, data, log_time_ns, publish_time_ns, sequence))
+            self.messages_written += 1
+            return
+
         def add():
             cid = self._channel(topic, typename)
             before = self._fh.tell()
@@ -174,6 +202,45 @@ class SessionWriter:
 
         self._guard(add)
         self.messages_written += 1
+
+    def _add_to_lane(
+        self,
+        topic: str,
+        typename: str,
+        data: bytes | memoryview,
+        log_time_ns: int,
+        publish_time_ns: int | None,
+        sequence: int,
+    ) -> None:
+        # the channel (and its schema) is registered now, so its record sits in the library's open chunk, which
+        # is written at the next boundary before any lane's messages: a streaming reader meets it first
+        cid = self._channel(topic, typename)
+        lane = topic if typename in _IMAGE_TYPES else ""
+        q = self._lanes.get(lane)
+        if q is None:
+            q = self._lanes[lane] = []
+        b = bytes(data)
+        lt = int(log_time_ns)
+        q.append((cid, lt, b, lt if publish_time_ns is None else int(publish_time_ns), int(sequence) & 0xFFFFFFFF))
+        self._pending += _MESSAGE_RECORD + len(b)
+        if self._pending > self._chunk_size:
+            self._close_lanes()
+            self._sync()
+
+    def _close_lanes(self) -> None:
+        """Write every non-empty lane as one chunk: the image lanes in the order they appeared, the small topics
+        last (so at equal log times an image still comes before its frame stamp, as in one shared chunk)."""
+        order = [k for k in self._lanes if k != ""] + ([""] if "" in self._lanes else [])
+        add = self._writer.add_message
+        for k in order:
+            q = self._lanes[k]
+            if not q:
+                continue
+            for cid, lt, b, pt, seq in q:
+                add(channel_id=cid, log_time=lt, data=b, publish_time=pt, sequence=seq)
+            q.clear()
+            self._writer.flush()  # one chunk (and its message index) for this lane
+        self._pending = 0
 
     # -- typed helpers
     def write_image(
@@ -325,6 +392,7 @@ class SessionWriter:
         """Close the open chunk and make everything so far durable."""
 
         def op() -> None:
+            self._close_lanes()
             self._writer.flush()
             self._sync()
 
@@ -338,6 +406,7 @@ class SessionWriter:
         try:
 
             def op() -> None:
+                self._close_lanes()
                 self._writer.finish()
                 self._sync()
 
