@@ -58,18 +58,25 @@ def _per_bone_mean(d: np.ndarray, bone: np.ndarray) -> np.ndarray:
     return (sums / counts).mean(axis=1)
 
 
-def depth_cue(pts: np.ndarray, samples: sk.BoneSamples, obs: Observation, cap: float = 0.3) -> np.ndarray:
+def depth_cue(
+    pts: np.ndarray, samples: sk.BoneSamples, obs: Observation, cap: float = 0.3, behind: float | None = None
+) -> np.ndarray:
     """Depth cue (§6.3, Eq. 4.16): points along the bones vs observed depth. (N,) metres.
 
     pts : (N, S, 3) sample points (joint-centre line). The surface a sample should see lies
     ``samples.suppression`` in front of it (per-joint depth suppression). A sample that
     falls off the body foreground gets the penalty ``cap`` (§4.3.4 penalty), and so does a
-    depth difference beyond it.
+    depth difference beyond it. ``behind`` (beyond the thesis; None: ``cap``, the thesis'
+    symmetric difference): a sample deeper than the surface in front of it is hidden by another
+    part (the far arm or shoulder of a subject in profile), which the depth image cannot show,
+    so it costs at most ``behind``; a sample in front of the surface is contradicted by the
+    data and still costs its full difference.
     """
     u, v, inside = _pixels(pts, obs)
     D = obs.depth[v, u]
     on = inside & (D > 0)
-    diff = np.abs(D - (pts[..., 2] - samples.suppression[None, :]))
+    diff = D - (pts[..., 2] - samples.suppression[None, :])
+    diff = np.where(diff < 0, np.minimum(-diff, cap if behind is None else behind), diff)
     d = np.where(on, np.minimum(diff, cap), cap)
     return _per_bone_mean(d, samples.bone)
 
@@ -141,6 +148,7 @@ def bone_cues(
     cap: float = 0.3,
     want_depth: bool = True,
     want_implicit: bool = True,
+    behind: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """:func:`depth_cue` and :func:`implicit_cue` in one compiled pass (tracker.kernels). (N,), (N,)."""
     from tracker.kernels import bone_cues as _k
@@ -161,6 +169,7 @@ def bone_cues(
         float(cap),
         bool(want_depth),
         bool(want_implicit),
+        float(cap if behind is None else behind),
     )
 
 

@@ -326,13 +326,15 @@ def bone_cues(
     cap: float,
     want_depth: bool,
     want_implicit: bool,
+    behind: float = 1e9,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Depth cue and implicit distance cue of N particles in one pass (same maths as ``tracker.cues``).
 
     pts (N, S, 3) sample points; K (3, 3); dist (5,); depth (H, W) float32 metres (0 off the
     body); m1 (Hg, Wg) (−1 off the body); suppression (S,); bone_slot (S,) 0..n_slots−1;
-    low (S,) bool (torso samples). Returns (depth distances (N,), implicit distances (N,)),
-    each the mean over bones of the per-bone mean (Eq. 4.16 / number of bones).
+    low (S,) bool (torso samples). A sample deeper than the observed surface (hidden behind it)
+    costs at most ``behind`` (``tracker.cues.depth_cue``). Returns (depth distances (N,),
+    implicit distances (N,)), each the mean over bones of the per-bone mean (Eq. 4.16 / number of bones).
     """
     N, S = pts.shape[0], pts.shape[1]
     H, W = depth.shape
@@ -368,7 +370,9 @@ def bone_cues(
                 if inside:
                     D = depth[v, u]
                     if D > 0:
-                        d = abs(D - (Z - suppression[s]))
+                        d = D - (Z - suppression[s])
+                        if d < 0.0:
+                            d = min(-d, behind)
                         if d > cap:
                             d = cap
                 sd[b] += d
@@ -495,12 +499,14 @@ def sample_residuals(
     dt_px: np.ndarray,
     suppression: np.ndarray,
     cap: float,
+    behind: float = 1e9,
 ) -> np.ndarray:
     """Model → data residuals of bone samples (tracker.refine): (N, S) metres.
 
     pts (N, S, 3) sample points; K (3, 3); dist (5,) plumb-bob; depth (H, W) float32 metres (0
     off the body); dt_px (H, W) float32 pixels to the nearest body pixel; suppression (S,).
-    On the body: observed depth − (sample depth − suppression), clipped to ±cap; off it (or
+    On the body: observed depth − (sample depth − suppression), clipped to [−min(cap, behind), cap]
+    (a sample hidden behind the surface pulls no further than ``behind``); off it (or
     behind the camera / outside the image): the silhouette distance in metres at the sample's
     depth (at least 0.3 m), at most 2·cap. The NumPy reference is ``tracker.refine._sample_residuals_np``.
     """
@@ -532,10 +538,11 @@ def sample_residuals(
             D = depth[v, u]
             if D > 0:
                 d = D - (Z - suppression[s])
+                lo = -min(cap, behind)
                 if d > cap:
                     d = cap
-                elif d < -cap:
-                    d = -cap
+                elif d < lo:
+                    d = lo
             else:
                 d = dt_px[v, u] * max(Z, 0.3) / K[0, 0]
                 if d > 2 * cap:
@@ -640,6 +647,7 @@ def weigh(
     m1: np.ndarray,
     step: int,
     depth_cap: float,
+    depth_behind: float,
     alpha_depth: float,
     alpha_implicit: float,
     cloud: np.ndarray,
@@ -664,7 +672,7 @@ def weigh(
     over the particles, ``log w = −ln A · Σ α_c d_c``) in one call.
 
     FK arguments as :func:`forward_kinematics`; s_* (S,) the bone samples (parent/child point,
-    fraction, suppression, bone slot, torso flag); cloud (M, 3) (M = 0 or alpha_coverage 0: no
+    fraction, suppression, bone slot, torso flag); depth_behind: :func:`bone_cues` ``behind``; cloud (M, 3) (M = 0 or alpha_coverage 0: no
     coverage term); mv_* the capsules the partition moves, ot_* the others (taken from the
     particles' mean pose reflected at lo_all, hi_all (28,); none: all bones are tested); ep_pt
     (E,) model point of each detected endpoint, ep_sup (E,) its suppression, ep_obs (E, 3) the
@@ -709,7 +717,9 @@ def weigh(
     want_i = alpha_implicit > 0
     if want_d or want_i:
         pts = sample_points(P, s_par, s_chi, s_t)
-        dd, di = bone_cues(pts, K, dist, depth, m1, step, s_sup, s_slot, n_slots, s_low, depth_cap, want_d, want_i)
+        dd, di = bone_cues(
+            pts, K, dist, depth, m1, step, s_sup, s_slot, n_slots, s_low, depth_cap, want_d, want_i, depth_behind
+        )
         if want_d:
             _add_rescaled(total, dd, alpha_depth)
             terms += 1
@@ -760,6 +770,7 @@ def refine_residuals(
     depth: np.ndarray,
     dt_px: np.ndarray,
     cap: float,
+    behind: float,
     x_prior: np.ndarray,
     w_prior: np.ndarray,
     act: np.ndarray,
@@ -773,7 +784,7 @@ def refine_residuals(
     rc = capsule_distances(P, c_par, c_chi, c_rad, cloud, np.full(M, np.inf), cap)
     pts = sample_points(P, s_par, s_chi, s_t)
     S = pts.shape[1]
-    rs = sample_residuals(pts, K, dist, depth, dt_px, s_sup, cap)
+    rs = sample_residuals(pts, K, dist, depth, dt_px, s_sup, cap, behind)
     A = act.shape[0]
     out = np.empty((B, M + S + A))
     qm = np.sqrt(M)

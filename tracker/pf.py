@@ -143,6 +143,10 @@ class PFConfig:
     velocity : first-order dynamics: a share ``velocity_share`` of the particles moves by the
         estimate's last velocity (damped by ``velocity_damp``) before the noise, the rest stays
         zero-order — a mixture that follows fast motions without shaking slow ones.
+    root_velocity : first-order dynamics on the root translation alone (beyond the thesis' zero-order
+        dynamics, §4.3.3; 0 disables): every torso particle moves by this share of the estimate's
+        last root translation before the noise — a subject crossing the view at walking speed
+        (~3 cm a frame) otherwise leaves the pelvis behind by more than the noise covers.
     ik_swivel_sigma, ik_swivel_uniform : the IK swivel: Gaussian around the current elbow/knee,
         for a share ``ik_swivel_uniform`` of the proposals uniform around the circle instead.
     ik_share : share of each limb partition's particles drawn around the limb IK solution for
@@ -168,6 +172,12 @@ class PFConfig:
         clearly better (:meth:`ParticleFilter.recheck`). ``recheck_placed``: also those poses
         with their root where the depth puts an upright body's pelvis (:mod:`tracker.placed`:
         an estimate left below a person who rose from a chair).
+    depth_behind : beyond the thesis, the most a bone sample hidden behind the observed surface
+        costs in the depth cue and pulls in the refinement (m; inf: the thesis' symmetric depth
+        difference, capped at ``depth_cap``; :func:`tracker.cues.depth_cue`). The default, 5 cm
+        (about a limb's radius; set once, not tuned), lets the far arm and shoulder of a subject
+        in profile lie behind the near side: with the symmetric difference they are pulled onto
+        it and the trunk turns toward the camera (docs/tracker.md, CMU 35_01).
     stance, stance_refine : the stance-foot prior (:mod:`tracker.stance`): its exponent in the leg
         partitions' weighting (0 disables) and its residual weight in the local refinement.
     reinit_after : re-initialise after this many consecutive collapsed frames (0: never);
@@ -182,10 +192,12 @@ class PFConfig:
     alpha_depth: float = 1.0
     alpha_implicit: float = 0.5
     depth_cap: float = 0.3
+    depth_behind: float = 0.05
     sample_step: float = 0.06
     velocity: bool = False
     velocity_damp: float = 0.5
     velocity_share: float = 0.25
+    root_velocity: float = 0.0
     ik_share: float = 0.0
     ik_swivel_sigma: float = 0.3
     ik_swivel_uniform: float = 0.5
@@ -220,6 +232,8 @@ class PFConfig:
             raise TrackerError(f"ik_share must be within [0, 1], got {self.ik_share}")
         if self.A <= 1.0:
             raise TrackerError(f"A must be > 1, got {self.A}")
+        if not self.depth_behind > 0:
+            raise TrackerError(f"depth_behind must be > 0 metres (inf: the thesis' depth cue), got {self.depth_behind}")
 
     def thesis(self) -> PFConfig:
         """The thesis configuration: zero-order dynamics, the thesis' cues only (no coverage cue, no
@@ -234,6 +248,8 @@ class PFConfig:
             refine_iters=0,
             recheck_every=0,
             stance=0.0,
+            depth_behind=float("inf"),
+            root_velocity=0.0,
         )
 
 
@@ -367,6 +383,7 @@ class ParticleFilter:
             obs.m1,
             int(obs.step),
             float(cfg.depth_cap),
+            float(cfg.depth_behind),
             float(cfg.alpha_depth),
             float(cfg.alpha_implicit),
             cloud,
@@ -422,7 +439,14 @@ class ParticleFilter:
             dc = cues.coverage_cue(P, bones, cover_obs, base, self.cfg.coverage_cap)
             terms.append((self.cfg.alpha_coverage, cues.rescale(dc)))
         dd, di = cues.bone_cues(
-            pts, samples, low, obs, self.cfg.depth_cap, self.cfg.alpha_depth > 0, self.cfg.alpha_implicit > 0
+            pts,
+            samples,
+            low,
+            obs,
+            self.cfg.depth_cap,
+            self.cfg.alpha_depth > 0,
+            self.cfg.alpha_implicit > 0,
+            self.cfg.depth_behind,
         )
         if self.cfg.alpha_depth > 0:
             terms.append((self.cfg.alpha_depth, cues.rescale(dd)))
@@ -452,6 +476,8 @@ class ParticleFilter:
             if drift is not None:
                 movers = rng.random(len(X)) < cfg.velocity_share
                 X[np.ix_(movers, idx)] += drift[idx]
+            if k == 0 and cfg.root_velocity > 0:
+                X[:, 0:3] += cfg.root_velocity * self.velocity[0:3]
             lo, hi, sig = self._lim[k]
             kernels.diffuse(X, rng.normal(0.0, 1.0, (len(X), idx.size)), idx, sig, lo, hi)
             if part.limb is not None and cfg.ik_share > 0:
@@ -476,6 +502,7 @@ class ParticleFilter:
                 w_torso=cfg.refine_torso_prior,
                 dt_px=self._silhouette(obs),
                 extra=self._stance_residuals(),
+                behind=cfg.depth_behind,
             )
             self.X = sk.reflect(self.X + (ref - est)[None])
             est = ref
@@ -511,7 +538,8 @@ class ParticleFilter:
         def prior(x: np.ndarray) -> float:
             return 0.0 if extra is None else float(np.sum(extra(x[None]) ** 2))
 
-        c0 = fit_cost(self.estimate, self.dims, obs, self._all, dt_px=dt_px) + prior(self.estimate)
+        behind = self.cfg.depth_behind
+        c0 = fit_cost(self.estimate, self.dims, obs, self._all, dt_px=dt_px, behind=behind) + prior(self.estimate)
         best, cbest = None, c0 * (1.0 - margin)
         for h in hypotheses:
             x, c = refine_cost(
@@ -522,6 +550,7 @@ class ParticleFilter:
                 iters=self.cfg.recheck_iters,
                 dt_px=dt_px,
                 extra=extra,
+                behind=behind,
             )
             c += prior(x)
             if c < cbest:

@@ -39,6 +39,7 @@ def _sample_residuals_np(
     dt_px: np.ndarray,
     suppression: np.ndarray,
     cap: float,
+    behind: float | None = None,
 ) -> np.ndarray:
     """NumPy reference of ``tracker.kernels.sample_residuals`` (test oracle). (N, S)."""
     from tracker.detect import project
@@ -51,7 +52,7 @@ def _sample_residuals_np(
     v = np.clip(np.rint(uv[..., 1]).astype(np.int64), 0, H - 1)
     D = depth[v, u].astype(float)
     z = pts[..., 2]
-    dep = np.clip(D - (z - suppression[None]), -cap, cap)
+    dep = np.clip(D - (z - suppression[None]), -(cap if behind is None else min(cap, behind)), cap)
     off = np.minimum(dt_px[v, u] * np.maximum(z, 0.3) / K[0, 0], 2 * cap)
     return np.where(bad, 2 * cap, np.where(D > 0, dep, off))
 
@@ -112,9 +113,10 @@ def _residuals(
     x_prior: np.ndarray,
     w_prior: np.ndarray,
     cap: float,
+    behind: float | None = None,
 ) -> np.ndarray:
     """(B, R) residual vectors of B states X (B, 28), compiled (:func:`tracker.kernels.refine_residuals`;
-    the same as :func:`_residuals_np`)."""
+    the same as :func:`_residuals_np`). ``behind``: see :func:`refine`."""
     from tracker.kernels import refine_residuals
 
     fk, caps, smp = _constants(dims, samples)
@@ -130,6 +132,7 @@ def _residuals(
         obs.depth,
         dt_px,
         float(cap),
+        float(cap if behind is None else behind),
         np.ascontiguousarray(x_prior, float),
         np.ascontiguousarray(w_prior, float),
         _ACT,
@@ -145,6 +148,7 @@ def _residuals_np(
     x_prior: np.ndarray,
     w_prior: np.ndarray,
     cap: float,
+    behind: float | None = None,
 ) -> np.ndarray:
     """NumPy reference of :func:`_residuals` (test oracle): (B, R)."""
     from tracker.kernels import capsule_residuals, sample_residuals
@@ -168,6 +172,7 @@ def _residuals_np(
         dt_px,
         np.ascontiguousarray(samples.suppression, float),
         cap,
+        cap if behind is None else behind,
     ) / np.sqrt(pts.shape[1])
     rp = (X[:, _ACT] - x_prior[_ACT][None]) * w_prior[None]
     return np.concatenate([rc, rs, rp], axis=1)
@@ -185,6 +190,7 @@ def refine(
     dt_px: np.ndarray | None = None,
     w_torso: float | None = None,
     extra=None,
+    behind: float | None = None,
 ) -> np.ndarray:
     """Refined state (28,) from the filter's estimate x0 (28,); see the module docstring.
 
@@ -193,8 +199,11 @@ def refine(
     dt_px: the silhouette distance transform of ``obs.depth`` if already computed.
     extra: a function of states (B, 28) giving more residual columns (B, k) to minimise, a prior
     (the stance feet, :mod:`tracker.stance`); not part of the returned fit cost.
+    behind: a bone sample deeper than the observed surface (hidden behind another part) pulls
+    no further than this (m; None: ``cap``, symmetric) — the depth cue's ``behind``
+    (:func:`tracker.cues.depth_cue`).
     """
-    return refine_cost(x0, dims, obs, samples, iters, cap, w_angle, w_trans, dt_px, w_torso, extra)[0]
+    return refine_cost(x0, dims, obs, samples, iters, cap, w_angle, w_trans, dt_px, w_torso, extra, behind)[0]
 
 
 def fit_cost(
@@ -204,13 +213,14 @@ def fit_cost(
     samples: sk.BoneSamples,
     cap: float = 0.15,
     dt_px: np.ndarray | None = None,
+    behind: float | None = None,
 ) -> float:
     """How badly pose x (28,) explains the frame: the data part of the refinement's squared
-    residual (data → model and model → data, no prior; inf without a cloud)."""
+    residual (data → model and model → data, no prior; inf without a cloud; ``behind``: :func:`refine`)."""
     if obs.cloud is None or obs.cloud.shape[0] < 10:
         return float("inf")
     dt_px = _silhouette_distance(obs.depth) if dt_px is None else dt_px
-    r = _residuals(np.asarray(x, float)[None], dims, samples, obs, dt_px, x, np.zeros(_ACT.size), cap)[0]
+    r = _residuals(np.asarray(x, float)[None], dims, samples, obs, dt_px, x, np.zeros(_ACT.size), cap, behind)[0]
     return float(r @ r)
 
 
@@ -226,13 +236,14 @@ def refine_cost(
     dt_px: np.ndarray | None = None,
     w_torso: float | None = None,
     extra=None,
+    behind: float | None = None,
 ) -> tuple[np.ndarray, float]:
     """:func:`refine` and the refined state's :func:`fit_cost`. ``w_torso``: the prior weight of
     the torso's and head's angles (default ``w_angle``): a stiffer torso lets an arm the
     filter left behind pull the arm, not twist the trunk after it."""
     w_torso = w_angle if w_torso is None else w_torso
     if obs.cloud is None or obs.cloud.shape[0] < 10 or iters <= 0:
-        return x0, fit_cost(x0, dims, obs, samples, cap, dt_px)
+        return x0, fit_cost(x0, dims, obs, samples, cap, dt_px, behind)
     dt_px = _silhouette_distance(obs.depth) if dt_px is None else dt_px
     w = np.where(_ACT < 3, w_trans, np.where(_TORSO_ANG, w_torso, w_angle)).astype(float)
     x = sk.reflect(np.asarray(x0, float)[None])[0]
@@ -242,7 +253,7 @@ def refine_cost(
     E[np.arange(1, n + 1), _ACT] = _H
 
     def res(X: np.ndarray) -> np.ndarray:
-        r = _residuals(X, dims, samples, obs, dt_px, x0, w, cap)
+        r = _residuals(X, dims, samples, obs, dt_px, x0, w, cap, behind)
         return r if extra is None else np.concatenate([r, extra(X)], axis=1)
 
     r = res(x[None])[0]
@@ -266,5 +277,5 @@ def refine_cost(
             mu *= 10.0
         if not improved:
             break
-    rx = _residuals(x[None], dims, samples, obs, dt_px, x, np.zeros(n), cap)[0]
+    rx = _residuals(x[None], dims, samples, obs, dt_px, x, np.zeros(n), cap, behind)[0]
     return x, float(rx @ rx)
