@@ -42,7 +42,7 @@ def resolve(path: str | os.PathLike, name: str = sessionfiles.CAPTURE) -> Path:
 _RECORD = struct.Struct("<BQ")  #: opcode, length
 _CHUNK_HEAD = struct.Struct("<QQQII")  #: message start/end time, uncompressed size, CRC, compression length
 _MESSAGE_HEAD = struct.Struct("<HIQQ")  #: channel id, sequence, log time, publish time
-_OP_CHUNK, _OP_MESSAGE = 0x06, 0x05
+_OP_CHUNK, _OP_MESSAGE, _OP_MESSAGE_INDEX = 0x06, 0x05, 0x07
 
 
 class _Decompressors:
@@ -95,9 +95,11 @@ def _chunk_messages(
     start_ns: int | None,
     end_ns: int | None,
     copy: bool,
+    at: frozenset[int] | None = None,
 ) -> list[tuple]:
     """The wanted messages of the chunk record ``body`` (at byte ``off``), as heap items
-    (log time, chunk offset, place in the chunk, channel id, sequence, publish time, data).
+    (log time, chunk offset, place in the chunk, channel id, sequence, publish time, data);
+    ``at``: only those with one of these log times.
 
     The chunk is decompressed (size-guarded), checked against its length and CRC, and its records walked
     in place; any inconsistency raises ValueError. Runs in a worker thread when the pass has some (the
@@ -140,7 +142,11 @@ def _chunk_messages(
                 raise ValueError("message record shorter than its header")
             cid, seq, lt, pt = unpack_msg(mv, start)
             if cid in info:
-                if (start_ns is None or lt >= start_ns) and (end_ns is None or lt < end_ns):
+                if (
+                    (start_ns is None or lt >= start_ns)
+                    and (end_ns is None or lt < end_ns)
+                    and (at is None or lt in at)
+                ):
                     payload = mv[start + msg_size : pos]
                     out.append((lt, off, i, cid, seq, pt, bytes(payload) if copy else payload))
             elif cid not in chans:
@@ -159,6 +165,7 @@ def _decoded_chunks(
     end_ns: int | None,
     copy: bool,
     threads: int,
+    at: frozenset[int] | None = None,
 ) -> Iterator[tuple[Any, list[tuple]]]:
     """(chunk index, :func:`_chunk_messages` of it) for each of ``cis`` in that order: in this thread, or
     with ``threads`` workers decoding up to ``2 * threads`` chunks ahead (the file is read here, in order)."""
@@ -166,7 +173,9 @@ def _decoded_chunks(
         for ci in cis:
             yield (
                 ci,
-                _chunk_messages(_read_chunk(fh, ci), ci.chunk_start_offset, dctx, info, chans, start_ns, end_ns, copy),
+                _chunk_messages(
+                    _read_chunk(fh, ci), ci.chunk_start_offset, dctx, info, chans, start_ns, end_ns, copy, at
+                ),
             )
         return
     from collections import deque
@@ -181,7 +190,7 @@ def _decoded_chunks(
             ci = next(todo, None)
             if ci is not None:
                 body = _read_chunk(fh, ci)
-                args = (body, ci.chunk_start_offset, dctx, info, chans, start_ns, end_ns, copy)
+                args = (body, ci.chunk_start_offset, dctx, info, chans, start_ns, end_ns, copy, at)
                 pending.append((ci, pool.submit(_chunk_messages, *args)))
 
         for _ in range(2 * threads):
@@ -353,7 +362,13 @@ class SessionReader:
         return self._truncated_at
 
     def _iter_indexed(
-        self, want: set[str] | None, start_ns: int | None, end_ns: int | None, copy: bool, threads: int = 0
+        self,
+        want: set[str] | None,
+        start_ns: int | None,
+        end_ns: int | None,
+        copy: bool,
+        threads: int = 0,
+        at: frozenset[int] | None = None,
     ) -> Iterator[tuple[str, int, str, Any]]:
         """(typename, channel id, topic, mcap Message) of a complete file through its chunk index, in log-time order.
 
@@ -367,7 +382,9 @@ class SessionReader:
         (postproc's one pass decodes and drops them); ``copy=True`` as its own bytes, like the library.
         ``threads`` > 0: that many worker threads decompress, check and parse the next chunks while the
         caller works on this one (the same messages in the same order; the CPU time is the same, the wall
-        time shorter where a core is free). Damage raises (ValueError or the decompressor's error) for :meth:`_damaged`.
+        time shorter where a core is free). ``at``: only the messages with one of these log times, and only the
+        chunks whose message index records hold one (the others are neither decompressed nor CRC-checked; each
+        chunk read is checked in full). Damage raises (ValueError or the decompressor's error) for :meth:`_damaged`.
         """
         import heapq
 
@@ -381,6 +398,7 @@ class SessionReader:
                 sc = summary.schemas.get(ch.schema_id) if ch.schema_id != 0 else None
                 info[cid] = ("" if sc is None else sc.name, ch.topic)
         cis = []
+        ixfh = open(self.path, "rb") if at is not None else None
         for ci in summary.chunk_indexes:  # mcap.reader._chunks_matching_topics' rule
             if start_ns is not None and ci.message_end_time < start_ns:
                 continue
@@ -388,12 +406,18 @@ class SessionReader:
                 continue
             if want is not None and ci.message_index_offsets and not any(c in info for c in ci.message_index_offsets):
                 continue
+            if at is not None and ci.message_index_offsets:
+                lts = self._chunk_index_times(ixfh, ci, [c for c in ci.message_index_offsets if c in info])
+                if lts is not None and not any(t in at for t in lts):
+                    continue
             cis.append(ci)
+        if ixfh is not None:
+            ixfh.close()
         cis.sort(key=lambda c: (c.message_start_time, c.chunk_start_offset))
         heap: list[tuple] = []
         dctx = _Decompressors()
         with open(self.path, "rb") as fh:  # its own handle: a pass may run in a thread beside other reads
-            for ci, batch in _decoded_chunks(fh, cis, dctx, info, chans, start_ns, end_ns, copy, threads):
+            for ci, batch in _decoded_chunks(fh, cis, dctx, info, chans, start_ns, end_ns, copy, threads, at):
                 key = (ci.message_start_time, ci.chunk_start_offset, -1)
                 while heap and heap[0] < key:
                     lt, _off, _i, cid, seq, pt, data = heapq.heappop(heap)
@@ -423,6 +447,7 @@ class SessionReader:
         end_ns: int | None,
         copy: bool = True,
         threads: int = 0,
+        at: frozenset[int] | None = None,
     ) -> Iterator[tuple[str, str, Any]]:
         """Yield (typename, channel topic, mcap Message) in file order (streaming) or log-time order (indexed)."""
         want = None if topics_ is None else set(topics_)
@@ -430,7 +455,7 @@ class SessionReader:
             got: dict[int, int] = {}
             try:
                 if self._indexed()[1].chunk_indexes:
-                    for typename, cid, topic, message in self._iter_indexed(want, start_ns, end_ns, copy, threads):
+                    for typename, cid, topic, message in self._iter_indexed(want, start_ns, end_ns, copy, threads, at):
                         got[cid] = got.get(cid, 0) + 1
                         yield typename, topic, message
                 else:  # an indexed file without chunks: the mcap library streams its messages
@@ -440,6 +465,8 @@ class SessionReader:
                         ending_before=end_ns,
                         log_time_order=True,
                     ):
+                        if at is not None and message.log_time not in at:
+                            continue
                         got[channel.id] = got.get(channel.id, 0) + 1
                         yield ("" if schema is None else schema.name), channel.topic, message
             except SessionDamagedError:
@@ -448,7 +475,7 @@ class SessionReader:
                 raise self._damaged("reading its chunks", exc) from None
             summary = self._summary
             stats = summary.statistics if summary is not None else None
-            if summary is not None and stats is not None and start_ns is None and end_ns is None:
+            if summary is not None and stats is not None and start_ns is None and end_ns is None and at is None:
                 # the index reader skips a wiped chunk silently: count what it gave
                 for cid, n in stats.channel_message_counts.items():
                     ch = summary.channels.get(cid)
@@ -478,6 +505,8 @@ class SessionReader:
                     continue
                 if end_ns is not None and rec.log_time >= end_ns:
                     continue
+                if at is not None and rec.log_time not in at:
+                    continue
                 sc = st.schemas.get(ch.schema_id)
                 yield ("" if sc is None else sc.name), ch.topic, rec
 
@@ -489,14 +518,18 @@ class SessionReader:
         *,
         borrow: bool = False,
         threads: int = 0,
+        log_times: Iterable[int] | None = None,
     ) -> Iterator[Message]:
         """Decoded messages of ``topics`` (all if None) with ``start_ns <= log_time < end_ns``, in log-time order.
 
         ``borrow=True`` (a one-pass reader of a complete file): a message's arrays (an image's pixels) may be
         read-only views into its chunk's decompressed buffer instead of its own bytes — no copy of each
         payload, but a caller that keeps a message keeps the whole chunk: copy what you keep.
-        ``threads`` > 0 (a complete file): that many threads decompress the next chunks meanwhile."""
-        for typename, topic, m in self._iter_raw(topics, start_ns, end_ns, copy=not borrow, threads=threads):
+        ``threads`` > 0 (a complete file): that many threads decompress the next chunks meanwhile.
+        ``log_times``: only the messages with one of these log times (e.g. a few frames picked by their
+        :meth:`index_log_times`); a complete file reads only the chunks that hold one."""
+        at = None if log_times is None else frozenset(int(t) for t in log_times)
+        for typename, topic, m in self._iter_raw(topics, start_ns, end_ns, copy=not borrow, threads=threads, at=at):
             try:
                 decoded = msgs.deserialize(typename, m.data)
             except Exception as exc:
@@ -508,6 +541,63 @@ class SessionReader:
                     "re-export the file if you can)"
                 ) from None
             yield Message(topic, typename, m.log_time, m.publish_time, m.sequence, decoded)
+
+    def _chunk_index_times(self, fh: Any, ci: Any, cids: Iterable[int]) -> list[int] | None:
+        """Log times of the messages of channels ``cids`` in chunk ``ci``, from its MessageIndex records (the
+        chunk itself is not read); None where a record is not what the chunk index says it is."""
+        import numpy as np
+
+        out: list[int] = []
+        for cid in cids:
+            off = ci.message_index_offsets.get(cid)
+            if off is None:
+                continue
+            fh.seek(off)
+            head = fh.read(_RECORD.size + 6)
+            if len(head) < _RECORD.size + 6:
+                return None
+            op, length = _RECORD.unpack_from(head, 0)
+            ch_id, nbytes = struct.unpack_from("<HI", head, _RECORD.size)
+            if op != _OP_MESSAGE_INDEX or ch_id != cid or nbytes % 16 or 6 + nbytes != length:
+                return None
+            body = fh.read(nbytes)
+            if len(body) < nbytes:
+                return None
+            out.extend(np.frombuffer(body, "<u8")[0::2].tolist())
+        return out
+
+    def chunk_topics(self) -> list[frozenset[str]] | None:
+        """The topics of each chunk (file order), from the chunk index; None for a file not read through an index.
+        Tells a reader whether the topics it wants share chunks with others (:class:`SessionWriter`'s
+        ``split_images`` gives each image topic chunks of its own)."""
+        if self.recovered or self.tolerant or self._summary is None:
+            return None
+        s = self._summary
+        return [
+            frozenset(s.channels[c].topic for c in ci.message_index_offsets)
+            for ci in sorted(s.chunk_indexes, key=lambda c: c.chunk_start_offset)
+        ]
+
+    def index_log_times(self, topic: str) -> list[int] | None:
+        """The log time of every message on ``topic``, from the file's MessageIndex records (one per chunk and
+        channel, beside each chunk) — no chunk is decompressed. Chunks in file order, each chunk's messages in
+        its order. None when the file is not read through an index (recovered, tolerant) or its message index
+        does not agree with its summary (count, record layout): then read the messages themselves."""
+        if self.recovered or self.tolerant or self._summary is None:
+            return None
+        s = self._summary
+        cids = [cid for cid, ch in s.channels.items() if ch.topic == topic]
+        out: list[int] = []
+        with open(self.path, "rb") as fh:
+            for ci in sorted(s.chunk_indexes, key=lambda c: c.chunk_start_offset):
+                got = self._chunk_index_times(fh, ci, [c for c in cids if c in ci.message_index_offsets])
+                if got is None:
+                    return None
+                out.extend(got)
+        counts = s.statistics.channel_message_counts if s.statistics is not None else None
+        if counts is None or len(out) != sum(int(counts.get(c, 0)) for c in cids):
+            return None
+        return out
 
     def iter_frames(self, topic: str, start_ns: int | None = None, end_ns: int | None = None) -> Iterator[Frame]:
         """Images of an image topic as :class:`Frame` records, in log-time order."""

@@ -658,6 +658,14 @@ def _scan_capture(reader, opt: Options, where: str, stop=None):
     info = reader.topics.get(topics.DEPTH)
     n_depth = int(info.count) if info is not None and info.count else 0
     every = max(1, -(-n_depth // max(1, opt.refine_max_frames))) if n_depth else 2
+    from postproc.capturescan import scan_split_capture
+
+    # a recorder file with the depth frames in chunks of their own: only the chunks of the kept frames are read
+    fast = scan_split_capture(
+        reader, opt.refine, every, SCAN_THREADS, lambda i: _progress(i, None, "reading capture", opt), stop, SUBSAMPLE
+    )
+    if fast is not None:
+        return fast
     events, seen, kept, fstamps = [], [], [], []
     # borrow: the depth images are views into their chunks' buffers; only the kept ones are copied (image_array).
     # SCAN_THREADS decompress and CRC-check the next chunks meanwhile (beside the cleaning in the main thread)
