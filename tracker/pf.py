@@ -13,7 +13,7 @@ for a forearm, the foot for a calf, none for upper arms and thighs, all detected
 for the final weighting; the depth and implicit cues use the bones of the partition (all
 bones in the final weighting).
 
-Beyond the thesis (both on by default, measured on real depth in docs/tracker.md):
+Beyond the thesis (all on by default, measured on real depth in docs/tracker.md):
 
 * the coverage cue (:func:`cues.coverage_cue`, ``alpha_coverage``): the thesis' cues look from
   the model to the data only, so a limb lying over the torso scores as well as one where the
@@ -21,9 +21,12 @@ Beyond the thesis (both on by default, measured on real depth in docs/tracker.md
   distance to the nearest bone capsule), in each partition for the bones it moves;
 * the local refinement (:mod:`tracker.refine`, ``refine_iters``): after the weighted-mean
   estimate, a few Levenberg–Marquardt steps of an articulated ICP against the depth move the
-  estimate and shift the particle set with it.
+  estimate and shift the particle set with it;
+* hidden samples (``depth_behind``): in the depth cue and the refinement a bone sample deeper
+  than the observed surface is hidden by another part and costs at most 5 cm, not the whole
+  difference (the far side of a subject in profile; :func:`cues.depth_cue`).
 
-:meth:`PFConfig.thesis` switches both off.
+:meth:`PFConfig.thesis` switches all three off.
 """
 
 from __future__ import annotations
