@@ -52,7 +52,7 @@ def track_cmd(
     thesis: bool = typer.Option(
         False,
         "--thesis",
-        help="The thesis' filter configuration (zero-order dynamics, the thesis' three cues only: no coverage cue, no local refinement, no IK, no re-initialisation); the detector stays kinlab's (docs/tracker.md, Detection).",
+        help="The thesis' filter configuration (zero-order dynamics, the thesis' three cues only: no coverage cue, no local refinement, the symmetric depth difference for hidden bone samples, no IK, no re-initialisation); the detector stays kinlab's (docs/tracker.md, Detection).",
     ),
     ik: bool = typer.Option(
         False,
