@@ -55,12 +55,12 @@ class SessionWriter:
     fsync : flush and ``fsync`` at every chunk boundary (crash safety).
     split_images : one *lane* per image topic (``sensor_msgs/msg/Image``) and one for every other topic, each
         written as chunks of its own. The boundary is shared: once the lanes together hold more than
-        ``chunk_size`` bytes of messages, every lane is written as one chunk (image lanes first, in the order
-        their topics appeared, then the small topics) and the file ``fsync``-ed once — the same bytes between
-        two boundaries as without lanes, so a killed writer loses no more than before (the open lanes; killed
-        between two lanes' writes at a boundary, the lanes not yet written lose that boundary's messages). Each
-        topic's messages keep their order in the file; only the interleaving across topics changes, which an
-        indexed reader undoes (log-time order). Readers need nothing new: a chunk of one topic is an ordinary
+        ``chunk_size`` bytes of messages, every lane is written (image lanes first, in the order their topics
+        appeared, one chunk per image; then the small topics, one chunk) and the file ``fsync``-ed once — the
+        same bytes between two boundaries as without lanes, so a killed writer loses no more than before (the
+        open lanes; killed during a boundary's writes, the chunks not yet written lose that boundary's messages).
+        Each topic's messages keep their order in the file; only the interleaving across topics changes, which
+        an indexed reader undoes (log-time order). Readers need nothing new: a chunk of one topic is an ordinary
         chunk. Off by default (the stages' own outputs keep their layout, byte for byte).
     """
 
@@ -228,18 +228,23 @@ class SessionWriter:
             self._sync()
 
     def _close_lanes(self) -> None:
-        """Write every non-empty lane as one chunk: the image lanes in the order they appeared, the small topics
-        last (so at equal log times an image still comes before its frame stamp, as in one shared chunk)."""
+        """Write the lanes: each image as a chunk of its own (a reader that picks a few frames decompresses only
+        theirs; the file hardly grows: a 90 s trial, 1.6947 GB with one chunk per boundary and lane, 1.6974 GB
+        with one per image, 1.6874 GB in one shared chunk stream), the image lanes in the order they appeared, then the small topics as one chunk (so
+        at equal log times an image still comes before its frame stamp, as in one shared chunk)."""
         order = [k for k in self._lanes if k != ""] + ([""] if "" in self._lanes else [])
-        add = self._writer.add_message
+        add, flush = self._writer.add_message, self._writer.flush
         for k in order:
             q = self._lanes[k]
             if not q:
                 continue
             for cid, lt, b, pt, seq in q:
                 add(channel_id=cid, log_time=lt, data=b, publish_time=pt, sequence=seq)
+                if k:
+                    flush()  # one chunk (and its message index) per image
             q.clear()
-            self._writer.flush()  # one chunk (and its message index) for this lane
+            if not k:
+                flush()  # one chunk for the boundary's small topics
         self._pending = 0
 
     # -- typed helpers
