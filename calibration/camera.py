@@ -162,7 +162,7 @@ def check_intrinsics(K: np.ndarray, D: np.ndarray, width: int, height: int, sour
     """Raise :class:`InputError` naming the key when K (3, 3), D (n,) or the image size are not a camera.
 
     Finite numbers only (NaN/inf make OpenCV fail deep inside, or project every point to NaN),
-    focal lengths in (0, MAX_FOCAL_WIDTHS x size], the principal point within half an image of the
+    focal lengths in [size / MAX_FOCAL_WIDTHS, MAX_FOCAL_WIDTHS x size], the principal point within half an image of the
     image, |distortion coefficient| <= MAX_DISTORTION, at most 5 coefficients (plumb_bob).
     """
     fix = "re-run `kinlab calibrate intrinsics` or restore the file"
@@ -181,9 +181,11 @@ def check_intrinsics(K: np.ndarray, D: np.ndarray, width: int, height: int, sour
         )
     size = max(width, height)
     for name, f in (("fx", K[0, 0]), ("fy", K[1, 1])):
-        if not (0 < f <= MAX_FOCAL_WIDTHS * size):
+        # below size / MAX_FOCAL_WIDTHS the field of view is within 0.2 deg of 180 and back-projected rays
+        # overflow (fy 1e-308 reached the extrinsics' SVD as inf: LinAlgError, a traceback; bench/fuzz_text.py)
+        if not (size / MAX_FOCAL_WIDTHS <= f <= MAX_FOCAL_WIDTHS * size):
             raise InputError(
-                f"{source}: camera_matrix {name} is {f:g} px; a focal length lies in (0, "
+                f"{source}: camera_matrix {name} is {f:g} px; a focal length lies in [{size / MAX_FOCAL_WIDTHS:g}, "
                 f"{MAX_FOCAL_WIDTHS * size:g}] px for {width}x{height} images — {fix}"
             )
     for name, c, n in (("cx", K[0, 2], width), ("cy", K[1, 2], height)):

@@ -96,12 +96,14 @@ def test_wrong_marker_height_is_named(lab, run2, tmp_path):
         ("camera_matrix", 0, float("nan"), "camera_matrix.data[0] (fx) is nan"),
         ("camera_matrix", 2, float("inf"), "camera_matrix.data[2] (cx) is inf"),
         ("camera_matrix", 4, 1e308, "camera_matrix fy is 1e+308"),
+        ("camera_matrix", 4, 1e-308, "camera_matrix fy is 1e-308 px; a focal length lies in [0.64, "),
         ("distortion_coefficients", 0, float("nan"), "distortion_coefficients.data[0] (k1) is nan"),
         ("distortion_coefficients", 4, float("-inf"), "distortion_coefficients.data[4] (k3) is -inf"),
     ],
 )
 def test_damaged_intrinsics_refused(lab, run2, tmp_path, key, index, value, named):
-    """Was `LinAlgError: SVD did not converge` (a traceback) for NaN/inf in fx, cx or a coefficient."""
+    """Was `LinAlgError: SVD did not converge` (a traceback) for NaN/inf in fx, cx or a coefficient, and for
+    fy 1e-308 (bench/fuzz_text.py intrinsics.extrinsics, seed 3102, case 722: finite, > 0, but rays overflow)."""
     d = yaml.safe_load(lab["intrinsics"].read_text())
     d[key]["data"][index] = value
     bad = tmp_path / "intrinsics.yaml"
