@@ -13,6 +13,7 @@ import socket
 import time
 
 import numpy as np
+import pytest
 from foxglove_client import collect
 from helpers import popen_cli, run_cli
 
@@ -25,10 +26,14 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+# From a fresh clone the live worker (niced by 10) first compiles the tracker's numba kernels: on a
+# loaded 2-core machine that outlasted a 60 s take (the status stayed `background`, 0 frames tracked).
+# The take is long enough for that; the test stops it (Ctrl-C) as soon as 3 skeletons came.
+@pytest.mark.timeout(900)
 def test_live_skeleton_reaches_a_foxglove_client_and_the_recorder_drops_nothing(tmp_path):
     port = _free_port()
     out = tmp_path / "S1_M02_T1"
-    sim = "sim:subject=S1,motion=M02,trial=1,seconds=60,background=1,seed=3"
+    sim = "sim:subject=S1,motion=M02,trial=1,seconds=400,background=1,seed=3"
     p = popen_cli(
         ["record", out, "--device", sim, "--background", "1", "--no-status"]
         + ["--preview", f"127.0.0.1:{port}", "--preview-rate", "5", "--track"]
@@ -36,7 +41,7 @@ def test_live_skeleton_reaches_a_foxglove_client_and_the_recorder_drops_nothing(
     topics = ["/preview/track", "/preview/track/status"]
     got = {"channels": {}, "messages": {t: [] for t in topics}}
     try:  # read in windows (a client that reconnects) until 3 skeletons came, then stop the recording (Ctrl-C)
-        deadline = time.monotonic() + 200
+        deadline = time.monotonic() + 500
         while time.monotonic() < deadline and p.poll() is None:
             # the first connection waits for the recorder to start (from a fresh clone it first compiles
             # the tracker's numba kernels, ~20 s CPU, longer on a loaded machine)
