@@ -73,13 +73,13 @@ def make(root: Path, subjects: list[str], motions: list[str], seconds: float) ->
     return names
 
 
-def true_box(truth: Path, frame_index: int):  # type: ignore[no-untyped-def]
+def true_box(truth: Path, frame_index: int):
     from test_export_sim import true_head_box
 
     return true_head_box(truth, frame_index)
 
 
-def measure(root: Path, out: Path, names: list[str], pseudo: dict, strip: list) -> dict:  # type: ignore[type-arg]
+def measure(root: Path, out: Path, names: list[str], pseudo: dict, strip: list) -> dict:
     """Compare the release ``out`` of ``root`` with the truth of each trial."""
     from capture.sessionreader import SessionReader
     from dataset import faceblur
@@ -141,7 +141,7 @@ def measure(root: Path, out: Path, names: list[str], pseudo: dict, strip: list) 
     }
 
 
-def timed(fn) -> tuple[float, float]:  # type: ignore[no-untyped-def]
+def timed(fn) -> tuple[float, float]:
     w0, c0 = time.perf_counter(), time.process_time()
     fn()
     return time.perf_counter() - w0, time.process_time() - c0

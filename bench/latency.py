@@ -39,7 +39,7 @@ def _run(args: list[str]) -> subprocess.CompletedProcess:
     return subprocess.run(KINLAB + [str(a) for a in args], capture_output=True, text=True, cwd=REPO)
 
 
-def true_latency_ms(session: Path, exposure_ns: np.ndarray, frame_index_to_row) -> float:  # type: ignore[no-untyped-def]
+def true_latency_ms(session: Path, exposure_ns: np.ndarray, frame_index_to_row) -> float:
     """Median over the session's depth frames of (lower-envelope stamp − true exposure), ms."""
     from capture.clockmap import fit_device_clock
     from capture.session import SessionReader

@@ -45,7 +45,7 @@ def _ideal_calibration(session: Path, out: Path) -> Path:
     return out
 
 
-def _record(world, out: Path, link: bool) -> Path:  # type: ignore[no-untyped-def]
+def _record(world, out: Path, link: bool) -> Path:
     from capture.devices.sim import SimDevice, SimMocapLink
     from capture.simsession import _record as record
 

@@ -30,7 +30,7 @@ def run_cli(args: list[str]) -> tuple[int, str, str]:
     return code, out.getvalue(), err.getvalue()
 
 
-def run_sub(args: list[str], timeout: float = 240, **kw) -> subprocess.CompletedProcess:  # type: ignore[no-untyped-def]
+def run_sub(args: list[str], timeout: float = 240, **kw) -> subprocess.CompletedProcess:
     """``kinlab ARGS`` in a subprocess (a real process tree: LocalCluster workers are its children)."""
     return subprocess.run(KINLAB + args, capture_output=True, text=True, timeout=timeout, cwd=REPO, **kw)
 

@@ -38,7 +38,7 @@ TIMING_KEYS = {"timings", "fps", "fps_cpu", "detect_ms", "filter_ms"}
 pytestmark = pytest.mark.timeout(2400)  # the fixture may wait 1000 s for each of its two batches
 
 
-def _strip(d):  # type: ignore[no-untyped-def]
+def _strip(d):
     if isinstance(d, dict):
         return {k: _strip(v) for k, v in d.items() if k not in TIMING_KEYS}
     if isinstance(d, list):
@@ -88,7 +88,7 @@ def ds(tmp_path_factory: pytest.TempPathFactory, sim_s1_m02_t1: Path) -> dict:
     return {"root": root, "first": p, "killed": killed, "killed_status": killed_status}
 
 
-def _wait(cond, timeout: float, what: str, proc: subprocess.Popen | None = None):  # type: ignore[no-untyped-def]
+def _wait(cond, timeout: float, what: str, proc: subprocess.Popen | None = None):
     t0 = time.monotonic()
     while time.monotonic() - t0 < timeout:
         v = cond()
@@ -206,7 +206,7 @@ def test_worker_death_is_retried_once_then_failed(ds: dict, tmp_path: Path) -> N
     )
     killed: list[int] = []
 
-    def running(s: str):  # type: ignore[no-untyped-def]
+    def running(s: str):
         try:
             pid = json.loads((root / s / ".kinlab" / "postproc.running.json").read_text())["pid"]
         except (OSError, ValueError, KeyError):
@@ -244,7 +244,7 @@ def test_worker_death_in_track_keeps_the_sessions_postproc(ds: dict, tmp_path: P
         start_new_session=True,
     )
 
-    def running():  # type: ignore[no-untyped-def]
+    def running():
         try:
             return json.loads((root / s / ".kinlab" / "track.running.json").read_text())["pid"]
         except (OSError, ValueError, KeyError):

@@ -63,7 +63,7 @@ SESSION_FIELDS = {
 }
 
 
-def _key(path: Path, subjects: dict, names=()) -> Path:  # type: ignore[no-untyped-def]
+def _key(path: Path, subjects: dict, names=()) -> Path:
     path.write_text(yaml.safe_dump({"subjects": subjects, "names": list(names)}))
     return path
 

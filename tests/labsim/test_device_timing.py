@@ -53,7 +53,7 @@ def test_gesture_scene_moves_and_reports_the_mocap_clock() -> None:
         CalibrationWorld("gesture", gesture_s=0.1)
 
 
-def test_cli_empty_device_serial_is_refused(capsys, tmp_path) -> None:  # type: ignore[no-untyped-def]
+def test_cli_empty_device_serial_is_refused(capsys, tmp_path) -> None:
     with pytest.raises(SystemExit) as e:
         main(["sim", "trial", str(tmp_path / "o"), "--device-serial", "", "--seconds", "0.5"])
     err = capsys.readouterr().err

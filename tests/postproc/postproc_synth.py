@@ -143,7 +143,7 @@ def camera_pose() -> tuple[np.ndarray, np.ndarray]:
     return R, t
 
 
-def write_calibration(path, R: np.ndarray, t: np.ndarray, board_id: str = "board-A", date: str = "2026-12-12") -> None:  # type: ignore[no-untyped-def]
+def write_calibration(path, R: np.ndarray, t: np.ndarray, board_id: str = "board-A", date: str = "2026-12-12") -> None:
     import yaml
 
     doc = {
@@ -176,7 +176,7 @@ def make_session(
     step: int = 2,
     static: bool = False,
     device_serial: str | None = None,
-) -> dict:  # type: ignore[no-untyped-def]
+) -> dict:
     """Write capture.mcap + mocap.<ext> + calibration.yaml into ``out_dir``; return the truth (dict).
 
     MOCAP frame n (first frame 1) is exposed at host time

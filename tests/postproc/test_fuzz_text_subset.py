@@ -17,7 +17,7 @@ BENCH = Path(__file__).resolve().parents[2] / "bench"
 
 
 @pytest.fixture(scope="module")
-def fuzz_text():  # type: ignore[no-untyped-def]
+def fuzz_text():
     if str(BENCH) not in sys.path:
         sys.path.insert(0, str(BENCH))
     import fuzz_text as ft
@@ -26,7 +26,7 @@ def fuzz_text():  # type: ignore[no-untyped-def]
 
 
 @pytest.mark.parametrize("name,n", [("trc.info", 20), ("c3d.info", 15), ("board.print", 15)])
-def test_fuzz_subset(fuzz_text, tmp_path: Path, name: str, n: int) -> None:  # type: ignore[no-untyped-def]
+def test_fuzz_subset(fuzz_text, tmp_path: Path, name: str, n: int) -> None:
     import fuzz
 
     t = fuzz_text.TARGETS[name]

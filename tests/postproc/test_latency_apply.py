@@ -18,7 +18,7 @@ from postproc.latency import AGREE_K, reconcile, restamp
 from postproc.refine import Refinement
 
 
-def _lat(value=12.0, sigma=0.2, serial="DEV-1", host="syn-host", clock="box-anchored"):  # type: ignore[no-untyped-def]
+def _lat(value=12.0, sigma=0.2, serial="DEV-1", host="syn-host", clock="box-anchored"):
     from calibration.latency import KinectLatency
 
     return KinectLatency(value, sigma, serial, host, "calibration-board", 60, clock=clock)
@@ -43,7 +43,7 @@ def _ref(offset_ms: float, sigma_ms: float) -> Refinement:
     )
 
 
-def _decide(lat, ref, ok=True, notes=()):  # type: ignore[no-untyped-def]
+def _decide(lat, ref, ok=True, notes=()):
     warns, infos = [], []
     d = reconcile(lat, ref, ok, list(notes), Options(), "cap.mcap", "box-anchored", warns.append, infos.append)
     return d, warns, infos

@@ -126,7 +126,7 @@ def test_truncated_c3d(test_data: Path) -> None:
     assert str(f) in err and "truncated" in err and "1149" in err and "29 complete frames" in err
 
 
-def _trc_copy(test_data: Path, tmp_path: Path, edit) -> Path:  # type: ignore[no-untyped-def]
+def _trc_copy(test_data: Path, tmp_path: Path, edit) -> Path:
     lines = (test_data / "trc/subject01_walk1.trc").read_text().splitlines()
     lines = edit(lines)
     out = tmp_path / "edited.trc"

@@ -31,7 +31,7 @@ def _error_line(code: int, err: str) -> str:
     return lines[0]
 
 
-def _trc_edit(test_data: Path, tmp_path: Path, edit, name: str = "edited.trc") -> Path:  # type: ignore[no-untyped-def]
+def _trc_edit(test_data: Path, tmp_path: Path, edit, name: str = "edited.trc") -> Path:
     lines = (test_data / TRC).read_text().split("\n")
     out = tmp_path / name
     out.write_text("\n".join(edit(lines)))
@@ -210,7 +210,7 @@ def test_postproc_refuses_mm_trc_declared_metres(trc_session: Path, tmp_path: Pa
     assert not (d / "groundtruth.mcap").exists()
 
 
-def _calib_edit(d: Path, edit) -> Path:  # type: ignore[no-untyped-def]
+def _calib_edit(d: Path, edit) -> Path:
     import yaml
 
     doc = yaml.safe_load((d / "calibration.yaml").read_text())
@@ -220,8 +220,8 @@ def _calib_edit(d: Path, edit) -> Path:  # type: ignore[no-untyped-def]
     return out
 
 
-def _set(path: tuple, value):  # type: ignore[no-untyped-def,type-arg]
-    def edit(doc):  # type: ignore[no-untyped-def]
+def _set(path: tuple, value):
+    def edit(doc):
         node = doc
         for k in path[:-1]:
             node = node[k]
@@ -247,7 +247,7 @@ def test_postproc_refuses_damaged_calibration(
     trc_session: Path,
     tmp_path: Path,
     path: tuple,
-    value: object,  # type: ignore[type-arg]
+    value: object,
     named: str,
 ) -> None:
     d = _session_copy(trc_session, tmp_path)
@@ -261,7 +261,7 @@ def test_postproc_refuses_translation_disagreeing_with_matrix(trc_session: Path,
     """calibration.yaml's translation_mm (written beside the matrix) edited: the file contradicts itself."""
     d = _session_copy(trc_session, tmp_path)
 
-    def edit(doc):  # type: ignore[no-untyped-def]
+    def edit(doc):
         M = np.asarray(doc["T_world_camera"]["matrix"])
         doc["T_world_camera"]["translation_mm"] = [float("nan"), float(M[1, 3]), float(M[2, 3])]
 
@@ -284,7 +284,7 @@ def test_postproc_refuses_calibration_not_utf8(trc_session: Path, tmp_path: Path
 # --- the tracker's subject file (written by postproc, read by `kinlab track`) ---------------------
 
 
-def _subject_file(d: Path, edit=None, raw_tail: bytes = b"") -> Path:  # type: ignore[no-untyped-def]
+def _subject_file(d: Path, edit=None, raw_tail: bytes = b"") -> Path:
     import yaml
 
     from tracker.skeleton import default_dims
