@@ -42,14 +42,8 @@ def licence_text() -> str:
 
 def _motions(trials: list[dict]) -> str:
     from tracker.thesis import MOTIONS
+    from tracker.thesis import TABLE_6_2 as titles
 
-    titles = {}
-    try:
-        from tracker.thesis import MOTION_TITLES  # type: ignore[attr-defined]
-
-        titles = dict(MOTION_TITLES)
-    except ImportError:
-        pass
     seen = sorted({t["motion"] for t in trials}, key=lambda m: (MOTIONS.index(m) if m in MOTIONS else 99, m))
     rows = []
     for m in seen:

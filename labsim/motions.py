@@ -39,6 +39,8 @@ from labsim import body
 from labsim.errors import LabsimError
 from labsim.subject import Subject
 
+# Table 6.2 (its owner is tracker.thesis.TABLE_6_2; labsim imports third-party libraries only, so it
+# keeps this copy, and tests/labsim/test_motions.py checks that the two agree)
 MOTION_TITLES = {
     "M01": "Raise arms sideways without touching hands above head",
     "M02": "Raise arms sideways touching hands above head",

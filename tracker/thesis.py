@@ -1,5 +1,7 @@
 """Published values of the thesis, for side-by-side tables (Li 2013).
 
+Table 6.2: the 22 motions, each with its description (the text the station shows the subject).
+
 Table 6.3: Overall Average Error (cm) per motion (M1–M22) and subject (S1–S5), 110 real
 videos; overall mean 10.7 cm, std 3.1 cm. Transcribed from the seed text, whose OCR scrambled
 parts of the table: the columns M5–M22 are as printed (S1…S5); M1–M4 were rebuilt from the
@@ -12,6 +14,31 @@ from __future__ import annotations
 
 MOTIONS = tuple(f"M{i}" for i in range(1, 23))
 SUBJECTS = ("S1", "S2", "S3", "S4", "S5")
+
+TABLE_6_2 = {  # motion: its description, verbatim (§6.4.3)
+    "M1": "Raise arms sideways without touching hands above head",
+    "M2": "Raise arms sideways touching hands above head",
+    "M3": "Raise arms to the front",
+    "M4": "Punch using two hands, one after the other",
+    "M5": "Cross two arms in front of chest",
+    "M6": "Bend waist side to side, keeping arms in initial pose",
+    "M7": "Put hands on hips, and bend waist side to side",
+    "M8": "Bend waist forward, keeping arms in initial pose",
+    "M9": "Put hands on hips, and bend waist forward",
+    "M10": "Lift legs one after the other",
+    "M11": "Kick with legs straight, one after the other",
+    "M12": "Kick with legs bent first and then kick out, one after the other",
+    "M13": "Squat, keeping arms in initial pose",
+    "M14": "Jump and raise arms simultaneously",
+    "M15": "Walk in place",
+    "M16": "Run in place",
+    "M17": "Little teapot motion",
+    "M18": "Boxing motions with punching and dodging",
+    "M19": "Point sideways (up, middle and down), one hand after the other",
+    "M20": "Sit down on a chair and stand up, keeping arms in initial pose",
+    "M21": "Put hands down, sit down on a chair and stand up",
+    "M22": "Reach out to front (up, middle and down), one hand after the other",
+}
 
 TABLE_6_3 = {  # motion: (S1, S2, S3, S4, S5) in cm
     "M1": (7.4, 7.5, 7.2, 6.4, 6.8),

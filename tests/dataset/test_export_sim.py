@@ -97,6 +97,7 @@ def test_release_layout_and_verify(ds: dict) -> None:
     readme = (out / "README.md").read_text()
     for must in ("Foxglove", "make_reader", "M2", "Citation", "SHA256SUMS"):
         assert must in readme
+    assert "| M2 | Raise arms sideways touching hands above head | 1 |" in readme  # Table 6.2's title
     code, so, err = run_cli(["dataset", "verify", str(out), "--key", str(ds["key"])])
     assert code == 0, so + err
     assert "OK" in so and "head box(es) checked" in so

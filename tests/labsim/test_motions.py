@@ -14,6 +14,15 @@ def test_table_6_2_has_22_motions():
     assert normalise_motion_name("m2") == normalise_motion_name("M02") == "M02"
 
 
+def test_the_virtual_lab_motion_titles_are_the_thesis_table():
+    """labsim imports third-party libraries only, so it keeps its own copy of Table 6.2's titles;
+    the owner is tracker.thesis (the station and the release README use it)."""
+    from labsim.motions import MOTION_TITLES
+    from tracker.thesis import TABLE_6_2
+
+    assert {f"M{int(k[1:])}": v for k, v in MOTION_TITLES.items()} == TABLE_6_2
+
+
 @pytest.mark.parametrize("name", MOTION_NAMES)
 def test_motion_valid(name):
     s = get_subject("S3")
