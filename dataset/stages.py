@@ -110,15 +110,18 @@ def read_record(sdir: Path, stage: str, suffix: str = "") -> dict | None:
     return d if isinstance(d, dict) else {"corrupt": True}
 
 
-def write_json_atomic(path: Path, doc: dict) -> None:
-    """``path`` holds ``doc`` completely or not at all (temporary name, fsync, rename)."""
+def write_json_atomic(path: Path, doc: dict, durable: bool = True) -> None:
+    """``path`` holds ``doc`` completely or not at all (temporary name, fsync, rename). durable=False
+    skips the fsync: for a marker that only says what runs now (``<stage>.running.json``, which no
+    decision reads), so after a power cut it may be missing or empty."""
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
         with open(tmp, "w") as fh:
             fh.write(json.dumps(doc, indent=1, allow_nan=False, default=str))
             fh.flush()
-            os.fsync(fh.fileno())
+            if durable:
+                os.fsync(fh.fileno())
         os.replace(tmp, path)
     except BaseException:
         try:
@@ -261,7 +264,9 @@ def run_stage(task: StageTask) -> StageResult:
                     record_path(sdir, task.stage, suffix).unlink()
                 except FileNotFoundError:
                     pass
-            write_json_atomic(record_path(sdir, task.stage, ".running"), {"host": host, "pid": pid, "started": started})
+            write_json_atomic(
+                record_path(sdir, task.stage, ".running"), {"host": host, "pid": pid, "started": started}, durable=False
+            )
             ts, tc = time.perf_counter(), time.process_time()
             frames, summary = _call_stage(task)
             stage_s, cpu_s = time.perf_counter() - ts, time.process_time() - tc
