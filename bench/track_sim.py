@@ -10,9 +10,12 @@ Configurations (each switchable in ``kinlab track``; the default changed in a8df
 
   default  kinlab's default (`kinlab track` without flags, PFConfig()): the thesis' filter +
            the coverage cue (data -> model) + the local Levenberg-Marquardt refinement after
-           each filter step + re-initialisation after 5 collapsed frames
+           each filter step + re-initialisation after 5 collapsed frames + a bone sample hidden
+           behind the observed surface costs at most 5 cm in the depth cue and the refinement
+           (PFConfig.depth_behind, 87d6a8e)
   thesis   the thesis (`kinlab track --thesis`, PFConfig().thesis()): zero-order dynamics, the
-           thesis' three cues only (no coverage cue, no refinement), no IK proposals, no
+           thesis' three cues only (no coverage cue, no refinement; the symmetric depth
+           difference of Eq. 4.16 for every bone sample), no IK proposals, no
            re-initialisation, temporal gate only, hand detections explain hands only
   +cov     thesis + the coverage cue only (bench only: what the cue brings alone)
   +refine  thesis + the local refinement only (bench only)
