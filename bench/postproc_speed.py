@@ -3,8 +3,9 @@
 Target (issue 5, again issue 15 item 5): ``kinlab postproc`` in < 10 s (median of 3) on this machine. The trial
 is the virtual lab's when given (``--session DIR`` with capture.mcap, mocap.*, calibration.yaml), else a synthetic
 one from tests/postproc/postproc_synth.py (spheres in front of a wall; generation not timed).
-Prints the median wall and CPU time (every thread, user + system) of ``--runs`` runs, the load before, after each
-run and after, and the per-stage wall split of the last. On a shared machine the wall time measures the load:
+Prints the capture's layout (depth in chunks of its own, as the recorder writes since issue 15: the scan then
+reads only the small topics and the kept depth frames), the median wall and CPU time (every thread, user +
+system) of ``--runs`` runs, the load before, after each run and after, and the per-stage wall split of the last. On a shared machine the wall time measures the load:
 compare CPU times, and wall times only at a low load.
 
     .venv/bin/python bench/postproc_speed.py [--runs 3] [--session DIR] [--calibration calibration.yaml]
@@ -51,6 +52,16 @@ def main() -> None:
         else:
             sess = a.session
             calib = a.calibration or sess / "calibration.yaml"
+        from capture import topics
+        from capture.sessionreader import SessionReader
+
+        with SessionReader(sess) as r:  # the layout decides what the scan reads (docs/postproc.md, speed)
+            ct = r.chunk_topics() or []
+        own = bool(ct) and not any(topics.DEPTH in t and len(t) > 1 for t in ct)
+        print(
+            f"capture.mcap: {len(ct)} chunks, depth in chunks of its own: {'yes' if own else 'no'} "
+            "(older recordings: no; bench/capture_relayout.py rewrites one as the recorder writes today)"
+        )
         times, cpus, loads = [], [], [os.getloadavg()[0]]
         rep = {}
         user = system = 0.0
