@@ -116,7 +116,8 @@ def main(argv=None) -> int:
         action="append",
         default=[],
         metavar="FIELD=VALUE",
-        help="a PFConfig field for this run, e.g. --set coverage_points=160 (repeatable)",
+        help="a PFConfig field for this run, e.g. --set coverage_points=160, or a DetectConfig field, e.g. "
+        "--set hand_source=scored (repeatable)",
     )
     args = ap.parse_args(argv)
     if args.compare:
@@ -130,10 +131,20 @@ def main(argv=None) -> int:
     from tracker import metrics, track_session
     from tracker.outputs import read_tracked_joints
 
-    over = {}
+    over, det_over = {}, {}
+    from tracker.detect import DetectConfig
+    from tracker.pf import PFConfig
+
     for kv in args.set:
         k, v = kv.split("=", 1)
-        cur = getattr(__import__("tracker.pf", fromlist=["PFConfig"]).PFConfig(), k)
+        if not hasattr(PFConfig(), k) and hasattr(DetectConfig(), k):  # a detector field, e.g. hand_source=scored
+            cur = getattr(DetectConfig(), k)
+            det_over[k] = (v.lower() in ("1", "true", "yes")) if isinstance(cur, bool) else type(cur)(v)
+            continue
+        if not hasattr(PFConfig(), k):
+            print(f"--set {kv}: neither PFConfig nor DetectConfig has a field {k!r}", file=sys.stderr)
+            return 2
+        cur = getattr(PFConfig(), k)
         if isinstance(cur, tuple):  # e.g. particles=0.6: every count scaled
             over[k] = tuple(max(1, round(c * float(v))) for c in cur)
         else:
@@ -146,7 +157,7 @@ def main(argv=None) -> int:
     print(
         f"# bench/track_real.py {args.root} init={args.init} subject-from={args.subject_from} seed={args.seed} "
         f"static-background={args.static_background} "
-        f"set={over}; "
+        f"set={over} detect={det_over}; "
         f"{machine()}",
         flush=True,
     )
@@ -171,6 +182,7 @@ def main(argv=None) -> int:
                 subject_from=args.subject_from,
                 pf_overrides=over or None,
                 static_background=args.static_background,
+                detect_overrides=det_over or None,
             )
             frames, J = read_tracked_joints(s)
             gt = tin.read_ground_truth(s) or {}

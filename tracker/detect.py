@@ -15,13 +15,15 @@ Pipeline of one frame (:func:`detect`):
    classified in the body's frame (head above the centroid, feet the lowest, hands the other
    thin extrema with m1 ≥ ``t_end`` that pass the terminal-point test), hand slots the extrema
    left empty filled from the Tier-2 points; identities per class (:func:`identify_classes`).
-   Hands first come from the per-pixel body-part forest (:mod:`tracker.parts_forest`,
-   ``hand_source="both"``: the shape hands fill the slots the forest left; "forest"; "shape", the
-   default — the tracker is more accurate and faster without the forest today, docs/tracker.md):
-   a hand hanging at the thigh is no geodesic extremum, but the forest labels it.
+   Hands come from the per-pixel body-part forest (:mod:`tracker.parts_forest`): a hand hanging
+   at the thigh is no geodesic extremum, but the forest labels it.
    ``hand_source="scored"`` (:mod:`tracker.hands`): the forest's hand clusters, each with a
    confidence from its surroundings (forearm next to it, legs, place on the body, silhouette
-   ring), the two surest above the scorer's threshold — fewer, surer hands.
+   ring), the two surest above the scorer's threshold — fewer, surer hands; the tracker uses them
+   only near its own predicted hands and as re-check hypotheses (``hand_track_*``, ``hand_hyp_m``,
+   :func:`tracker.hands.gate_to_track`). ``"both"``: forest hands, the shape hands fill the slots
+   left; ``"forest"``; ``"shape"`` (the default): the geodesic and Tier-2 hands alone (no forest;
+   "scored" is better on real depth but picks false hands on the virtual lab's body, docs/tracker.md).
    ``method="lsc"`` is the thesis' path, steps 3–5 below:
 3. Tier-1 points: grid pixels with m1 ≥ 0.85 (endpoint body parts); limbs are 0.5 ≤ m1 < 0.85;
 4. Tier-2 points: bottom-up agglomerative clustering (average linkage) of the Tier-1 points'
@@ -97,9 +99,9 @@ class DetectConfig:
     same_part_m: float = 0.12  # two extrema of one class closer than this are one part
     hand_branch_test: bool = True  # hands also pass the terminal-point test (branch_* above)
     hand_lsc: bool = True  # Tier-2 points (lsc path) fill the hand slots the geodesic extrema left
-    # hands: "shape" (default: geodesic extrema + Tier-2), from the body-part forest (tracker.parts_forest,
-    # trained on the virtual lab): "both" (forest hands first, the shape hands fill), "forest" (forest only),
-    # "scored" (forest hand clusters scored by tracker.hands, fitted on real depth: the two surest, nothing fills)
+    # hands: "shape" (default: geodesic extrema + Tier-2, no forest), "scored" (forest hand clusters scored by
+    # tracker.hands, fitted on real depth: the two surest, nothing fills), from the body-part forest
+    # (tracker.parts_forest, trained on the virtual lab): "both" (forest hands first, the shape hands fill), "forest"
     hand_source: str = "shape"
     forest_p_min: float = 0.4  # pixels with P(hand) at least this are hand pixels
     forest_precision_m: float = 0.10  # ... clustered (average linkage) up to this distance
@@ -112,6 +114,12 @@ class DetectConfig:
     scored_min_cm2: float = 4.0
     hand_model: str = ""
     hand_min_score: float = -1.0
+    # with "scored", the tracker (tracker.runner) uses a detected hand only within this distance of one of its
+    # predicted hands, assigned to the nearer one (tracker.hands.gate_to_track; 0: every identified hand as the
+    # detector labelled it) ...
+    hand_track_gate_m: float = 0.30
+    hand_track_min_m: float = 0.15  # ... and only farther than this from it (a smaller gap is the detector's noise)
+    hand_hyp_m: float = 0.15  # a hand farther than this from both predicted hands: re-check hypotheses (0: none)
 
 
 @dataclass(frozen=True)

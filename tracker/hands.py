@@ -278,3 +278,58 @@ def scored_hands(depth_fg, K, step, cfg, dist, C, px, cls, centre):
         np.vstack([px, project_uv(pos[idx], K)]),
         np.append(cls, np.ones(idx.size, cls.dtype)),
     )
+
+
+def gate_to_track(endpoints: np.ndarray, predicted: np.ndarray, gate_m: float, min_m: float = 0.0) -> np.ndarray:
+    """The hand detections the tracker may use (beyond the thesis): each detected hand is an
+    unlabelled attractor, assigned to the nearer of the tracker's predicted hands (Hungarian over
+    both; the tracker's state decides left and right, not the detector's side guess), and kept
+    only within ``gate_m`` of it. A hand farther from both predicted hands is no evidence about
+    where the tracked arm is: the explicit cue (§6.3, ``cues.explicit_cue``) is rescaled over the
+    particles, so one far detection, true or false, pulls the whole body's final weighting toward
+    the particles that happen to reach for it.
+
+    endpoints : (5, 3) identified detections (ENDPOINTS order, NaN: none); predicted : (5, 3) the
+    tracker's model endpoints (NaN: unknown, that slot keeps nothing). gate_m ≤ 0: ``endpoints``
+    as they are. Returns a (5, 3) copy with the hand rows (1, 2) re-assigned or NaN.
+    """
+    if gate_m <= 0:
+        return endpoints
+    from scipy.optimize import linear_sum_assignment
+
+    out = np.array(endpoints, float, copy=True)
+    H = out[1:3][np.all(np.isfinite(out[1:3]), axis=1)]
+    out[1:3] = np.nan
+    slots = [k for k in (1, 2) if np.all(np.isfinite(predicted[k]))]
+    if len(H) and slots:
+        D = np.linalg.norm(np.asarray(predicted, float)[slots][:, None, :] - H[None], axis=2)
+        for i, j in zip(*linear_sum_assignment(D)):
+            if min_m < D[i, j] <= gate_m:
+                out[slots[i]] = H[j]
+    return out
+
+
+def arm_hypotheses(
+    x: np.ndarray, endpoints: np.ndarray, predicted: np.ndarray, dims, rng: np.random.Generator, far_m: float
+) -> list[np.ndarray]:
+    """States (28,) for the tracker's re-check (:meth:`tracker.pf.ParticleFilter.recheck`) from the
+    detected hands that :func:`gate_to_track` leaves out (beyond the thesis; the thesis' IK proposals
+    from a detected hand, §7.2, as hypotheses instead of particles): for each detected hand farther
+    than ``far_m`` from both predicted hands, each arm in turn reaches for it (:func:`tracker.ik.limb_ik`,
+    the wrist one hand length from the hand toward the shoulder, :func:`tracker.ik.end_target`). The
+    re-check takes one only where it explains the depth clearly better than the estimate, so a false
+    hand costs a refinement, not a pulled arm. x : (28,) the estimate; endpoints, predicted : (5, 3)."""
+    from tracker import ik
+
+    out: list[np.ndarray] = []
+    P = np.asarray(predicted, float)[1:3]
+    for h in np.asarray(endpoints, float)[1:3]:
+        if not np.all(np.isfinite(h)):
+            continue
+        d = np.linalg.norm(P - h, axis=1)
+        if np.any(np.isfinite(d) & (d <= far_m)):
+            continue
+        for limb in ("rarm", "larm"):
+            t = ik.end_target(limb, h, x[None], dims)
+            out.append(ik.limb_ik(x[None], limb, t, dims, rng, n_swivel=4)[0])
+    return out

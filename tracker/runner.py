@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from tracker import cues, initpose, placed, stance
+from tracker import cues, hands, initpose, placed, stance
 from tracker import detect as dt
 from tracker import pf as pfm
 from tracker import skeleton as sk
@@ -225,11 +225,18 @@ def track(
                     if opts.pf.alpha_coverage > 0
                     else None
                 )
+                ep = det.endpoints
+                scored = opts.detect.hand_source == "scored"
+                if scored and opts.detect.hand_track_gate_m > 0:  # hands near the predicted ones (tracker/hands.py)
+                    Pe = sk.forward_kinematics(filt.estimate[None], inp.dims)[0]
+                    ep = hands.gate_to_track(
+                        ep, Pe[sk.ENDPOINT_INDEX], opts.detect.hand_track_gate_m, opts.detect.hand_track_min_m
+                    )
                 obs = cues.Observation(
                     det.depth.astype(np.float32) * np.float32(0.001),
                     det.m1,
                     det.step,
-                    det.endpoints,
+                    ep,
                     inp.K,
                     inp.dist,
                     cloud,
@@ -247,6 +254,10 @@ def track(
                         st = 3
                 elif opts.pf.recheck_every and not at_border:
                     hyps = filt.limb_hypotheses(obs)
+                    if scored and opts.detect.hand_hyp_m > 0:  # far detected hands: arms reaching for them
+                        hyps += hands.arm_hypotheses(
+                            x, det.endpoints, P[sk.ENDPOINT_INDEX], inp.dims, filt.rng, opts.detect.hand_hyp_m
+                        )
                     if n_steps % opts.pf.recheck_every == 0:
                         hyps.append(sk.swap_sides(x))
                         if x_first is not None:

@@ -63,6 +63,7 @@ def run(
     subject_from: str = "auto",
     pf_overrides: dict | None = None,
     static_background: bool = False,
+    detect_overrides: dict | None = None,
 ) -> dict:
     """Track ``session``; returns the metrics document (also written to report/metrics.json)."""
     session = Path(session)
@@ -111,6 +112,8 @@ def run(
     total = inp.n_depth if max_frames is None else min(inp.n_depth, max_frames)
     for i in range(runs):
         opts = runner.TrackOptions(pf=cfg, init=init, seed=seed + i, max_frames=max_frames, reach_gate=ik)
+        if detect_overrides:  # benchmarks' variants of the detector (DetectConfig field -> value)
+            opts = replace(opts, detect=replace(opts.detect, **detect_overrides))
         ov = outputs.Overlay(rep / "overlay.mp4", inp.K, inp.dist) if (video and i == 0) else None
 
         def on_frame(f, det, P, st, ov=ov):

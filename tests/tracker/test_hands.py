@@ -151,3 +151,94 @@ def test_bad_training_arguments_are_clear(tmp_path):
     cmd = [sys.executable, str(ROOT / "scripts" / "train_hand_scorer.py"), "--data", str(tmp_path), "--folds", "1"]
     p = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     assert p.returncode != 0 and "--folds 1" in p.stderr and "Traceback" not in p.stderr
+
+
+def _ep(rh, lh):
+    E = np.full((5, 3), np.nan)
+    E[0] = [0.0, -0.6, 2.5]  # head: never touched
+    if rh is not None:
+        E[1] = rh
+    if lh is not None:
+        E[2] = lh
+    return E
+
+
+def test_gate_assigns_hands_to_the_nearer_predicted_hand():
+    pred = _ep([-0.3, 0.0, 2.5], [0.3, 0.0, 2.5])
+    # the detector labelled them the other way round: the tracker's state decides
+    g = hands.gate_to_track(_ep([0.32, 0.0, 2.5], [-0.25, 0.05, 2.5]), pred, 0.3)
+    np.testing.assert_allclose(g[1], [-0.25, 0.05, 2.5])
+    np.testing.assert_allclose(g[2], [0.32, 0.0, 2.5])
+    np.testing.assert_array_equal(g[0], _ep(None, None)[0])
+    # one hand 40 cm from both predicted hands: left out; the other kept in its nearer slot
+    g = hands.gate_to_track(_ep([0.0, 0.4, 2.5], [0.28, 0.02, 2.5]), pred, 0.3)
+    assert np.isnan(g[1]).all()
+    np.testing.assert_allclose(g[2], [0.28, 0.02, 2.5])
+    # the dead zone: a hand 2 cm from its predicted hand says nothing the tracker does not know
+    g = hands.gate_to_track(_ep([-0.3, 0.02, 2.5], [0.3, 0.2, 2.5]), pred, 0.3, 0.15)
+    assert np.isnan(g[1]).all()
+    np.testing.assert_allclose(g[2], [0.3, 0.2, 2.5])
+    # an unknown predicted hand takes nothing; gate 0 leaves the detections as they are
+    pred_r = _ep([-0.3, 0.0, 2.5], None)
+    g = hands.gate_to_track(_ep([0.3, 0.0, 2.5], None), pred_r, 0.3)
+    assert np.isnan(g[1:3]).all()
+    E = _ep([0.0, 0.4, 2.5], None)
+    assert hands.gate_to_track(E, pred, 0.0) is E
+
+
+def test_arm_hypotheses_reach_a_far_hand():
+    dims = sk.default_dims()
+    x = sk.rest_state(tz=2.5)
+    P = sk.forward_kinematics(x[None], dims)[0]
+    pred = P[sk.ENDPOINT_INDEX]
+    rng = np.random.default_rng(0)
+    # a hand near a predicted hand gives no hypothesis
+    near = pred.copy()
+    near[1] += [0.05, 0.0, 0.0]
+    assert hands.arm_hypotheses(x, near, pred, dims, rng, 0.15) == []
+    # a hand raised in front of the right shoulder: both arms reach for it in turn
+    rs = P[sk.PT["RS"]]
+    target = rs + np.array([0.0, -0.2, -0.4])
+    E = np.full((5, 3), np.nan)
+    E[1] = target
+    hyps = hands.arm_hypotheses(x, E, pred, dims, rng, 0.15)
+    assert len(hyps) == 2
+    # the wrist one hand length from the detected hand toward the shoulder (oracle: that point by hand)
+    sup = np.asarray(dims.suppression)
+    c = target + np.array([0.0, 0.0, sup[sk.PT["RHd"]]])
+    lb = np.linalg.norm(P[sk.PT["RHd"]] - P[sk.PT["RW"]])
+    wrist = c + lb * (rs - c) / np.linalg.norm(rs - c)
+    for h, w in ((hyps[0], "RW"), (hyps[1], "LW")):
+        Q = sk.forward_kinematics(h[None], dims)[0]
+        if w == "RW":
+            assert np.linalg.norm(Q[sk.PT["RW"]] - wrist) < 0.02, np.linalg.norm(Q[sk.PT["RW"]] - wrist)
+        else:  # the left arm reaches across toward the same hand (or as far as it can)
+            ls = P[sk.PT["LS"]]
+            assert np.linalg.norm(Q[sk.PT["LW"]] - target) < np.linalg.norm(P[sk.PT["LW"]] - target) - 0.2
+            assert np.linalg.norm(Q[sk.PT["LS"]] - ls) < 1e-9
+    # only the right arm's angles moved in the first hypothesis
+    assert np.allclose(hyps[0][:6], x[:6])
+
+
+@pytest.mark.slow
+def test_tracker_with_scored_hands_on_real_depth(shared_file, tmp_path):
+    """The tracker's use of scored hands (tracker/runner.py: the gate, the dead zone, the arm
+    hypotheses) end to end on real Kinect v1 depth (UTD-MHAD a3 'wave', subject 1, imported with
+    ``kinlab import``): it must beat holding its own first-frame pose, overall and on the moving
+    joints, as the shape hands must (test_track_imported)."""
+    from tracker import track_session
+
+    mat = shared_file("utd_mhad/a3_s1_t1_depth.mat")
+    shared_file("utd_mhad/a3_s1_t1_skeleton.mat")
+    out = tmp_path / "utd"
+    r = subprocess.run(
+        [sys.executable, "-m", "kinlab", "import", "utd-mhad", str(mat), "-o", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert r.returncode == 0, r.stderr
+    s = out if (out / "capture.mcap").is_file() else next(p for p in out.iterdir() if (p / "capture.mcap").is_file())
+    doc = track_session.run(s, video=False, progress=False, detect_overrides={"hand_source": "scored"})
+    assert doc["oae"] < doc["oae_still"] and doc["oae_moving"] < doc["oae_still_moving"], doc
+    assert doc["oae"] < 0.09
