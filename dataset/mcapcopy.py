@@ -41,7 +41,8 @@ def copy_session_file(
 
     changes: list[Change] = []
     msg_hits: dict[tuple[str, str, str], int] = {}
-    with SessionReader(src) as r, SessionWriter(dst, compression="zstd", fsync=False) as w:
+    # split_images: a released capture keeps the recorder's layout (images in chunks of their own)
+    with SessionReader(src) as r, SessionWriter(dst, compression="zstd", fsync=False, split_images=True) as w:
         for name, data in sorted(r.metadata.items()):
             clean, ch = clean_metadata(label, name, data, pseudonym, secrets)
             changes += ch

@@ -102,7 +102,8 @@ def write_session(
         "K": " ".join(repr(float(v)) for v in K.reshape(-1)),
         "D": " ".join(repr(float(v)) for v in D),
     }
-    with SessionWriter(out_dir / CAPTURE_FILE, compression=compression) as w:
+    # the recorder's layout (each image in chunks of its own): postproc and track read only what they use
+    with SessionWriter(out_dir / CAPTURE_FILE, compression=compression, split_images=True) as w:
         w.add_metadata("device", device)
         w.add_metadata("session", session)
         w.add_metadata("provenance", seq.provenance)
