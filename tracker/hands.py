@@ -18,6 +18,9 @@ is chosen out-of-fold on the training subjects — the smallest score whose out-
 precision reaches ``target_precision``). The cross-subject figures (fitted on one subject,
 scored on the other) are in docs/tracker.md. The two best candidates above the threshold,
 at least ``same_part_m`` apart, are the frame's hands (:func:`select`): fewer, surer hands.
+The tracker (:mod:`tracker.runner`) takes them as unlabelled attractors near its own predicted
+hands only (:func:`gate_to_track`) and the far ones as re-check hypotheses (:func:`arm_hypotheses`):
+at face value they made tracking worse (docs/tracker.md, session 6).
 
 Units: depth mm; positions metres (camera frame); areas cm².
 """
