@@ -25,7 +25,7 @@ import numpy as np
 from capture import sessionfiles, topics
 from capture.errors import MocapFileError
 from capture.jsonsafe import json_safe  # noqa: F401  (re-exported: postproc.cli and tests use it here)
-from postproc.errors import CoverageError, PostprocError
+from postproc.errors import CoverageError, PostprocError, SyncError
 
 GT_FILE = sessionfiles.GROUNDTRUTH
 TOPIC_MARKERS = topics.GT_MARKERS
@@ -126,7 +126,21 @@ def _run(
     d = cr.data
     measured = _status_measured(cr.status)
     t = time.perf_counter()
-    clocks = _fit_clocks(events, d, str(cap_path), mocap_path, warnings)
+    try:
+        clocks = _fit_clocks(events, d, str(cap_path), mocap_path, warnings)
+    except SyncError as e:
+        if not incomplete:
+            raise
+        # a capture cut short (crash, full disk, damaged end) lost sync events with its end: "recorded without
+        # the MOCAP link" / "the MOCAP file belongs to another capture" would be the wrong cause (bench/fuzz_text.py
+        # capture.postproc, seed 3106: 100 of 1000 truncated captures were told so)
+        finding = str(e).removeprefix(f"{cap_path}: ").split(";")[0]  # what was found, without its cause
+        raise SyncError(
+            f"{cap_path} is incomplete (see the warning above) and the MOCAP clock cannot be fitted from the "
+            f"{len(events)} sync events still readable in it ({finding}); the events were most likely lost with "
+            "the damaged part of the file, not missing from the recording — restore capture.mcap from a copy "
+            "or re-record the trial"
+        ) from None
     timings["clock_s"] = time.perf_counter() - t
 
     # 3. calibration
