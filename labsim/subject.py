@@ -323,6 +323,11 @@ def load_subject_yaml(path: str | Path) -> Subject:
             raise LabsimError(f"{path}: missing key {k!r}")
     spec = {k: v for k, v in doc.items() if k not in ("name", "lengths", "radii")}
     for group, allowed in (("lengths", LENGTH_FIELDS), ("radii", RADIUS_FIELDS)):
+        if not isinstance(doc.get(group) or {}, dict):  # e.g. a file cut inside the group ("lengths:\n  th")
+            raise LabsimError(
+                f"{path}: {group} must be a mapping of field: metres ({', '.join(allowed)}), got "
+                f"{doc[group]!r}; fix or restore the subject file"
+            )
         for k, v in (doc.get(group) or {}).items():
             if k not in allowed:
                 raise LabsimError(f"{path}: {group}.{k} is not a known field (known: {', '.join(allowed)})")

@@ -83,6 +83,9 @@ def test_yaml_subject(tmp_path):
         ("name: X\nsex: male\nheight_m: 1.7\nlengths: {thigh: -0.3}\n", "thigh must be"),
         ("name: X\nsex: male\nheight_m: 1.7\nwings: 2\n", "unknown key 'wings'"),
         ("name: [\n", "not valid YAML"),
+        # cut inside the group (bench/fuzz_text.py subject.sim seed 3108: AttributeError, a traceback)
+        ("name: X\nsex: male\nheight_m: 1.7\nlengths:\n  th", "lengths must be a mapping of field: metres"),
+        ("name: X\nsex: male\nheight_m: 1.7\nradii: [0.1]\n", "radii must be a mapping of field: metres"),
     ],
 )
 def test_yaml_subject_bad(tmp_path, text, msg):
