@@ -75,6 +75,15 @@ def run(
     probe_writable(session / outputs.TRACK_FILE)  # a read-only or full session folder fails before the work
 
     incomplete = check_inputs([session / sessionfiles.CAPTURE, session / sessionfiles.GROUNDTRUTH], "track")
+    cap = session / sessionfiles.CAPTURE
+    if str(cap) in incomplete and inputs.depth_count(session) == 0:
+        # not inputs.load's "record the trial with the depth stream enabled": the frames were lost with the cut
+        # (bench/fuzz_text.py capture.track, seed 3110: 53 of 1000 truncated captures were told that)
+        raise TrackerError(
+            f"{cap} is incomplete (see the warning above) and none of its depth frames is readable; they were "
+            "most likely lost with the damaged part of the file, not missing from the recording — restore "
+            "capture.mcap from a copy or re-record the trial"
+        )
     if init not in ("truth", "auto"):
         raise TrackerError(f"--init {init!r}: use truth or auto")
     if runs < 1:
