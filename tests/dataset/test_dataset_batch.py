@@ -46,6 +46,13 @@ def _strip(d):
     return d
 
 
+def _start(args: list[str]) -> subprocess.Popen:
+    """``kinlab ARGS`` in a process group of its own (to be killed whole), stderr read by the test."""
+    return subprocess.Popen(
+        KINLAB + args, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True
+    )
+
+
 @pytest.fixture(scope="module")
 def ds(tmp_path_factory: pytest.TempPathFactory, sim_s1_m02_t1: Path) -> dict:
     """The dataset, after a batch that was SIGKILLed (whole process group) once its first stage had
@@ -58,14 +65,7 @@ def ds(tmp_path_factory: pytest.TempPathFactory, sim_s1_m02_t1: Path) -> dict:
     calibration_yaml(root / CAL, truth_json=root / GOOD[0] / "truth" / "truth.json")
     trc = (bad / "mocap.trc").read_bytes()
     (bad / "mocap.trc").write_bytes(trc[: len(trc) // 2 - 7])  # cut in the middle of a line
-    proc = subprocess.Popen(
-        KINLAB + ["dataset", "run", str(root), "--workers", "2", "--no-video"],
-        cwd=REPO,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,
-    )
+    proc = _start(["dataset", "run", str(root), "--workers", "2", "--no-video"])
     try:
         _wait(
             lambda: any((root / s / ".kinlab" / "postproc.json").exists() for s in GOOD),
@@ -196,14 +196,7 @@ def _clone(src: Path, dst: Path, sessions: tuple[str, ...]) -> Path:
 
 def test_worker_death_is_retried_once_then_failed(ds: dict, tmp_path: Path) -> None:
     root = _clone(ds["root"], tmp_path / "wd", GOOD)
-    proc = subprocess.Popen(
-        KINLAB + ["dataset", "run", str(root), "--stages", "postproc", "--workers", "1"],
-        cwd=REPO,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,
-    )
+    proc = _start(["dataset", "run", str(root), "--stages", "postproc", "--workers", "1"])
     killed: list[int] = []
 
     def running(s: str):
@@ -235,14 +228,7 @@ def test_worker_death_in_track_keeps_the_sessions_postproc(ds: dict, tmp_path: P
     postproc) gets the session retried; postproc, already recorded, is not redone, track is."""
     root = _clone(ds["root"], tmp_path / "wdt", GOOD[:1])
     s = GOOD[0]
-    proc = subprocess.Popen(
-        KINLAB + ["dataset", "run", str(root), "--workers", "1", "--no-video"],
-        cwd=REPO,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,
-    )
+    proc = _start(["dataset", "run", str(root), "--workers", "1", "--no-video"])
 
     def running():
         try:
