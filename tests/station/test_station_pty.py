@@ -89,12 +89,22 @@ def test_a_whole_protocol_with_redo_skip_note_and_resume_after_sigkill(tmp_path)
             term.expect(r"NEXT  M03 trial 1\b")
             term.expect(r"\[space\] start")
             term.send(" ")
-            term.expect(r"RECORDING\s+\S+ s  (background|trial) ", timeout=60)
-            # the take is 0.6 s of virtual time: on a loaded machine it could end, and the station journal it,
-            # between this screen and the kill. Frozen (SIGSTOP), the recorder cannot end the take before the
-            # station dies; the SIGTERM the dying station sends it waits for SIGCONT, then it closes as usual
-            frozen = recorder_pids(root / "S1_M03_T1")
-            _signal(frozen, signal.SIGSTOP)
+            # the take is 0.6 s of virtual time: it can start and end between two refreshes of the screen (seen
+            # from a fresh clone: "starting the recorder ..." then "quick QC"), so the test watches the recorder
+            # itself. Once its capture holds a first chunk boundary (frames and their stamps: > 64 kB; the
+            # header alone is a few kB) it is frozen (SIGSTOP): it cannot end the take before the station
+            # dies; the SIGTERM the dying station sends it waits for SIGCONT, then it closes as usual
+            frozen: list[int] = []
+            cap = root / "S1_M03_T1" / "capture.mcap"
+            t_end = time.monotonic() + 60
+            while not frozen and time.monotonic() < t_end:
+                pids = recorder_pids(root / "S1_M03_T1")
+                if pids and cap.exists() and cap.stat().st_size > 65536:
+                    _signal(pids, signal.SIGSTOP)
+                    frozen = pids
+                else:
+                    time.sleep(0.01)
+            assert frozen, "the recorder of S1_M03_T1 never started writing"
             term.kill()
             _signal(frozen, signal.SIGCONT)
             t_end = time.monotonic() + 90  # the recorder gets SIGTERM from the dying station and closes
