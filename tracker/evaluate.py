@@ -51,7 +51,7 @@ def score_session(session: Path) -> dict:
     incomplete = check_inputs([session / sessionfiles.GROUNDTRUTH], "evaluate")  # a cut file: a loud warning
     gt = inputs.read_ground_truth(session)
     if not gt:
-        raise TrackerError(f"{session}: no ground truth ({inputs.GT_FILE}); run `kinlab postproc {session}` first")
+        raise TrackerError(f"{session}: {inputs.no_ground_truth(session)}; run `kinlab postproc {session}` (again)")
     frames, J = outputs.read_tracked_joints(session)
     G = np.full_like(J, np.nan)
     for i, k in enumerate(frames):

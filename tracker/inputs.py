@@ -88,6 +88,15 @@ def find_calibration(session: Path, calibration: Path | None) -> Path:
     )
 
 
+def no_ground_truth(session: Path) -> str:
+    """Why a session has no ground truth to use, for an error message: the file is missing, or it is
+    there but holds no readable joint rows (cut or damaged; ``read_ground_truth`` returned nothing)."""
+    p = Path(session) / GT_FILE
+    if not p.exists():
+        return f"no ground truth ({GT_FILE})"
+    return f"{GT_FILE} holds no readable ground truth (the file is cut or damaged)"
+
+
 def read_ground_truth(session: Path) -> dict[int, np.ndarray] | None:
     """Joints of groundtruth.mcap by Kinect frame index, metres, NaN where flagged missing."""
     p = Path(session) / GT_FILE
@@ -236,8 +245,8 @@ def load(
         subject_file = f"{session / sessionfiles.CAPTURE} (bone lengths from depth alone)"
     if need_gt and not gt:
         raise InputError(
-            f"{session}: --init truth needs ground truth ({GT_FILE}); run `kinlab postproc {session} "
-            f"--calibration {cpath}` first, or use --init auto"
+            f"{session}: --init truth needs ground truth, and {no_ground_truth(session)}; run `kinlab postproc "
+            f"{session} --calibration {cpath}` (again), or use --init auto"
         )
     bg = None
     with _reader(session) as r:

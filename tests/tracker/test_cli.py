@@ -118,6 +118,19 @@ def test_truth_init_without_ground_truth(tmp_path, capsys):
     assert code == 2 and "--init truth needs ground truth" in err and "--init auto" in err
 
 
+def test_truth_init_with_a_cut_ground_truth_says_so(tmp_path, capsys):
+    """bench/fuzz_text.py groundtruth.track (seed 3111): a groundtruth.mcap cut before its first joint row was
+    called missing ("needs ground truth (groundtruth.mcap)") although the file is there."""
+    s = sessions.make(tmp_path / "s", T=3)
+    gt = s / "groundtruth.mcap"
+    data = gt.read_bytes()
+    gt.write_bytes(data[:64])
+    code, _, err = _run(["track", str(s), "--calibration", str(s / "calibration.yaml")], capsys)
+    assert code == 2 and "Traceback" not in err, err
+    assert "groundtruth.mcap holds no readable ground truth (the file is cut or damaged)" in err, err
+    assert "kinlab postproc" in err and "--init auto" in err
+
+
 def test_absurd_bone_length(tmp_path, capsys):
     s = sessions.make(tmp_path / "s", T=3)
     doc = yaml.safe_load((s / "subject.yaml").read_text())
