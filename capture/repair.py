@@ -10,7 +10,8 @@ from typing import Any
 from capture.compression import compression_type
 from capture.errors import CaptureError, SessionCorruptError, SessionExistsError
 from capture.sessionreader import SessionReader, resolve
-from capture.sessionwriter import PROFILE
+from capture.sessionwriter import IMAGE_TYPES, PROFILE
+from capture.topics import FRAME_STAMPS
 
 
 @dataclass(frozen=True)
@@ -106,6 +107,39 @@ def repair(src: str | os.PathLike, dst: str | os.PathLike, compression: str = "z
         topic_of[cid] = ch.topic
         return channel_map[cid]
 
+    # messages of the chunk being read, and of the image-only chunks read since the last chunk that held a
+    # small topic (frame stamps, sync): those are written once a later chunk completes their boundary
+    chunk: list[tuple[int, Any]] = []
+    held: list[tuple[int, Any]] = []
+    unfinished: dict[int, int] = {}
+    chunk_off = -1
+    chunk_small = False
+
+    def _is_image(cid: int) -> bool:
+        ch = known_channels.get(cid)
+        sc = known_schemas.get(ch.schema_id) if ch is not None else None
+        return sc is not None and sc.name in IMAGE_TYPES
+
+    def _write(w, msgs: list[tuple[int, Any]]) -> None:
+        nonlocal n
+        for cid, m in msgs:
+            w.add_message(cid, m.log_time, m.data, m.publish_time, m.sequence)
+            n += 1
+            by_channel[m.channel_id] = by_channel.get(m.channel_id, 0) + 1
+            t = topic_of[m.channel_id]
+            counts[t] = counts.get(t, 0) + 1
+
+    def _settle(w) -> None:
+        nonlocal chunk_small
+        if chunk_small:
+            _write(w, held)
+            held.clear()
+            _write(w, chunk)
+        else:
+            held.extend(chunk)
+        chunk.clear()
+        chunk_small = False
+
     with atomic_output(dst_p) as tmp:
         with open(tmp, "xb") as out:
             w = Writer(out, chunk_size=4 * 2**20, compression=compression_type(compression))
@@ -122,11 +156,12 @@ def repair(src: str | os.PathLike, dst: str | os.PathLike, compression: str = "z
                         if cid is None:
                             orphans += 1
                             continue
-                        w.add_message(cid, rec.log_time, rec.data, rec.publish_time, rec.sequence)
-                        n += 1
-                        by_channel[rec.channel_id] = by_channel.get(rec.channel_id, 0) + 1
-                        t = topic_of[rec.channel_id]
-                        counts[t] = counts.get(t, 0) + 1
+                        if _off != chunk_off:  # a new chunk: the one before it is complete
+                            _settle(w)
+                            chunk_off = _off
+                        chunk.append((cid, rec))
+                        if not _is_image(rec.channel_id):
+                            chunk_small = True
                     elif isinstance(rec, Metadata):
                         if rec.name == REPAIR_RECORD:
                             continue  # an earlier repair's record: this repair writes its own
@@ -137,6 +172,16 @@ def repair(src: str | os.PathLike, dst: str | os.PathLike, compression: str = "z
                         n_att += 1
             except ValueError as exc:  # bad magic: not an MCAP file at all
                 raise SessionCorruptError(f"{src_p}: {exc}; nothing to recover") from None
+            _settle(w)
+            # image chunks after the last chunk of small topics: the boundary a killed recorder was writing
+            # (SessionWriter(split_images=True) writes a boundary's images first and its frame stamps last),
+            # so their frame stamps never reached the file. Dropped and counted lost, as the open chunk is
+            if held and not was_complete and FRAME_STAMPS in topic_of.values():
+                for _cid, m in held:
+                    unfinished[m.channel_id] = unfinished.get(m.channel_id, 0) + 1
+            else:
+                _write(w, held)
+            held.clear()
             if n == 0 and n_meta == 0:
                 raise SessionCorruptError(f"{src_p}: no complete chunk could be read; nothing to recover")
             # what was lost: the damaged chunks' message indexes, orphans, or the source's own statistics
@@ -157,6 +202,8 @@ def repair(src: str | os.PathLike, dst: str | os.PathLike, compression: str = "z
                 }
                 unknown = False
             else:
+                for c, k in unfinished.items():
+                    lost_ch[c] = lost_ch.get(c, 0) + k
                 lost = sum(lost_ch.values()) + orphans
             size = src_p.stat().st_size
             unreadable = sum(d.end - d.offset for d in scan.damages)

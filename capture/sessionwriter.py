@@ -39,7 +39,7 @@ from capture.images import image_fields
 from capture.records import DropRecord, FrameStamp, SessionEvent, SyncEvent
 
 PROFILE = "ros2"
-_IMAGE_TYPES = frozenset({"sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage"})  #: topics with a lane each
+IMAGE_TYPES = frozenset({"sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage"})  #: topics with a lane each
 _MESSAGE_RECORD = 9 + 22  #: an MCAP message record's bytes besides its data (opcode, length; its header)
 _NEVER = 2**62  #: the library's chunk size when this class sets the boundaries
 
@@ -215,7 +215,7 @@ class SessionWriter:
         # the channel (and its schema) is registered now, so its record sits in the library's open chunk, which
         # is written at the next boundary before any lane's messages: a streaming reader meets it first
         cid = self._channel(topic, typename)
-        lane = topic if typename in _IMAGE_TYPES else ""
+        lane = topic if typename in IMAGE_TYPES else ""
         q = self._lanes.get(lane)
         if q is None:
             q = self._lanes[lane] = []

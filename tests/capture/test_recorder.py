@@ -266,13 +266,18 @@ def test_disk_full_stops_with_clear_message_and_readable_file(tmp_path, capsys):
         assert code == 2 and "disk full" in err and "kinlab repair" in err
         f = disk / "s" / "capture.mcap"
         with SessionReader(f) as r:
-            n = len(list(r.iter_frames(topics.DEPTH)))
-            assert n > 3 and r.recovered
+            seqs = [fr.sequence for fr in r.iter_frames(topics.DEPTH)]
+            stamped = {s.frame_index for s in r.frame_stamps("depth")}
+            assert len(seqs) > 3 and r.recovered
             assert r.metadata["session"]["device"] == "pattern"
         code, _, err = run_cli(["repair", f, "-o", tmp_path / "fixed.mcap"], capsys)
         assert code == 0, err
         with SessionReader(tmp_path / "fixed.mcap") as r:
-            assert len(list(r.iter_frames(topics.DEPTH))) == n
+            # every readable frame with its frame stamp; the images of a boundary the full disk cut before its
+            # frame stamps were written are dropped (counted lost), as the open chunk is
+            kept = [fr.sequence for fr in r.iter_frames(topics.DEPTH)]
+            assert kept == [k for k in seqs if k in stamped]
+            assert len(r.frame_stamps("depth")) == len(kept) > 3
     finally:
         subprocess.run(["umount", str(disk)], check=False)
 
