@@ -169,3 +169,31 @@ def test_the_recorder_writes_image_topics_in_chunks_of_their_own(tmp_path, capsy
         depth = [(m.sequence, m.publish_time_ns) for m in r.iter_messages([topics.DEPTH])]
     assert len(depth) >= 5  # about 30 in 1 s; fewer on a loaded host
     assert [(s.frame_index, s.stamp_ns) for s in st if s.stream == "depth"] == depth
+
+
+def test_repair_drops_the_images_of_a_boundary_cut_before_its_frame_stamps(tmp_path, capsys):
+    """A boundary is written images first, its small topics (frame stamps, sync) last: a recorder killed
+    between the two leaves images whose stamps never reached the file. `kinlab repair` keeps every earlier
+    boundary and drops those images (counted lost): no image without its frame stamp."""
+    full = tmp_path / "full.mcap"
+    _write(full, split=True)
+    with open(full, "rb") as fh:
+        s = make_reader(fh).get_summary()
+    chunks = [
+        (ci.chunk_start_offset, {s.channels[c].topic for c in ci.message_index_offsets}) for ci in s.chunk_indexes
+    ]
+    # the last boundary whose image chunks come before its small-topic chunk
+    last = max(i for i, (_, t) in enumerate(chunks) if t & set(SMALL) and i > 0 and not chunks[i - 1][1] & set(SMALL))
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(full.read_bytes()[: chunks[last][0]])  # killed before the last boundary's small chunk
+    with SessionReader(cut) as r:
+        assert r.recovered
+        orphans = [fr.sequence for fr in r.iter_frames(topics.DEPTH)]
+        stamped = {st.frame_index for st in r.frame_stamps("depth")}
+    assert set(orphans) - stamped  # the cut file holds depth images without their frame stamps
+    code, _, err = run_cli(["repair", cut, "-o", tmp_path / "fixed.mcap"], capsys)
+    assert code == 0, err
+    with SessionReader(tmp_path / "fixed.mcap") as r:
+        kept = [fr.sequence for fr in r.iter_frames(topics.DEPTH)]
+        assert kept == sorted(stamped) and {st.frame_index for st in r.frame_stamps("depth")} == set(kept)
+        assert int(r.metadata["repair"]["messages_lost"]) >= len(set(orphans) - stamped)
