@@ -157,8 +157,6 @@ class SessionWriter:
         sequence: int = 0,
     ) -> None:
         """Write one message; ``msg`` is a rosbags message object or a dict of its fields."""
-        if self._closed:
-            raise CaptureError(f"{self.path} is closed")
         self.write_cdr(
             topic,
             typename,
