@@ -239,6 +239,9 @@ class SessionReader:
             raise SessionCorruptError(f"{self.path} is not an MCAP file (bad magic); is it a kinlab session?")
         self._fh.seek(0)
         self.recovered = False
+        #: images dropped from a killed writer's unfinished last boundary (topic -> count; see _offset_records),
+        #: known after a streaming pass over a recovered file
+        self.unfinished: dict[str, int] = {}
         self.summary_damaged = False
         self.damages: list = []
         self._truncated_at: int | None = None
@@ -323,8 +326,79 @@ class SessionReader:
         )
 
     # -- raw iteration
-    def _stream_records(self, emit_chunks: bool = False) -> Iterator[Any]:
-        """Top-level records in file order, each readable chunk's records in its place (tolerant scan)."""
+    def _stream_records(self) -> Iterator[Any]:
+        """Top-level records in file order, each readable chunk's records in its place (tolerant scan);
+        in a file whose writer was killed, without the images of its unfinished boundary
+        (:meth:`_offset_records`, :attr:`unfinished`)."""
+        for _off, rec in self._offset_records():
+            yield rec
+
+    def _offset_records(self) -> Iterator[tuple[int, Any]]:
+        """(offset of the record or its chunk, record), as :meth:`_scan_records` gives them, less the images
+        that a killed writer's last boundary left without their frame stamps.
+
+        ``SessionWriter(split_images=True)`` writes a boundary's image chunks first and the chunk of its
+        small topics (frame stamps, sync) last, so a file cut between the two holds images whose frame
+        stamps never reached it. In a file without a (trusted) summary that also has frame stamps, image
+        messages of image-only chunks are held until a chunk with a small topic follows; those still held
+        at the end are dropped and counted in :attr:`unfinished` (topic → images), as ``kinlab repair``
+        drops them. Every other record passes in file order."""
+        from mcap.records import Channel, Schema
+        from mcap.records import Message as McapMessage
+
+        from capture.sessionwriter import IMAGE_TYPES
+
+        if not self.recovered:
+            yield from self._scan_records()
+            return
+        schemas: dict[int, str] = {}
+        chan: dict[int, tuple[str, int]] = {}  # channel id -> (topic, schema id)
+        held: list[tuple[int, Any]] = []
+        chunk: list[tuple[int, Any]] = []
+        chunk_off, small, held_chunks = -1, False, 0
+        stamps_seen = False
+        unfinished: dict[str, int] = {}
+
+        def settle() -> Iterator[tuple[int, Any]]:
+            nonlocal small, held_chunks
+            if small or (not stamps_seen and held_chunks >= 16):  # a file without frame stamps: no rule
+                yield from held
+                yield from chunk
+                held.clear()
+                held_chunks = 0
+            elif chunk:
+                held.extend(chunk)
+                held_chunks += 1
+            chunk.clear()
+            small = False
+
+        for off, rec in self._scan_records():
+            if isinstance(rec, Schema):
+                schemas[rec.id] = rec.name
+            elif isinstance(rec, Channel):
+                chan[rec.id] = (rec.topic, rec.schema_id)
+                stamps_seen = stamps_seen or rec.topic == topics.FRAME_STAMPS
+            if not isinstance(rec, McapMessage):
+                yield off, rec
+                continue
+            if off != chunk_off:  # a new chunk: the one before it is complete
+                yield from settle()
+                chunk_off = off
+            chunk.append((off, rec))
+            topic, sid = chan.get(rec.channel_id, ("", -1))
+            if schemas.get(sid) not in IMAGE_TYPES:
+                small = True
+        yield from settle()
+        if held and not stamps_seen:
+            yield from held
+        else:
+            for _off, m in held:
+                t = chan.get(m.channel_id, (f"channel {m.channel_id}", -1))[0]
+                unfinished[t] = unfinished.get(t, 0) + 1
+        self.unfinished = unfinished
+
+    def _scan_records(self) -> Iterator[tuple[int, Any]]:
+        """(offset, record) of every readable top-level record and chunk record, in file order (tolerant scan)."""
         from mcap.records import Channel
 
         from capture.mcapscan import Scan
@@ -334,14 +408,14 @@ class SessionReader:
         self._stream_topic_of = topic_of
         seen = 0
         try:
-            for _off, rec in scan.records():
+            for off, rec in scan.records():
                 if len(scan.mid_damages) > seen:
                     seen = len(scan.mid_damages)
                     if not self.tolerant:
                         raise self._damaged("while streaming")
                 if isinstance(rec, Channel):
                     topic_of[rec.id] = rec.topic
-                yield rec
+                yield off, rec
         except SessionDamagedError:
             raise
         except Exception as exc:

@@ -16,9 +16,12 @@ import numpy as np
 import pytest
 from helpers import run_cli
 from mcap.reader import make_reader
+from mcap.records import Channel
+from mcap.records import Message as McapMessage
 
 from capture import topics
 from capture.errors import SessionDamagedError
+from capture.mcapscan import Scan
 from capture.records import FrameStamp, SyncEvent
 from capture.sessionreader import SessionReader
 from capture.sessionwriter import SessionWriter
@@ -174,7 +177,8 @@ def test_the_recorder_writes_image_topics_in_chunks_of_their_own(tmp_path, capsy
 def test_repair_drops_the_images_of_a_boundary_cut_before_its_frame_stamps(tmp_path, capsys):
     """A boundary is written images first, its small topics (frame stamps, sync) last: a recorder killed
     between the two leaves images whose stamps never reached the file. `kinlab repair` keeps every earlier
-    boundary and drops those images (counted lost): no image without its frame stamp."""
+    boundary and drops those images (counted lost): no image without its frame stamp. The reader of the
+    unrepaired file gives those frames too (SessionReader.unfinished counts the images it leaves out)."""
     full = tmp_path / "full.mcap"
     _write(full, split=True)
     with open(full, "rb") as fh:
@@ -186,11 +190,21 @@ def test_repair_drops_the_images_of_a_boundary_cut_before_its_frame_stamps(tmp_p
     last = max(i for i, (_, t) in enumerate(chunks) if t & set(SMALL) and i > 0 and not chunks[i - 1][1] & set(SMALL))
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(full.read_bytes()[: chunks[last][0]])  # killed before the last boundary's small chunk
+    raw: dict[str, list] = {}  # the cut file holds depth images without their frame stamps
+    chan: dict[int, str] = {}
+    for _off, rec in Scan(cut).records():
+        if isinstance(rec, Channel):
+            chan[rec.id] = rec.topic
+        elif isinstance(rec, McapMessage):
+            raw.setdefault(chan[rec.channel_id], []).append(rec.sequence)
+    orphans = raw[topics.DEPTH]
     with SessionReader(cut) as r:
         assert r.recovered
-        orphans = [fr.sequence for fr in r.iter_frames(topics.DEPTH)]
         stamped = {st.frame_index for st in r.frame_stamps("depth")}
-    assert set(orphans) - stamped  # the cut file holds depth images without their frame stamps
+        seen = [fr.sequence for fr in r.iter_frames(topics.DEPTH)]
+        # the reader of an unrepaired capture gives the same frames as its repair: each with its stamp
+        assert seen == sorted(stamped) and r.unfinished.get(topics.DEPTH, 0) == len(set(orphans) - stamped) > 0
+        assert r.topics[topics.DEPTH].count == len(seen)
     code, _, err = run_cli(["repair", cut, "-o", tmp_path / "fixed.mcap"], capsys)
     assert code == 0, err
     with SessionReader(tmp_path / "fixed.mcap") as r:
