@@ -1,16 +1,20 @@
-"""Fit the hand-candidate scorer of tracker/hands.py on real Kinect v1 depth (UTD-MHAD + its SDK skeleton).
+"""Fit the hand-candidate scorer of tracker/hands.py on real Kinect v1 depth (UTD-MHAD + its SDK skeleton)
+and the virtual lab.
 
 For every frame of the given subjects' sequences the detector's own steps run (foreground, grid,
 m1 map, geodesic parts for the body's centre, head and feet) and :func:`tracker.hands.frame_candidates`
 gives the forest's hand clusters and their features. A candidate is a hand when it lies within
 20 cm of an in-view SDK hand joint (the candidate moved back by the tracker's default hand depth
-suppression, as bench/track_detect_real.py scores). The scorer is a small gradient-boosted tree
+suppression, as bench/track_detect_real.py scores). Virtual-lab frames join them (``--sim``: the
+body-part forest's renders of scripts/train_parts_forest.py, random times of the 22 motions, poses
+varied, labelled by the rendered hands), so that one scorer serves real people and the virtual
+subjects: fitted on real depth alone it took a virtual subject's hip for a hand. The scorer is a small gradient-boosted tree
 ensemble (scikit-learn, training only; depth 2, 150 trees, ≥ 40 candidates a leaf, seeded; the
-tracker evaluates the stored arrays itself). Its selection threshold is chosen out-of-fold:
-the actions are split into ``--folds`` folds (action mod folds), each fold scored by a model
-fitted on the others, and the threshold is the smallest score (grid of 0.025) at which the
-out-of-fold hands (two best a frame, :func:`tracker.hands.select`) reach ``--target-precision``.
-The model written is then fitted on all the given sequences.
+tracker evaluates the stored arrays itself). Its selection threshold is chosen out-of-fold on the
+real frames: the actions (and motions) are split into ``--folds`` folds (number mod folds), each
+fold scored by a model fitted on the others, and the threshold is the smallest score (grid of
+0.025) at which the real out-of-fold hands (two best a frame, :func:`tracker.hands.select`) reach
+``--target-precision``. The model written is then fitted on all the given frames.
 
 Cross-subject figures (docs/tracker.md) fit on one subject and score the other:
 
@@ -18,8 +22,8 @@ Cross-subject figures (docs/tracker.md) fit on one subject and score the other:
     .venv/bin/python bench/track_detect_real.py --subjects 2 --set hand_source=scored --set hand_model=/tmp/hs_s1.npz
 
     .venv/bin/python scripts/train_hand_scorer.py [--data ../shared/data/utd_mhad] [--subjects 1,2]
-        [--actions 1-27] [--out tracker/hand_scorer.npz] [--folds 3] [--target-precision 0.9]
-        [--cache FILE.npz]
+        [--actions 1-27] [--sim S1,S2,S3,S4,S5] [--sim-frames 12] [--seed 0] [--out tracker/hand_scorer.npz]
+        [--folds 3] [--target-precision 0.9] [--cache FILE.npz]
 """
 
 from __future__ import annotations
@@ -36,6 +40,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests" / "tracker"))
+sys.path.insert(0, str(ROOT / "scripts"))
 import utd_load  # noqa: E402
 
 from tracker import detect as dt  # noqa: E402
@@ -44,6 +49,7 @@ from tracker import skeleton as sk  # noqa: E402
 
 HAND_SUPPRESSION = float(np.asarray(sk.default_dims().suppression)[sk.ENDPOINT_INDEX][1])
 RULE_M = 0.20
+SIM_BASE = 100  # seq[:, 0] of virtual-lab frames: SIM_BASE + the virtual subject's index
 GBM = dict(max_depth=2, max_iter=150, min_samples_leaf=40, learning_rate=0.1, early_stopping=False, random_state=0)
 
 
@@ -63,12 +69,7 @@ def extract(data: Path, subjects: list[int], actions: list[int], cfg: dt.DetectC
                 vis.append(v[t])
                 fseq.append((s, a))
                 if mask.any():
-                    step = dt.grid_step(dfg, mask, utd_load.K[0, 0], cfg)
-                    c2 = replace(cfg, step=step)
-                    m1, _, _, _ = dt.m_maps(dfg, utd_load.K[0, 0], c2)
-                    C, _, cls, centre = dt.geodesic_parts(dfg, utd_load.K, step, c2, None, m1)
-                    P, F = hands.frame_candidates(dfg, utd_load.K, step, centre, C[cls != 1], c2)
-                    for p, f in zip(P, F):
+                    for p, f in zip(*_candidates(dfg, mask, utd_load.K, cfg)):
                         q = p + np.array([0.0, 0.0, HAND_SUPPRESSION])
                         d = [np.linalg.norm(q - ref[t, k]) for k in (0, 1) if v[t, k]]
                         X.append(f)
@@ -77,6 +78,65 @@ def extract(data: Path, subjects: list[int], actions: list[int], cfg: dt.DetectC
                         ys.append(bool(d) and min(d) <= RULE_M)
                 nf += 1
             print(f"  s{s} a{a:2d}: {len(depth)} frames, {len(X)} candidates so far", file=sys.stderr, flush=True)
+    return _as_arrays(X, pos, frame, ys, refs, vis, fseq)
+
+
+def extract_sim(subjects: list[str], frames_per_motion: int, seed: int, cfg: dt.DetectConfig) -> dict:
+    """Candidates of virtual-lab frames (the body-part forest's renders, scripts/train_parts_forest.py:
+    the 22 scripted motions at random times, poses varied, through labsim's Kinect depth model at
+    320×240), labelled by the rendered hands' centres (20 cm rule). Same dict as :func:`extract`;
+    ``seq`` is (SIM_BASE + subject index, motion number), so the action folds split motions."""
+    import train_parts_forest as tpf
+
+    from labsim.motions import MOTION_NAMES
+    from labsim.world import make_motion
+
+    X, pos, frame, ys, refs, vis, fseq = [], [], [], [], [], [], []
+    nf = 0
+    rng = np.random.default_rng((seed, 17))
+    for si, subj in enumerate(subjects):
+        r = tpf.Renderer(subj, 5000 + seed + si)
+        t0 = time.time()
+        for mi, mname in enumerate(MOTION_NAMES):
+            mot = make_motion(mname, r.w.subject, np.random.default_rng((seed, si, mi, 11)))
+            for _ in range(frames_per_motion):
+                t = rng.uniform(0.0, mot.duration_s)
+                ch = tpf.vary(mot.channels(np.array([t]))[0], rng)
+                yaw = mot.yaw + np.radians(rng.normal(0.0, 12.0))
+                off = np.array([rng.normal(0.0, 0.25), rng.uniform(-0.4, 0.5), 0.0])
+                depth, _, hc = r.frame(ch, off, yaw, rng)
+                mask, dfg = dt.foreground(depth, r.bg, cfg)
+                q = dt.project(hc, r.K)
+                v = (q[:, 0] >= 0) & (q[:, 0] <= depth.shape[1] - 1) & (q[:, 1] >= 0) & (q[:, 1] <= depth.shape[0] - 1)
+                refs.append(hc)
+                vis.append(v)
+                fseq.append((SIM_BASE + si, mi + 1))
+                if mask.any():
+                    for p, f in zip(*_candidates(dfg, mask, r.K, cfg)):
+                        d = [np.linalg.norm(p + np.array([0.0, 0.0, HAND_SUPPRESSION]) - hc[k]) for k in (0, 1) if v[k]]
+                        X.append(f)
+                        pos.append(p)
+                        frame.append(nf)
+                        ys.append(bool(d) and min(d) <= RULE_M)
+                nf += 1
+        print(
+            f"  virtual {subj}: {nf} frames, {len(X)} candidates so far ({time.time() - t0:.0f} s)",
+            file=sys.stderr,
+            flush=True,
+        )
+    return _as_arrays(X, pos, frame, ys, refs, vis, fseq)
+
+
+def _candidates(dfg: np.ndarray, mask: np.ndarray, K: np.ndarray, cfg: dt.DetectConfig):
+    """The detector's own steps up to :func:`tracker.hands.frame_candidates`: ((M, 3), (M, F))."""
+    step = dt.grid_step(dfg, mask, K[0, 0], cfg)
+    c2 = replace(cfg, step=step)
+    m1, _, _, _ = dt.m_maps(dfg, K[0, 0], c2)
+    C, _, cls, centre = dt.geodesic_parts(dfg, K, step, c2, None, m1)
+    return hands.frame_candidates(dfg, K, step, centre, C[cls != 1], c2)
+
+
+def _as_arrays(X, pos, frame, ys, refs, vis, fseq) -> dict:
     return dict(
         X=np.asarray(X, np.float64).reshape(-1, len(hands.FEATURES)),
         pos=np.asarray(pos, np.float64).reshape(-1, 3),
@@ -86,6 +146,11 @@ def extract(data: Path, subjects: list[int], actions: list[int], cfg: dt.DetectC
         vis=np.asarray(vis, bool).reshape(-1, 2),
         seq=np.asarray(fseq, np.int64).reshape(-1, 2),
     )
+
+
+def concat(a: dict, b: dict) -> dict:
+    """The candidates of two extractions, frames of ``b`` after those of ``a``."""
+    return {k: np.concatenate([a[k], b[k] + (len(a["ref"]) if k == "frame" else 0)]) for k in a}
 
 
 def pr_at(D: dict, score: np.ndarray, thr: float, frames: np.ndarray, same_m: float) -> tuple[float, float]:
@@ -145,6 +210,13 @@ def main() -> None:
     ap.add_argument("--folds", type=int, default=3)
     ap.add_argument("--target-precision", type=float, default=0.9)
     ap.add_argument(
+        "--sim",
+        default="S1,S2,S3,S4,S5",
+        help="virtual-lab subjects whose renders join the training ('' : real depth only)",
+    )
+    ap.add_argument("--sim-frames", type=int, default=12, help="virtual-lab poses per motion and subject")
+    ap.add_argument("--seed", type=int, default=0, help="the virtual-lab renders' seed")
+    ap.add_argument(
         "--cache", type=Path, default=None, help="features of the candidates (read if present, else written)"
     )
     a = ap.parse_args()
@@ -166,6 +238,9 @@ def main() -> None:
             D = {k: z[k] for k in z.files}
     else:
         D = extract(a.data, subjects, actions, cfg)
+        sims = [x for x in a.sim.split(",") if x]
+        if sims:
+            D = concat(D, extract_sim(sims, a.sim_frames, a.seed, cfg))
         if a.cache:
             np.savez_compressed(a.cache, **D)
     X, y = np.nan_to_num(D["X"], nan=0.0, posinf=2.0, neginf=-2.0), D["y"]
@@ -185,16 +260,22 @@ def main() -> None:
             )
         m = HistGradientBoostingClassifier(**GBM).fit(X[~te], y[~te])
         oof[te] = m.predict_proba(X[te])[:, 1]
-    frames = np.arange(nfr)
+    real = D["seq"][:, 0] < SIM_BASE
+    frames = np.flatnonzero(real)  # the threshold is the real depth's: the target is real people's hands
     grid = np.round(np.arange(0.05, 0.951, 0.025), 3)
     curve = [(t, *pr_at(D, oof, t, frames, cfg.same_part_m)) for t in grid]
     ok = [c for c in curve if c[1] >= a.target_precision]
     thr, p, r = ok[0] if ok else curve[-1]
-    print("out-of-fold P / R:", "  ".join(f"{t:.3f}: {pp:.3f}/{rr:.3f}" for t, pp, rr in curve[::4]))
-    print(f"threshold {thr:.3f}: out-of-fold hand P {p:.3f} R {r:.3f} (target P >= {a.target_precision})")
+    print("out-of-fold P / R (real):", "  ".join(f"{t:.3f}: {pp:.3f}/{rr:.3f}" for t, pp, rr in curve[::4]))
+    print(f"threshold {thr:.3f}: out-of-fold hand P {p:.3f} R {r:.3f} on real depth (target P >= {a.target_precision})")
+    if (~real).any():
+        pv, rv = pr_at(D, oof, thr, np.flatnonzero(~real), cfg.same_part_m)
+        print(f"  virtual lab, out-of-fold at that threshold: hand P {pv:.3f} R {rv:.3f} ({int((~real).sum())} frames)")
     m = HistGradientBoostingClassifier(**GBM).fit(X, y)
     about = (
-        f"UTD-MHAD subjects {a.subjects} actions {a.actions} (SDK hand joints, 20 cm rule); GBM {GBM}; "
+        f"UTD-MHAD subjects {a.subjects} actions {a.actions} (SDK hand joints, 20 cm rule)"
+        + (f" + virtual lab {a.sim} x {a.sim_frames} poses/motion seed {a.seed} (rendered hands)" if a.sim else "")
+        + f"; GBM {GBM}; "
         f"threshold {thr:.3f} chosen out-of-fold ({a.folds} action folds, target P {a.target_precision}: P {p:.3f} R {r:.3f})"
     )
     sc = to_scorer(m, thr, about)
