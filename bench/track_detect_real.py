@@ -13,15 +13,22 @@ bench/track_detect.py does with the virtual subject's own.
 detection of their class within 20 cm / reference parts in view; precision = detections
 within 20 cm of an in-view reference part of their class / all detections of that class.
 
+A second table scores only the reference parts that lie on the observed body (within 10 cm of a
+depth point of the person), with the share of in-view reference parts that do not: a diagnostic
+of the reference (the SDK places a hand beside a forearm whose end the depth does not show, or off
+the arm), not the target's rule.
+
     .venv/bin/python bench/track_detect_real.py [--data ../shared/data/utd_mhad] [--subjects 1,2]
         [--actions 1-27] [--set KEY=VALUE ...] [--per-action] [--png DIR]
 
-Scored hands (tracker/hands.py), cross-subject: fit the scorer on one subject, score the other
-(``--set hand_model=`` a scorer file written by scripts/train_hand_scorer.py; no subject is
-scored with a scorer fitted on itself — the shipped tracker/hand_scorer.npz is fitted on 1–2):
+The detector's hands are its default, the scored hands (tracker/hands.py); ``--set hand_source=shape``
+scores the geodesic shape hands the tracker uses. The shipped tracker/hand_scorer.npz is fitted on
+subjects 1–2, so its rows here are in-sample; the figures to expect on other people are
+cross-subject: fit the scorer on one subject, score the other (``--set hand_model=`` a scorer file
+written by scripts/train_hand_scorer.py):
 
     .venv/bin/python scripts/train_hand_scorer.py --subjects 1 --out /tmp/hs_s1.npz
-    .venv/bin/python bench/track_detect_real.py --subjects 2 --set hand_source=scored --set hand_model=/tmp/hs_s1.npz
+    .venv/bin/python bench/track_detect_real.py --subjects 2 --set hand_model=/tmp/hs_s1.npz
 """
 
 from __future__ import annotations
@@ -46,6 +53,7 @@ from tracker import skeleton as sk  # noqa: E402
 SUPPRESSION = np.asarray(sk.default_dims().suppression)[sk.ENDPOINT_INDEX]  # (5,) metres
 CLASSES = {"head": (0,), "hand": (1, 2), "foot": (3, 4)}
 NAMES = ("Hd", "RHd", "LHd", "RFt", "LFt")
+ON_BODY_M = 0.10  # a reference part farther than this from every depth point of the person is off the body
 
 
 def parse_set(items: list[str], cfg: dt.DetectConfig) -> dt.DetectConfig:
@@ -59,19 +67,40 @@ def parse_set(items: list[str], cfg: dt.DetectConfig) -> dt.DetectConfig:
     return cfg
 
 
-def score_frame(E: np.ndarray, R: np.ndarray, vis: np.ndarray, c: dict) -> None:
-    """Add one frame's counts. E (5, 3) detections (NaN: none); R (5, 3) reference; vis (5,) bool."""
+def score_frame(E: np.ndarray, R: np.ndarray, vis: np.ndarray, c: dict, on: np.ndarray | None = None) -> None:
+    """Add one frame's counts. E (5, 3) detections (NaN: none); R (5, 3) reference; vis (5,) bool.
+
+    on (5,) bool: score only the reference parts that lie on the observed body (:func:`on_body`) — a
+    part off it is neither to be found nor does it make the detection nearest to it false or true."""
     for cname, ks in CLASSES.items():
         for k in ks:  # recall over reference parts in view
-            if vis[k]:
+            if vis[k] and (on is None or on[k]):
                 c[cname]["ref"] += 1
                 d = [np.linalg.norm(E[j] - R[k]) for j in ks if np.all(np.isfinite(E[j]))]
                 c[cname]["found"] += bool(d) and min(d) <= 0.20
         for j in ks:  # precision over detections
             if np.all(np.isfinite(E[j])):
+                d = [(float(np.linalg.norm(E[j] - R[k])), k) for k in ks if vis[k]]
+                if on is not None and d and not on[min(d)[1]]:
+                    continue
                 c[cname]["det"] += 1
-                d = [np.linalg.norm(E[j] - R[k]) for k in ks if vis[k]]
-                c[cname]["ok"] += bool(d) and min(d) <= 0.20
+                c[cname]["ok"] += bool(d) and min(d)[0] <= 0.20
+
+
+def on_body(depth_fg: np.ndarray, R: np.ndarray, vis: np.ndarray) -> np.ndarray:
+    """(5,) bool: the reference part in view lies within ON_BODY_M (3D) of a depth point of the person
+    (depth_fg (H, W) mm, 0 off the body; R moved to the surface by the part's suppression). A Kinect SDK
+    hand beside a forearm whose end the depth does not show, or placed off the arm, is not."""
+    v, u = np.nonzero(depth_fg[::2, ::2])
+    out = np.zeros(5, bool)
+    if not v.size:
+        return out
+    z = depth_fg[2 * v, 2 * u] / 1000.0
+    P = dt.backproject(2 * u, 2 * v, z, utd_load.K, None)
+    for k in np.flatnonzero(vis):
+        q = R[k] - np.array([0.0, 0.0, SUPPRESSION[k]])
+        out[k] = float(np.min(np.sum((P - q) ** 2, axis=1))) <= ON_BODY_M**2
+    return out
 
 
 def score_candidates(C: np.ndarray, R: np.ndarray, vis: np.ndarray, c: dict) -> None:
@@ -144,9 +173,9 @@ def main() -> None:
         + (f"; overrides {', '.join(a.set)}" if a.set else "")
     )
     cpu = []
-    tot = {}
+    tot, tot_on, off = {}, {}, {}
     for s in subjects:
-        tot[s] = new_counts()
+        tot[s], tot_on[s], off[s] = new_counts(), new_counts(), np.zeros(5)
         for act in actions:
             depth, cam = utd_load.load(a.data, act, s)
             ref = utd_load.reference_parts(cam, a.foot_ref)
@@ -161,6 +190,9 @@ def main() -> None:
                 E = det.endpoints.copy()
                 E[:, 2] += SUPPRESSION
                 score_frame(E, ref[t], vis[t], c)
+                on = on_body(det.depth, ref[t], vis[t])
+                score_frame(E, ref[t], vis[t], tot_on[s], on)
+                off[s] += vis[t] & ~on
                 score_candidates(det.candidates, ref[t], vis[t], c)
                 if a.png and t % 10 == 0:
                     overlay(a.png / f"a{act:02d}_s{s}_f{t:03d}.png", det, ref[t])
@@ -191,6 +223,17 @@ def main() -> None:
         )
         + " (per subject)"
     )
+    print(
+        f"reference parts on the observed body only (within {ON_BODY_M * 100:.0f} cm of a depth point of the person; "
+        "not the target's rule, a diagnostic of the reference): P / R"
+    )
+    for s in subjects:
+        share = " ".join(f"{n} {off[s][list(ks)].sum() / max(tot[s][n]['ref'], 1):.3f}" for n, ks in CLASSES.items())
+        print(
+            f"{'s' + str(s):<8}"
+            + "".join(f"{pr(tot_on[s][n])[0]:8.3f}{pr(tot_on[s][n])[1]:8.3f}" for n in CLASSES)
+            + f"   share of the in-view reference off the body: {share}"
+        )
     cpu = np.array(cpu) * 1000
     print(
         f"CPU ms/frame at 320x240 (detect, one core): median {np.median(cpu):.2f}, p90 {np.percentile(cpu, 90):.2f}, "

@@ -71,6 +71,11 @@ def track_cmd(
         "--stance",
         help="Stance-foot prior: a foot the depth shows standing on the floor stays put (tracker/stance.py; opt-in, docs/tracker.md, CMU motions).",
     ),
+    hands: str = typer.Option(
+        "shape",
+        "--hands",
+        help="The detector's hands the tracker uses: shape (geodesic extrema, default) or scored (the body-part forest's hands scored by tracker/hand_scorer.npz, used only near the tracked hands; ~5 ms a frame more).",
+    ),
     max_frames: int | None = typer.Option(None, "--max-frames", help="Track only the first N depth frames."),
     static_background: bool = typer.Option(
         False,
@@ -83,6 +88,10 @@ def track_cmd(
 ) -> None:
     """Track the subject's full-body pose from depth (thesis ch. 6) and score it against ground truth."""
     from tracker import track_session
+    from tracker.errors import TrackerError
+
+    if hands not in ("shape", "scored"):
+        raise TrackerError(f"--hands {hands!r}: use 'shape' or 'scored'")
 
     doc = track_session.run(
         session,
@@ -104,6 +113,7 @@ def track_cmd(
         force=force,
         subject_from=subject_from,
         static_background=static_background,
+        detect_overrides=None if hands == "shape" else {"hand_source": hands},
     )
     if as_json:
         import json

@@ -99,10 +99,11 @@ class DetectConfig:
     same_part_m: float = 0.12  # two extrema of one class closer than this are one part
     hand_branch_test: bool = True  # hands also pass the terminal-point test (branch_* above)
     hand_lsc: bool = True  # Tier-2 points (lsc path) fill the hand slots the geodesic extrema left
-    # hands: "shape" (default: geodesic extrema + Tier-2, no forest), "scored" (forest hand clusters scored by
-    # tracker.hands, fitted on real depth: the two surest, nothing fills), from the body-part forest
-    # (tracker.parts_forest, trained on the virtual lab): "both" (forest hands first, the shape hands fill), "forest"
-    hand_source: str = "shape"
+    # hands: "scored" (default: forest hand clusters scored by tracker.hands, fitted on real depth and the virtual
+    # lab: the two surest, nothing fills), "shape" (geodesic extrema + Tier-2, no forest: the tracker's own,
+    # tracker.runner.TrackOptions), from the body-part forest (tracker.parts_forest, trained on the virtual lab):
+    # "both" (forest hands first, the shape hands fill), "forest"
+    hand_source: str = "scored"
     forest_p_min: float = 0.4  # pixels with P(hand) at least this are hand pixels
     forest_precision_m: float = 0.10  # ... clustered (average linkage) up to this distance
     forest_min_cm2: float = 20.0  # a hand: its cluster's Σ P(hand)·area at least this (cm²)

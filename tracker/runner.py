@@ -87,7 +87,10 @@ class TrackOptions:
     """How to track: filter and detector parameters, initialisation ("truth" | "auto"), seed."""
 
     pf: pfm.PFConfig = pfm.PFConfig()
-    detect: dt.DetectConfig = dt.DetectConfig()
+    # the tracker's hands are the detector's "shape" hands: on UTD-MHAD the scored hands (the detector's default,
+    # surer) track no better on average, cost ~5 ms a frame (under 60 frames/s at 320x240) and sent one action
+    # above 12 cm (docs/tracker.md, "Scored hands in the tracker"); `kinlab track --hands scored` takes them
+    detect: dt.DetectConfig = dt.DetectConfig(hand_source="shape")
     init: str = "truth"
     seed: int = 0
     max_frames: int | None = None

@@ -187,6 +187,7 @@ def run(
         "init": init,
         "seeds": [seed + i for i in range(runs)],
         "config": asdict(cfg),
+        "hands": opts.detect.hand_source,  # the detector's hands the tracker used (kinlab track --hands)
         "reach_gate": ik,
         "oae": s.oae if have_gt else None,
         "oae_std": s.oae_std if have_gt else None,

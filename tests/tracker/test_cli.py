@@ -148,8 +148,26 @@ def test_not_a_session_and_bad_options(tmp_path, capsys):
     assert code == 2 and "--particles needs 9" in err
     code, _, err = _run(["track", str(s), "--init", "magic"], capsys)
     assert code == 2 and "--init 'magic'" in err
+    code, _, err = _run(["track", str(s), "--hands", "forest"], capsys)
+    assert code == 2 and "--hands 'forest'" in err and "'shape' or 'scored'" in err
     code, _, err = _run(["evaluate", str(s)], capsys)
     assert code == 2 and "run `kinlab track" in err
+
+
+def test_track_with_scored_hands(tmp_path, capsys):
+    """--hands scored: the tracker takes the detector's scored hands (recorded in the metrics); the
+    default is the shape hands."""
+    s = sessions.make(tmp_path / "S1_M01_T1", T=4)
+    docs = {}
+    for hands in ("scored", None):
+        out = _ok(
+            ["track", str(s), "--particles", "40", "--json", "--no-video", "--force"]
+            + (["--hands", hands] if hands else []),
+            capsys,
+        )
+        docs[hands] = json.loads(out)
+    assert docs["scored"]["hands"] == "scored" and docs[None]["hands"] == "shape"
+    assert docs["scored"]["frames"] == docs[None]["frames"] == 4
 
 
 def test_existing_tracking_needs_force(tracked, capsys):
