@@ -89,7 +89,8 @@ def score_frame(E: np.ndarray, R: np.ndarray, vis: np.ndarray, c: dict, on: np.n
 
 def on_body(depth_fg: np.ndarray, R: np.ndarray, vis: np.ndarray) -> np.ndarray:
     """(5,) bool: the reference part in view lies within ON_BODY_M (3D) of a depth point of the person
-    (depth_fg (H, W) mm, 0 off the body; R moved to the surface by the part's suppression). A Kinect SDK
+    (depth_fg (H, W) mm, 0 off the body: UTD-MHAD's pre-segmented frame, before the detector's own
+    filtering; R moved to the surface by the part's suppression). A Kinect SDK
     hand beside a forearm whose end the depth does not show, or placed off the arm, is not."""
     v, u = np.nonzero(depth_fg[::2, ::2])
     out = np.zeros(5, bool)
@@ -190,7 +191,7 @@ def main() -> None:
                 E = det.endpoints.copy()
                 E[:, 2] += SUPPRESSION
                 score_frame(E, ref[t], vis[t], c)
-                on = on_body(det.depth, ref[t], vis[t])
+                on = on_body(depth[t], ref[t], vis[t])  # the person as the sensor gave it (pre-segmented)
                 score_frame(E, ref[t], vis[t], tot_on[s], on)
                 off[s] += vis[t] & ~on
                 score_candidates(det.candidates, ref[t], vis[t], c)

@@ -89,7 +89,7 @@ class TrackOptions:
     pf: pfm.PFConfig = pfm.PFConfig()
     # the tracker's hands are the detector's "shape" hands: on UTD-MHAD the scored hands (the detector's default,
     # surer) track no better on average, cost ~5 ms a frame (under 60 frames/s at 320x240) and sent one action
-    # above 12 cm (docs/tracker.md, "Scored hands in the tracker"); `kinlab track --hands scored` takes them
+    # above 12 cm (docs/tracker.md, Detection on real Kinect v1 depth, sessions 6-7); `kinlab track --hands scored` takes them
     detect: dt.DetectConfig = dt.DetectConfig(hand_source="shape")
     init: str = "truth"
     seed: int = 0
