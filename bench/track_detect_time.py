@@ -2,8 +2,8 @@
 
 Each frame is detected with every configuration in turn inside one process (so the shared
 machine's load hits all alike); CPU time (``time.process_time``) per call, medians printed,
-with the ratio. Default configurations: ``new`` (DetectConfig(): hands from the body-part forest), ``shape``
-(hand_source="shape": the geodesic detector's own hands) and ``lsc`` (the thesis'
+with the ratio. Default configurations: ``new`` (DetectConfig(): the detector's default, the body-part forest's
+hands scored by tracker/hands.py), ``shape`` (hand_source="shape": the geodesic detector's own hands, the tracker's) and ``lsc`` (the thesis'
 Tier-1/Tier-2 path on the 4-pixel grid: method=lsc, cell_mm=0).
 
     .venv/bin/python bench/track_detect_time.py [--utd ../shared/data/utd_mhad] [--sim DATASET]
@@ -27,7 +27,7 @@ import utd_load  # noqa: E402
 from tracker import detect as dt  # noqa: E402
 
 CONFIGS = {
-    "new": dt.DetectConfig(),  # hands from the body-part forest (tracker/parts_forest.py)
+    "new": dt.DetectConfig(),  # the default: the forest's hands, scored (tracker/hands.py)
     "shape": dt.DetectConfig(hand_source="shape"),  # the geodesic detector's own hands (before the forest)
     "lsc": dt.DetectConfig(method="lsc", cell_mm=0.0),
 }

@@ -84,7 +84,12 @@ CONFIGS = {
     "auto": (BASE, False, "auto"),
     # the thesis filter with session 1's detector: Tier-2 depth = members' median, no terminal-point
     # test — the column that shows what the detector's extensions (docs/tracker.md, Detection) bring
-    "thesis-det0": (BASE.thesis(), False, "truth", DetectConfig(depth_quantile=0.5, branch_radius_mm=0.0)),
+    "thesis-det0": (
+        BASE.thesis(),
+        False,
+        "truth",
+        DetectConfig(hand_source="shape", depth_quantile=0.5, branch_radius_mm=0.0),
+    ),
 }
 
 
