@@ -385,8 +385,7 @@ class SessionReader:
                 yield from settle()
                 chunk_off = off
             chunk.append((off, rec))
-            topic, sid = chan.get(rec.channel_id, ("", -1))
-            if schemas.get(sid) not in IMAGE_TYPES:
+            if schemas.get(chan.get(rec.channel_id, ("", -1))[1]) not in IMAGE_TYPES:
                 small = True
         yield from settle()
         if held and not stamps_seen:
