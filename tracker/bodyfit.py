@@ -1,8 +1,10 @@
 """Bone lengths from depth alone (the thesis' future work, §7.2): no MOCAP, no reference skeleton.
 
 The subject stands in a standard pose in the first frames of a trial (upright, facing the camera,
-arms hanging or slightly out — how every trial of the thesis' protocol and of UTD-MHAD starts).
-From those frames:
+arms hanging or slightly out — how every trial of the thesis' protocol starts, and most of
+UTD-MHAD's). A trial that starts otherwise (seated: UTD-MHAD's sit-to-stand) is fitted from the
+first frames where the subject stands (:func:`standing_start`, from the silhouette's height over
+the first frames). From those frames:
 
 1. the stature from the silhouette's top and bottom rows at the body's median depth;
 2. a starting body with average adult proportions for that stature (Winter, Table 4.1;
@@ -31,6 +33,7 @@ uint16 mm; K (3, 3); states (28,).
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -194,6 +197,28 @@ def session_convention(session: Path) -> str:
     return src if src in CONVENTIONS else "anatomical"
 
 
+def standing_start(statures: np.ndarray, sitting: float = 0.85, standing: float = 0.9) -> int:
+    """Index of the first frame from which the subject stands, from the silhouette's stature per frame
+    (statures (N,) metres, NaN: no body).
+
+    The protocol starts a trial standing, and then this is 0. A trial that starts otherwise — seated
+    (UTD-MHAD's sit-to-stand), crouched — shows it as first frames much shorter than the body is
+    later: the first three bodies' median stature below ``sitting`` × the scan's 75th percentile.
+    Then the first frame at least ``standing`` × that percentile is where the fit starts. (The 75th
+    percentile, not the maximum: arms raised above the head make the silhouette taller than the
+    stature, and a trial that raises them for a quarter of its frames must not make the standing
+    start look short.) 0 when no frame qualifies."""
+    h = np.asarray(statures, float)
+    ok = np.flatnonzero(np.isfinite(h))
+    if ok.size < 3:
+        return 0
+    ref = float(np.percentile(h[ok], 75))
+    if float(np.median(h[ok[:3]])) >= sitting * ref:
+        return 0
+    later = ok[h[ok] >= standing * ref]
+    return int(later[0]) if later.size else 0
+
+
 def dims_from_session(
     session: Path,
     K: np.ndarray,
@@ -201,14 +226,18 @@ def dims_from_session(
     subject: str = "",
     n_frames: int = 10,
     convention: str | None = None,
+    scan_frames: int = 300,
 ) -> sk.BodyDims:
-    """:func:`fit` on the first ``n_frames`` depth frames of a session (and its background clip), in
-    ``convention`` (a key of :data:`CONVENTIONS`; None: :func:`session_convention`)."""
+    """:func:`fit` on ``n_frames`` depth frames of a session (and its background clip), in
+    ``convention`` (a key of :data:`CONVENTIONS`; None: :func:`session_convention`): the first ones,
+    or — when the first ``scan_frames`` show the subject not yet standing at the start
+    (:func:`standing_start`, every 3rd frame's stature) — those from where the subject stands."""
     conv = session_convention(session) if convention is None else convention
     if conv not in CONVENTIONS:
         raise BodyFitError(f"joint convention {conv!r}: use one of {', '.join(CONVENTIONS)}")
     from capture import topics
     from capture.sessionreader import SessionReader
+    from tracker.detect import foreground
 
     frames, bg = [], None
     with SessionReader(session) as r:
@@ -217,9 +246,25 @@ def dims_from_session(
 
             b = [f.image for f in r.iter_frames(topics.BG_DEPTH)]
             bg = background_model(np.stack(b)) if b else None
-        for f in r.iter_frames(topics.DEPTH):
-            frames.append(f.image)
+        heights = []
+        for i, f in enumerate(r.iter_frames(topics.DEPTH)):
+            if i >= scan_frames:
+                break
+            if i % 3 == 0:
+                mask, d = foreground(f.image, bg)
+                heights.append(stature(mask, d, K) if mask.sum() >= 500 else float("nan"))
+        start = 3 * standing_start(np.asarray(heights))
+        for i, f in enumerate(r.iter_frames(topics.DEPTH)):
+            if i >= start:
+                frames.append(f.image)
             if len(frames) >= n_frames:
                 break
     dims = fit(frames[::3] if len(frames) >= 9 else frames, K, dist, bg, subject, f"{session}/capture.mcap")
+    if start:
+        h0 = float(np.nanmedian(heights[:3]))
+        note = (
+            f"the subject stands from depth frame {start} on (the first frames' silhouette {h0:.2f} m "
+            f"tall against {float(np.nanpercentile(heights, 75)):.2f} m later): bones fitted there"
+        )
+        dims = replace(dims, notes=dims.notes + (note,))
     return in_convention(dims, CONVENTIONS[conv], conv)
