@@ -14,7 +14,8 @@ detection of their class within 20 cm / reference parts in view; precision = det
 within 20 cm of an in-view reference part of their class / all detections of that class.
 
 A second table scores only the reference parts that lie on the observed body (within 10 cm of a
-depth point of the person), with the share of in-view reference parts that do not: a diagnostic
+depth point of the person; a detection not within 20 cm of one of those but within 35 cm of an
+off-body part is left out), with the share of in-view reference parts that do not: a diagnostic
 of the reference (the SDK places a hand beside a forearm whose end the depth does not show, or off
 the arm), not the target's rule.
 
@@ -54,6 +55,7 @@ SUPPRESSION = np.asarray(sk.default_dims().suppression)[sk.ENDPOINT_INDEX]  # (5
 CLASSES = {"head": (0,), "hand": (1, 2), "foot": (3, 4)}
 NAMES = ("Hd", "RHd", "LHd", "RFt", "LFt")
 ON_BODY_M = 0.10  # a reference part farther than this from every depth point of the person is off the body
+OFF_BODY_NEAR_M = 0.35  # ... and a detection within this of it (and not near an on-body part) is about it
 
 
 def parse_set(items: list[str], cfg: dt.DetectConfig) -> dt.DetectConfig:
@@ -71,7 +73,9 @@ def score_frame(E: np.ndarray, R: np.ndarray, vis: np.ndarray, c: dict, on: np.n
     """Add one frame's counts. E (5, 3) detections (NaN: none); R (5, 3) reference; vis (5,) bool.
 
     on (5,) bool: score only the reference parts that lie on the observed body (:func:`on_body`) — a
-    part off it is neither to be found nor does it make the detection nearest to it false or true."""
+    part off it is not to be found, and a detection is left out only where it is about such a part:
+    not within 20 cm of an on-body part of its class but within OFF_BODY_NEAR_M of an off-body one
+    (a detection farther from every part is a false one, as in the main table)."""
     for cname, ks in CLASSES.items():
         for k in ks:  # recall over reference parts in view
             if vis[k] and (on is None or on[k]):
@@ -80,11 +84,14 @@ def score_frame(E: np.ndarray, R: np.ndarray, vis: np.ndarray, c: dict, on: np.n
                 c[cname]["found"] += bool(d) and min(d) <= 0.20
         for j in ks:  # precision over detections
             if np.all(np.isfinite(E[j])):
-                d = [(float(np.linalg.norm(E[j] - R[k])), k) for k in ks if vis[k]]
-                if on is not None and d and not on[min(d)[1]]:
-                    continue
+                d_on = [np.linalg.norm(E[j] - R[k]) for k in ks if vis[k] and (on is None or on[k])]
+                hit = bool(d_on) and min(d_on) <= 0.20
+                if on is not None and not hit:
+                    d_off = [np.linalg.norm(E[j] - R[k]) for k in ks if vis[k] and not on[k]]
+                    if d_off and min(d_off) <= OFF_BODY_NEAR_M:
+                        continue
                 c[cname]["det"] += 1
-                c[cname]["ok"] += bool(d) and min(d)[0] <= 0.20
+                c[cname]["ok"] += hit
 
 
 def on_body(depth_fg: np.ndarray, R: np.ndarray, vis: np.ndarray) -> np.ndarray:

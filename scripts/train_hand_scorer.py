@@ -233,16 +233,23 @@ def main() -> None:
     cfg = dt.DetectConfig()
     print(f"machine: {os.cpu_count()} cores, load {os.getloadavg()[0]:.2f} (shared)")
     c0 = time.process_time()
+    made = f"subjects {a.subjects} actions {a.actions} sim {a.sim} x {a.sim_frames} seed {a.seed}"
     if a.cache and a.cache.exists():
         with np.load(a.cache) as z:
-            D = {k: z[k] for k in z.files}
+            D = {k: z[k] for k in z.files if k != "made"}
+            cached = str(z["made"]) if "made" in z.files else "(not recorded)"
+        if cached != made:
+            sys.exit(
+                f"train_hand_scorer: {a.cache} holds the candidates of {cached}, not of {made}; "
+                "pass those options or another --cache"
+            )
     else:
         D = extract(a.data, subjects, actions, cfg)
         sims = [x for x in a.sim.split(",") if x]
         if sims:
             D = concat(D, extract_sim(sims, a.sim_frames, a.seed, cfg))
         if a.cache:
-            np.savez_compressed(a.cache, **D)
+            np.savez_compressed(a.cache, made=np.array(made), **D)
     X, y = np.nan_to_num(D["X"], nan=0.0, posinf=2.0, neginf=-2.0), D["y"]
     nfr = len(D["ref"])
     print(

@@ -3,8 +3,8 @@
 The subject stands in a standard pose in the first frames of a trial (upright, facing the camera,
 arms hanging or slightly out — how every trial of the thesis' protocol starts, and most of
 UTD-MHAD's). A trial that starts otherwise (seated: UTD-MHAD's sit-to-stand) is fitted from the
-first frames where the subject stands (:func:`standing_start`, from the silhouette's height over
-the first frames). From those frames:
+first frames where the subject stands (:func:`standing_start`, from the silhouette's height and
+where its mass sits over the first frames). From those frames:
 
 1. the stature from the silhouette's top and bottom rows at the body's median depth;
 2. a starting body with average adult proportions for that stature (Winter, Table 4.1;
@@ -197,26 +197,40 @@ def session_convention(session: Path) -> str:
     return src if src in CONVENTIONS else "anatomical"
 
 
-def standing_start(statures: np.ndarray, sitting: float = 0.85, standing: float = 0.9) -> int:
-    """Index of the first frame from which the subject stands, from the silhouette's stature per frame
-    (statures (N,) metres, NaN: no body).
+def centre_height(mask: np.ndarray, depth_mm: np.ndarray, K: np.ndarray) -> float:
+    """Height (m) of the silhouette's median row above its lowest row, at the body's median depth: where
+    the body's mass sits. Raised arms move little of it (a tenth of the silhouette); sitting moves all of it."""
+    rows = np.flatnonzero(mask.any(axis=1))
+    if rows.size < 10:
+        return float("nan")
+    v = np.nonzero(mask)[0]
+    z = float(np.median(depth_mm[mask])) / 1000.0
+    return (rows[-1] - float(np.median(v))) * z / K[1, 1]
 
-    The protocol starts a trial standing, and then this is 0. A trial that starts otherwise — seated
-    (UTD-MHAD's sit-to-stand), crouched — shows it as first frames much shorter than the body is
-    later: the first three bodies' median stature below ``sitting`` × the scan's 75th percentile.
-    Then the first frame at least ``standing`` × that percentile is where the fit starts. (The 75th
-    percentile, not the maximum: arms raised above the head make the silhouette taller than the
-    stature, and a trial that raises them for a quarter of its frames must not make the standing
-    start look short.) 0 when no frame qualifies."""
-    h = np.asarray(statures, float)
-    ok = np.flatnonzero(np.isfinite(h))
+
+def standing_start(statures: np.ndarray, centres: np.ndarray, sitting: float = 0.85, standing: float = 0.95) -> int:
+    """Index of the first frame from which the subject stands, from the silhouette's height
+    (:func:`stature`) and its mass centre's height (:func:`centre_height`) per frame ((N,) metres each,
+    NaN: no body).
+
+    The protocol starts a trial standing, and then this is 0. A trial that starts seated (UTD-MHAD's
+    sit-to-stand) or crouched shows first bodies much lower than the body is later: the first three
+    bodies' median stature *and* median centre height below ``sitting`` × their 75th percentile over
+    the frames. Then the fit starts at the first frame where both are at least ``standing`` × it
+    (risen, not rising). Both, because arms raised above the head make the silhouette taller by a
+    fifth — a protocol trial that raises them for a third of its frames has its standing start at
+    0.83 × the stature's 75th percentile — but lift the centre height only to 0.89 of it, while a seated
+    start is at 0.78–0.83 of either (UTD-MHAD A24 subjects 1–2). 0 when no frame qualifies."""
+    h, c = np.asarray(statures, float), np.asarray(centres, float)
+    ok = np.flatnonzero(np.isfinite(h) & np.isfinite(c))
     if ok.size < 3:
         return 0
-    ref = float(np.percentile(h[ok], 75))
-    if float(np.median(h[ok[:3]])) >= sitting * ref:
+    ref_h, ref_c = float(np.percentile(h[ok], 75)), float(np.percentile(c[ok], 75))
+    first = ok[:3]
+    if float(np.median(h[first])) >= sitting * ref_h or float(np.median(c[first])) >= sitting * ref_c:
         return 0
-    later = ok[h[ok] >= standing * ref]
-    return int(later[0]) if later.size else 0
+    risen = ok[(h[ok] >= standing * ref_h) & (c[ok] >= standing * ref_c)]
+    return int(risen[0]) if risen.size else 0
 
 
 def dims_from_session(
@@ -231,7 +245,8 @@ def dims_from_session(
     """:func:`fit` on ``n_frames`` depth frames of a session (and its background clip), in
     ``convention`` (a key of :data:`CONVENTIONS`; None: :func:`session_convention`): the first ones,
     or — when the first ``scan_frames`` show the subject not yet standing at the start
-    (:func:`standing_start`, every 3rd frame's stature) — those from where the subject stands."""
+    (:func:`standing_start`, every 3rd frame's stature and centre height) — those from where the
+    subject stands."""
     conv = session_convention(session) if convention is None else convention
     if conv not in CONVENTIONS:
         raise BodyFitError(f"joint convention {conv!r}: use one of {', '.join(CONVENTIONS)}")
@@ -246,14 +261,16 @@ def dims_from_session(
 
             b = [f.image for f in r.iter_frames(topics.BG_DEPTH)]
             bg = background_model(np.stack(b)) if b else None
-        heights = []
+        heights, centres = [], []
         for i, f in enumerate(r.iter_frames(topics.DEPTH)):
             if i >= scan_frames:
                 break
             if i % 3 == 0:
                 mask, d = foreground(f.image, bg)
-                heights.append(stature(mask, d, K) if mask.sum() >= 500 else float("nan"))
-        start = 3 * standing_start(np.asarray(heights))
+                body = mask.sum() >= 500
+                heights.append(stature(mask, d, K) if body else float("nan"))
+                centres.append(centre_height(mask, d, K) if body else float("nan"))
+        start = 3 * standing_start(np.asarray(heights), np.asarray(centres))
         for i, f in enumerate(r.iter_frames(topics.DEPTH)):
             if i >= start:
                 frames.append(f.image)
@@ -261,10 +278,12 @@ def dims_from_session(
                 break
     dims = fit(frames[::3] if len(frames) >= 9 else frames, K, dist, bg, subject, f"{session}/capture.mcap")
     if start:
-        h0 = float(np.nanmedian(heights[:3]))
+        h = np.asarray(heights)
+        seen = h[np.isfinite(h) & np.isfinite(np.asarray(centres))]
         note = (
-            f"the subject stands from depth frame {start} on (the first frames' silhouette {h0:.2f} m "
-            f"tall against {float(np.nanpercentile(heights, 75)):.2f} m later): bones fitted there"
+            f"the subject stands from depth frame {start} on (the first bodies' silhouette "
+            f"{float(np.median(seen[:3])):.2f} m tall against {float(np.percentile(seen, 75)):.2f} m later): "
+            "bones fitted there"
         )
         dims = replace(dims, notes=dims.notes + (note,))
     return in_convention(dims, CONVENTIONS[conv], conv)

@@ -70,47 +70,77 @@ def test_joint_convention_maps_only_its_groups():
 
 
 def test_standing_start_skips_a_seated_start_not_raised_arms():
-    """A trial that starts seated (UTD-MHAD's sit-to-stand: the silhouette 1.33 m, then 1.7 m) is fitted
-    from where the subject stands; one that starts standing is fitted from its first frames, also when
-    the arms are raised above the head for a third of it (a taller silhouette, not a taller body)."""
-    seated = np.r_[np.full(8, 1.33), np.linspace(1.35, 1.70, 5), np.full(20, 1.71)]
-    assert bodyfit.standing_start(seated) == 8 + int(np.argmax(np.linspace(1.35, 1.70, 5) >= 0.9 * 1.71))
-    raised = np.r_[np.full(20, 1.72), np.full(10, 1.98)]
-    assert bodyfit.standing_start(raised) == 0
-    assert bodyfit.standing_start(np.full(30, 1.72)) == 0
-    assert bodyfit.standing_start(np.r_[np.nan, np.nan, np.full(10, 1.72)]) == 0
-    assert bodyfit.standing_start(np.full(2, 1.3)) == 0  # too few bodies to tell
+    """A trial that starts seated (UTD-MHAD's sit-to-stand: silhouette and mass centre at ~0.8 of their
+    later heights) is fitted from where the subject has risen; one that starts standing is fitted from
+    its first frames, also when the arms go above the head for a third of it (the silhouette a fifth
+    taller, its mass centre hardly)."""
+    rise = np.linspace(0.8, 1.0, 6)
+    seated_h = np.r_[np.full(8, 1.33), 1.66 * rise, np.full(20, 1.66)]
+    seated_c = np.r_[np.full(8, 0.70), 0.90 * rise, np.full(20, 0.90)]
+    assert bodyfit.standing_start(seated_h, seated_c) == 8 + int(np.argmax(rise >= 0.95))
+    raised_h = np.r_[np.full(20, 1.77), np.full(10, 2.13)]  # 1.77 / 2.13 = 0.83
+    raised_c = np.r_[np.full(20, 0.93), np.full(10, 1.04)]  # 0.89
+    assert bodyfit.standing_start(raised_h, raised_c) == 0
+    assert bodyfit.standing_start(np.full(30, 1.72), np.full(30, 0.93)) == 0
+    assert bodyfit.standing_start(np.r_[np.nan, np.nan, seated_h[2:]], np.r_[np.nan, np.nan, seated_c[2:]]) > 0
+    assert bodyfit.standing_start(np.full(2, 1.3), np.full(2, 0.7)) == 0  # too few bodies to tell
+
+
+def _session(folder: Path, frames) -> Path:
+    from capture import topics
+    from capture.sessionwriter import SessionWriter
+
+    with SessionWriter(folder / "capture.mcap", fsync=False) as w:
+        for i, d in enumerate(frames):
+            t = 1_000_000_000 + i * 33_333_333
+            w.write_image(topics.DEPTH, d, encoding="16UC1", stamp_ns=t, log_time_ns=t, sequence=i)
+    return folder
+
+
+def _img(x, dims):
+    d = rd.render(sk.forward_kinematics(x[None], dims)[0], wall_mm=9000)
+    d[d >= 9000] = 0
+    return d
+
+
+def _standing():
+    x = sk.rest_state(tz=2.8)
+    x[sk.DOF["rsho_z"]], x[sk.DOF["lsho_z"]] = 0.3, -0.3
+    return x
 
 
 def test_a_session_that_starts_seated_is_fitted_where_the_subject_stands(tmp_path):
     """Truth oracle: rendered frames of a known body, first crouched (hips and knees bent: a silhouette
     ~0.3 m shorter), then standing. Fitted on the first frames the bones come out short; fitted where
-    the subject stands (what dims_from_session now does) they are the rendered ones, and the notes say so."""
-    from capture import topics
-    from capture.sessionwriter import SessionWriter
-
+    the subject stands (what dims_from_session does) they are the rendered ones, and the notes say so."""
     true = sk.default_dims(1.75)
-    stand = sk.rest_state(tz=2.8)
-    stand[sk.DOF["rsho_z"]], stand[sk.DOF["lsho_z"]] = 0.3, -0.3
+    stand = _standing()
     crouch = stand.copy()
     for hip, knee in (("rhip_x", "rknee_x"), ("lhip_x", "lknee_x")):
         crouch[sk.DOF[hip]] = -1.3
         crouch[sk.DOF[knee]] = 2.2
     crouch[sk.DOF["ty"]] += 0.35  # the pelvis lowered onto the bent legs (image down is +y)
-
-    def img(x):
-        d = rd.render(sk.forward_kinematics(x[None], true)[0], wall_mm=9000)
-        d[d >= 9000] = 0
-        return d
-
-    frames = [img(crouch)] * 12 + [img(stand)] * 15
-    with SessionWriter(tmp_path / "capture.mcap", fsync=False) as w:
-        for i, d in enumerate(frames):
-            t = 1_000_000_000 + i * 33_333_333
-            w.write_image(topics.DEPTH, d, encoding="16UC1", stamp_ns=t, log_time_ns=t, sequence=i)
-    got = bodyfit.dims_from_session(tmp_path, rd.K, None, convention="anatomical")
+    frames = [_img(crouch, true)] * 12 + [_img(stand, true)] * 15
+    got = bodyfit.dims_from_session(_session(tmp_path, frames), rd.K, None, convention="anatomical")
     assert any("stands from depth frame" in n for n in got.notes), got.notes
     err = {b: abs(got.length[b] - true.length[b]) / true.length[b] for b in ("N-RS", "RH-RK", "RK-RA", "P-N")}
     assert max(err.values()) < 0.15, err
     first = bodyfit.fit(frames[:10:3], rd.K, None)  # the first frames, as before: a crouched body
     assert first.length["P-N"] + first.length["RH-RK"] < 0.9 * (true.length["P-N"] + true.length["RH-RK"])
+
+
+def test_arms_raised_for_a_third_of_the_trial_keep_the_standing_start(tmp_path):
+    """A protocol trial (M02: arms raised sideways until the hands touch above the head) starts standing
+    and raises the arms for 40 % of its frames: the silhouette is then far taller than the body (more
+    than 1/0.85 of it: the stature alone would call the start seated), and the fit still uses the
+    first frames."""
+    true = sk.default_dims(1.75)
+    stand = _standing()
+    up = stand.copy()
+    up[sk.DOF["rsho_z"]], up[sk.DOF["lsho_z"]] = 2.9, -2.9
+    frames = [_img(stand, true)] * 15 + [_img(up, true)] * 10
+    m_s, m_u = frames[0] > 0, frames[-1] > 0
+    h_s, h_u = bodyfit.stature(m_s, frames[0], rd.K), bodyfit.stature(m_u, frames[-1], rd.K)
+    assert h_s < 0.85 * h_u, (h_s, h_u)  # the case the rule must survive
+    got = bodyfit.dims_from_session(_session(tmp_path, frames), rd.K, None, convention="anatomical")
+    assert not any("stands from depth frame" in n for n in got.notes), got.notes
