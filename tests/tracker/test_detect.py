@@ -83,9 +83,10 @@ def test_m1_is_high_at_endpoints_low_on_torso(rest_frame):
     assert m1_at("RE") >= 0.5  # the limbs are in between or above
 
 
-def test_detects_and_identifies_the_five_endpoints(rest_frame):
+@pytest.mark.parametrize("hands", ["scored", "shape"])  # the detector's default; the tracker's (TrackOptions)
+def test_detects_and_identifies_the_five_endpoints(rest_frame, hands):
     P, depth = rest_frame
-    r = dt.detect(depth, render.K, render.background())
+    r = dt.detect(depth, render.K, render.background(), cfg=dt.DetectConfig(hand_source=hands))
     assert not r.empty
     # the detector reports surface points; the joints lie behind them by the body model's depth
     # suppression (the head's centre is ~10 cm behind the face), as the benchmarks score them
@@ -94,10 +95,11 @@ def test_detects_and_identifies_the_five_endpoints(rest_frame):
     assert np.all(err < 0.10), err  # within 10 cm (the 20 cm rule of §5.3.2 with margin)
 
 
-def test_temporal_identity_follows_previous_positions(rest_frame):
+@pytest.mark.parametrize("hands", ["scored", "shape"])
+def test_temporal_identity_follows_previous_positions(rest_frame, hands):
     P, depth = rest_frame
-    cfg = dt.DetectConfig()
-    r = dt.detect(depth, render.K, render.background())
+    cfg = dt.DetectConfig(hand_source=hands)
+    r = dt.detect(depth, render.K, render.background(), cfg=cfg)
     # previous positions with the hands swapped: association must follow them
     prev = P[sk.ENDPOINT_INDEX][[0, 2, 1, 3, 4]]
     src = dt.identify(r.candidates, prev, dt.initial_layout(), cfg)
