@@ -9,7 +9,8 @@ plausible there, else by searching forward for the next chunk (resynchronisation
 with a bad chunk in the middle still yields every readable chunk before and after it.
 
 Used by :mod:`capture.sessionreader` (crashed files, the description of damage in errors) and
-:mod:`capture.repair`.
+:mod:`capture.repair`, which also share :func:`complete_boundaries` (a killed writer's unfinished
+last boundary).
 """
 
 from __future__ import annotations
@@ -338,4 +339,72 @@ def summary_crc_ok(path: str | Path) -> bool | None:
     return zlib.crc32(data) == crc
 
 
-__all__ = ["Scan", "Damage", "decode_chunk", "summary_crc_ok", "MAX_CHUNK_UNCOMPRESSED"]
+def complete_boundaries(
+    records: Iterator[tuple[int, Any]],
+    unfinished: dict[int, int],
+    schemas: dict[int, str] | None = None,
+    channels: dict[int, tuple[str, int]] | None = None,
+) -> Iterator[tuple[int, Any]]:
+    """The records of a killed writer's file (``(offset, record)`` as :meth:`Scan.records` gives them),
+    less the images of the boundary it was writing when it died.
+
+    ``SessionWriter(split_images=True)`` writes a boundary's image chunks first and the chunk of its
+    small topics (frame stamps, sync) last, so a file cut between the two holds images whose frame
+    stamps never reached it. Messages of image-only chunks are held until a chunk with a message of a
+    small topic follows; those still held at the end are dropped and counted in ``unfinished``
+    (channel id → messages) when the file has frame stamps, and passed on when it has none (also once
+    16 image-only chunks have come without any frame stamps: such a file is not split that way).
+    Every other record passes at once, in file order; so do messages of an unknown channel (orphans).
+    ``schemas`` (id → name) and ``channels`` (id → (topic, schema id)): what a trusted summary already
+    knows; the stream's own records are added. The one rule of ``kinlab repair`` and of
+    :class:`capture.sessionreader.SessionReader` on a recovered file."""
+    from mcap.records import Channel, Schema
+    from mcap.records import Message as McapMessage
+
+    from capture.sessionwriter import IMAGE_TYPES
+    from capture.topics import FRAME_STAMPS
+
+    sch = dict(schemas or {})
+    chan = dict(channels or {})
+    held: list[tuple[int, Any]] = []
+    chunk: list[tuple[int, Any]] = []
+    chunk_off, small, held_chunks = -1, False, 0
+    stamps = any(t == FRAME_STAMPS for t, _ in chan.values())
+
+    def settle() -> Iterator[tuple[int, Any]]:
+        nonlocal small, held_chunks
+        if small or (not stamps and held_chunks >= 16):
+            yield from held
+            yield from chunk
+            held.clear()
+            held_chunks = 0
+        elif chunk:
+            held.extend(chunk)
+            held_chunks += 1
+        chunk.clear()
+        small = False
+
+    for off, rec in records:
+        if isinstance(rec, Schema):
+            sch.setdefault(rec.id, rec.name)
+        elif isinstance(rec, Channel):
+            chan.setdefault(rec.id, (rec.topic, rec.schema_id))
+            stamps = stamps or rec.topic == FRAME_STAMPS
+        if not isinstance(rec, McapMessage) or rec.channel_id not in chan:
+            yield off, rec
+            continue
+        if off != chunk_off:  # a new chunk: the one before it is complete
+            yield from settle()
+            chunk_off = off
+        chunk.append((off, rec))
+        if sch.get(chan[rec.channel_id][1]) not in IMAGE_TYPES:
+            small = True
+    yield from settle()
+    if held and not stamps:
+        yield from held
+    else:
+        for _off, m in held:
+            unfinished[m.channel_id] = unfinished.get(m.channel_id, 0) + 1
+
+
+__all__ = ["Scan", "Damage", "complete_boundaries", "decode_chunk", "summary_crc_ok", "MAX_CHUNK_UNCOMPRESSED"]

@@ -10,8 +10,7 @@ from typing import Any
 from capture.compression import compression_type
 from capture.errors import CaptureError, SessionCorruptError, SessionExistsError
 from capture.sessionreader import SessionReader, resolve
-from capture.sessionwriter import IMAGE_TYPES, PROFILE
-from capture.topics import FRAME_STAMPS
+from capture.sessionwriter import PROFILE
 
 
 @dataclass(frozen=True)
@@ -53,7 +52,7 @@ def repair(src: str | os.PathLike, dst: str | os.PathLike, compression: str = "z
 
     from capture.atomic import atomic_output
     from capture.integrity import REPAIR_RECORD
-    from capture.mcapscan import Scan
+    from capture.mcapscan import Scan, complete_boundaries
     from capture.version import version
 
     src_p = resolve(src)
@@ -107,45 +106,31 @@ def repair(src: str | os.PathLike, dst: str | os.PathLike, compression: str = "z
         topic_of[cid] = ch.topic
         return channel_map[cid]
 
-    # messages of the chunk being read, and of the image-only chunks read since the last chunk that held a
-    # small topic (frame stamps, sync): those are written once a later chunk completes their boundary
-    chunk: list[tuple[int, Any]] = []
-    held: list[tuple[int, Any]] = []
-    unfinished: dict[int, int] = {}
-    chunk_off = -1
-    chunk_small = False
+    unfinished: dict[int, int] = {}  # channel -> images of a killed writer's unfinished boundary (dropped)
 
-    def _is_image(cid: int) -> bool:
-        ch = known_channels.get(cid)
-        sc = known_schemas.get(ch.schema_id) if ch is not None else None
-        return sc is not None and sc.name in IMAGE_TYPES
-
-    def _write(w, msgs: list[tuple[int, Any]]) -> None:
+    def _write(w, cid: int, m) -> None:
         nonlocal n
-        for cid, m in msgs:
-            w.add_message(cid, m.log_time, m.data, m.publish_time, m.sequence)
-            n += 1
-            by_channel[m.channel_id] = by_channel.get(m.channel_id, 0) + 1
-            t = topic_of[m.channel_id]
-            counts[t] = counts.get(t, 0) + 1
+        w.add_message(cid, m.log_time, m.data, m.publish_time, m.sequence)
+        n += 1
+        by_channel[m.channel_id] = by_channel.get(m.channel_id, 0) + 1
+        t = topic_of[m.channel_id]
+        counts[t] = counts.get(t, 0) + 1
 
-    def _settle(w) -> None:
-        nonlocal chunk_small
-        if chunk_small:
-            _write(w, held)
-            held.clear()
-            _write(w, chunk)
-        else:
-            held.extend(chunk)
-        chunk.clear()
-        chunk_small = False
+    records = scan.records()
+    if not was_complete:  # a killed writer's file: no image without its frame stamps (mcapscan.complete_boundaries)
+        records = complete_boundaries(
+            records,
+            unfinished,
+            {k: v.name for k, v in known_schemas.items()},
+            {k: (v.topic, v.schema_id) for k, v in known_channels.items()},
+        )
 
     with atomic_output(dst_p) as tmp:
         with open(tmp, "xb") as out:
             w = Writer(out, chunk_size=4 * 2**20, compression=compression_type(compression))
             w.start(profile=PROFILE, library=f"kinlab {version()} (repair)")
             try:
-                for _off, rec in scan.records():
+                for _off, rec in records:
                     if isinstance(rec, Schema):
                         known_schemas.setdefault(rec.id, rec)
                     elif isinstance(rec, Channel):
@@ -156,12 +141,7 @@ def repair(src: str | os.PathLike, dst: str | os.PathLike, compression: str = "z
                         if cid is None:
                             orphans += 1
                             continue
-                        if _off != chunk_off:  # a new chunk: the one before it is complete
-                            _settle(w)
-                            chunk_off = _off
-                        chunk.append((cid, rec))
-                        if not _is_image(rec.channel_id):
-                            chunk_small = True
+                        _write(w, cid, rec)
                     elif isinstance(rec, Metadata):
                         if rec.name == REPAIR_RECORD:
                             continue  # an earlier repair's record: this repair writes its own
@@ -172,16 +152,6 @@ def repair(src: str | os.PathLike, dst: str | os.PathLike, compression: str = "z
                         n_att += 1
             except ValueError as exc:  # bad magic: not an MCAP file at all
                 raise SessionCorruptError(f"{src_p}: {exc}; nothing to recover") from None
-            _settle(w)
-            # image chunks after the last chunk of small topics: the boundary a killed recorder was writing
-            # (SessionWriter(split_images=True) writes a boundary's images first and its frame stamps last),
-            # so their frame stamps never reached the file. Dropped and counted lost, as the open chunk is
-            if held and not was_complete and FRAME_STAMPS in topic_of.values():
-                for _cid, m in held:
-                    unfinished[m.channel_id] = unfinished.get(m.channel_id, 0) + 1
-            else:
-                _write(w, held)
-            held.clear()
             if n == 0 and n_meta == 0:
                 raise SessionCorruptError(f"{src_p}: no complete chunk could be read; nothing to recover")
             # what was lost: the damaged chunks' message indexes, orphans, or the source's own statistics

@@ -334,67 +334,24 @@ class SessionReader:
             yield rec
 
     def _offset_records(self) -> Iterator[tuple[int, Any]]:
-        """(offset of the record or its chunk, record), as :meth:`_scan_records` gives them, less the images
-        that a killed writer's last boundary left without their frame stamps.
+        """(offset of the record or its chunk, record), as :meth:`_scan_records` gives them; in a file
+        without a (trusted) summary, less the images of a killed writer's unfinished last boundary, as
+        ``kinlab repair`` drops them (:func:`capture.mcapscan.complete_boundaries`), counted in
+        :attr:`unfinished` (topic → images)."""
+        from mcap.records import Channel
 
-        ``SessionWriter(split_images=True)`` writes a boundary's image chunks first and the chunk of its
-        small topics (frame stamps, sync) last, so a file cut between the two holds images whose frame
-        stamps never reached it. In a file without a (trusted) summary that also has frame stamps, image
-        messages of image-only chunks are held until a chunk with a small topic follows; those still held
-        at the end are dropped and counted in :attr:`unfinished` (topic → images), as ``kinlab repair``
-        drops them. Every other record passes in file order."""
-        from mcap.records import Channel, Schema
-        from mcap.records import Message as McapMessage
-
-        from capture.sessionwriter import IMAGE_TYPES
+        from capture.mcapscan import complete_boundaries
 
         if not self.recovered:
             yield from self._scan_records()
             return
-        schemas: dict[int, str] = {}
-        chan: dict[int, tuple[str, int]] = {}  # channel id -> (topic, schema id)
-        held: list[tuple[int, Any]] = []
-        chunk: list[tuple[int, Any]] = []
-        chunk_off, small, held_chunks = -1, False, 0
-        stamps_seen = False
-        unfinished: dict[str, int] = {}
-
-        def settle() -> Iterator[tuple[int, Any]]:
-            nonlocal small, held_chunks
-            if small or (not stamps_seen and held_chunks >= 16):  # a file without frame stamps: no rule
-                yield from held
-                yield from chunk
-                held.clear()
-                held_chunks = 0
-            elif chunk:
-                held.extend(chunk)
-                held_chunks += 1
-            chunk.clear()
-            small = False
-
-        for off, rec in self._scan_records():
-            if isinstance(rec, Schema):
-                schemas[rec.id] = rec.name
-            elif isinstance(rec, Channel):
-                chan[rec.id] = (rec.topic, rec.schema_id)
-                stamps_seen = stamps_seen or rec.topic == topics.FRAME_STAMPS
-            if not isinstance(rec, McapMessage):
-                yield off, rec
-                continue
-            if off != chunk_off:  # a new chunk: the one before it is complete
-                yield from settle()
-                chunk_off = off
-            chunk.append((off, rec))
-            if schemas.get(chan.get(rec.channel_id, ("", -1))[1]) not in IMAGE_TYPES:
-                small = True
-        yield from settle()
-        if held and not stamps_seen:
-            yield from held
-        else:
-            for _off, m in held:
-                t = chan.get(m.channel_id, (f"channel {m.channel_id}", -1))[0]
-                unfinished[t] = unfinished.get(t, 0) + 1
-        self.unfinished = unfinished
+        dropped: dict[int, int] = {}
+        topic_of: dict[int, str] = {}
+        for off, rec in complete_boundaries(self._scan_records(), dropped):
+            if isinstance(rec, Channel):
+                topic_of[rec.id] = rec.topic
+            yield off, rec
+        self.unfinished = {topic_of.get(c, f"channel {c}"): k for c, k in dropped.items()}
 
     def _scan_records(self) -> Iterator[tuple[int, Any]]:
         """(offset, record) of every readable top-level record and chunk record, in file order (tolerant scan)."""
