@@ -93,3 +93,21 @@ def shared_data() -> Path:
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(12345)
+
+
+@pytest.fixture
+def cut_copy(tmp_path: Path):
+    """``cut_copy(trial, parts=50) -> session``: a copy of a trial folder (its ``mocap.trc``) whose
+    ``capture.mcap`` is cut to its first 1/``parts`` of bytes — the header and the first records,
+    as a recorder killed early or a copy cut short leaves it."""
+    import shutil
+
+    def make(trial: Path, parts: int = 50) -> Path:
+        s = tmp_path / trial.name
+        s.mkdir()
+        shutil.copy(trial / "mocap.trc", s / "mocap.trc")
+        data = (trial / "capture.mcap").read_bytes()
+        (s / "capture.mcap").write_bytes(data[: len(data) // parts])
+        return s
+
+    return make

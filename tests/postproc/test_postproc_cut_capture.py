@@ -8,7 +8,6 @@ capture is incomplete and what to do (restore it or re-record), exit 2, nothing 
 
 from __future__ import annotations
 
-import shutil
 from pathlib import Path
 
 import pytest
@@ -26,12 +25,8 @@ def short_trial(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return d
 
 
-def test_capture_cut_before_its_sync_events_is_called_incomplete(short_trial: Path, tmp_path: Path) -> None:
-    s = tmp_path / "S1_M02_T1"
-    s.mkdir()
-    shutil.copy(short_trial / "mocap.trc", s / "mocap.trc")
-    data = (short_trial / "capture.mcap").read_bytes()
-    (s / "capture.mcap").write_bytes(data[: len(data) // 50])  # the header and the first records only
+def test_capture_cut_before_its_sync_events_is_called_incomplete(short_trial: Path, cut_copy) -> None:
+    s = cut_copy(short_trial)  # the header and the first records only
     code, _, err = run_cli(["postproc", str(s), "--calibration", str(short_trial.parent / "calibration.yaml")])
     assert code == 2, err
     assert "Traceback" not in err

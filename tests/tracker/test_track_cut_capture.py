@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import contextlib
 import io
-import shutil
 from pathlib import Path
 
 import pytest
@@ -36,12 +35,8 @@ def short_trial(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return d
 
 
-def test_capture_cut_before_its_depth_frames_is_called_incomplete(short_trial: Path, tmp_path: Path) -> None:
-    s = tmp_path / "S1_M02_T1"
-    s.mkdir()
-    shutil.copy(short_trial / "mocap.trc", s / "mocap.trc")
-    data = (short_trial / "capture.mcap").read_bytes()
-    (s / "capture.mcap").write_bytes(data[: len(data) // 50])  # the header and the first records only
+def test_capture_cut_before_its_depth_frames_is_called_incomplete(short_trial: Path, cut_copy) -> None:
+    s = cut_copy(short_trial)  # the header and the first records only
     code, err = _cli(["track", str(s), "--no-video"])
     assert code == 2, err
     assert "Traceback" not in err
