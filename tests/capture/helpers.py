@@ -42,3 +42,13 @@ def popen_cli(args: list[str], **kw) -> subprocess.Popen:
 @pytest.fixture
 def oni12(test_data) -> Path:
     return test_data / "oni" / "kinect_room_12frames.oni"
+
+
+def sigkill_when_ready(script: str) -> None:
+    """Run ``python -c SCRIPT`` and SIGKILL it as soon as it prints "ready" (a writer killed mid-write)."""
+    import signal
+
+    with subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True) as proc:
+        assert proc.stdout is not None and proc.stdout.readline().strip() == "ready"
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()

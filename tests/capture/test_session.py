@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import hashlib
-import signal
 import subprocess
 import sys
 import textwrap
@@ -11,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import sigkill_when_ready
 
 from capture import msgs, topics
 from capture.errors import CaptureError, SessionCorruptError, SessionExistsError, SessionNotFoundError
@@ -287,10 +287,7 @@ def test_sigkilled_writer_loses_at_most_the_open_chunk(tmp_path):
             if i == 20:
                 print("ready", flush=True)
     """)
-    with subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True) as proc:
-        assert proc.stdout.readline().strip() == "ready"
-        proc.send_signal(signal.SIGKILL)
-        proc.wait()
+    sigkill_when_ready(script)
     with SessionReader(tmp_path) as r:
         seqs = [m.sequence for m in r.iter_messages([topics.DEPTH])]
     assert r.recovered

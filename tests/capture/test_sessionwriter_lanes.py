@@ -6,15 +6,12 @@ the messages, their order per topic and a killed writer's losses are those of on
 
 from __future__ import annotations
 
-import signal
-import subprocess
-import sys
 import textwrap
 from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import run_cli
+from helpers import run_cli, sigkill_when_ready
 from mcap.reader import make_reader
 from mcap.records import Channel
 from mcap.records import Message as McapMessage
@@ -143,10 +140,7 @@ def test_sigkilled_writer_with_lanes_loses_the_same_span_of_every_stream(tmp_pat
             if i == 40:
                 print("ready", flush=True)
     """)
-    with subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True) as proc:
-        assert proc.stdout.readline().strip() == "ready"
-        proc.send_signal(signal.SIGKILL)
-        proc.wait()
+    sigkill_when_ready(script)
     with SessionReader(tmp_path) as r:
         seqs = {t: [m.sequence for m in r.iter_messages([t])] for t in (topics.DEPTH, topics.COLOR, topics.SYNC)}
         assert r.recovered
